@@ -1,0 +1,83 @@
+cmake_minimum_required(VERSION 3.18)
+project(octbench VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+option(OCTB_BUILD_TESTS "Build the tests" ON)
+option(OCTB_BUILD_BENCH "Build the Google Benchmark binaries" ON)
+option(OCTB_USE_PCH "Precompile the LibTorch headers" ON)
+
+# LibTorch: Debian's libtorch-dev by default, any other (e.g. CUDA) with -DTorch_DIR=
+find_package(Torch REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json REQUIRED)
+# libzip's CMake package needs the zip tools installed; pkg-config does not.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+find_package(PNG REQUIRED)
+find_package(Threads REQUIRED)
+
+# Git SHA for provenance, refreshed on every build (written only when it changes).
+set(OCTB_GENERATED ${CMAKE_BINARY_DIR}/generated)
+add_custom_target(octb_git_sha ALL
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR} -DOUT=${OCTB_GENERATED}/octbench/git_sha.h
+          -P ${CMAKE_SOURCE_DIR}/cmake/git_sha.cmake
+  BYPRODUCTS ${OCTB_GENERATED}/octbench/git_sha.h)
+configure_file(cmake/version.h.in ${OCTB_GENERATED}/octbench/version.h @ONLY)
+
+# The core: one shared library holding the harness and every built-in plugin.
+# Built-in sources are compiled straight into it (no static archive), so no
+# static registrar can be dropped by the linker; tests/test_registry.cpp
+# checks that every built-in is listed.
+add_library(octbench_core SHARED)
+add_dependencies(octbench_core octb_git_sha)
+set_target_properties(octbench_core PROPERTIES OUTPUT_NAME octbench)
+target_include_directories(octbench_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/harness/include>
+  $<BUILD_INTERFACE:${OCTB_GENERATED}>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(octbench_core
+  PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE ${HDF5_C_LIBRARIES} tomlplusplus::tomlplusplus PkgConfig::LIBZIP PNG::PNG ${CMAKE_DL_LIBS})
+target_include_directories(octbench_core PRIVATE ${HDF5_C_INCLUDE_DIRS})
+target_compile_options(octbench_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
+if(OCTB_USE_PCH)
+  target_precompile_headers(octbench_core PRIVATE <torch/torch.h>)
+endif()
+
+add_subdirectory(harness)
+add_subdirectory(plugins)
+add_subdirectory(representations)
+add_subdirectory(metrics)
+
+add_executable(octbench harness/cli/main.cpp)
+target_link_libraries(octbench PRIVATE octbench_core CLI11::CLI11)
+set_target_properties(octbench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+# Export for out-of-tree plugins: find_package(octbench) against this build
+# tree (octbench_DIR=build) or an install prefix.
+install(TARGETS octbench_core EXPORT octbenchTargets LIBRARY DESTINATION lib)
+install(TARGETS octbench RUNTIME DESTINATION bin)
+install(DIRECTORY harness/include/octbench DESTINATION include)
+install(DIRECTORY ${OCTB_GENERATED}/octbench DESTINATION include)
+install(EXPORT octbenchTargets NAMESPACE octbench:: DESTINATION lib/cmake/octbench)
+export(EXPORT octbenchTargets NAMESPACE octbench:: FILE ${CMAKE_BINARY_DIR}/octbenchTargets.cmake)
+configure_file(cmake/octbenchConfig.cmake.in ${CMAKE_BINARY_DIR}/octbenchConfig.cmake @ONLY)
+install(FILES ${CMAKE_BINARY_DIR}/octbenchConfig.cmake DESTINATION lib/cmake/octbench)
+
+if(OCTB_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(OCTB_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

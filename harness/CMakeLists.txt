@@ -1,0 +1,7 @@
+target_sources(octbench_core PRIVATE
+  src/param.cpp
+  src/registries.cpp
+  src/plugin_loader.cpp
+  src/provenance.cpp
+  src/commands.cpp
+)

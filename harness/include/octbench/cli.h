@@ -1,0 +1,44 @@
+// The octbench command line. Each subcommand lives in its own harness/src/cmd_*.cpp
+// and registers itself with OCTB_CLI_COMMAND.
+#pragma once
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace CLI {
+class App;
+}
+
+namespace octb {
+
+/// Options every subcommand sees.
+struct GlobalOptions {
+  std::vector<std::string> plugins;  // --plugin PATH (repeatable)
+  int threads = 0;                   // --threads N (0 = all cores)
+  std::string device = "cpu";        // --device cpu|cuda
+};
+
+/// setup(sub, globals) adds the subcommand's options to `sub` and returns the
+/// function that runs it (called after plugins are loaded). It returns the exit code.
+struct CliCommand {
+  std::string name;
+  std::string help;
+  std::function<std::function<int()>(CLI::App& sub, const GlobalOptions& globals)> setup;
+};
+
+std::vector<CliCommand>& cli_commands();
+bool add_cli_command(CliCommand c) noexcept;
+
+/// Entry point used by main().
+int run_cli(int argc, char** argv);
+
+/// Applies --threads (torch intra-op threads, OpenMP) once per process.
+void apply_threads(int threads);
+
+}  // namespace octb
+
+#define OCTB_CLI_COMMAND(key, help_text)                                                      \
+  static std::function<int()> OCTB_CONCAT(octb_cli_setup_, key)(CLI::App&, const ::octb::GlobalOptions&); \
+  static const bool OCTB_CONCAT(octb_cli_registered_, key) =                                  \
+      ::octb::add_cli_command({#key, help_text, &OCTB_CONCAT(octb_cli_setup_, key)});         \
+  static std::function<int()> OCTB_CONCAT(octb_cli_setup_, key)

@@ -1,0 +1,18 @@
+// Where a result came from: recorded in every metrics.json and run.json.
+#pragma once
+#include <cstdint>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace octb {
+
+std::string octbench_version();  // "0.1.0"
+std::string git_sha();           // short SHA of the build, "-dirty" if uncommitted changes
+std::string iso_time_now();      // UTC, "2026-12-14T16:45:19Z"
+
+/// {octbench_version, git_sha, host, cpu, cpu_count, threads, seed, date,
+///  build_type, libraries: {libtorch, hdf5, eigen, fmt, ...}, device}
+nlohmann::json provenance(int threads, uint64_t seed, const std::string& device = "cpu");
+
+}  // namespace octb

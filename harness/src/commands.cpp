@@ -1,0 +1,235 @@
+// Top-level CLI: global options, plugin loading, dispatch, and `list`.
+#include <cstdlib>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "octbench/architecture.h"
+#include "octbench/cli.h"
+#include "octbench/dataset_source.h"
+#include "octbench/error.h"
+#include "octbench/method.h"
+#include "octbench/metric.h"
+#include "octbench/plugin_loader.h"
+#include "octbench/provenance.h"
+#include "octbench/reporter.h"
+#include "octbench/representation.h"
+
+namespace octb {
+
+std::vector<CliCommand>& cli_commands() {
+  static std::vector<CliCommand> c;
+  return c;
+}
+bool add_cli_command(CliCommand c) noexcept {
+  try {
+    for (const auto& x : cli_commands())
+      if (x.name == c.name) {
+        startup_errors().push_back("duplicate command '" + c.name + "'");
+        return false;
+      }
+    cli_commands().push_back(std::move(c));
+    return true;
+  } catch (...) {
+    return false;
+  }
+}
+
+void apply_threads(int threads) {
+  static bool done = false;
+  if (done) return;
+  done = true;
+  if (threads > 0) {
+    torch::set_num_threads(threads);
+    torch::set_num_interop_threads(1);
+  }
+}
+
+namespace {
+
+// ---- list ------------------------------------------------------------------
+
+InputShape default_input_for(const ArchitectureEntry& e) {
+  if (e.accepts(Layout::Volume)) return {Layout::Volume, 1, {16, 64, 64}};
+  if (e.accepts(Layout::Image)) return {Layout::Image, 1, {64, 64}};
+  return {Layout::Slices, 3, {16, 64, 64}};
+}
+
+template <class Entry>
+nlohmann::json entry_json(const Entry& e) {
+  nlohmann::json params = nlohmann::json::array();
+  for (const auto& p : e.params) params.push_back(to_json(p));
+  return {{"name", e.name}, {"help", e.help}, {"origin", e.origin}, {"params", params}};
+}
+
+template <class Entry, class Extra>
+void list_kind(const Registry<Entry>& reg, const std::string& key, bool show_params, bool json,
+               nlohmann::json& out, Extra extra) {
+  if (json) {
+    nlohmann::json arr = nlohmann::json::array();
+    for (const Entry* e : reg.entries()) {
+      auto j = entry_json(*e);
+      extra(*e, j);
+      arr.push_back(j);
+    }
+    out[key] = arr;
+    return;
+  }
+  auto entries = reg.entries();
+  std::cout << fmt::format("{} ({}):\n", key, entries.size());
+  for (const Entry* e : entries) {
+    nlohmann::json j;
+    extra(*e, j);
+    std::string tail;
+    if (j.contains("layouts")) {
+      std::string ls;
+      for (const auto& l : j["layouts"]) { if (!ls.empty()) ls += ","; ls += l.get<std::string>(); }
+      tail += " [" + ls + "]";
+    }
+    if (j.contains("parameter_count"))
+      tail += fmt::format(" [{} parameters]", j["parameter_count"].get<int64_t>());
+    std::cout << fmt::format("  {:<14} {}{}\n", e->name, e->help, tail);
+    if (show_params) {
+      for (const auto& p : e->params) {
+        std::string range;
+        if (p.min && p.max) range = fmt::format(" [{:g}, {:g}]", *p.min, *p.max);
+        if (!p.choices.empty()) {
+          range = " {";
+          for (size_t i = 0; i < p.choices.size(); ++i) range += (i ? "|" : "") + p.choices[i];
+          range += "}";
+        }
+        std::cout << fmt::format("      {:<14} {:<6} = {:<10}{}  {}\n", p.name, to_string(p.type),
+                                 format_value(p.default_value), range, p.help);
+      }
+      std::cout << fmt::format("      from {}\n", e->origin);
+    }
+  }
+}
+
+std::string normalise_kind(std::string k) {
+  if (!k.empty() && k.back() == 's') k.pop_back();
+  if (k == "architecture" || k == "arch") return "architectures";
+  if (k == "representation" || k == "repr") return "representations";
+  if (k == "method") return "methods";
+  if (k == "metric") return "metrics";
+  if (k == "reporter") return "reporters";
+  if (k == "dataset" || k == "source" || k == "dataset_source") return "datasets";
+  if (k == "command") return "commands";
+  return "";
+}
+
+int run_list(const std::string& kind_arg, bool show_params, bool json, bool counts) {
+  std::string kind = kind_arg.empty() ? "" : normalise_kind(kind_arg);
+  if (!kind_arg.empty() && kind.empty())
+    throw InputError(fmt::format(
+        "list: unknown kind '{}' (kinds: architectures, representations, methods, metrics, "
+        "reporters, datasets, commands)",
+        kind_arg));
+  auto want = [&](const char* k) { return kind.empty() || kind == k; };
+  nlohmann::json out{{"schema_version", 1}, {"octbench_version", octbench_version()}};
+  auto none = [](const auto&, nlohmann::json&) {};
+  if (want("architectures"))
+    list_kind(architectures(), "architectures", show_params, json, out,
+              [&](const ArchitectureEntry& e, nlohmann::json& j) {
+                nlohmann::json ls = nlohmann::json::array();
+                for (auto l : e.layouts) ls.push_back(to_string(l));
+                j["layouts"] = ls;
+                if (counts) {
+                  torch::NoGradGuard ng;
+                  auto in = default_input_for(e);
+                  j["parameter_count"] = count_parameters(*make_network(e.name, in, 3));
+                  j["parameter_count_input"] = in.str();
+                }
+              });
+  if (want("representations"))
+    list_kind(representations(), "representations", show_params, json, out,
+              [](const RepresentationEntry& e, nlohmann::json& j) { j["layout"] = to_string(e.layout); });
+  if (want("methods")) list_kind(methods(), "methods", show_params, json, out, none);
+  if (want("metrics"))
+    list_kind(metrics(), "metrics", show_params, json, out,
+              [](const MetricEntry& e, nlohmann::json& j) { j["unit"] = e.unit; });
+  if (want("reporters"))
+    list_kind(reporters(), "reporters", show_params, json, out,
+              [](const ReporterEntry& e, nlohmann::json& j) { j["extension"] = e.extension; });
+  if (want("datasets")) list_kind(dataset_sources(), "datasets", show_params, json, out, none);
+  if (want("commands")) {
+    if (json) {
+      nlohmann::json arr = nlohmann::json::array();
+      for (const auto& c : cli_commands()) arr.push_back({{"name", c.name}, {"help", c.help}});
+      out["commands"] = arr;
+    } else {
+      std::cout << fmt::format("commands ({}):\n", cli_commands().size() + 1);
+      std::cout << fmt::format("  {:<14} {}\n", "list", "list registered plugins");
+      for (const auto& c : cli_commands()) std::cout << fmt::format("  {:<14} {}\n", c.name, c.help);
+    }
+  }
+  if (!loaded_plugins().empty()) {
+    nlohmann::json pl = nlohmann::json::array();
+    for (const auto& p : loaded_plugins())
+      pl.push_back({{"name", p.name}, {"version", p.version}, {"path", p.path}});
+    out["plugins"] = pl;
+    if (!json)
+      for (const auto& p : loaded_plugins())
+        std::cout << fmt::format("plugin {} {} from {}\n", p.name, p.version, p.path);
+  }
+  if (json) std::cout << out.dump(2) << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int run_cli(int argc, char** argv) {
+  if (!startup_errors().empty()) {
+    for (const auto& e : startup_errors()) std::cerr << "octbench: " << e << "\n";
+    return 2;
+  }
+  CLI::App app{"octbench: benchmark harness for deep-learning pose estimation from volumetric OCT"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", octbench_version() + " (" + git_sha() + ")");
+  GlobalOptions g;
+  app.add_option("--plugin", g.plugins, "load an external plugin .so (repeatable)")->type_name("PATH");
+  app.add_option("--threads", g.threads, "compute threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  app.add_option("--device", g.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+
+  std::function<int()> runner;
+  {
+    auto* sub = app.add_subcommand("list", "list registered plugins with help and parameters");
+    static std::string kind;
+    static bool params = false, json = false, counts = false;
+    sub->add_option("kind", kind,
+                    "architectures | representations | methods | metrics | reporters | datasets | commands");
+    sub->add_flag("--params", params, "show declared parameters");
+    sub->add_flag("--json", json, "machine-readable output");
+    sub->add_flag("--counts,!--no-counts", counts,
+                  "build each architecture to report parameter_count (default on with --params)");
+    sub->callback([&] { runner = [&] { return run_list(kind, params, json, counts || params); }; });
+  }
+  std::vector<std::pair<CLI::App*, std::function<int()>>> subs;
+  for (const auto& c : cli_commands()) {
+    auto* sub = app.add_subcommand(c.name, c.help);
+    auto fn = c.setup(*sub, g);
+    sub->callback([&runner, fn] { runner = fn; });
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    apply_threads(g.threads);
+    if (const char* env = std::getenv("OCTBENCH_PLUGIN_PATH"); env && *env) load_plugin_dirs(env);
+    for (const auto& p : g.plugins) load_plugin(p);
+    return runner ? runner() : 0;
+  } catch (const InputError& e) {
+    std::cerr << "octbench: error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "octbench: error: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace octb

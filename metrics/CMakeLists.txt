@@ -1,0 +1,1 @@
+target_sources(octbench_core PRIVATE pose_metrics.cpp)

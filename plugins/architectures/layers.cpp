@@ -1,0 +1,110 @@
+#include "octbench/layers.h"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "octbench/error.h"
+
+namespace octb {
+
+void truncated_normal_(torch::Tensor w, double std) {
+  torch::NoGradGuard ng;
+  w.normal_(0.0, std);
+  for (int i = 0; i < 100; ++i) {
+    auto bad = w.abs() > 2.0 * std;
+    if (!bad.any().item<bool>()) break;
+    w.masked_scatter_(bad, torch::randn({bad.sum().item<int64_t>()}, w.options()) * std);
+  }
+  w.clamp_(-2.0 * std, 2.0 * std);
+}
+
+int64_t scaled(int64_t channels, double width) {
+  return std::max<int64_t>(1, static_cast<int64_t>(std::lround(static_cast<double>(channels) * width)));
+}
+
+ConvBnImpl::ConvBnImpl(const ConvBnOptions& o) : o_(o) {
+  const int64_t k = o.kernel, s = o.stride, p = o.kernel / 2;
+  if (o.layout == Layout::Image) {
+    conv2_ = register_module("conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(o.in, o.out, k)
+                                                            .stride(s).padding(p).groups(o.groups).bias(false)));
+    bn2_ = register_module("bn", torch::nn::BatchNorm2d(
+                                     torch::nn::BatchNorm2dOptions(o.out).eps(kBnEps).momentum(kBnMomentum)));
+    truncated_normal_(conv2_->weight);
+  } else {
+    torch::ExpandingArray<3> ks = o.layout == Layout::Volume ? torch::ExpandingArray<3>({k, k, k})
+                                                             : torch::ExpandingArray<3>({1, k, k});
+    torch::ExpandingArray<3> ss = o.layout == Layout::Volume ? torch::ExpandingArray<3>({s, s, s})
+                                                             : torch::ExpandingArray<3>({1, s, s});
+    torch::ExpandingArray<3> ps = o.layout == Layout::Volume ? torch::ExpandingArray<3>({p, p, p})
+                                                             : torch::ExpandingArray<3>({0, p, p});
+    conv3_ = register_module("conv", torch::nn::Conv3d(torch::nn::Conv3dOptions(o.in, o.out, ks)
+                                                            .stride(ss).padding(ps).groups(o.groups).bias(false)));
+    bn3_ = register_module("bn", torch::nn::BatchNorm3d(
+                                     torch::nn::BatchNorm3dOptions(o.out).eps(kBnEps).momentum(kBnMomentum)));
+    truncated_normal_(conv3_->weight);
+  }
+}
+
+torch::Tensor ConvBnImpl::forward(torch::Tensor x) {
+  x = o_.layout == Layout::Image ? bn2_->forward(conv2_->forward(x)) : bn3_->forward(conv3_->forward(x));
+  return o_.relu ? torch::relu(x) : x;
+}
+
+torch::Tensor avg_pool2(const torch::Tensor& x, Layout layout) {
+  if (layout == Layout::Image) return torch::avg_pool2d(x, 2, 2, 0, /*ceil_mode=*/true);
+  if (layout == Layout::Slices) return torch::avg_pool3d(x, {1, 2, 2}, {1, 2, 2}, 0, true);
+  return torch::avg_pool3d(x, 2, 2, 0, true);
+}
+
+torch::Tensor pad_channels(const torch::Tensor& x, int64_t out) {
+  const int64_t in = x.size(1);
+  if (in == out) return x;
+  const int64_t extra = out - in;
+  const int64_t before = (extra + 1) / 2, after = extra - before;
+  std::vector<int64_t> pad(2 * (x.dim() - 2), 0);
+  pad.push_back(before);
+  pad.push_back(after);
+  return torch::constant_pad_nd(x, pad, 0);
+}
+
+torch::Tensor shortcut(const torch::Tensor& x, Layout layout, int64_t stride, int64_t out) {
+  auto y = stride > 1 ? avg_pool2(x, layout) : x;
+  return pad_channels(y, out);
+}
+
+torch::Tensor global_avg_pool(const torch::Tensor& x) {
+  std::vector<int64_t> dims;
+  for (int64_t d = 2; d < x.dim(); ++d) dims.push_back(d);
+  return x.mean(dims);
+}
+
+StemImpl::StemImpl(Layout layout, int64_t in_channels, double width) {
+  const int64_t c48 = scaled(48, width), c64 = scaled(64, width);
+  seq_->push_back(ConvBn(ConvBnOptions(layout, in_channels, c48, 3)));
+  seq_->push_back(ConvBn(ConvBnOptions(layout, c48, c64, 3).with_stride(2)));
+  for (int i = 0; i < 3; ++i) seq_->push_back(ConvBn(ConvBnOptions(layout, c64, c64, 3)));
+  register_module("stem", seq_);
+  out_ = c64;
+}
+
+torch::Tensor StemImpl::forward(torch::Tensor x) { return seq_->forward(x); }
+
+HeadImpl::HeadImpl(int64_t in, int64_t outputs) {
+  fc_ = register_module("fc", torch::nn::Linear(in, outputs));
+  truncated_normal_(fc_->weight);
+  torch::NoGradGuard ng;
+  fc_->bias.zero_();
+}
+
+torch::Tensor HeadImpl::forward(torch::Tensor x) { return fc_->forward(global_avg_pool(x)); }
+
+void check_divisible_by_8(const InputShape& s, const char* arch) {
+  const size_t first = s.layout == Layout::Slices ? 1 : 0;  // slices keep their depth
+  for (size_t i = first; i < s.spatial.size(); ++i)
+    if (s.spatial[i] <= 0 || s.spatial[i] % 8 != 0)
+      throw InputError(fmt::format("architecture '{}': input {} must have spatial sizes divisible by 8",
+                                   arch, s.str()));
+}
+
+}  // namespace octb
