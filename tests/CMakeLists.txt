@@ -1,1 +1,51 @@
+find_package(Catch2 REQUIRED)
+include(Catch)
 
+add_executable(octbench_tests
+  main.cpp
+  test_params.cpp
+  test_registry.cpp
+  test_plugins.cpp
+  test_architectures.cpp
+  test_metrics.cpp
+)
+target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)
+target_compile_definitions(octbench_tests PRIVATE
+  OCTB_BINARY="$<TARGET_FILE:octbench>"
+  OCTB_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  OCTB_TEST_BUILD_DIR="${CMAKE_BINARY_DIR}"
+  OCTB_BAD_NO_ENTRY_SO="$<TARGET_FILE:octb_bad_no_entry>"
+  OCTB_BAD_API_SO="$<TARGET_FILE:octb_bad_api>"
+  OCTB_BAD_COLLISION_SO="$<TARGET_FILE:octb_bad_collision>"
+  OCTB_EXAMPLE_PLUGIN_SO="${CMAKE_BINARY_DIR}/example-plugin/octbench_plain_cnn.so")
+target_include_directories(octbench_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_C_INCLUDE_DIRS})
+target_link_libraries(octbench_tests PRIVATE ${HDF5_C_LIBRARIES})
+if(OCTB_USE_PCH)
+  target_precompile_headers(octbench_tests PRIVATE <torch/torch.h> <catch2/catch.hpp>)
+endif()
+add_dependencies(octbench_tests octbench)
+set_source_files_properties(main.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+
+# Broken plugins for the loader's refusal tests.
+foreach(kind NO_ENTRY API COLLISION)
+  string(TOLOWER ${kind} lower)
+  add_library(octb_bad_${lower} MODULE plugins/bad_plugins.cpp)
+  target_compile_definitions(octb_bad_${lower} PRIVATE OCTB_BAD_${kind})
+  target_include_directories(octb_bad_${lower} PRIVATE ${CMAKE_SOURCE_DIR}/harness/include)
+  if(kind STREQUAL "COLLISION")
+    target_link_libraries(octb_bad_${lower} PRIVATE octbench_core)
+  endif()
+  add_dependencies(octbench_tests octb_bad_${lower})
+endforeach()
+
+catch_discover_tests(octbench_tests TEST_SPEC "~[example]" PROPERTIES TIMEOUT 900)
+
+# The out-of-tree example plugin, built the way a user builds it: its own
+# CMake project against this build tree's exported package.
+add_test(NAME example_plugin_build
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR}/plugins/examples/plain_cnn
+          -DBIN=${CMAKE_BINARY_DIR}/example-plugin -Doctbench_DIR=${CMAKE_BINARY_DIR}
+          -DTorch_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_example_plugin.cmake)
+set_tests_properties(example_plugin_build PROPERTIES FIXTURES_SETUP example_plugin TIMEOUT 900)
+add_test(NAME example_plugin_loads COMMAND octbench_tests "[example]")
+set_tests_properties(example_plugin_loads PROPERTIES FIXTURES_REQUIRED example_plugin TIMEOUT 900)

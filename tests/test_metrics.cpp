@@ -1,0 +1,42 @@
+#include <catch2/catch.hpp>
+
+#include "octbench/metric.h"
+#include "octbench/metric_math.h"
+
+using namespace octb;
+
+// Two samples, two outputs; values chosen so every metric is easy by hand.
+static Eigen::MatrixXd truth() { return (Eigen::MatrixXd(3, 2) << 0, 0, 1, 2, 2, 4).finished(); }
+static Eigen::MatrixXd pred() { return (Eigen::MatrixXd(3, 2) << 1, 0, 1, 4, 2, 4).finished(); }
+
+TEST_CASE("MAE is the per-sample mean over outputs, then mean and std over samples", "[metrics]") {
+  // per-sample errors: (1+0)/2 = 0.5, (0+2)/2 = 1, 0 -> mean 0.5, std (n-1) = 0.5
+  auto m = metric_mae(pred(), truth());
+  CHECK(m.mean == Approx(0.5));
+  CHECK(m.std == Approx(0.5));
+}
+
+TEST_CASE("rMAE divides by each output's ground-truth std", "[metrics]") {
+  // std col0 = 1, std col1 = 2: per-sample (1/1 + 0)/2 = 0.5, (0 + 2/2)/2 = 0.5, 0 -> mean 1/3
+  auto m = metric_rmae(pred(), truth());
+  CHECK(m.mean == Approx(1.0 / 3.0));
+  CHECK(m.std == Approx(std::sqrt(((1.0 / 6) * (1.0 / 6) * 2 + (1.0 / 3) * (1.0 / 3)) / 2)));
+}
+
+TEST_CASE("aCC is the mean Pearson correlation over outputs", "[metrics]") {
+  // col0: pred (1,1,2) vs truth (0,1,2): r = 0.8660254; col1: (0,4,4) vs (0,2,4): r = 0.8660254
+  auto m = metric_acc(pred(), truth());
+  CHECK(m.mean == Approx(std::sqrt(3.0) / 2));
+  CHECK(metric_acc(truth(), truth()).mean == Approx(1.0));
+}
+
+TEST_CASE("RMSE and MSE", "[metrics]") {
+  CHECK(metric_rmse(pred(), truth()).mean == Approx(std::sqrt(5.0 / 6.0)));
+  auto m = metric_mse(pred(), truth());  // per sample: 0.5, 2, 0
+  CHECK(m.mean == Approx(2.5 / 3));
+}
+
+TEST_CASE("metrics are registered under their names", "[metrics]") {
+  CHECK(metrics().at("mae").compute(pred(), truth()).mean == Approx(0.5));
+  CHECK(metrics().at("acc").unit == "1");
+}

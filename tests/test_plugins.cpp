@@ -1,0 +1,88 @@
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "test_util.h"
+
+using octb_test::octbench;
+
+TEST_CASE("loader refuses a missing file", "[plugins]") {
+  auto r = octbench("--plugin /nonexistent/x.so list");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("cannot load plugin '/nonexistent/x.so': no such file"));
+}
+
+TEST_CASE("loader refuses a file that is not a shared library", "[plugins]") {
+  auto d = octb_test::scratch_dir("plugin-not-elf");
+  auto f = d / "fake.so";
+  { FILE* fp = fopen(f.c_str(), "w"); fputs("not an ELF file", fp); fclose(fp); }
+  auto r = octbench("--plugin " + f.string() + " list");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("cannot load plugin '" + f.string() + "'"));
+}
+
+TEST_CASE("loader refuses a library without the entry point", "[plugins]") {
+  auto r = octbench(std::string("--plugin ") + OCTB_BAD_NO_ENTRY_SO + " list");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("plugin entry point 'octbench_plugin_info' not found in"));
+}
+
+TEST_CASE("loader refuses a wrong API version", "[plugins]") {
+  auto r = octbench(std::string("--plugin ") + OCTB_BAD_API_SO + " list");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("wrong API version on plugin 'from_the_future'"));
+  CHECK_THAT(r.output, Catch::Contains("got 99, supported 1"));
+}
+
+TEST_CASE("loader refuses a name collision and names both registrants", "[plugins]") {
+  auto r = octbench(std::string("--plugin ") + OCTB_BAD_COLLISION_SO + " list");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("plugin 'collider' refused: duplicate architecture 'inception': "
+                                       "registered by built-in (plugins/architectures/inception.cpp) and again by plugin 'collider'"));
+}
+
+TEST_CASE("OCTBENCH_PLUGIN_PATH names a missing directory", "[plugins]") {
+  auto r = octb_test::run(std::string("OCTBENCH_PLUGIN_PATH=/nonexistent/dir ") + OCTB_BINARY + " list");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("OCTBENCH_PLUGIN_PATH: '/nonexistent/dir' is not a directory"));
+}
+
+// Needs the example plugin built by the example_plugin_build test (fixture).
+TEST_CASE("the example plugin builds out of tree, loads and is listed", "[example]") {
+  const std::string so = OCTB_EXAMPLE_PLUGIN_SO;
+  REQUIRE(std::filesystem::exists(so));
+  auto r = octbench("--plugin " + so + " list architectures --json --params");
+  REQUIRE(r.rc == 0);
+  auto j = nlohmann::json::parse(r.output);
+  bool found = false;
+  for (const auto& a : j.at("architectures"))
+    if (a.at("name") == "plain_cnn") {
+      found = true;
+      CHECK_THAT(a.at("origin").get<std::string>(), Catch::Contains("plugin 'plain_cnn'"));
+      CHECK(a.at("parameter_count").get<int64_t>() > 0);
+    }
+  CHECK(found);
+  CHECK(j.at("plugins").at(0).at("name") == "plain_cnn");
+
+  SECTION("the same file twice is refused") {
+    auto r2 = octbench("--plugin " + so + " --plugin " + so + " list");
+    CHECK(r2.rc == 2);
+    CHECK_THAT(r2.output, Catch::Contains("is already loaded (as 'plain_cnn'): give it once"));
+  }
+  SECTION("a copy under another path is refused by plugin name") {
+    auto d = octb_test::scratch_dir("plugin-copy");
+    std::filesystem::copy_file(so, d / "copy.so");
+    auto r2 = octbench("--plugin " + so + " --plugin " + (d / "copy.so").string() + " list");
+    CHECK(r2.rc == 2);
+    CHECK_THAT(r2.output, Catch::Contains("plugin name 'plain_cnn' from"));
+  }
+  SECTION("OCTBENCH_PLUGIN_PATH loads every .so in a directory") {
+    auto d = octb_test::scratch_dir("plugin-dir");
+    std::filesystem::copy_file(so, d / "plain_cnn.so");
+    auto r2 = octb_test::run("OCTBENCH_PLUGIN_PATH=" + d.string() + " " + OCTB_BINARY + " list architectures");
+    CHECK(r2.rc == 0);
+    CHECK_THAT(r2.output, Catch::Contains("plain_cnn"));
+  }
+}

@@ -1,0 +1,42 @@
+// Helpers for tests that run the octbench binary or need scratch files.
+#pragma once
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+namespace octb_test {
+
+struct CommandResult {
+  int rc = -1;
+  std::string output;  // stdout and stderr together
+};
+
+/// Runs a shell command line, capturing stdout+stderr.
+inline CommandResult run(const std::string& cmd) {
+  CommandResult r;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
+  int status = pclose(p);
+  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return r;
+}
+
+/// octbench with arguments (the OCTBENCH_PLUGIN_PATH of the environment is cleared).
+inline CommandResult octbench(const std::string& args) {
+  return run(std::string("env -u OCTBENCH_PLUGIN_PATH ") + OCTB_BINARY + " " + args);
+}
+
+/// A fresh scratch directory under the build tree, removed first if present.
+inline std::filesystem::path scratch_dir(const std::string& name) {
+  auto d = std::filesystem::path(OCTB_TEST_BUILD_DIR) / "test-scratch" / name;
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+inline std::string shared_dir() { return std::string(OCTB_TEST_SOURCE_DIR) + "/../shared"; }
+
+}  // namespace octb_test
