@@ -8,6 +8,7 @@ add_executable(octbench_tests
   test_plugins.cpp
   test_architectures.cpp
   test_metrics.cpp
+  test_representations.cpp
 )
 target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)
 target_compile_definitions(octbench_tests PRIVATE
