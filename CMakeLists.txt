@@ -25,6 +25,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(PNG REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 # Git SHA for provenance, refreshed on every build (written only when it changes).
 set(OCTB_GENERATED ${CMAKE_BINARY_DIR}/generated)
@@ -46,7 +47,7 @@ target_include_directories(octbench_core PUBLIC
   $<BUILD_INTERFACE:${OCTB_GENERATED}>
   $<INSTALL_INTERFACE:include>)
 target_link_libraries(octbench_core
-  PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen OpenMP::OpenMP_CXX fmt::fmt nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE ${HDF5_C_LIBRARIES} tomlplusplus::tomlplusplus PkgConfig::LIBZIP PNG::PNG ${CMAKE_DL_LIBS})
 target_include_directories(octbench_core PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_options(octbench_core PRIVATE -Wall -Wextra -Wno-unused-parameter)

@@ -4,4 +4,8 @@ target_sources(octbench_core PRIVATE
   src/plugin_loader.cpp
   src/provenance.cpp
   src/commands.cpp
+  src/dataset.cpp
+  src/progress.cpp
+  src/cmd_dataset.cpp
+  src/png.cpp
 )

@@ -1,0 +1,102 @@
+// The dataset file (docs/dataset-format.md): HDF5 with
+//   /volumes  uint8 [N, Z, Y, X], one volume per chunk, deflate + Fletcher-32
+//   /poses    float64 [N, 6]  t_x, t_y, t_z (mm), θ_x, θ_y, θ_z (deg), hexapod frame
+//   /splits/train|val|test  int64 indices
+//   /objects  uint8 [N, K] (occlusion sets only): object type k present in volume n;
+//             attribute "names" lists the K types
+// Root attributes: schema_version, spacing_mm [3] (z, y, x), fov_mm [3],
+// marker, source (JSON), created, octbench_version.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+namespace octb {
+
+constexpr int kDatasetSchemaVersion = 1;
+/// Largest size a single dataset array may claim before the reader refuses it.
+constexpr int64_t kMaxDatasetBytes = int64_t{64} << 30;
+
+struct DatasetMeta {
+  std::array<int64_t, 3> shape{0, 0, 0};      // Z, Y, X
+  std::array<double, 3> spacing_mm{0, 0, 0};  // z, y, x
+  std::array<double, 3> fov_mm{0, 0, 0};
+  std::string marker;                         // "A", "B", "needle", ...
+  nlohmann::json source = nlohmann::json::object();  // simulator parameters or import provenance
+  std::string created;
+  std::string octbench_version;
+  std::vector<std::string> object_names;      // occlusion sets
+};
+
+/// A validated, read-only dataset. Opening checks everything that can be
+/// checked without reading every volume (rank, dims, dtype, sizes, finite
+/// labels, splits in range and disjoint, schema); volume reads verify their
+/// chunk checksum. Every error names the file. Reads are thread-safe.
+class Dataset {
+ public:
+  static std::shared_ptr<Dataset> open(const std::string& path);
+  ~Dataset();
+
+  const std::string& path() const { return path_; }
+  int64_t size() const { return n_; }
+  const DatasetMeta& meta() const { return meta_; }
+  /// uint8 [Z, Y, X]
+  torch::Tensor volume(int64_t index) const;
+  /// [N, 6]
+  const Eigen::MatrixXd& poses() const { return poses_; }
+  /// "train", "val", "test" (missing splits are empty)
+  const std::vector<int64_t>& split(const std::string& name) const;
+  /// [N, K] presence of object types (empty matrix when not an occlusion set)
+  const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& objects() const { return objects_; }
+
+ private:
+  Dataset() = default;
+  std::string path_;
+  int64_t n_ = 0;
+  DatasetMeta meta_;
+  Eigen::MatrixXd poses_;
+  std::map<std::string, std::vector<int64_t>> splits_;
+  Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic> objects_;
+  int64_t file_ = -1, volumes_ = -1;
+};
+
+/// Writes a dataset to `<path>.partial-<pid>` and renames it to `path` on
+/// commit(). Destroyed without commit, it removes the partial file, so an
+/// interrupted writer never leaves a half-written dataset under `path`.
+class DatasetWriter {
+ public:
+  DatasetWriter(std::string path, int64_t count, const DatasetMeta& meta);
+  ~DatasetWriter();
+  DatasetWriter(const DatasetWriter&) = delete;
+  DatasetWriter& operator=(const DatasetWriter&) = delete;
+
+  /// data: Z*Y*X bytes, C order. Thread-safe (serialised).
+  void write_volume(int64_t index, const uint8_t* data);
+  void set_poses(const Eigen::MatrixXd& poses);
+  void set_split(const std::string& name, const std::vector<int64_t>& indices);
+  void set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& present);
+  /// Flushes, closes and renames into place. Throws if any volume was not written.
+  void commit();
+
+ private:
+  std::string path_, tmp_;
+  int64_t n_;
+  DatasetMeta meta_;
+  std::vector<bool> written_;
+  int64_t file_ = -1, volumes_ = -1;
+  bool committed_ = false;
+  void close();
+};
+
+/// Seeded random split of 0..n-1 into fractions (train, val, test) summing to 1.
+std::map<std::string, std::vector<int64_t>> random_split(int64_t n, std::array<double, 3> fractions,
+                                                         uint64_t seed);
+
+}  // namespace octb
