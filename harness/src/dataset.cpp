@@ -20,8 +20,8 @@ namespace octb {
 namespace {
 
 // The Debian HDF5 build is not thread-safe: serialise every call.
-std::mutex& h5_mutex() {
-  static std::mutex m;
+std::recursive_mutex& h5_mutex() {
+  static std::recursive_mutex m;
   return m;
 }
 
@@ -119,7 +119,7 @@ void write_int_attr(hid_t obj, const char* name, int64_t v) {
 // ---- reader ------------------------------------------------------------------
 
 std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   quiet_hdf5();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) fail(path, "no such file");
@@ -242,7 +242,7 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
 }
 
 Dataset::~Dataset() {
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   if (volumes_ >= 0) H5Dclose(volumes_);
   if (file_ >= 0) H5Fclose(file_);
 }
@@ -259,7 +259,7 @@ torch::Tensor Dataset::volume(int64_t index) const {
   if (index < 0 || index >= n_)
     throw InputError(fmt::format("dataset '{}': volume index {} outside [0, {})", path_, index, n_));
   auto out = torch::empty({meta_.shape[0], meta_.shape[1], meta_.shape[2]}, torch::kUInt8);
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   H5Handle fs(H5Dget_space(volumes_), H5Sclose);
   hsize_t start[4] = {static_cast<hsize_t>(index), 0, 0, 0};
   hsize_t count[4] = {1, static_cast<hsize_t>(meta_.shape[0]), static_cast<hsize_t>(meta_.shape[1]),
@@ -278,7 +278,7 @@ DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta&
   if (count <= 0) throw InputError(fmt::format("dataset '{}': count must be positive", path_));
   for (auto s : meta.shape)
     if (s <= 0) throw InputError(fmt::format("dataset '{}': volume shape must be positive", path_));
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   quiet_hdf5();
   auto parent = std::filesystem::path(path_).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent);
@@ -313,7 +313,7 @@ void DatasetWriter::close() {
 }
 
 DatasetWriter::~DatasetWriter() {
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   close();
   if (!committed_) {
     std::error_code ec;
@@ -323,7 +323,7 @@ DatasetWriter::~DatasetWriter() {
 
 void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
   if (index < 0 || index >= n_) throw Error(fmt::format("dataset writer: index {} out of range", index));
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   H5Handle fs(H5Dget_space(volumes_), H5Sclose);
   hsize_t start[4] = {static_cast<hsize_t>(index), 0, 0, 0};
   hsize_t count[4] = {1, static_cast<hsize_t>(meta_.shape[0]), static_cast<hsize_t>(meta_.shape[1]),
@@ -338,7 +338,7 @@ void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
 void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
   if (poses.rows() != n_ || poses.cols() != 6) throw Error("dataset writer: poses must be [N, 6]");
   Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> rows = poses;
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   hsize_t dims[2] = {static_cast<hsize_t>(n_), 6};
   H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
   H5Handle d(H5Dcreate2(file_, "poses", H5T_IEEE_F64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
@@ -346,7 +346,7 @@ void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
 }
 
 void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t>& idx) {
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   hsize_t dims[1] = {idx.size()};
   H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
   std::string link = "splits/" + name;
@@ -356,7 +356,7 @@ void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t
 
 void DatasetWriter::set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& present) {
   Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m = present;
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   hsize_t dims[2] = {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())};
   H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
   H5Handle d(H5Dcreate2(file_, "objects", H5T_STD_U8LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
@@ -367,7 +367,7 @@ void DatasetWriter::set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eig
 void DatasetWriter::commit() {
   for (size_t i = 0; i < written_.size(); ++i)
     if (!written_[i]) throw Error(fmt::format("dataset '{}': volume {} was never written", path_, i));
-  std::lock_guard<std::mutex> lock(h5_mutex());
+  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   if (H5Fflush(file_, H5F_SCOPE_GLOBAL) < 0) throw Error(fmt::format("dataset '{}': flush failed", path_));
   close();
   std::filesystem::rename(tmp_, path_);

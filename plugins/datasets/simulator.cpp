@@ -7,6 +7,7 @@
 #include <cmath>
 #include <memory>
 #include <random>
+#include <cstring>
 
 #include <fmt/format.h>
 
@@ -247,6 +248,19 @@ Solid make_occluder(const std::string& type, Rng& rng, double top_depth) {
   return s;
 }
 
+// 10·log10(x) to about 1e-4 dB (exponent bits plus a polynomial for the mantissa).
+inline float fast_db(float x) {
+  uint32_t b;
+  std::memcpy(&b, &x, 4);
+  const float e = static_cast<float>(static_cast<int32_t>((b >> 23) & 0xFF) - 127);
+  b = (b & 0x007FFFFF) | 0x3F800000;
+  float m;
+  std::memcpy(&m, &b, 4);  // in [1, 2)
+  const float t = m - 1.0f;  // log2(m) on [1, 2): degree-5 fit, max error 3e-5
+  const float l2 = e + (3.16815423e-05f + t * (1.44127084f + t * (-0.705719485f + t * (0.40874967f + t * (-0.187743999f + t * 0.0434343352f)))));
+  return 3.0102999566f * l2;
+}
+
 struct Event {
   double t;
   int solid;
@@ -375,7 +389,7 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
     const double z = (k + 0.5) * dz;
     const double conf = 1.0 / (1.0 + std::pow((z - o_.focus_depth_mm) / o_.rayleigh_mm, 2));
     const double roll = std::pow(10.0, -0.6 * std::pow(z / o_.rolloff_6db_mm, 2));
-    gain[k] = static_cast<float>(conf * roll);
+    gain[k] = static_cast<float>(std::sqrt(conf * roll));  // amplitude gain
   }
   const auto& table = normal_table();
   const float noise_amp = static_cast<float>(std::sqrt(o_.noise_floor / 2));
@@ -468,8 +482,10 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
         if (o_.speckle) {
           float fr[1024], fi[1024];
           for (int64_t k = 0; k < Z; k += 2) {
+            const float m1 = k + 1 < Z ? mean[k + 1] : 0.f;
+            if (mean[k] == 0.f && m1 == 0.f) { fr[k] = fi[k] = 0.f; if (k + 1 < Z) fr[k + 1] = fi[k + 1] = 0.f; continue; }
             const uint64_t u = r.next();
-            const float a0 = std::sqrt(mean[k] * 0.5f), a1 = k + 1 < Z ? std::sqrt(mean[k + 1] * 0.5f) : 0.f;
+            const float a0 = std::sqrt(mean[k] * 0.5f), a1 = std::sqrt(m1 * 0.5f);
             fr[k] = a0 * table[u & 0xFFFF]; fi[k] = a0 * table[(u >> 16) & 0xFFFF];
             if (k + 1 < Z) { fr[k + 1] = a1 * table[(u >> 32) & 0xFFFF]; fi[k + 1] = a1 * table[u >> 48]; }
           }
@@ -490,17 +506,19 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
         }
         // System gain, noise floor, log compression, area accumulation.
         const float g0 = 1.0f;
+        uint64_t u = 0;
         for (int64_t k = 0; k < Z; ++k) {
-          const float g = std::sqrt(gain[k]) * g0;
+          const float g = gain[k] * g0;
           float fre = re[k] * g, fim = im[k] * g;
-          if (o_.speckle) {
-            const uint64_t u = r.next();
+          if (o_.speckle) {  // one 64-bit draw gives the noise of two voxels
+            if ((k & 1) == 0) u = r.next();
             fre += noise_amp * table[u & 0xFFFF];
             fim += noise_amp * table[(u >> 16) & 0xFFFF];
+            u >>= 32;
           }
-          const double I = static_cast<double>(fre) * fre + static_cast<double>(fim) * fim + (o_.speckle ? 0.0 : o_.noise_floor);
-          const double v = std::clamp((10 * std::log10(I + 1e-30) - db_lo) * db_scale, 0.0, 255.0);
-          acc[static_cast<size_t>((k / fz) * sx + ax / fx)] += static_cast<float>(std::floor(v));
+          const float I = fre * fre + fim * fim + (o_.speckle ? 0.0f : static_cast<float>(o_.noise_floor));
+          const float v = std::clamp((fast_db(I + 1e-30f) - static_cast<float>(db_lo)) * static_cast<float>(db_scale), 0.0f, 255.0f);
+          acc[static_cast<size_t>((k / fz) * sx + ax / fx)] += std::floor(v);
         }
       }
     }
