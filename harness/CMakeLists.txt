@@ -8,4 +8,6 @@ target_sources(octbench_core PRIVATE
   src/progress.cpp
   src/cmd_dataset.cpp
   src/png.cpp
+  src/npz.cpp
+  src/cmd_import.cpp
 )

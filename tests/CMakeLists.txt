@@ -10,6 +10,7 @@ add_executable(octbench_tests
   test_metrics.cpp
   test_representations.cpp
   test_datasets.cpp
+  test_import.cpp
 )
 target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)
 target_compile_definitions(octbench_tests PRIVATE

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "octbench/registry.h"  // OCTB_CONCAT
+
 namespace CLI {
 class App;
 }
