@@ -80,6 +80,8 @@ template <int N>
 class Projection : public Representation {
  public:
   Projection(const Params& p, std::array<Map, N> maps) : size_(p.get_int("size")), maps_(maps) {}
+  static std::vector<ParamSpec> params() { return {size_param()}; }
+  static Layout layout() { return Layout::Image; }
   InputShape output_shape(const VolumeShape&) const override { return {Layout::Image, N, {size_, size_}}; }
   torch::Tensor compute(const torch::Tensor& v) const override {
     auto cube = resample_volume(v, size_, size_, size_);
@@ -105,32 +107,22 @@ class Projection : public Representation {
 struct M1 : Projection<1> {
   explicit M1(const Params& p) : Projection<1>(p, {Map::MaxZ}) {}
   static std::string help() { return "max intensity projection along z (x-y view), 1 channel"; }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
-  static Layout layout() { return Layout::Image; }
 };
 struct M3 : Projection<3> {
   explicit M3(const Params& p) : Projection<3>(p, {Map::MaxZ, Map::MaxY, Map::MaxX}) {}
   static std::string help() { return "max intensity projections along z, y and x, 3 channels"; }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
-  static Layout layout() { return Layout::Image; }
 };
 struct D1 : Projection<1> {
   explicit D1(const Params& p) : Projection<1>(p, {Map::DepthZ}) {}
   static std::string help() { return "depth (arg-max index along z, normalised to [0, 1]), 1 channel"; }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
-  static Layout layout() { return Layout::Image; }
 };
 struct D3 : Projection<3> {
   explicit D3(const Params& p) : Projection<3>(p, {Map::DepthZ, Map::DepthY, Map::DepthX}) {}
   static std::string help() { return "normalised arg-max maps along z, y and x, 3 channels"; }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
-  static Layout layout() { return Layout::Image; }
 };
 struct MD : Projection<2> {
   explicit MD(const Params& p) : Projection<2>(p, {Map::MaxZ, Map::DepthZ}) {}
   static std::string help() { return "M1 and D1 as 2 channels"; }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
-  static Layout layout() { return Layout::Image; }
 };
 
 }  // namespace

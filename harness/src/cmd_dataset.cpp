@@ -88,10 +88,10 @@ OCTB_CLI_COMMAND(simulate, "simulate OCT acquisitions of marker A or B into an H
     if (!a->preset.empty()) {
       if (a->preset == "occlusion") { o.marker = "B"; o.occlusion = true; split = {15000, 0, 2875}; }
       else { o.marker = a->preset == "markerA" ? "A" : "B"; split = {5850, 900, 900}; }
-      if (count == 0) count = split[0] + split[1] + split[2];
-      else split = parse_split(fmt::format("{},{},{}", split[0] / double(split[0] + split[1] + split[2]),
-                                           split[1] / double(split[0] + split[1] + split[2]),
-                                           split[2] / double(split[0] + split[1] + split[2])), count);
+      const int64_t paper = split[0] + split[1] + split[2];
+      if (count == 0) count = paper;
+      const int64_t tr = split[0] * count / paper, va = split[1] * count / paper;
+      split = {tr, va, count - tr - va};
     } else {
       if (count == 0) throw InputError("simulate: give --count N or --preset");
       split = parse_split(a->split, count);

@@ -14,8 +14,6 @@
 
 namespace octb {
 
-std::array<int64_t, 3> parse_size(const std::string& s, const char* flag);
-
 OCTB_CLI_COMMAND(import, "import real OCT volumes (a directory of .npz files) into an HDF5 dataset")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {

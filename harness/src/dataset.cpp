@@ -114,6 +114,19 @@ void write_int_attr(hid_t obj, const char* name, int64_t v) {
   H5Awrite(a, H5T_NATIVE_INT64, &v);
 }
 
+// The file and memory dataspaces of volume `index` in /volumes.
+struct VolumeSlab {
+  H5Handle file, memory;
+  VolumeSlab(hid_t volumes, int64_t index, const std::array<int64_t, 3>& shape)
+      : file(H5Dget_space(volumes), H5Sclose), memory(-1, H5Sclose) {
+    const hsize_t start[4] = {static_cast<hsize_t>(index), 0, 0, 0};
+    const hsize_t count[4] = {1, static_cast<hsize_t>(shape[0]), static_cast<hsize_t>(shape[1]),
+                              static_cast<hsize_t>(shape[2])};
+    H5Sselect_hyperslab(file, H5S_SELECT_SET, start, nullptr, count, nullptr);
+    memory.id = H5Screate_simple(4, count, nullptr);
+  }
+};
+
 }  // namespace
 
 // ---- reader ------------------------------------------------------------------
@@ -260,13 +273,8 @@ torch::Tensor Dataset::volume(int64_t index) const {
     throw InputError(fmt::format("dataset '{}': volume index {} outside [0, {})", path_, index, n_));
   auto out = torch::empty({meta_.shape[0], meta_.shape[1], meta_.shape[2]}, torch::kUInt8);
   std::lock_guard<std::recursive_mutex> lock(h5_mutex());
-  H5Handle fs(H5Dget_space(volumes_), H5Sclose);
-  hsize_t start[4] = {static_cast<hsize_t>(index), 0, 0, 0};
-  hsize_t count[4] = {1, static_cast<hsize_t>(meta_.shape[0]), static_cast<hsize_t>(meta_.shape[1]),
-                      static_cast<hsize_t>(meta_.shape[2])};
-  H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, nullptr, count, nullptr);
-  H5Handle ms(H5Screate_simple(4, count, nullptr), H5Sclose);
-  if (H5Dread(volumes_, H5T_NATIVE_UINT8, ms, fs, H5P_DEFAULT, out.data_ptr<uint8_t>()) < 0)
+  VolumeSlab slab(volumes_, index, meta_.shape);
+  if (H5Dread(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, out.data_ptr<uint8_t>()) < 0)
     fail(path_, fmt::format("volume {} cannot be read: its chunk is truncated or fails its checksum", index));
   return out;
 }
@@ -324,13 +332,8 @@ DatasetWriter::~DatasetWriter() {
 void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
   if (index < 0 || index >= n_) throw Error(fmt::format("dataset writer: index {} out of range", index));
   std::lock_guard<std::recursive_mutex> lock(h5_mutex());
-  H5Handle fs(H5Dget_space(volumes_), H5Sclose);
-  hsize_t start[4] = {static_cast<hsize_t>(index), 0, 0, 0};
-  hsize_t count[4] = {1, static_cast<hsize_t>(meta_.shape[0]), static_cast<hsize_t>(meta_.shape[1]),
-                      static_cast<hsize_t>(meta_.shape[2])};
-  H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, nullptr, count, nullptr);
-  H5Handle ms(H5Screate_simple(4, count, nullptr), H5Sclose);
-  if (H5Dwrite(volumes_, H5T_NATIVE_UINT8, ms, fs, H5P_DEFAULT, data) < 0)
+  VolumeSlab slab(volumes_, index, meta_.shape);
+  if (H5Dwrite(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, data) < 0)
     throw Error(fmt::format("dataset '{}': writing volume {} failed (disk full?)", path_, index));
   written_[static_cast<size_t>(index)] = true;
 }

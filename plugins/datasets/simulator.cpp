@@ -403,6 +403,7 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
   for (int64_t oy = 0; oy < sy; ++oy) {
     std::vector<float> mean(Z), re(Z), im(Z), acc(static_cast<size_t>(sz * sx));
     std::vector<Event> events;
+    std::vector<int> inside(solids.size());
     std::vector<Hit> cav;
     std::fill(acc.begin(), acc.end(), 0.f);
     for (int64_t ay = oy * fy; ay < (oy + 1) * fy; ++ay) {
@@ -434,12 +435,12 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
         std::fill(mean.begin(), mean.end(), 0.f);
         std::fill(re.begin(), re.end(), 0.f);
         std::fill(im.begin(), im.end(), 0.f);
-        int inside[8] = {0};
+        std::fill(inside.begin(), inside.end(), 0);
         double od = 0;  // one-way optical depth so far
         double t_prev = -50.0;
         auto medium = [&]() -> const Material& {
           int best = -1;
-          for (size_t s = 0; s < solids.size() && s < 8; ++s)
+          for (size_t s = 0; s < solids.size(); ++s)
             if (inside[s] > 0 && (best < 0 || solids[s].priority >= solids[best].priority)) best = static_cast<int>(s);
           return best < 0 ? kAir : solids[best].m;
         };
@@ -458,7 +459,6 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
           od += m.atten * std::max(0.0, b_raw - a_raw);
         };
         for (const auto& e : events) {
-          const double tc = std::clamp(e.t, 0.0, o_.fov_mm[0]);
           if (e.t > t_prev) fill_bulk(t_prev, e.t);
           if (od > 60) break;  // fully shadowed: nothing below is visible
           t_prev = std::max(t_prev, e.t);
@@ -466,7 +466,7 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
           const Material& m = solids[e.solid].m;
           const double amp2 = m.reflect * std::pow(e.cos_incidence, m.specular) * std::exp(-2 * od);
           if (e.t >= 0 && e.t < o_.fov_mm[0] && amp2 > 0) {
-            const double kz = tc / dz - 0.5;
+            const double kz = e.t / dz - 0.5;
             const int64_t kc = static_cast<int64_t>(std::lround(kz));
             const uint64_t ph = r.next();
             const float c = std::cos((ph >> 40) * 0x1.0p-24f * 6.2831853f), s = std::sin((ph >> 40) * 0x1.0p-24f * 6.2831853f);
@@ -475,7 +475,7 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
               re[k] += w * c; im[k] += w * s;
             }
           }
-          if (e.solid < 8) inside[e.solid] += e.enter ? 1 : -1;
+          inside[static_cast<size_t>(e.solid)] += e.enter ? 1 : -1;
         }
         fill_bulk(t_prev, o_.fov_mm[0]);
         // Speckle: complex Gaussian field with the bulk intensity, blurred by the axial PSF.
@@ -505,10 +505,9 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
           for (int64_t k = 0; k < Z; ++k) re[k] = std::sqrt(re[k] * re[k] + im[k] * im[k] + mean[k]), im[k] = 0;
         }
         // System gain, noise floor, log compression, area accumulation.
-        const float g0 = 1.0f;
         uint64_t u = 0;
         for (int64_t k = 0; k < Z; ++k) {
-          const float g = gain[k] * g0;
+          const float g = gain[k];
           float fre = re[k] * g, fim = im[k] * g;
           if (o_.speckle) {  // one 64-bit draw gives the noise of two voxels
             if ((k & 1) == 0) u = r.next();

@@ -1,6 +1,8 @@
 // The octbench command line. Each subcommand lives in its own harness/src/cmd_*.cpp
 // and registers itself with OCTB_CLI_COMMAND.
 #pragma once
+#include <array>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -33,6 +35,9 @@ bool add_cli_command(CliCommand c) noexcept;
 
 /// Entry point used by main().
 int run_cli(int argc, char** argv);
+
+/// Parses a CLI size 'XxYxZ' into {Z, Y, X}; throws InputError naming `flag`.
+std::array<int64_t, 3> parse_size(const std::string& s, const char* flag);
 
 /// Applies --threads (torch intra-op threads, OpenMP) once per process.
 void apply_threads(int threads);
