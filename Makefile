@@ -25,7 +25,7 @@ test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 
 bench: build
-	$(BUILD)/octbench bench
+	$(BUILD)/bench/octbench_bench
 
 clean:
 	rm -rf $(BUILD)

@@ -1,1 +1,6 @@
-
+find_package(benchmark REQUIRED)
+add_executable(octbench_bench bench_data.cpp)
+target_link_libraries(octbench_bench PRIVATE octbench_core benchmark::benchmark)
+if(OCTB_USE_PCH)
+  target_precompile_headers(octbench_bench REUSE_FROM octbench_core)
+endif()

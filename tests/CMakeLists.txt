@@ -52,3 +52,8 @@ add_test(NAME example_plugin_build
 set_tests_properties(example_plugin_build PROPERTIES FIXTURES_SETUP example_plugin TIMEOUT 900)
 add_test(NAME example_plugin_loads COMMAND octbench_tests "[example]")
 set_tests_properties(example_plugin_loads PROPERTIES FIXTURES_REQUIRED example_plugin TIMEOUT 900)
+
+# The benchmark binary runs (a smoke run; the figures come from `make bench`).
+if(OCTB_BUILD_BENCH)
+  add_test(NAME bench_smoke COMMAND octbench_bench --benchmark_filter=Representation/vol$ --benchmark_min_time=0.01)
+endif()

@@ -42,10 +42,12 @@ struct Rng {
   double uniform(double a, double b) { return a + (b - a) * uniform(); }
 };
 
-// 2^16 standard normals, drawn once: speckle draws table entries by random index.
+// 2^12 standard normals (16 KiB, stays in L1), drawn once: speckle and noise
+// draw table entries by random 12-bit index.
+constexpr uint64_t kNormalMask = (1u << 12) - 1;
 const std::vector<float>& normal_table() {
   static const std::vector<float> t = [] {
-    std::vector<float> v(1 << 16);
+    std::vector<float> v(kNormalMask + 1);
     std::mt19937_64 g(12345);
     std::normal_distribution<double> n(0, 1);
     for (auto& x : v) x = static_cast<float>(n(g));
@@ -391,6 +393,9 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
     const double roll = std::pow(10.0, -0.6 * std::pow(z / o_.rolloff_6db_mm, 2));
     gain[k] = static_cast<float>(std::sqrt(conf * roll));  // amplitude gain
   }
+  float psf_norm = 0;  // unit energy, so speckle keeps the bulk's mean intensity
+  for (float p : psf) psf_norm += p * p;
+  psf_norm = 1.0f / std::sqrt(psf_norm);
   const auto& table = normal_table();
   const float noise_amp = static_cast<float>(std::sqrt(o_.noise_floor / 2));
   const double db_lo = 10 * std::log10(o_.noise_floor), db_scale = 255.0 / o_.dynamic_range_db;
@@ -401,7 +406,7 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
   // result does not depend on the number of threads.
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t oy = 0; oy < sy; ++oy) {
-    std::vector<float> mean(Z), re(Z), im(Z), acc(static_cast<size_t>(sz * sx));
+    std::vector<float> mean(Z), re(Z), im(Z), col(Z), fr(Z + 1), fi(Z + 1), acc(static_cast<size_t>(sz * sx));
     std::vector<Event> events;
     std::vector<int> inside(solids.size());
     std::vector<Hit> cav;
@@ -450,11 +455,12 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
           if (b > a && m.scatter > 0) {
             const int64_t k0 = static_cast<int64_t>(a / dz);
             const int64_t k1 = std::min<int64_t>(Z, static_cast<int64_t>(std::ceil(b / dz)));
-            for (int64_t k = k0; k < k1; ++k) {
-              const double z = (k + 0.5) * dz;
-              if (z < a || z >= b) continue;
-              mean[k] += static_cast<float>(m.scatter * dz * std::exp(-2 * (od + m.atten * (z - a_raw))));
-            }
+            // exp(-2 optical depth) at voxel centres, stepped by a constant factor
+            int64_t k = k0;
+            while (k < k1 && (k + 0.5) * dz < a) ++k;
+            double w = m.scatter * dz * std::exp(-2 * (od + m.atten * ((k + 0.5) * dz - a_raw)));
+            const double step = std::exp(-2 * m.atten * dz);
+            for (; k < k1 && (k + 0.5) * dz < b; ++k, w *= step) mean[k] += static_cast<float>(w);
           }
           od += m.atten * std::max(0.0, b_raw - a_raw);
         };
@@ -480,26 +486,24 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
         fill_bulk(t_prev, o_.fov_mm[0]);
         // Speckle: complex Gaussian field with the bulk intensity, blurred by the axial PSF.
         if (o_.speckle) {
-          float fr[1024], fi[1024];
-          for (int64_t k = 0; k < Z; k += 2) {
-            const float m1 = k + 1 < Z ? mean[k + 1] : 0.f;
-            if (mean[k] == 0.f && m1 == 0.f) { fr[k] = fi[k] = 0.f; if (k + 1 < Z) fr[k + 1] = fi[k + 1] = 0.f; continue; }
+          // Only the span with bulk signal gets a speckle field (air A-scans skip it).
+          int64_t lo = 0, hi = Z;
+          while (lo < Z && mean[lo] == 0.f) ++lo;
+          while (hi > lo && mean[hi - 1] == 0.f) --hi;
+          for (int64_t k = lo; k < hi; k += 2) {
             const uint64_t u = r.next();
-            const float a0 = std::sqrt(mean[k] * 0.5f), a1 = std::sqrt(m1 * 0.5f);
-            fr[k] = a0 * table[u & 0xFFFF]; fi[k] = a0 * table[(u >> 16) & 0xFFFF];
-            if (k + 1 < Z) { fr[k + 1] = a1 * table[(u >> 32) & 0xFFFF]; fi[k + 1] = a1 * table[u >> 48]; }
+            const float a0 = std::sqrt(mean[k] * 0.5f), a1 = k + 1 < Z ? std::sqrt(mean[k + 1] * 0.5f) : 0.f;
+            fr[k] = a0 * table[u & kNormalMask]; fi[k] = a0 * table[(u >> 12) & kNormalMask];
+            if (k + 1 < Z) { fr[k + 1] = a1 * table[(u >> 24) & kNormalMask]; fi[k + 1] = a1 * table[(u >> 36) & kNormalMask]; }
           }
-          float norm = 0;
-          for (float p : psf) norm += p * p;
-          norm = 1.0f / std::sqrt(norm);
-          for (int64_t k = 0; k < Z; ++k) {
+          for (int64_t k = std::max<int64_t>(0, lo - K); k < std::min<int64_t>(Z, hi + K + 1); ++k) {
             float sr = 0, si = 0;
             for (int j = -K; j <= K; ++j) {
               const int64_t q = k + j;
-              if (q < 0 || q >= Z) continue;
+              if (q < lo || q >= hi) continue;
               sr += psf[j + K] * fr[q]; si += psf[j + K] * fi[q];
             }
-            re[k] += sr * norm; im[k] += si * norm;
+            re[k] += sr * psf_norm; im[k] += si * psf_norm;
           }
         } else {
           for (int64_t k = 0; k < Z; ++k) re[k] = std::sqrt(re[k] * re[k] + im[k] * im[k] + mean[k]), im[k] = 0;
@@ -511,13 +515,20 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
           float fre = re[k] * g, fim = im[k] * g;
           if (o_.speckle) {  // one 64-bit draw gives the noise of two voxels
             if ((k & 1) == 0) u = r.next();
-            fre += noise_amp * table[u & 0xFFFF];
-            fim += noise_amp * table[(u >> 16) & 0xFFFF];
-            u >>= 32;
+            fre += noise_amp * table[u & kNormalMask];
+            fim += noise_amp * table[(u >> 12) & kNormalMask];
+            u >>= 24;
           }
           const float I = fre * fre + fim * fim + (o_.speckle ? 0.0f : static_cast<float>(o_.noise_floor));
           const float v = std::clamp((fast_db(I + 1e-30f) - static_cast<float>(db_lo)) * static_cast<float>(db_scale), 0.0f, 255.0f);
-          acc[static_cast<size_t>((k / fz) * sx + ax / fx)] += std::floor(v);
+          col[k] = static_cast<float>(static_cast<int>(v));  // 8-bit quantisation (v >= 0)
+        }
+        // Area averaging, depth part: fz samples per stored voxel.
+        float* a_col = &acc[static_cast<size_t>(ax / fx)];
+        for (int64_t kz = 0, k = 0; kz < sz; ++kz) {
+          float sum = 0;
+          for (int64_t j = 0; j < fz; ++j, ++k) sum += col[k];
+          a_col[kz * sx] += sum;
         }
       }
     }
