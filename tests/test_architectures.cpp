@@ -2,6 +2,7 @@
 
 #include "octbench/architecture.h"
 #include "octbench/error.h"
+#include "octbench/layers.h"
 
 using namespace octb;
 
@@ -76,4 +77,14 @@ TEST_CASE("an input size not divisible by 8 is refused with the shape", "[archit
   CHECK_THROWS_WITH(make_network("inceptoin", kVol, 3), Catch::StartsWith("unknown architecture 'inceptoin' (registered: inception,"));
   CHECK_THROWS_WITH(make_network("inception", kVol, 3, {{"link", std::string("resid")}}),
                     "architecture 'inception': parameter 'link' = 'resid' is not one of: residual, concat, none");
+}
+
+TEST_CASE("FLOPs are counted from the convolutions actually run", "[architectures]") {
+  // reference.md: Inception3D at 64x64x16 costs 11.45 GFLOP, 7.0 of them in the initial part.
+  auto net = make_network("inception", kVol, 3);
+  CHECK(count_flops(*net, kVol) == Approx(11.45e9).epsilon(0.002));
+  // One 3x3x3 conv 1->48 at 64x64x16: 2 * 65536 * 48 * 27.
+  auto one = ConvBn(ConvBnOptions(Layout::Volume, 1, 48, 3));
+  one->forward(torch::zeros({1, 1, 16, 64, 64}));
+  CHECK(one->last_flops() == 2LL * 65536 * 48 * 27);
 }

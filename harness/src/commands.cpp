@@ -11,6 +11,7 @@
 #include "octbench/cli.h"
 #include "octbench/dataset_source.h"
 #include "octbench/error.h"
+#include "octbench/layers.h"
 #include "octbench/method.h"
 #include "octbench/metric.h"
 #include "octbench/plugin_loader.h"
@@ -91,6 +92,9 @@ void list_kind(const Registry<Entry>& reg, const std::string& key, bool show_par
     }
     if (j.contains("parameter_count"))
       tail += fmt::format(" [{} parameters]", j["parameter_count"].get<int64_t>());
+    if (j.contains("flops") && j["flops"].contains("volume"))
+      tail += fmt::format(" [{:.2f} GFLOP at {}]", j["flops"]["volume"]["flops"].get<int64_t>() / 1e9,
+                          j["flops"]["volume"]["input"].get<std::string>());
     std::cout << fmt::format("  {:<14} {}{}\n", e->name, e->help, tail);
     if (show_params) {
       for (const auto& p : e->params) {
@@ -121,7 +125,7 @@ std::string normalise_kind(std::string k) {
   return "";
 }
 
-int run_list(const std::string& kind_arg, bool show_params, bool json, bool counts) {
+int run_list(const std::string& kind_arg, bool show_params, bool json, bool counts, bool flops) {
   std::string kind = kind_arg.empty() ? "" : normalise_kind(kind_arg);
   if (!kind_arg.empty() && kind.empty())
     throw InputError(fmt::format(
@@ -142,6 +146,19 @@ int run_list(const std::string& kind_arg, bool show_params, bool json, bool coun
                   auto in = default_input_for(e);
                   j["parameter_count"] = count_parameters(*make_network(e.name, in, 3));
                   j["parameter_count_input"] = in.str();
+                }
+                if (flops) {  // the paper's input sizes per layout
+                  nlohmann::json f = nlohmann::json::object();
+                  const std::vector<InputShape> inputs{{Layout::Volume, 1, {16, 64, 64}},
+                                                       {Layout::Image, 1, {64, 64}},
+                                                       {Layout::Slices, 3, {16, 64, 64}}};
+                  for (const auto& in : inputs) {
+                    if (!e.accepts(in.layout)) continue;
+                    auto net = make_network(e.name, in, 3);
+                    f[to_string(in.layout)] = {{"input", in.str()}, {"flops", count_flops(*net, in)},
+                                               {"parameters", count_parameters(*net)}};
+                  }
+                  j["flops"] = f;
                 }
               });
   if (want("representations"))
@@ -198,14 +215,15 @@ int run_cli(int argc, char** argv) {
   {
     auto* sub = app.add_subcommand("list", "list registered plugins with help and parameters");
     static std::string kind;
-    static bool params = false, json = false, counts = false;
+    static bool params = false, json = false, counts = false, flops = false;
     sub->add_option("kind", kind,
                     "architectures | representations | methods | metrics | reporters | datasets | commands");
     sub->add_flag("--params", params, "show declared parameters");
     sub->add_flag("--json", json, "machine-readable output");
     sub->add_flag("--counts,!--no-counts", counts,
                   "build each architecture to report parameter_count (default on with --params)");
-    sub->callback([&] { runner = [&] { return run_list(kind, params, json, counts || params); }; });
+    sub->add_flag("--flops", flops, "architectures: FLOPs per forward pass at the paper's input sizes");
+    sub->callback([&] { runner = [&] { return run_list(kind, params, json, counts || params, flops); }; });
   }
   std::vector<std::pair<CLI::App*, std::function<int()>>> subs;
   for (const auto& c : cli_commands()) {

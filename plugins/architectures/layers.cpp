@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "octbench/architecture.h"
 #include "octbench/error.h"
 
 namespace octb {
@@ -47,7 +48,10 @@ ConvBnImpl::ConvBnImpl(const ConvBnOptions& o) : o_(o) {
 }
 
 torch::Tensor ConvBnImpl::forward(torch::Tensor x) {
-  x = o_.layout == Layout::Image ? bn2_->forward(conv2_->forward(x)) : bn3_->forward(conv3_->forward(x));
+  x = o_.layout == Layout::Image ? conv2_->forward(x) : conv3_->forward(x);
+  const int64_t kvol = o_.layout == Layout::Volume ? o_.kernel * o_.kernel * o_.kernel : o_.kernel * o_.kernel;
+  last_flops_ = 2 * (x.numel() / std::max<int64_t>(1, x.size(0))) * (o_.in / o_.groups) * kvol;
+  x = o_.layout == Layout::Image ? bn2_->forward(x) : bn3_->forward(x);
   return o_.relu ? torch::relu(x) : x;
 }
 
@@ -98,6 +102,23 @@ HeadImpl::HeadImpl(int64_t in, int64_t outputs) {
 }
 
 torch::Tensor HeadImpl::forward(torch::Tensor x) { return fc_->forward(global_avg_pool(x)); }
+
+int64_t count_flops(torch::nn::Module& net, const InputShape& input) {
+  torch::NoGradGuard ng;
+  const bool was_training = net.is_training();
+  net.eval();
+  auto sizes = input.sizes();
+  sizes.insert(sizes.begin(), 1);
+  int64_t flops = 0;
+  if (auto* pn = dynamic_cast<Network*>(&net)) pn->forward(torch::zeros(sizes));
+  for (const auto& m : net.modules(/*include_self=*/false)) {
+    if (auto c = std::dynamic_pointer_cast<ConvBnImpl>(m)) flops += c->last_flops();
+    if (auto l = std::dynamic_pointer_cast<torch::nn::LinearImpl>(m))
+      flops += 2 * l->options.in_features() * l->options.out_features();
+  }
+  if (was_training) net.train();
+  return flops;
+}
 
 void check_divisible_by_8(const InputShape& s, const char* arch) {
   const size_t first = s.layout == Layout::Slices ? 1 : 0;  // slices keep their depth

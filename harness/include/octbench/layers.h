@@ -40,9 +40,12 @@ class ConvBnImpl : public torch::nn::Module {
   explicit ConvBnImpl(const ConvBnOptions& o);
   torch::Tensor forward(torch::Tensor x);
   const ConvBnOptions& options() const { return o_; }
+  /// Multiply-adds x 2 of the convolution for one sample in the last forward pass.
+  int64_t last_flops() const { return last_flops_; }
 
  private:
   ConvBnOptions o_;
+  int64_t last_flops_ = 0;
   torch::nn::Conv2d conv2_{nullptr};
   torch::nn::Conv3d conv3_{nullptr};
   torch::nn::BatchNorm2d bn2_{nullptr};
@@ -87,6 +90,11 @@ class HeadImpl : public torch::nn::Module {
   torch::nn::Linear fc_{nullptr};
 };
 TORCH_MODULE(Head);
+
+/// FLOPs (2 x multiply-adds) of one forward pass for one sample of `input`,
+/// counted over ConvBn layers and the linear head (BatchNorm, ReLU, pooling
+/// and additions are not counted). Runs one forward pass.
+int64_t count_flops(torch::nn::Module& net, const InputShape& input);
 
 /// Checks an input shape for an architecture that halves spatial size three
 /// times: every strided axis divisible by 8 (throws InputError otherwise).
