@@ -10,4 +10,9 @@ target_sources(octbench_core PRIVATE
   src/png.cpp
   src/npz.cpp
   src/cmd_import.cpp
+  src/trainer.cpp
+  src/evaluation.cpp
+  src/plot.cpp
+  src/cmd_train.cpp
+  src/atomic_file.cpp
 )

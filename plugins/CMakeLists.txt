@@ -1,2 +1,3 @@
 add_subdirectory(architectures)
 add_subdirectory(datasets)
+add_subdirectory(methods)

@@ -91,6 +91,11 @@ std::shared_ptr<Network> make_network(const std::string& name, const InputShape&
   return e.create(cfg);
 }
 
+std::unique_ptr<Method> make_method(const std::string& name, const std::map<std::string, ParamValue>& given) {
+  const auto& e = methods().at(name);
+  return e.create(resolve_params_or_throw(e.params, given, "method '" + name + "'"));
+}
+
 std::unique_ptr<Representation> make_representation(
     const std::string& name, const std::map<std::string, ParamValue>& given) {
   const auto& e = representations().at(name);

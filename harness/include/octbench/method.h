@@ -7,13 +7,24 @@
 #include <vector>
 
 #include <Eigen/Dense>
+#include <nlohmann/json.hpp>
 
 #include "octbench/registry.h"
+#include "octbench/trainer.h"
 
 namespace octb {
 
 class Dataset;
-struct FitContext;
+
+/// What fit() gets: the dataset, training settings, a work folder for
+/// checkpoints, whether to resume from them, and a per-epoch callback.
+struct FitContext {
+  std::shared_ptr<const Dataset> data;
+  TrainOptions train;
+  std::string work_dir;
+  bool resume = false;
+  std::function<void(const EpochRecord&)> on_epoch;
+};
 
 /// Contract: fit() is called once, on the dataset's training split (the
 /// validation split may be used for model selection, never the test split).
@@ -26,7 +37,14 @@ class Method {
   virtual Eigen::MatrixXd predict(const Dataset& data, const std::vector<int64_t>& indices) = 0;
   virtual void save(const std::string& dir) const = 0;
   virtual void load(const std::string& dir) = 0;
+  /// Configuration that identifies this method (for hashes and reports).
+  virtual nlohmann::json config() const = 0;
+  /// Training summary after fit() (epochs, timings, throughput); empty if not trained.
+  virtual nlohmann::json training_summary() const { return nlohmann::json::object(); }
 };
+
+/// Creates a registered method from user-given parameters (validated).
+std::unique_ptr<Method> make_method(const std::string& name, const std::map<std::string, ParamValue>& given = {});
 
 struct MethodEntry : EntryBase {
   std::function<std::unique_ptr<Method>(const Params&)> create;

@@ -1,0 +1,18 @@
+// Turning predictions into the reported figures (docs/metrics.md).
+#pragma once
+#include <Eigen/Dense>
+#include <nlohmann/json.hpp>
+
+namespace octb {
+
+/// pred, truth: [N, 6] poses (mm, degrees). label_max: per-component maxima
+/// for the normalised MSE (the needle data's published measure).
+/// Returns {position: {unit: "µm", mae, rmae, acc, rmse, mae_per_component},
+///          orientation: {unit: "deg", ...}, nmse, n}. Position in µm.
+nlohmann::json evaluate_poses(const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
+                              const Eigen::VectorXd& label_max);
+
+/// Per-component max |label| over all rows (0 replaced by 1).
+Eigen::VectorXd label_maxima(const Eigen::MatrixXd& poses);
+
+}  // namespace octb

@@ -1,0 +1,69 @@
+// Training settings and the per-network training loop (docs/training.md).
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "octbench/architecture.h"
+
+namespace octb {
+
+/// Published defaults; `variant("code")` switches to the authors' code settings.
+struct TrainOptions {
+  int64_t max_epochs = 1000;        // budget in epochs (the schedule usually ends first)
+  double time_budget_s = 0;         // wall-clock budget, 0 = none (not deterministic)
+  int64_t batch = 15;
+  double lr = 1e-4, beta1 = 0.9, beta2 = 0.999, adam_eps = 1e-8;
+  double lr_factor = 0.2;           // lr divided by 5 when validation error stalls
+  int64_t patience = 10;            // epochs without improvement before a drop
+  int64_t max_drops = 3;            // stop after this many drops without improvement
+  bool ema = false;                 // exponential moving average of weights
+  double ema_decay = 0.99;
+  uint64_t seed = 1;
+  std::string device = "cpu";
+  /// "paper" (defaults above) or "code": lr 5e-4, eps 1e-6, halving after 150 stale epochs, EMA 0.99.
+  void variant(const std::string& v);
+  nlohmann::json to_json() const;
+};
+
+/// The data of one network's training: inputs [N, C, ...] (already mean-subtracted)
+/// and scaled targets [N, K] in [0, 1].
+struct TrainData {
+  torch::Tensor x_train, y_train, x_val, y_val;
+};
+
+struct EpochRecord {
+  int64_t network = 0, epoch = 0;
+  double train_loss = 0, val_loss = 0, lr = 0, seconds = 0;
+};
+
+/// Raised for a non-finite loss; the run records it instead of crashing.
+class TrainingDiverged : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Trains `net` on `data`. Writes an atomic checkpoint to `checkpoint_path`
+/// after every epoch (model, optimizer, schedule, EMA, best weights, RNG,
+/// epoch, config hash) and, when `resume` and the checkpoint exists with the
+/// same `config_hash`, continues from it; a checkpoint from another
+/// configuration is refused. Ends with the best (or EMA-of-best) weights loaded.
+/// on_epoch is called after every epoch (also for epochs restored from a checkpoint).
+struct TrainResult {
+  std::vector<EpochRecord> curve;
+  int64_t best_epoch = 0;
+  double best_val = 0, seconds = 0, samples_per_s = 0;
+  bool resumed = false;
+};
+TrainResult train_network(Network& net, const TrainData& data, const TrainOptions& o, int64_t network_index,
+                          const std::string& checkpoint_path, const std::string& config_hash, bool resume,
+                          const std::function<void(const EpochRecord&)>& on_epoch = {});
+
+/// Predicts [N, K] for inputs [N, C, ...] in batches, in eval mode.
+torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batch, const std::string& device);
+
+}  // namespace octb
