@@ -37,6 +37,29 @@ inline std::filesystem::path scratch_dir(const std::string& name) {
   return d;
 }
 
+/// A small simulated marker-B dataset (32^3 stored), made once and reused by
+/// every test process that asks for the same name.
+inline std::string small_dataset(const std::string& name, int count, const std::string& split, int seed = 1) {
+  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / "test-data";
+  std::filesystem::create_directories(dir);
+  auto path = dir / (name + ".h5");
+  if (!std::filesystem::exists(path))
+    run(std::string(OCTB_BINARY) + " --threads 2 simulate --marker B --size 32x32x32 --count " + std::to_string(count) +
+        " --split " + split + " --seed " + std::to_string(seed) + " --out " + path.string());
+  return path.string();
+}
+
+inline std::string read_file(const std::filesystem::path& p) {
+  FILE* f = fopen(p.c_str(), "rb");
+  if (!f) return "";
+  std::string s;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, f)) > 0) s.append(buf, n);
+  fclose(f);
+  return s;
+}
+
 inline std::string shared_dir() { return std::string(OCTB_TEST_SOURCE_DIR) + "/../shared"; }
 
 }  // namespace octb_test

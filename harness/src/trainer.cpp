@@ -196,6 +196,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   while (!sch.done && sch.epoch < o.max_epochs) {
     const auto t0 = std::chrono::steady_clock::now();
     net.train();
+    std::iota(order.begin(), order.end(), 0);  // the epoch's order depends on the RNG state alone (resumable)
     std::shuffle(order.begin(), order.end(), rng);
     double loss_sum = 0;
     int64_t seen = 0;

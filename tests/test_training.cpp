@@ -1,0 +1,129 @@
+#include <catch2/catch.hpp>
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "octbench/dataset.h"
+#include "octbench/evaluation.h"
+#include "test_util.h"
+
+namespace fs = std::filesystem;
+using octb_test::octbench;
+
+static const char* kSmallNet =
+    " --representation vol --repr-param size=32 --architecture inception --arch-param width=0.25";
+
+static nlohmann::json metrics_of(const fs::path& dir) {
+  return nlohmann::json::parse(octb_test::read_file(dir / "metrics.json"));
+}
+
+TEST_CASE("a small training run learns: test MAE well below predicting the training mean", "[training]") {
+  auto data = octb_test::small_dataset("learn", 160, "128,16,16");
+  auto d = octb_test::scratch_dir("train-learns");
+  auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
+                    " --split 3d --epochs 10 --lr 1e-3 --seed 1 --out " + d.string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto m = metrics_of(d);
+  REQUIRE(m.at("status") == "ok");
+  // Baseline: predict the training mean for every test volume.
+  auto ds = octb::Dataset::open(data);
+  Eigen::MatrixXd train(ds->split("train").size(), 6), test(ds->split("test").size(), 6);
+  for (size_t i = 0; i < ds->split("train").size(); ++i) train.row(i) = ds->poses().row(ds->split("train")[i]);
+  for (size_t i = 0; i < ds->split("test").size(); ++i) test.row(i) = ds->poses().row(ds->split("test")[i]);
+  Eigen::MatrixXd mean_pred = test;
+  mean_pred.rowwise() = train.colwise().mean();
+  auto base = octb::evaluate_poses(mean_pred, test, octb::label_maxima(ds->poses()));
+  const double mae = m["metrics"]["position"]["mae"]["mean"], base_mae = base["position"]["mae"]["mean"];
+  INFO("position MAE " << mae << " µm vs training-mean baseline " << base_mae << " µm");
+  CHECK(mae < 0.6 * base_mae);
+  // Curves and model were written.
+  CHECK(fs::exists(d / "curves.svg"));
+  CHECK(octb_test::read_file(d / "curves.csv").rfind("network,epoch,train_loss,val_loss,lr,seconds\n", 0) == 0);
+  CHECK(fs::exists(d / "model" / "method.json"));
+  CHECK(m["provenance"].contains("git_sha"));
+
+  SECTION("evaluate re-computes the same test metrics from the saved model") {
+    auto e = octbench("evaluate --model " + d.string() + " --dataset " + data + " --out " + (d / "eval.json").string());
+    REQUIRE(e.rc == 0);
+    auto ej = nlohmann::json::parse(octb_test::read_file(d / "eval.json"));
+    CHECK(ej["metrics"]["position"]["mae"]["mean"].get<double>() == Approx(mae).epsilon(1e-6));
+  }
+  SECTION("an existing run is not overwritten without --resume") {
+    auto again = octbench(std::string("train --dataset ") + data + kSmallNet + " --epochs 1 --out " + d.string());
+    CHECK(again.rc == 2);
+    CHECK_THAT(again.output, Catch::Contains("already holds a run: add --resume"));
+  }
+}
+
+TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterrupted run", "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  const std::string args = std::string("--threads 1 train --dataset ") + data + kSmallNet +
+                           " --split 3d --epochs 4 --lr 1e-3 --seed 3 --out ";
+  auto full = octb_test::scratch_dir("resume-full");
+  auto r = octbench(args + full.string());
+  REQUIRE(r.rc == 0);
+
+  auto killed = octb_test::scratch_dir("resume-killed");
+  pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    execl("/bin/sh", "sh", "-c", ("exec " + std::string(OCTB_BINARY) + " " + args + killed.string() + " > /dev/null 2>&1").c_str(),
+          nullptr);
+    _exit(127);
+  }
+  // Kill it once the second network has started (checkpoint-1.pt exists).
+  for (int i = 0; i < 1200 && !fs::exists(killed / "checkpoint-1.pt"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  kill(-pid, SIGKILL);
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  REQUIRE(fs::exists(killed / "checkpoint-0.pt"));
+  CHECK_FALSE(fs::exists(killed / "metrics.json"));
+
+  auto resumed = octbench(args + killed.string() + " --resume");
+  INFO(resumed.output);
+  REQUIRE(resumed.rc == 0);
+  auto a = metrics_of(full)["metrics"], b = metrics_of(killed)["metrics"];
+  CHECK(a.dump() == b.dump());
+
+  SECTION("a checkpoint from another configuration is refused") {
+    auto other = octb_test::scratch_dir("resume-other");
+    fs::copy_file(killed / "checkpoint-0.pt", other / "checkpoint-0.pt");
+    auto x = octbench(std::string("--threads 1 train --dataset ") + data + kSmallNet +
+                      " --split 3d --epochs 4 --lr 2e-3 --seed 3 --resume --out " + other.string());
+    CHECK(x.rc == 2);
+    CHECK_THAT(x.output, Catch::Contains("was written by a different configuration"));
+  }
+}
+
+TEST_CASE("a non-finite loss stops the run with the error recorded", "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("train-diverges");
+  auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet + " --epochs 3 --lr 1e30 --out " + d.string());
+  CHECK(r.rc == 3);
+  CHECK_THAT(r.output, Catch::Contains("non-finite"));
+  auto m = metrics_of(d);
+  CHECK(m["status"] == "failed");
+  CHECK_THAT(m["error"].get<std::string>(), Catch::Contains("non-finite"));
+}
+
+TEST_CASE("train names the problem with bad arguments", "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("train-bad");
+  auto r = octbench("train --dataset " + data + " --architecture inceptoin --out " + d.string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("unknown architecture 'inceptoin' (registered: inception"));
+  r = octbench("train --dataset " + data + " --arch-param widht=2 --out " + (d / "b").string());
+  CHECK_THAT(r.output, Catch::Contains("unknown parameter 'widht'"));
+  r = octbench("train --dataset " + data + " --time-budget 3x --out " + (d / "c").string());
+  CHECK_THAT(r.output, Catch::Contains("unit must be s, m or h"));
+}
