@@ -235,3 +235,23 @@ TEST_CASE("simulate CLI writes a dataset and show writes a PNG", "[simulator][cl
   CHECK_THAT(r.output, Catch::Contains("must be whole numbers summing to --count 6"));
   CHECK_FALSE(fs::exists(d / "b.h5"));
 }
+
+TEST_CASE("marker B's inner cavity shows as dark air between bright interfaces", "[simulator]") {
+  auto o = quiet("B");
+  o.t_xy_mm = 0.3; o.t_z_mm = 0.1; o.theta_deg = 2;
+  Simulator s(o);
+  const double dz = o.fov_mm[0] / 64;
+  for (int64_t i = 0; i < 3; ++i) {
+    std::vector<uint8_t> v;
+    auto info = s.render(i, v);
+    // the spherical cavity (centre (-0.6, 0.3, 1.15) mm, radius 0.35) along its vertical axis
+    Eigen::Vector3d top = s.marker_to_oct(info.rendered, {-0.6, 0.3, 1.5});
+    Eigen::Vector3d bottom = s.marker_to_oct(info.rendered, {-0.6, 0.3, 0.8});
+    const int64_t ix = static_cast<int64_t>((top.x() + 5) / (10.0 / 64)), iy = static_cast<int64_t>((top.y() + 5) / (10.0 / 64));
+    auto at = [&](double z) { return static_cast<double>(v[(static_cast<int64_t>(z / dz) * 64 + iy) * 64 + ix]); };
+    const double resin_above = (at(top.z() - 0.12) + at(top.z() - 0.08)) / 2;
+    const double air_inside = (at(top.z() + 0.2) + at(top.z() + 0.3) + at(bottom.z() - 0.2)) / 3;
+    INFO("volume " << i << ": resin above " << resin_above << ", cavity " << air_inside);
+    CHECK(air_inside < 0.7 * resin_above);
+  }
+}

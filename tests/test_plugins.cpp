@@ -78,6 +78,18 @@ TEST_CASE("the example plugin builds out of tree, loads and is listed", "[exampl
     CHECK(r2.rc == 2);
     CHECK_THAT(r2.output, Catch::Contains("plugin name 'plain_cnn' from"));
   }
+  SECTION("the plugin architecture trains through the same path as the built-ins") {
+    auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+    auto d = octb_test::scratch_dir("plugin-train");
+    auto r2 = octbench("--plugin " + so + " --threads 2 train --dataset " + data +
+                       " --architecture plain_cnn --arch-param base_width=8 --representation m3 --repr-param size=32"
+                       " --split 6d --epochs 2 --out " + d.string());
+    INFO(r2.output);
+    CHECK(r2.rc == 0);
+    CHECK(std::filesystem::exists(d / "metrics.json"));
+    auto e = octbench("--plugin " + so + " evaluate --model " + d.string() + " --dataset " + data);
+    CHECK(e.rc == 0);
+  }
   SECTION("OCTBENCH_PLUGIN_PATH loads every .so in a directory") {
     auto d = octb_test::scratch_dir("plugin-dir");
     std::filesystem::copy_file(so, d / "plain_cnn.so");
