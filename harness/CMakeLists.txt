@@ -14,5 +14,6 @@ target_sources(octbench_core PRIVATE
   src/evaluation.cpp
   src/plot.cpp
   src/cmd_train.cpp
+  src/run_cell.cpp
   src/atomic_file.cpp
 )

@@ -13,6 +13,7 @@
 #include "octbench/method.h"
 #include "octbench/plot.h"
 #include "octbench/provenance.h"
+#include "octbench/run_cell.h"
 
 namespace fs = std::filesystem;
 
@@ -41,40 +42,6 @@ std::string kv_text(const nlohmann::json& obj) {
     s += it.key() + "=" + (it.value().is_string() ? it.value().get<std::string>() : it.value().dump());
   }
   return s;
-}
-
-void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve) {
-  std::string csv = "network,epoch,train_loss,val_loss,lr,seconds\n";
-  std::map<int64_t, std::pair<Series, Series>> by_net;
-  for (const auto& r : curve) {
-    csv += fmt::format("{},{},{:.8g},{:.8g},{:.6g},{:.3f}\n", r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds);
-    auto& [tr, va] = by_net[r.network];
-    tr.label = fmt::format("net {} train", r.network);
-    va.label = fmt::format("net {} val", r.network);
-    tr.x.push_back(static_cast<double>(r.epoch)); tr.y.push_back(r.train_loss);
-    va.x.push_back(static_cast<double>(r.epoch)); va.y.push_back(r.val_loss);
-  }
-  write_text_atomic((fs::path(dir) / "curves.csv").string(), csv);
-  std::vector<Series> series;
-  for (auto& [k, p] : by_net) { series.push_back(p.first); series.push_back(p.second); }
-  write_svg_plot((fs::path(dir) / "curves.svg").string(), "training curves (MSE on targets scaled to [0, 1])", "epoch",
-                 "MSE", series, true);
-}
-
-void print_metrics(const nlohmann::json& m) {
-  for (const char* g : {"position", "orientation"}) {
-    const auto& x = m.at(g);
-    fmt::print("  {:<12} MAE {:.4g} ± {:.3g} {}   rMAE {:.3f} ± {:.3f}   aCC {:.4f}\n", g, x["mae"]["mean"].get<double>(),
-               x["mae"]["std"].get<double>(), x["unit"].get<std::string>(), x["rmae"]["mean"].get<double>(),
-               x["rmae"]["std"].get<double>(), x["acc"]["mean"].get<double>());
-  }
-  fmt::print("  normalised MSE {:.5g}\n", m.at("nmse").get<double>());
-}
-
-Eigen::MatrixXd rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), m.cols());
-  for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = m.row(idx[i]);
-  return out;
 }
 
 Eigen::VectorXd parse_label_max(const std::string& s, const Dataset& d) {
@@ -121,10 +88,6 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--label-max", a->label_max, "per-component maxima for the normalised MSE (default: max |label|)");
   sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
   return [a, &g] {
-    fs::create_directories(a->out);
-    if (!a->resume && (fs::exists(fs::path(a->out) / "checkpoint-0.pt") || fs::exists(fs::path(a->out) / "metrics.json")))
-      throw InputError(fmt::format("'{}' already holds a run: add --resume to continue it, or choose another --out", a->out));
-    auto data = Dataset::open(a->dataset);
     std::map<std::string, ParamValue> mp;
     if (a->method == "cnn") {
       auto join = [](const std::vector<std::string>& v) {
@@ -135,59 +98,32 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
       mp = {{"architecture", a->architecture}, {"representation", a->representation}, {"split", a->split},
             {"architecture_params", join(a->arch_params)}, {"representation_params", join(a->repr_params)}};
     }
-    auto method = make_method(a->method, mp);
-    FitContext ctx;
-    ctx.data = data;
-    ctx.train.variant(a->variant);
-    ctx.train.seed = a->seed;
-    ctx.train.batch = a->batch;
-    ctx.train.device = g.device;
-    if (a->epochs > 0) ctx.train.max_epochs = a->epochs;
-    ctx.train.time_budget_s = parse_duration(a->time_budget);
-    if (a->lr > 0) ctx.train.lr = a->lr;
-    if (a->patience >= 0) ctx.train.patience = a->patience;
-    if (a->max_drops >= 0) ctx.train.max_drops = a->max_drops;
-    if (a->ema) ctx.train.ema = true;
-    ctx.work_dir = a->out;
-    ctx.resume = a->resume;
-    std::vector<EpochRecord> curve;
-    ctx.on_epoch = [&](const EpochRecord& r) {
-      curve.push_back(r);
-      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s)\n", r.network, r.epoch,
-                 r.train_loss, r.val_loss, r.lr, r.seconds);
-      std::fflush(stdout);
-      write_curves(a->out, curve);
-    };
-    nlohmann::json out{{"schema_version", 1},
-                       {"kind", "octbench.metrics"},
-                       {"provenance", provenance(at::get_num_threads(), a->seed, g.device)},
-                       {"dataset", {{"path", fs::absolute(a->dataset).string()}, {"marker", data->meta().marker},
-                                    {"volumes", data->size()}}},
-                       {"method", method->config()},
-                       {"training", ctx.train.to_json()}};
-    const std::string metrics_path = (fs::path(a->out) / "metrics.json").string();
-    try {
-      method->fit(ctx);
-    } catch (const TrainingDiverged& e) {
-      out["status"] = "failed";
-      out["error"] = e.what();
-      write_text_atomic(metrics_path, out.dump(2) + "\n");
-      std::cerr << "octbench: training failed: " << e.what() << " (recorded in " << metrics_path << ")\n";
+    CellRequest req(a->dataset, a->out);
+    req.method = a->method;
+    req.method_params = mp;
+    req.train.variant(a->variant);
+    req.train.seed = a->seed;
+    req.train.batch = a->batch;
+    req.train.device = g.device;
+    if (a->epochs > 0) req.train.max_epochs = a->epochs;
+    req.train.time_budget_s = parse_duration(a->time_budget);
+    if (a->lr > 0) req.train.lr = a->lr;
+    if (a->patience >= 0) req.train.patience = a->patience;
+    if (a->max_drops >= 0) req.train.max_drops = a->max_drops;
+    if (a->ema) req.train.ema = true;
+    req.resume = a->resume;
+    if (!a->label_max.empty()) req.label_max = parse_label_max(a->label_max, *Dataset::open(a->dataset));
+    auto out = run_cell(req);
+    if (out.at("status") != "ok") {
+      std::cerr << "octbench: training failed: " << out.at("error").get<std::string>() << " (recorded in "
+                << (fs::path(a->out) / "metrics.json").string() << ")\n";
       return 3;
     }
-    method->save((fs::path(a->out) / "model").string());
-    const auto& test = data->split("test");
-    if (test.empty()) throw InputError(fmt::format("dataset '{}' has an empty test split", a->dataset));
-    auto pred = method->predict(*data, test);
-    out["status"] = "ok";
-    out["split"] = "test";
-    out["summary"] = method->training_summary();
-    out["metrics"] = evaluate_poses(pred, rows(data->poses(), test), parse_label_max(a->label_max, *data));
-    write_text_atomic(metrics_path, out.dump(2) + "\n");
-    fmt::print("{} on {} ({} test volumes), {:.1f} training samples/s:\n", a->method == "cnn" ? a->architecture + "/" + a->representation + "/" + a->split : a->method,
-               a->dataset, test.size(), out["summary"].value("samples_per_s", 0.0));
+    fmt::print("{} on {} ({} test volumes), {:.1f} training samples/s:\n",
+               a->method == "cnn" ? a->architecture + "/" + a->representation + "/" + a->split : a->method, a->dataset,
+               out["metrics"]["n"].get<int64_t>(), out["summary"].value("samples_per_s", 0.0));
     print_metrics(out["metrics"]);
-    fmt::print("wrote {}\n", metrics_path);
+    fmt::print("wrote {}\n", (fs::path(a->out) / "metrics.json").string());
     return 0;
   };
 }
@@ -222,7 +158,7 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate a trained run's model on a dataset split
     auto data = Dataset::open(a->dataset);
     const auto& idx = data->split(a->split);
     if (idx.empty()) throw InputError(fmt::format("dataset '{}': split '{}' is empty", a->dataset, a->split));
-    auto m = evaluate_poses(method->predict(*data, idx), rows(data->poses(), idx), parse_label_max(a->label_max, *data));
+    auto m = evaluate_poses(method->predict(*data, idx), select_rows(data->poses(), idx), parse_label_max(a->label_max, *data));
     nlohmann::json out{{"schema_version", 1}, {"kind", "octbench.metrics"}, {"status", "ok"},
                        {"provenance", provenance(at::get_num_threads(), 0, g.device)}, {"method", method->config()},
                        {"split", a->split}, {"metrics", m}};

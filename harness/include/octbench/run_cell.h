@@ -1,0 +1,38 @@
+// One train-and-evaluate job: what `octbench train` runs, and what the suite
+// runner runs for each cell.
+#pragma once
+#include <map>
+#include <string>
+
+#include <Eigen/Dense>
+#include <nlohmann/json.hpp>
+
+#include "octbench/param.h"
+#include "octbench/trainer.h"
+
+namespace octb {
+
+struct CellRequest {
+  CellRequest(std::string dataset, std::string out_dir) : dataset(std::move(dataset)), out_dir(std::move(out_dir)) {}
+  std::string dataset, out_dir;
+  std::string method = "cnn";
+  std::map<std::string, ParamValue> method_params;
+  TrainOptions train;
+  bool resume = false;
+  Eigen::VectorXd label_max;  // empty: max |label| of the dataset
+  bool print_epochs = true;
+};
+
+/// Trains and evaluates on the test split; writes out_dir/metrics.json
+/// (status ok, or failed with the error for a non-finite loss), curves.csv,
+/// curves.svg, model/ and checkpoints. Returns the metrics.json content.
+/// Bad input throws InputError; an existing run without `resume` is refused.
+nlohmann::json run_cell(const CellRequest& r);
+
+/// Prints a metrics block (position / orientation / nmse) to stdout.
+void print_metrics(const nlohmann::json& metrics);
+
+/// Rows `idx` of `m`.
+Eigen::MatrixXd select_rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx);
+
+}  // namespace octb

@@ -1,0 +1,109 @@
+// One train-and-evaluate job (docs/training.md).
+#include "octbench/run_cell.h"
+
+#include <filesystem>
+#include <iostream>
+
+#include <fmt/format.h>
+
+#include "octbench/atomic_file.h"
+#include "octbench/dataset.h"
+#include "octbench/error.h"
+#include "octbench/evaluation.h"
+#include "octbench/method.h"
+#include "octbench/plot.h"
+#include "octbench/provenance.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve) {
+  std::string csv = "network,epoch,train_loss,val_loss,lr,seconds\n";
+  std::map<int64_t, std::pair<Series, Series>> by_net;
+  for (const auto& r : curve) {
+    csv += fmt::format("{},{},{:.8g},{:.8g},{:.6g},{:.3f}\n", r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds);
+    auto& [tr, va] = by_net[r.network];
+    tr.label = fmt::format("net {} train", r.network);
+    va.label = fmt::format("net {} val", r.network);
+    tr.x.push_back(static_cast<double>(r.epoch)); tr.y.push_back(r.train_loss);
+    va.x.push_back(static_cast<double>(r.epoch)); va.y.push_back(r.val_loss);
+  }
+  write_text_atomic((fs::path(dir) / "curves.csv").string(), csv);
+  std::vector<Series> series;
+  for (auto& [k, p] : by_net) { series.push_back(p.first); series.push_back(p.second); }
+  write_svg_plot((fs::path(dir) / "curves.svg").string(), "training curves (MSE on targets scaled to [0, 1])", "epoch",
+                 "MSE", series, true);
+}
+
+}  // namespace
+
+void print_metrics(const nlohmann::json& m) {
+  for (const char* g : {"position", "orientation"}) {
+    const auto& x = m.at(g);
+    fmt::print("  {:<12} MAE {:.4g} ± {:.3g} {}   rMAE {:.3f} ± {:.3f}   aCC {:.4f}\n", g, x["mae"]["mean"].get<double>(),
+               x["mae"]["std"].get<double>(), x["unit"].get<std::string>(), x["rmae"]["mean"].get<double>(),
+               x["rmae"]["std"].get<double>(), x["acc"]["mean"].get<double>());
+  }
+  fmt::print("  normalised MSE {:.5g}\n", m.at("nmse").get<double>());
+}
+
+Eigen::MatrixXd select_rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), m.cols());
+  for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = m.row(idx[i]);
+  return out;
+}
+
+
+nlohmann::json run_cell(const CellRequest& r) {
+  fs::create_directories(r.out_dir);
+  if (!r.resume && (fs::exists(fs::path(r.out_dir) / "checkpoint-0.pt") || fs::exists(fs::path(r.out_dir) / "metrics.json")))
+    throw InputError(fmt::format("'{}' already holds a run: add --resume to continue it, or choose another --out", r.out_dir));
+  auto data = Dataset::open(r.dataset);
+  auto method = make_method(r.method, r.method_params);
+  FitContext ctx;
+  ctx.data = data;
+  ctx.train = r.train;
+  ctx.work_dir = r.out_dir;
+  ctx.resume = r.resume;
+  std::vector<EpochRecord> curve;
+  ctx.on_epoch = [&](const EpochRecord& e) {
+    curve.push_back(e);
+    if (r.print_epochs) {
+      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s)\n", e.network, e.epoch,
+                 e.train_loss, e.val_loss, e.lr, e.seconds);
+      std::fflush(stdout);
+    }
+    write_curves(r.out_dir, curve);
+  };
+  nlohmann::json out{{"schema_version", 1},
+                     {"kind", "octbench.metrics"},
+                     {"provenance", provenance(at::get_num_threads(), r.train.seed, r.train.device)},
+                     {"dataset", {{"path", fs::absolute(r.dataset).string()}, {"marker", data->meta().marker},
+                                  {"volumes", data->size()}}},
+                     {"method", method->config()},
+                     {"training", r.train.to_json()}};
+  const std::string metrics_path = (fs::path(r.out_dir) / "metrics.json").string();
+  try {
+    method->fit(ctx);
+  } catch (const TrainingDiverged& e) {
+    out["status"] = "failed";
+    out["error"] = e.what();
+    write_text_atomic(metrics_path, out.dump(2) + "\n");
+    return out;
+  }
+  method->save((fs::path(r.out_dir) / "model").string());
+  const auto& test = data->split("test");
+  if (test.empty()) throw InputError(fmt::format("dataset '{}' has an empty test split", r.dataset));
+  auto pred = method->predict(*data, test);
+  out["status"] = "ok";
+  out["split"] = "test";
+  out["summary"] = method->training_summary();
+  out["metrics"] = evaluate_poses(pred, select_rows(data->poses(), test),
+                                  r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
+  write_text_atomic(metrics_path, out.dump(2) + "\n");
+  return out;
+}
+
+}  // namespace octb
