@@ -15,5 +15,8 @@ target_sources(octbench_core PRIVATE
   src/plot.cpp
   src/cmd_train.cpp
   src/run_cell.cpp
+  src/suite.cpp
+  src/run_results.cpp
+  src/cmd_run.cpp
   src/atomic_file.cpp
 )

@@ -1,3 +1,4 @@
 add_subdirectory(architectures)
 add_subdirectory(datasets)
 add_subdirectory(methods)
+add_subdirectory(reporters)

@@ -1,0 +1,356 @@
+#include "octbench/suite.h"
+
+#include <filesystem>
+#include <set>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include "octbench/architecture.h"
+#include "octbench/dataset.h"
+#include "octbench/error.h"
+#include "octbench/method.h"
+#include "octbench/representation.h"
+#include "octbench/simulator.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+struct Checker {
+  std::string path;
+  std::vector<std::string> errors;
+  std::string at(const toml::node* n) const {
+    if (!n) return path;
+    const auto& b = n->source().begin;
+    return fmt::format("{}:{}:{}", path, b.line, b.column);
+  }
+  void error(const toml::node* n, const std::string& msg) { errors.push_back(at(n) + ": " + msg); }
+  void keys(const toml::table& t, const std::set<std::string>& allowed, const char* where) {
+    for (const auto& [k, v] : t)
+      if (!allowed.count(std::string(k.str()))) {
+        std::string list;
+        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+        errors.push_back(fmt::format("{}:{}:{}: unknown key '{}' in {} (allowed: {})", path, k.source().begin.line,
+                                     k.source().begin.column, k.str(), where, list));
+      }
+  }
+  // A string or an array of strings.
+  std::vector<std::pair<std::string, const toml::node*>> strings(const toml::node* n, const char* key) {
+    std::vector<std::pair<std::string, const toml::node*>> out;
+    if (!n) return out;
+    if (auto s = n->as_string()) { out.emplace_back(s->get(), n); return out; }
+    if (auto a = n->as_array()) {
+      for (const auto& e : *a) {
+        if (auto s = e.as_string()) out.emplace_back(s->get(), &e);
+        else error(&e, fmt::format("'{}' entries must be strings", key));
+      }
+      return out;
+    }
+    error(n, fmt::format("'{}' must be a string or an array of strings", key));
+    return out;
+  }
+};
+
+std::optional<ParamValue> to_param(const toml::node& n) {
+  if (auto b = n.as_boolean()) return ParamValue(b->get());
+  if (auto i = n.as_integer()) return ParamValue(static_cast<int64_t>(i->get()));
+  if (auto f = n.as_floating_point()) return ParamValue(f->get());
+  if (auto s = n.as_string()) return ParamValue(s->get());
+  return std::nullopt;
+}
+
+std::map<std::string, ParamValue> param_table(Checker& c, const toml::node* n, const char* what,
+                                              std::map<std::string, const toml::node*>& where) {
+  std::map<std::string, ParamValue> out;
+  if (!n) return out;
+  auto t = n->as_table();
+  if (!t) { c.error(n, fmt::format("'{}' must be a table", what)); return out; }
+  for (const auto& [k, v] : *t) {
+    auto p = to_param(v);
+    if (!p) { c.error(&v, fmt::format("'{}.{}' must be a number, string or boolean", what, k.str())); continue; }
+    out[std::string(k.str())] = *p;
+    where[std::string(k.str())] = &v;
+  }
+  return out;
+}
+
+void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
+  if (!n) return;
+  auto t = n->as_table();
+  if (!t) { c.error(n, "'training' must be a table"); return; }
+  c.keys(*t, {"epochs", "lr", "batch", "patience", "max_drops", "variant", "ema", "time_budget_s"}, "training");
+  if (auto v = (*t)["variant"].value<std::string>()) {
+    try { o.variant(*v); } catch (const InputError& e) { c.error(t->get("variant"), e.what()); }
+  }
+  auto num = [&](const char* k, double lo, double hi, auto set) {
+    const toml::node* x = t->get(k);
+    if (!x) return;
+    std::optional<double> v;
+    if (auto i = x->as_integer()) v = static_cast<double>(i->get());
+    else if (auto f = x->as_floating_point()) v = f->get();
+    if (!v) { c.error(x, fmt::format("'training.{}' must be a number", k)); return; }
+    if (*v < lo || *v > hi) { c.error(x, fmt::format("'training.{}' = {} is out of range [{}, {}]", k, *v, lo, hi)); return; }
+    set(*v);
+  };
+  num("epochs", 1, 1e6, [&](double v) { o.max_epochs = static_cast<int64_t>(v); });
+  num("lr", 1e-12, 1e3, [&](double v) { o.lr = v; });
+  num("batch", 1, 4096, [&](double v) { o.batch = static_cast<int64_t>(v); });
+  num("patience", 0, 1e6, [&](double v) { o.patience = static_cast<int64_t>(v); });
+  num("max_drops", 0, 100, [&](double v) { o.max_drops = static_cast<int64_t>(v); });
+  num("time_budget_s", 0, 1e9, [&](double v) { o.time_budget_s = v; });
+  if (const toml::node* e = t->get("ema")) {
+    if (auto b = e->as_boolean()) o.ema = b->get();
+    else c.error(e, "'training.ema' must be true or false");
+  }
+}
+
+struct Scale {
+  std::optional<int64_t> count, size, epochs;
+  std::optional<double> width;
+};
+
+Scale builtin_scale(const std::string& s) {
+  if (s == "smoke") return {60, 32, 2, 0.25};
+  if (s == "lite") return {600, 32, 30, 0.5};
+  return {};
+}
+
+std::string sanitize(std::string s) {
+  for (auto& ch : s)
+    if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_' && ch != '.' && ch != '=') ch = '_';
+  return s;
+}
+
+}  // namespace
+
+Suite load_suite(const std::string& path, const std::string& scale_name) {
+  toml::table root;
+  try {
+    root = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    const auto& b = e.source().begin;
+    throw InputError(fmt::format("{}:{}:{}: {}", path, b.line, b.column, e.description()));
+  }
+  Checker c{path, {}};
+  Suite s;
+  s.path = path;
+  c.keys(root, {"name", "description", "seeds", "training", "datasets", "cells", "scales"}, "the suite");
+  s.name = root["name"].value_or(fs::path(path).stem().string());
+  s.description = root["description"].value_or(std::string());
+
+  // scale
+  Scale sc = builtin_scale(scale_name);
+  if (scale_name != "paper" && scale_name != "lite" && scale_name != "smoke" &&
+      !(root["scales"].as_table() && root["scales"].as_table()->contains(scale_name)))
+    c.errors.push_back(fmt::format("{}: unknown scale '{}' (scales: paper, lite, smoke{})", path, scale_name,
+                                   root["scales"].as_table() ? " and the suite's [scales]" : ""));
+  if (auto st = root["scales"].as_table()) {
+    for (const auto& [k, v] : *st) {
+      auto t = v.as_table();
+      if (!t) { c.error(&v, fmt::format("'scales.{}' must be a table", k.str())); continue; }
+      c.keys(*t, {"count", "size", "epochs", "width"}, "a scale");
+      if (k.str() != scale_name) continue;
+      if (auto x = (*t)["count"].value<int64_t>()) sc.count = *x;
+      if (auto x = (*t)["size"].value<int64_t>()) sc.size = *x;
+      if (auto x = (*t)["epochs"].value<int64_t>()) sc.epochs = *x;
+      if (auto x = (*t)["width"].value<double>()) sc.width = *x;
+    }
+  }
+
+  // datasets
+  auto dt = root["datasets"].as_table();
+  if (!dt) c.errors.push_back(fmt::format("{}: the suite needs a [datasets] table", path));
+  std::map<std::string, int64_t> dataset_size;
+  if (dt) {
+    for (const auto& [k, v] : *dt) {
+      SuiteDataset d;
+      d.name = std::string(k.str());
+      auto t = v.as_table();
+      if (!t) { c.error(&v, fmt::format("'datasets.{}' must be a table", d.name)); continue; }
+      c.keys(*t, {"file", "simulate"}, "a dataset");
+      if (auto f = (*t)["file"].value<std::string>()) {
+        d.file = *f;
+        if (!fs::path(d.file).is_absolute()) d.file = (fs::path(path).parent_path() / d.file).lexically_normal().string();
+        std::error_code ec;
+        if (!fs::exists(d.file, ec)) c.error(t->get("file"), fmt::format("dataset file '{}' does not exist", d.file));
+        else {
+          try { dataset_size[d.name] = Dataset::open(d.file)->meta().shape[2]; }
+          catch (const InputError& e) { c.error(t->get("file"), e.what()); }
+        }
+      } else if (auto sim = (*t)["simulate"].as_table()) {
+        c.keys(*sim, {"marker", "count", "split", "size", "seed", "occlusion"}, "a simulated dataset");
+        std::string marker = (*sim)["marker"].value_or(std::string("B"));
+        if (marker != "A" && marker != "B") c.error(sim->get("marker"), fmt::format("unknown marker '{}' (markers: A, B)", marker));
+        int64_t count = (*sim)["count"].value_or(int64_t{0});
+        std::array<int64_t, 3> split{0, 0, 0};
+        if (auto a = (*sim)["split"].as_array(); a && a->size() == 3) {
+          for (size_t i = 0; i < 3; ++i) split[i] = (*a)[i].value_or(int64_t{-1});
+        } else {
+          c.error(sim->get("split") ? sim->get("split") : &v, "'split' must be [train, val, test] counts");
+        }
+        if (count <= 0) count = split[0] + split[1] + split[2];
+        if (split[0] + split[1] + split[2] != count || split[0] <= 0 || split[2] <= 0 || split[1] < 0)
+          c.error(sim->get("split") ? sim->get("split") : &v,
+                  fmt::format("'split' must be non-negative counts summing to count {} with train and test > 0", count));
+        int64_t size = (*sim)["size"].value_or(int64_t{64});
+        if (sc.count && count > 0) {
+          const int64_t total = *sc.count;
+          const int64_t tr = split[0] * total / count, va = split[1] * total / count;
+          split = {tr, va, total - tr - va};
+          count = total;
+        }
+        if (sc.size) size = *sc.size;
+        if (size <= 0 || 128 % size != 0) c.error(sim->get("size") ? sim->get("size") : &v, fmt::format("'size' {} must divide 128", size));
+        d.simulate = {{"marker", marker}, {"count", count}, {"split", split}, {"size", size},
+                      {"seed", (*sim)["seed"].value_or(int64_t{1})}, {"occlusion", (*sim)["occlusion"].value_or(false)}};
+        dataset_size[d.name] = size;
+      } else {
+        c.error(&v, fmt::format("dataset '{}' needs 'file' or 'simulate'", d.name));
+      }
+      s.datasets[d.name] = d;
+    }
+  }
+
+  // defaults
+  TrainOptions defaults;
+  apply_training(c, root.get("training"), defaults);
+  std::vector<int64_t> seeds{1};
+  if (auto a = root["seeds"].as_array()) {
+    seeds.clear();
+    for (const auto& e : *a) {
+      if (auto i = e.value<int64_t>()) seeds.push_back(*i);
+      else c.error(&e, "'seeds' entries must be integers");
+    }
+  }
+
+  // cells
+  auto cells = root["cells"].as_array();
+  if (!cells) c.errors.push_back(fmt::format("{}: the suite needs at least one [[cells]] table", path));
+  std::set<std::string> names;
+  if (cells) {
+    for (const auto& node : *cells) {
+      auto t = node.as_table();
+      if (!t) { c.error(&node, "each [[cells]] entry must be a table"); continue; }
+      c.keys(*t, {"dataset", "method", "architecture", "representation", "split", "seeds", "architecture_params",
+                  "representation_params", "training"}, "[[cells]]");
+      const std::string method = (*t)["method"].value_or(std::string("cnn"));
+      if (method != "cnn") {
+        if (!methods().find(method)) c.error(t->get("method"), methods().unknown_message(method));
+        else c.error(t->get("method"), fmt::format("method '{}' cannot be run from a suite yet", method));
+        continue;
+      }
+      TrainOptions train = defaults;
+      apply_training(c, t->get("training"), train);
+      if (sc.epochs) train.max_epochs = *sc.epochs;
+      std::vector<int64_t> cell_seeds = seeds;
+      if (auto a = (*t)["seeds"].as_array()) {
+        cell_seeds.clear();
+        for (const auto& e : *a) if (auto i = e.value<int64_t>()) cell_seeds.push_back(*i);
+      }
+      std::map<std::string, const toml::node*> awhere, rwhere;
+      auto aparams = param_table(c, t->get("architecture_params"), "architecture_params", awhere);
+      auto rparams = param_table(c, t->get("representation_params"), "representation_params", rwhere);
+      auto dsets = c.strings(t->get("dataset"), "dataset");
+      if (dsets.empty()) c.error(&node, "[[cells]] needs 'dataset'");
+      auto archs = c.strings(t->get("architecture"), "architecture");
+      if (archs.empty()) archs.emplace_back("inception", &node);
+      auto reprs = c.strings(t->get("representation"), "representation");
+      if (reprs.empty()) reprs.emplace_back("vol", &node);
+      auto splits = c.strings(t->get("split"), "split");
+      if (splits.empty()) splits.emplace_back("3d", &node);
+      for (const auto& [sp, sn] : splits)
+        if (sp != "6d" && sp != "3d" && sp != "1d") c.error(sn, fmt::format("unknown label split '{}' (splits: 6d, 3d, 1d)", sp));
+      for (const auto& [dn, dnode] : dsets) {
+        if (!s.datasets.count(dn)) {
+          std::string list;
+          for (const auto& [k, v] : s.datasets) list += (list.empty() ? "" : ", ") + k;
+          c.error(dnode, fmt::format("unknown dataset '{}' (defined: {})", dn, list.empty() ? "none" : list));
+          continue;
+        }
+        for (const auto& [an, anode] : archs) {
+          const auto* ae = architectures().find(an);
+          if (!ae) { c.error(anode, architectures().unknown_message(an)); continue; }
+          auto ap = aparams;
+          if (sc.width && !ap.count("width")) ap["width"] = *sc.width;
+          std::vector<ParamIssue> issues;
+          resolve_params(ae->params, ap, issues);
+          for (const auto& i : issues) c.error(awhere.count(i.key) ? awhere[i.key] : anode, "architecture '" + an + "': " + i.message);
+          for (const auto& [rn, rnode] : reprs) {
+            const auto* re = representations().find(rn);
+            if (!re) { c.error(rnode, representations().unknown_message(rn)); continue; }
+            if (!ae->accepts(re->layout)) {
+              c.error(rnode, fmt::format("architecture '{}' does not accept representation '{}' ({} input)", an, rn, to_string(re->layout)));
+              continue;
+            }
+            auto rp = rparams;
+            bool has_size = false;
+            for (const auto& p : re->params) has_size |= p.name == "size";
+            if (has_size && !rp.count("size") && dataset_size.count(dn)) rp["size"] = dataset_size[dn];
+            std::vector<ParamIssue> ri;
+            resolve_params(re->params, rp, ri);
+            for (const auto& i : ri) c.error(rwhere.count(i.key) ? rwhere[i.key] : rnode, "representation '" + rn + "': " + i.message);
+            for (const auto& [sp, sn] : splits) {
+              for (auto seed : cell_seeds) {
+                SuiteCell cell;
+                cell.dataset = dn;
+                std::string extra;
+                for (const auto& [k, v] : aparams) if (k != "width") extra += (extra.empty() ? "" : ",") + k + "=" + format_value(v);
+                cell.name = sanitize(fmt::format("{}-{}{}-{}-{}-s{}", dn, an, extra.empty() ? "" : "[" + extra + "]", rn, sp, seed));
+                auto kv = [](const std::map<std::string, ParamValue>& m) {
+                  std::string out;
+                  for (const auto& [k, v] : m) out += (out.empty() ? "" : ",") + k + "=" + format_value(v);
+                  return out;
+                };
+                cell.method_params = {{"architecture", an}, {"representation", rn}, {"split", sp},
+                                      {"architecture_params", kv(ap)}, {"representation_params", kv(rp)}};
+                cell.train = train;
+                cell.train.seed = static_cast<uint64_t>(seed);
+                nlohmann::json key{{"dataset", dn}, {"method", "cnn"}, {"architecture", an}, {"architecture_params", kv(ap)},
+                                   {"representation", rn}, {"representation_params", kv(rp)}, {"split", sp}};
+                nlohmann::json tj = train.to_json();
+                tj.erase("seed");
+                key["training"] = tj;
+                cell.key = key;
+                if (!names.insert(cell.name).second)
+                  c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
+                else
+                  s.cells.push_back(cell);
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+  if (!c.errors.empty()) {
+    std::string msg = fmt::format("{} problem{} in suite:", c.errors.size(), c.errors.size() == 1 ? "" : "s");
+    for (const auto& e : c.errors) msg += "\n  " + e;
+    throw InputError(msg);
+  }
+  return s;
+}
+
+std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_dir) {
+  if (!d.file.empty()) return d.file;
+  const std::string text = d.simulate.dump();
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char ch : text) h = (h ^ ch) * 1099511628211ull;
+  fs::create_directories(cache_dir);
+  const std::string path = (fs::path(cache_dir) / fmt::format("{}-{:012x}.h5", d.name, h & 0xFFFFFFFFFFFFull)).string();
+  if (fs::exists(path)) return path;
+  SimulatorOptions o(d.simulate.at("marker").get<std::string>());
+  o.occlusion = d.simulate.at("occlusion");
+  o.seed = d.simulate.at("seed");
+  const int64_t size = d.simulate.at("size");
+  o.stored = {size, size, size};
+  auto split = d.simulate.at("split").get<std::array<int64_t, 3>>();
+  fmt::print("simulating dataset '{}' ({} volumes, marker {}, {}^3) into {}\n", d.name, d.simulate.at("count").get<int64_t>(),
+             o.marker, size, path);
+  std::fflush(stdout);
+  simulate_dataset(o, d.simulate.at("count"), split, path);
+  return path;
+}
+
+}  // namespace octb
