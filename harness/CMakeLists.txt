@@ -18,5 +18,6 @@ target_sources(octbench_core PRIVATE
   src/suite.cpp
   src/run_results.cpp
   src/cmd_run.cpp
+  src/cmd_compare.cpp
   src/atomic_file.cpp
 )

@@ -116,3 +116,77 @@ training = { lr = 1000.0 }
   CHECK_THAT(again.output, Catch::Contains("b-inception-vol-3d-s1: finished earlier, kept"));
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
 }
+
+// A hand-made run.json: one configuration with three seeds of position MAE.
+static void write_run(const fs::path& dir, const std::vector<double>& pos_mae, const std::string& suite = "t",
+                      int first_seed = 1) {
+  nlohmann::json run{{"schema_version", 1}, {"suite", suite}, {"scale", "smoke"}, {"cells", nlohmann::json::array()}};
+  int seed = first_seed;
+  for (double m : pos_mae) {
+    nlohmann::json metrics;
+    for (const char* part : {"position", "orientation"})
+      for (const char* k : {"mae", "rmae", "acc"})
+        metrics[part][k] = {{"mean", std::string(part) == "position" && std::string(k) == "mae" ? m : 0.5}, {"std", 1.0}};
+    metrics["nmse"] = 0.01;
+    run["cells"].push_back({{"name", "b-inception-vol-3d-s" + std::to_string(seed++)},
+                            {"key", {{"dataset", "b"}, {"architecture", "inception"}, {"representation", "vol"}, {"split", "3d"}}},
+                            {"status", "ok"}, {"metrics", metrics}});
+  }
+  fs::create_directories(dir);
+  std::ofstream(dir / "run.json") << run.dump();
+}
+
+TEST_CASE("compare flags a planted regression and not seed noise", "[suites]") {
+  auto d = octb_test::scratch_dir("compare");
+  write_run(d / "base", {100, 104, 96});
+  write_run(d / "noise", {103, 99, 105});
+  write_run(d / "worse", {150, 154, 146});
+  auto same = octbench("compare " + (d / "base").string() + " " + (d / "noise").string());
+  CHECK(same.rc == 0);
+  CHECK_THAT(same.output, Catch::Contains("same within noise"));
+  auto bad = octbench("compare " + (d / "base").string() + " " + (d / "worse").string());
+  CHECK(bad.rc == 1);
+  CHECK_THAT(bad.output, Catch::Contains("REGRESSION"));
+  CHECK_THAT(bad.output, Catch::Contains("1 regression"));
+}
+
+TEST_CASE("merge combines shards and refuses overlapping ones", "[suites]") {
+  auto d = octb_test::scratch_dir("merge");
+  write_run(d / "s1", {100}, "t", 1);
+  write_run(d / "s2", {104, 96}, "t", 2);
+  auto r = octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " + (d / "m").string());
+  REQUIRE(r.rc == 0);
+  auto m = nlohmann::json::parse(octb_test::read_file(d / "m" / "run.json"));
+  CHECK(m["cells"].size() == 3);
+  CHECK(m["groups"][0]["position"]["mae"]["mean"].get<double>() == Approx(100.0));
+  CHECK(m["groups"][0]["position"]["mae"]["n"] == 3);
+  auto twice = octbench("merge " + (d / "s1").string() + " " + (d / "s1").string() + " --out " + (d / "m2").string());
+  CHECK(twice.rc == 2);
+  CHECK_THAT(twice.output, Catch::Contains("is in both"));
+}
+
+TEST_CASE("shards merged equal a single run", "[suites]") {
+  auto d = octb_test::scratch_dir("suite-shards");
+  auto p = write_suite(d, R"(name = "sh"
+[training]
+epochs = 1
+[datasets.b]
+simulate = { marker = "B", count = 40, split = [30, 5, 5], size = 32, seed = 4 }
+[[cells]]
+dataset = "b"
+representation = ["vol", "md"]
+architecture_params = { width = 0.25 }
+)");
+  const std::string run = "--threads 1 run " + p.string() + " --out ";
+  REQUIRE(octbench(run + (d / "all").string()).rc == 0);
+  REQUIRE(octbench(run + (d / "s1").string() + " --shard 1/2").rc == 0);
+  REQUIRE(octbench(run + (d / "s2").string() + " --shard 2/2").rc == 0);
+  REQUIRE(octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " + (d / "m").string()).rc == 0);
+  auto all = nlohmann::json::parse(octb_test::read_file(d / "all" / "run.json"));
+  auto merged = nlohmann::json::parse(octb_test::read_file(d / "m" / "run.json"));
+  REQUIRE(merged["cells"].size() == 2);
+  std::map<std::string, std::string> a, m;
+  for (const auto& c : all["cells"]) a[c["name"]] = c["metrics"].dump();
+  for (const auto& c : merged["cells"]) m[c["name"]] = c["metrics"].dump();
+  CHECK(a == m);
+}
