@@ -129,15 +129,7 @@ OCTB_CLI_COMMAND(merge, "merge shards of one suite (run folders) into one run")
     merged["shard"] = "merged";
     merged.erase("groups");
     fs::create_directories(a->out);
-    auto with_groups = merged;
-    aggregate_run(with_groups);
-    write_text_atomic((fs::path(a->out) / "run.json").string(), with_groups.dump(2) + "\n");
-    for (const auto* e : reporters().entries()) {
-      if (e->name == "json") continue;
-      std::ostringstream s;
-      e->create()->report(with_groups, s);
-      write_text_atomic((fs::path(a->out) / ("table." + e->extension)).string(), s.str());
-    }
+    auto with_groups = write_run_reports(a->out, merged);
     reporters().at("console").create()->report(with_groups, std::cout);
     fmt::print("merged {} cells from {} runs into {}\n", merged["cells"].size(), a->dirs.size(), a->out);
     return 0;

@@ -24,27 +24,6 @@ namespace fs = std::filesystem;
 namespace octb {
 namespace {
 
-std::string timestamp() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y%m%dT%H%M%SZ", &tm);
-  return buf;
-}
-
-// Writes run.json and every reporter's table into `dir`.
-void write_reports(const fs::path& dir, nlohmann::json run) {
-  aggregate_run(run);
-  write_text_atomic((dir / "run.json").string(), run.dump(2) + "\n");
-  for (const auto* e : reporters().entries()) {
-    if (e->name == "json") continue;
-    std::ostringstream s;
-    e->create()->report(run, s);
-    write_text_atomic((dir / ("table." + e->extension)).string(), s.str());
-  }
-}
-
 nlohmann::json load_json(const fs::path& p) {
   std::ifstream f(p);
   if (!f) throw InputError(fmt::format("'{}' is missing", p.string()));
@@ -92,7 +71,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
         std::sort(runs.begin(), runs.end());
         if (!runs.empty()) out = runs.back();
       }
-      if (out.empty()) out = base / (timestamp() + "-" + git_sha());
+      if (out.empty()) out = base / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
     }
     fs::create_directories(out / "cells");
     const std::string cache = (fs::path("results") / "cache").string();
@@ -148,7 +127,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       rec["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       run["cells"].push_back(rec);
-      write_reports(out, run);  // after every cell: a crash keeps what is done
+      write_run_reports(out.string(), run);  // after every cell: a crash keeps what is done
     }
     aggregate_run(run);
     std::ostringstream table;
@@ -169,8 +148,7 @@ OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
   sub.add_option("--reporter", a->reporter, "table printed (console, markdown, csv, latex, json)");
   return [a] {
     auto run = load_json(fs::path(a->dir) / "run.json");
-    write_reports(a->dir, run);
-    aggregate_run(run);
+    run = write_run_reports(a->dir, run);
     reporters().at(a->reporter).create()->report(run, std::cout);
     return 0;
   };

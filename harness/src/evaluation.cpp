@@ -29,6 +29,12 @@ nlohmann::json evaluate_poses(const Eigen::MatrixXd& pred, const Eigen::MatrixXd
   return j;
 }
 
+Eigen::MatrixXd select_rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), m.cols());
+  for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = m.row(idx[i]);
+  return out;
+}
+
 Eigen::VectorXd label_maxima(const Eigen::MatrixXd& poses) {
   Eigen::VectorXd m = poses.cwiseAbs().colwise().maxCoeff().transpose();
   for (Eigen::Index k = 0; k < m.size(); ++k) if (m(k) == 0) m(k) = 1;

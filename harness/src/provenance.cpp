@@ -22,14 +22,16 @@ namespace octb {
 std::string octbench_version() { return OCTB_VERSION_STRING; }
 std::string git_sha() { return OCTB_GIT_SHA; }
 
-std::string iso_time_now() {
+std::string utc_now(const char* format) {
   std::time_t t = std::time(nullptr);
   std::tm tm{};
   gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  char buf[64];
+  std::strftime(buf, sizeof buf, format, &tm);
   return buf;
 }
+
+std::string iso_time_now() { return utc_now("%Y-%m-%dT%H:%M:%SZ"); }
 
 static std::string cpu_model() {
   std::ifstream f("/proc/cpuinfo");

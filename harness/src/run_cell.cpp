@@ -49,11 +49,6 @@ void print_metrics(const nlohmann::json& m) {
   fmt::print("  normalised MSE {:.5g}\n", m.at("nmse").get<double>());
 }
 
-Eigen::MatrixXd select_rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), m.cols());
-  for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = m.row(idx[i]);
-  return out;
-}
 
 
 nlohmann::json run_cell(const CellRequest& r) {

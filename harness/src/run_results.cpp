@@ -1,9 +1,14 @@
 #include "octbench/run_results.h"
 
 #include <cmath>
+#include <filesystem>
 #include <map>
+#include <sstream>
 
 #include <fmt/format.h>
+
+#include "octbench/atomic_file.h"
+#include "octbench/reporter.h"
 
 namespace octb {
 namespace {
@@ -103,6 +108,19 @@ ResultTable result_table(const nlohmann::json& run) {
     t.best.push_back(g.at("best").get<bool>());
   }
   return t;
+}
+
+nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run) {
+  aggregate_run(run);
+  const std::filesystem::path d(dir);
+  write_text_atomic((d / "run.json").string(), run.dump(2) + "\n");
+  for (const auto* e : reporters().entries()) {
+    if (e->name == "json") continue;
+    std::ostringstream s;
+    e->create()->report(run, s);
+    write_text_atomic((d / ("table." + e->extension)).string(), s.str());
+  }
+  return run;
 }
 
 }  // namespace octb

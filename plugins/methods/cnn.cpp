@@ -9,6 +9,7 @@
 #include "octbench/architecture.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
+#include "octbench/evaluation.h"
 #include "octbench/method.h"
 #include "octbench/representation.h"
 #include "octbench/trainer.h"
@@ -73,10 +74,10 @@ class CnnMethod : public Method {
     mean_ = x_train.mean(0);  // training-set mean, saved with the model
     x_train -= mean_;
     if (x_val.size(0)) x_val -= mean_;
-    Eigen::MatrixXd y_tr = rows(d.poses(), d.split("train"));
+    Eigen::MatrixXd y_tr = select_rows(d.poses(), d.split("train"));
     lo_ = y_tr.colwise().minCoeff().transpose();
     hi_ = y_tr.colwise().maxCoeff().transpose();
-    auto y_train = scale(y_tr), y_val = scale(rows(d.poses(), d.split("val")));
+    auto y_train = scale(y_tr), y_val = scale(select_rows(d.poses(), d.split("val")));
     std::filesystem::create_directories(ctx.work_dir);
     nets_.clear();
     summary_ = {{"networks", nlohmann::json::array()}};
@@ -182,11 +183,6 @@ class CnnMethod : public Method {
     return x;
   }
 
-  static Eigen::MatrixXd rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx) {
-    Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), m.cols());
-    for (size_t i = 0; i < idx.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = m.row(idx[i]);
-    return out;
-  }
 
   torch::Tensor scale(const Eigen::MatrixXd& y) const {
     auto t = torch::empty({y.rows(), 6}, torch::kFloat32);

@@ -1,5 +1,8 @@
 // Turning predictions into the reported figures (docs/metrics.md).
 #pragma once
+#include <cstdint>
+#include <vector>
+
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
 
@@ -11,6 +14,9 @@ namespace octb {
 ///          orientation: {unit: "deg", ...}, nmse, n}. Position in µm.
 nlohmann::json evaluate_poses(const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
                               const Eigen::VectorXd& label_max);
+
+/// Rows `idx` of `m`.
+Eigen::MatrixXd select_rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx);
 
 /// Per-component max |label| over all rows (0 replaced by 1).
 Eigen::VectorXd label_maxima(const Eigen::MatrixXd& poses);

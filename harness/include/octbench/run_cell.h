@@ -32,7 +32,4 @@ nlohmann::json run_cell(const CellRequest& r);
 /// Prints a metrics block (position / orientation / nmse) to stdout.
 void print_metrics(const nlohmann::json& metrics);
 
-/// Rows `idx` of `m`.
-Eigen::MatrixXd select_rows(const Eigen::MatrixXd& m, const std::vector<int64_t>& idx);
-
 }  // namespace octb

@@ -17,4 +17,8 @@ struct ResultTable {
 };
 ResultTable result_table(const nlohmann::json& run);
 
+/// Aggregates `run` and writes dir/run.json and dir/table.<ext> for every
+/// registered reporter but json, each atomically. Returns the aggregated run.
+nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run);
+
 }  // namespace octb
