@@ -40,7 +40,7 @@ struct Markdown : Reporter {
     for (size_t i = 0; i < t.rows.size(); ++i) {
       out << "|";
       for (size_t j = 0; j < t.rows[i].size(); ++j)
-        out << " " << (t.best[i] && j >= 5 && j % 3 == 2 ? "**" + t.rows[i][j] + "**" : t.rows[i][j]) << " |";
+        out << " " << (t.best[i] && j == 5 ? "**" + t.rows[i][j] + "**" : t.rows[i][j]) << " |";
       out << "\n";
     }
   }
