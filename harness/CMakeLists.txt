@@ -10,6 +10,7 @@ target_sources(octbench_core PRIVATE
   src/png.cpp
   src/npz.cpp
   src/cmd_import.cpp
+  src/import_npz.cpp
   src/trainer.cpp
   src/evaluation.cpp
   src/plot.cpp

@@ -38,6 +38,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
     std::string suite, scale = "paper", out, cells, shard, reporter = "console";
+    std::vector<std::string> dataset_dirs;
     bool resume = false;
   };
   auto a = std::make_shared<Args>();
@@ -47,10 +48,18 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
   sub.add_option("--cells", a->cells, "run only cells whose name matches this glob");
   sub.add_option("--shard", a->shard, "I/N: run the I-th of N deterministic shares of the cells");
   sub.add_option("--reporter", a->reporter, "table printed at the end (console, markdown, csv, latex, json)");
+  sub.add_option("--dataset-dir", a->dataset_dirs, "NAME=DIR: the directory an import dataset reads (repeatable)");
   sub.add_flag("--resume", a->resume, "skip finished cells, resume unfinished ones from their checkpoints");
   return [a, &g] {
     const auto& rep = reporters().at(a->reporter);
-    Suite s = load_suite(a->suite, a->scale);
+    std::map<std::string, std::string> dirs;
+    for (const auto& kv : a->dataset_dirs) {
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw InputError(fmt::format("--dataset-dir '{}' must be NAME=DIR (NAME: a dataset of the suite)", kv));
+      dirs[kv.substr(0, eq)] = kv.substr(eq + 1);
+    }
+    Suite s = load_suite(a->suite, a->scale, dirs);
     std::vector<SuiteCell> cells;
     int64_t shard_i = 1, shard_n = 1;
     if (!a->shard.empty() && (std::sscanf(a->shard.c_str(), "%ld/%ld", &shard_i, &shard_n) != 2 || shard_n < 1 ||
@@ -106,6 +115,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           req.train.device = g.device;
           req.resume = a->resume;
           req.print_epochs = false;
+          const auto& lm = s.datasets.at(c.dataset).label_max;
+          if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
           auto m = run_cell(req);
           rec["status"] = m["status"];
           if (m["status"] == "ok") {

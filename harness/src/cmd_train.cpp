@@ -59,7 +59,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
     std::string dataset, out, method = "cnn", representation = "vol", architecture = "inception", split = "3d";
-    std::vector<std::string> arch_params, repr_params;
+    std::vector<std::string> arch_params, repr_params, method_params;
     std::string time_budget, variant = "paper", label_max;
     int64_t epochs = 0, batch = 15, patience = -1, max_drops = -1;
     double lr = 0;
@@ -75,6 +75,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--split", a->split, "label split 6d | 3d | 1d (cnn)");
   sub.add_option("--arch-param", a->arch_params, "architecture parameter k=v (repeatable)");
   sub.add_option("--repr-param", a->repr_params, "representation parameter k=v (repeatable)");
+  sub.add_option("--method-param", a->method_params, "method parameter k=v (repeatable; methods other than cnn)");
   sub.add_option("--seed", a->seed, "seed (initialisation and shuffling)");
   sub.add_option("--epochs", a->epochs, "epoch budget (default: until the schedule ends)")->check(CLI::NonNegativeNumber);
   sub.add_option("--time-budget", a->time_budget, "wall-clock budget, e.g. 30m (not deterministic)");
@@ -97,6 +98,8 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
       };
       mp = {{"architecture", a->architecture}, {"representation", a->representation}, {"split", a->split},
             {"architecture_params", join(a->arch_params)}, {"representation_params", join(a->repr_params)}};
+    } else {
+      mp = parse_param_assignments(methods().at(a->method).params, a->method_params);
     }
     CellRequest req(a->dataset, a->out);
     req.method = a->method;

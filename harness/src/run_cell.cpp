@@ -97,6 +97,11 @@ nlohmann::json run_cell(const CellRequest& r) {
   out["summary"] = method->training_summary();
   out["metrics"] = evaluate_poses(pred, select_rows(data->poses(), test),
                                   r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
+  auto report = method->prediction_report();
+  if (!report.empty()) {
+    out["metrics"]["failures"] = report.value("failures", 0);
+    out["prediction"] = report;
+  }
   write_text_atomic(metrics_path, out.dump(2) + "\n");
   return out;
 }

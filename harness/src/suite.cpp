@@ -9,6 +9,7 @@
 #include "octbench/architecture.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
+#include "octbench/import.h"
 #include "octbench/method.h"
 #include "octbench/representation.h"
 #include "octbench/simulator.h"
@@ -123,9 +124,50 @@ std::string sanitize(std::string s) {
   return s;
 }
 
+// Cells of a method that is not a CNN (the classical baseline): dataset ×
+// method parameters. Such methods are deterministic, so they run once, with
+// the first seed; architecture and representation do not apply.
+void add_method_cells(Checker& c, Suite& s, const toml::table& t, const toml::node& node, const std::string& method,
+                      const std::vector<int64_t>& seeds, std::set<std::string>& names) {
+  const auto* me = methods().find(method);
+  if (!me) { c.error(t.get("method"), methods().unknown_message(method)); return; }
+  for (const char* k : {"architecture", "representation", "split", "architecture_params", "representation_params", "training"})
+    if (t.get(k)) c.error(t.get(k), fmt::format("'{}' does not apply to method '{}' (it is not a CNN)", k, method));
+  std::map<std::string, const toml::node*> where;
+  auto mp = param_table(c, t.get("method_params"), "method_params", where);
+  std::vector<ParamIssue> issues;
+  resolve_params(me->params, mp, issues);
+  for (const auto& i : issues) c.error(where.count(i.key) ? where[i.key] : t.get("method"), "method '" + method + "': " + i.message);
+  int64_t seed = seeds.empty() ? 1 : seeds.front();
+  if (auto a = t["seeds"].as_array(); a && !a->empty()) seed = (*a)[0].value_or(seed);
+  auto dsets = c.strings(t.get("dataset"), "dataset");
+  if (dsets.empty()) c.error(&node, "[[cells]] needs 'dataset'");
+  std::string kv;
+  for (const auto& [k, v] : mp) kv += (kv.empty() ? "" : ",") + k + "=" + format_value(v);
+  for (const auto& [dn, dnode] : dsets) {
+    if (!s.datasets.count(dn)) {
+      std::string list;
+      for (const auto& [k, v] : s.datasets) list += (list.empty() ? "" : ", ") + k;
+      c.error(dnode, fmt::format("unknown dataset '{}' (defined: {})", dn, list.empty() ? "none" : list));
+      continue;
+    }
+    SuiteCell cell;
+    cell.dataset = dn;
+    cell.method = method;
+    cell.method_params = mp;
+    cell.train.seed = static_cast<uint64_t>(seed);
+    cell.name = sanitize(fmt::format("{}-{}{}-s{}", dn, method, kv.empty() ? "" : "[" + kv + "]", seed));
+    cell.key = {{"dataset", dn}, {"method", method}, {"method_params", kv}, {"architecture", method},
+                {"architecture_params", kv}, {"representation", "features"}, {"representation_params", ""}, {"split", "6d"}};
+    if (!names.insert(cell.name).second) c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
+    else s.cells.push_back(cell);
+  }
+}
+
 }  // namespace
 
-Suite load_suite(const std::string& path, const std::string& scale_name) {
+Suite load_suite(const std::string& path, const std::string& scale_name,
+                 const std::map<std::string, std::string>& dataset_dirs) {
   toml::table root;
   try {
     root = toml::parse_file(path);
@@ -169,7 +211,19 @@ Suite load_suite(const std::string& path, const std::string& scale_name) {
       d.name = std::string(k.str());
       auto t = v.as_table();
       if (!t) { c.error(&v, fmt::format("'datasets.{}' must be a table", d.name)); continue; }
-      c.keys(*t, {"file", "simulate"}, "a dataset");
+      c.keys(*t, {"file", "simulate", "import", "label_max"}, "a dataset");
+      if (const toml::node* lm = t->get("label_max")) {
+        auto arr = lm->as_array();
+        if (arr && arr->size() == 6) {
+          for (const auto& e : *arr) {
+            auto v = e.value<double>();
+            if (!v || *v <= 0) { c.error(&e, "'label_max' entries must be positive numbers"); break; }
+            d.label_max.push_back(*v);
+          }
+        } else {
+          c.error(lm, "'label_max' must be 6 positive numbers (t_x, t_y, t_z, θ_x, θ_y, θ_z)");
+        }
+      }
       if (auto f = (*t)["file"].value<std::string>()) {
         d.file = *f;
         if (!fs::path(d.file).is_absolute()) d.file = (fs::path(path).parent_path() / d.file).lexically_normal().string();
@@ -206,8 +260,32 @@ Suite load_suite(const std::string& path, const std::string& scale_name) {
         d.simulate = {{"marker", marker}, {"count", count}, {"split", split}, {"size", size},
                       {"seed", (*sim)["seed"].value_or(int64_t{1})}, {"occlusion", (*sim)["occlusion"].value_or(false)}};
         dataset_size[d.name] = size;
+      } else if (auto im = (*t)["import"].as_table()) {
+        c.keys(*im, {"dir", "crop", "size", "split", "seed", "limit", "fov_mm"}, "an imported dataset");
+        std::string dir = (*im)["dir"].value_or(std::string());
+        if (dataset_dirs.count(d.name)) dir = dataset_dirs.at(d.name);
+        else if (!dir.empty() && !fs::path(dir).is_absolute()) dir = (fs::path(path).parent_path() / dir).lexically_normal().string();
+        std::error_code ec;
+        if (dir.empty()) c.error(im, fmt::format("dataset '{}': 'import' needs 'dir'", d.name));
+        else if (!fs::is_directory(dir, ec))
+          c.error(im->get("dir") ? im->get("dir") : im, fmt::format("dataset '{}': import directory '{}' does not exist "
+                                                                     "(set it with --dataset-dir {}=DIR)", d.name, dir, d.name));
+        int64_t size = (*im)["size"].value_or(int64_t{64});
+        if (sc.size) size = *sc.size;
+        if (size <= 0 || size > 512) c.error(im->get("size") ? im->get("size") : im, fmt::format("'size' {} must be in [1, 512]", size));
+        std::array<double, 3> split{0.6, 0.2, 0.2};
+        if (auto a = (*im)["split"].as_array()) {
+          if (a->size() != 3) c.error(im->get("split"), "'split' must be [train, val, test] fractions");
+          else for (size_t i = 0; i < 3; ++i) split[i] = (*a)[i].value<double>().value_or(-1);
+          if (split[0] <= 0 || split[2] <= 0 || split[1] < 0) c.error(im->get("split"), "'split' fractions must be positive (val may be 0)");
+        }
+        d.import = {{"dir", dir}, {"crop", (*im)["crop"].value_or(int64_t{8})}, {"size", size}, {"split", split},
+                    {"seed", (*im)["seed"].value_or(int64_t{1})}, {"limit", (*im)["limit"].value_or(int64_t{0})},
+                    {"fov_mm", (*im)["fov_mm"].value_or(3.0)}};
+        if (sc.count) d.import["limit"] = *sc.count;
+        dataset_size[d.name] = size;
       } else {
-        c.error(&v, fmt::format("dataset '{}' needs 'file' or 'simulate'", d.name));
+        c.error(&v, fmt::format("dataset '{}' needs 'file', 'simulate' or 'import'", d.name));
       }
       s.datasets[d.name] = d;
     }
@@ -233,12 +311,11 @@ Suite load_suite(const std::string& path, const std::string& scale_name) {
     for (const auto& node : *cells) {
       auto t = node.as_table();
       if (!t) { c.error(&node, "each [[cells]] entry must be a table"); continue; }
-      c.keys(*t, {"dataset", "method", "architecture", "representation", "split", "seeds", "architecture_params",
+      c.keys(*t, {"dataset", "method", "method_params", "architecture", "representation", "split", "seeds", "architecture_params",
                   "representation_params", "training"}, "[[cells]]");
       const std::string method = (*t)["method"].value_or(std::string("cnn"));
       if (method != "cnn") {
-        if (!methods().find(method)) c.error(t->get("method"), methods().unknown_message(method));
-        else c.error(t->get("method"), fmt::format("method '{}' cannot be run from a suite yet", method));
+        add_method_cells(c, s, *t, node, method, seeds, names);
         continue;
       }
       TrainOptions train = defaults;
@@ -334,12 +411,33 @@ Suite load_suite(const std::string& path, const std::string& scale_name) {
 
 std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_dir) {
   if (!d.file.empty()) return d.file;
-  const std::string text = d.simulate.dump();
+  std::string text = d.simulate.is_null() ? d.import.dump() : d.simulate.dump();
+  if (!d.import.is_null()) {  // the directory's listing is part of the key: new files, new cache entry
+    std::vector<std::string> names;
+    for (const auto& e : fs::directory_iterator(d.import.at("dir").get<std::string>()))
+      if (e.path().extension() == ".npz") names.push_back(e.path().filename().string());
+    std::sort(names.begin(), names.end());
+    for (const auto& n : names) text += n;
+  }
   uint64_t h = 1469598103934665603ull;
   for (unsigned char ch : text) h = (h ^ ch) * 1099511628211ull;
   fs::create_directories(cache_dir);
   const std::string path = (fs::path(cache_dir) / fmt::format("{}-{:012x}.h5", d.name, h & 0xFFFFFFFFFFFFull)).string();
   if (fs::exists(path)) return path;
+  if (!d.import.is_null()) {
+    ImportOptions o(d.import.at("dir").get<std::string>(), path);
+    o.crop = d.import.at("crop");
+    const int64_t size = d.import.at("size");
+    o.size = {size, size, size};
+    o.split = d.import.at("split").get<std::array<double, 3>>();
+    o.seed = d.import.at("seed");
+    o.limit = d.import.at("limit");
+    o.fov = d.import.at("fov_mm");
+    fmt::print("importing dataset '{}' from {} ({}^3) into {}\n", d.name, o.dir, size, path);
+    std::fflush(stdout);
+    import_npz_dir(o);
+    return path;
+  }
   SimulatorOptions o(d.simulate.at("marker").get<std::string>());
   o.occlusion = d.simulate.at("occlusion");
   o.seed = d.simulate.at("seed");

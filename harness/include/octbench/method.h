@@ -41,6 +41,9 @@ class Method {
   virtual nlohmann::json config() const = 0;
   /// Training summary after fit() (epochs, timings, throughput); empty if not trained.
   virtual nlohmann::json training_summary() const { return nlohmann::json::object(); }
+  /// About the last predict() call: volumes the method could not handle
+  /// ({"failures": n, "failed": [{"index", "reason"}...]}); empty if none can fail.
+  virtual nlohmann::json prediction_report() const { return nlohmann::json::object(); }
 };
 
 /// Creates a registered method from user-given parameters (validated).

@@ -14,7 +14,9 @@ namespace octb {
 struct SuiteDataset {
   std::string name;
   std::string file;            // existing dataset, or
-  nlohmann::json simulate;     // simulator settings: marker, count, split [3], size, seed, occlusion
+  nlohmann::json simulate;     // simulator settings: marker, count, split [3], size, seed, occlusion, or
+  nlohmann::json import;       // real volumes: dir, crop, size, split [3 fractions], seed, limit, fov_mm
+  std::vector<double> label_max;  // per-component maxima for the normalised MSE (empty: max |label|)
 };
 
 struct SuiteCell {
@@ -34,9 +36,11 @@ struct Suite {
 
 /// Parses and validates `path` for scale `scale`. Every problem is reported
 /// as "FILE:LINE:COL: message" and all are thrown together as one InputError.
-Suite load_suite(const std::string& path, const std::string& scale);
+/// `dataset_dirs` overrides the directory of import datasets by name (--dataset-dir NAME=DIR).
+Suite load_suite(const std::string& path, const std::string& scale,
+                 const std::map<std::string, std::string>& dataset_dirs = {});
 
-/// Simulates (or finds in `cache_dir`) the dataset; returns its path.
+/// Simulates or imports (or finds in `cache_dir`) the dataset; returns its path.
 std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_dir);
 
 }  // namespace octb

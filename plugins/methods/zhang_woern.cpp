@@ -1,0 +1,386 @@
+// Method "zhang_woern": the classical baseline after Zhang & Wörn (2014):
+// surface (and interface) points per A-scan, rigid registration to a
+// reference acquisition of known pose, and the hexapod-to-OCT transform
+// calibrated on the training split (docs/baseline.md).
+#include <fmt/format.h>
+#include <omp.h>
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/dataset.h"
+#include "octbench/error.h"
+#include "octbench/evaluation.h"
+#include "octbench/feature_registration.h"
+#include "octbench/method.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+using Pose6 = Eigen::Matrix<double, 6, 1>;
+
+struct Registered {
+  bool ok = false;
+  std::string reason;
+  Eigen::Isometry3d ref_to_volume =
+      Eigen::Isometry3d::Identity();  // A: reference -> this volume (OCT frame)
+  double rms_mm = 0;
+  int64_t points = 0, iterations = 0;
+};
+
+class ZhangWoern : public Method {
+ public:
+  explicit ZhangWoern(const Params& p) { set(p); }
+
+  static std::string help() {
+    return "classical baseline: per-A-scan surface points, trimmed ICP to a reference volume, "
+           "hexapod-to-OCT calibration";
+  }
+  static std::vector<ParamSpec> params() {
+    return {ParamSpec::real("threshold_k", 8, 1, 100,
+                            "feature threshold: noise median + k robust sigmas"),
+            ParamSpec::real("min_contrast", 25, 1, 250,
+                            "feature threshold: at least median + this many grey levels"),
+            ParamSpec::integer("max_peaks", 1, 1, 8,
+                               "points per A-scan: 1 = surface, more = also interfaces"),
+            ParamSpec::integer("densify", 4, 1, 16,
+                               "reference surface points per A-scan pitch and axis"),
+            ParamSpec::real("reject_k", 3, 1, 100,
+                            "ICP outliers: farther than reject_k × the median distance ..."),
+            ParamSpec::real("reject_floor_voxels", 1.0, 0.1, 100,
+                            "... and than this many lateral voxels"),
+            ParamSpec::integer("max_iterations", 150, 5, 1000, "ICP iterations"),
+            ParamSpec::integer("min_points", 30, 3, 1000000,
+                               "fewer feature points: registration failure"),
+            ParamSpec::real("max_rms_voxels", 2.0, 0.1, 100,
+                            "RMS above this many lateral voxels: failure"),
+            ParamSpec::integer("calibration_volumes", 600, 3, 1000000,
+                               "training volumes used for the hexapod-to-OCT fit")};
+  }
+
+  nlohmann::json config() const override {
+    return {{"method", "zhang_woern"}, {"params", params_json()}};
+  }
+  nlohmann::json training_summary() const override { return summary_; }
+  nlohmann::json prediction_report() const override { return report_; }
+
+  void fit(const FitContext& ctx) override {
+    const Dataset& d = *ctx.data;
+    const auto& train = d.split("train");
+    if (train.size() < 4)
+      throw InputError(
+          fmt::format("zhang_woern: dataset '{}' has fewer than 4 training volumes", d.path()));
+    const auto t0 = std::chrono::steady_clock::now();
+    shape_ = d.meta().shape;
+    spacing_ = d.meta().spacing_mm;
+    // reference: the training volume closest to the centre of the pose range
+    const Eigen::MatrixXd& poses = d.poses();
+    Eigen::VectorXd range = poses.cwiseAbs().colwise().maxCoeff().transpose();
+    for (Eigen::Index k = 0; k < 6; ++k)
+      if (range(k) == 0) range(k) = 1;
+    double best = 1e300;
+    for (auto i : train) {
+      const double s = (poses.row(i).transpose().cwiseQuotient(range)).squaredNorm();
+      if (s < best) {
+        best = s;
+        ref_index_ = i;
+      }
+    }
+    ref_pose_ = poses.row(ref_index_).transpose();
+    auto vol = d.volume(ref_index_);
+    std::vector<double> depth;
+    PointCloud ref =
+        extract_features(vol.data_ptr<uint8_t>(), shape_, spacing_, features_, nullptr, &depth);
+    if (static_cast<int64_t>(ref.size()) < min_points_)
+      throw InputError(fmt::format(
+          "zhang_woern: the reference volume {} of '{}' has only {} feature points (need {}): "
+          "lower threshold_k or min_contrast",
+          ref_index_, d.path(), ref.size(), min_points_));
+    auto dense = densify_surface(depth, shape_[1], shape_[2], spacing_, densify_, 3 * spacing_[1]);
+    ref.insert(ref.end(), dense.begin(), dense.end());
+    set_reference(std::move(ref));
+
+    // calibration: register training volumes, solve A X = X B
+    std::vector<int64_t> cal;
+    const size_t step =
+        std::max<size_t>(1, train.size() / static_cast<size_t>(calibration_volumes_));
+    for (size_t k = 0; k < train.size() && static_cast<int64_t>(cal.size()) < calibration_volumes_;
+         k += step)
+      if (train[k] != ref_index_) cal.push_back(train[k]);
+    auto regs = register_all(d, cal);
+    std::vector<Eigen::Isometry3d> a, b;
+    std::vector<size_t> used;
+    const Eigen::Isometry3d href_inv = pose_to_isometry(ref_pose_).inverse();
+    int64_t failed = 0;
+    for (size_t k = 0; k < cal.size(); ++k) {
+      if (!regs[k].ok) {
+        ++failed;
+        continue;
+      }
+      a.push_back(regs[k].ref_to_volume);
+      b.push_back(pose_to_isometry(poses.row(cal[k]).transpose()) * href_inv);
+      used.push_back(k);
+    }
+    if (a.size() < 3)
+      throw InputError(
+          fmt::format("zhang_woern: only {} of {} calibration volumes of '{}' registered; "
+                      "check the feature thresholds",
+                      a.size(), cal.size(), d.path()));
+    x_ = solve_ax_xb(a, b);
+    // one robust pass: drop pairs whose residual exceeds 3× the median, solve again
+    std::vector<double> res(a.size());
+    for (size_t k = 0; k < a.size(); ++k) res[k] = residual(a[k], b[k]);
+    std::vector<double> sorted = res;
+    std::nth_element(sorted.begin(),
+                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    const double cut = 3 * sorted[sorted.size() / 2];
+    std::vector<Eigen::Isometry3d> a2, b2;
+    for (size_t k = 0; k < a.size(); ++k)
+      if (res[k] <= cut) {
+        a2.push_back(a[k]);
+        b2.push_back(b[k]);
+      }
+    if (a2.size() >= 3) x_ = solve_ax_xb(a2, b2);
+    fitted_ = true;
+    // training-split error of the calibrated model (what the calibration explains)
+    Eigen::MatrixXd pred(static_cast<Eigen::Index>(used.size()), 6),
+        truth(static_cast<Eigen::Index>(used.size()), 6);
+    for (size_t k = 0; k < used.size(); ++k) {
+      pred.row(static_cast<Eigen::Index>(k)) = to_pose(regs[used[k]].ref_to_volume).transpose();
+      truth.row(static_cast<Eigen::Index>(k)) = poses.row(cal[used[k]]);
+    }
+    mean_pose_ = select_rows(poses, train).colwise().mean().transpose();
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double pos_mae =
+        ((pred.leftCols(3) - truth.leftCols(3)).cwiseAbs().rowwise().mean()).mean() * 1000;
+    const double ori_mae =
+        ((pred.rightCols(3) - truth.rightCols(3)).cwiseAbs().rowwise().mean()).mean();
+    summary_ = {{"reference_index", ref_index_},
+                {"reference_points", reference_->points().size()},
+                {"calibration_volumes", cal.size()},
+                {"calibration_failures", failed},
+                {"calibration_outliers", a.size() - a2.size()},
+                {"calibration_position_mae_um", pos_mae},
+                {"calibration_orientation_mae_deg", ori_mae},
+                {"fit_seconds", secs},
+                {"ms_per_volume", 1000 * secs / static_cast<double>(cal.size() + 1)},
+                {"hexapod_to_oct", iso_json(x_)}};
+    if (ctx.on_epoch) {
+      EpochRecord e;
+      e.epoch = 1;
+      e.train_loss = pos_mae;
+      e.val_loss = pos_mae;
+      e.seconds = secs;
+      ctx.on_epoch(e);
+    }
+  }
+
+  Eigen::MatrixXd predict(const Dataset& d, const std::vector<int64_t>& idx) override {
+    if (!fitted_) throw Error("zhang_woern: predict() before fit() or load()");
+    if (d.meta().shape != shape_)
+      throw InputError(fmt::format(
+          "zhang_woern: dataset '{}' has volumes {}×{}×{}, the model was fitted on {}×{}×{}",
+          d.path(), d.meta().shape[0], d.meta().shape[1], d.meta().shape[2], shape_[0], shape_[1],
+          shape_[2]));
+    auto regs = register_all(d, idx);
+    Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 6);
+    nlohmann::json failed = nlohmann::json::array();
+    std::map<std::string, int64_t> reasons;
+    for (size_t k = 0; k < idx.size(); ++k) {
+      if (regs[k].ok) {
+        out.row(static_cast<Eigen::Index>(k)) = to_pose(regs[k].ref_to_volume).transpose();
+      } else {
+        // a failed registration predicts the training mean pose and is counted, never dropped
+        out.row(static_cast<Eigen::Index>(k)) = mean_pose_.transpose();
+        failed.push_back({{"index", idx[k]}, {"reason", regs[k].reason}});
+        ++reasons[regs[k].reason.substr(0, regs[k].reason.find(':'))];
+      }
+    }
+    report_ = {{"volumes", idx.size()},
+               {"failures", failed.size()},
+               {"failed", failed},
+               {"reasons", reasons},
+               {"ms_per_volume", last_ms_per_volume_},
+               {"fallback", "training mean pose"}};
+    return out;
+  }
+
+  void save(const std::string& dir) const override {
+    fs::create_directories(dir);
+    nlohmann::json j = config();
+    PointCloud pts = reference_->points();
+    std::vector<double> flat;
+    flat.reserve(pts.size() * 3);
+    for (const auto& p : pts) flat.insert(flat.end(), {p.x(), p.y(), p.z()});
+    j["shape"] = shape_;
+    j["spacing_mm"] = spacing_;
+    j["reference_index"] = ref_index_;
+    j["reference_pose"] = std::vector<double>(ref_pose_.data(), ref_pose_.data() + 6);
+    j["mean_pose"] = std::vector<double>(mean_pose_.data(), mean_pose_.data() + 6);
+    j["hexapod_to_oct"] = iso_json(x_);
+    j["reference_points"] = flat;
+    write_text_atomic((fs::path(dir) / "method.json").string(), j.dump() + "\n");
+  }
+
+  void load(const std::string& dir) override {
+    std::ifstream f(fs::path(dir) / "method.json");
+    if (!f) throw InputError(fmt::format("model '{}': method.json is missing", dir));
+    auto j = nlohmann::json::parse(f, nullptr, false);
+    if (j.is_discarded() || j.value("method", "") != "zhang_woern")
+      throw InputError(fmt::format("model '{}': method.json is not a zhang_woern model", dir));
+    try {
+      std::map<std::string, ParamValue> given;
+      for (const auto& [k, v] : j.at("params").items()) {
+        if (v.is_number_integer())
+          given[k] = ParamValue(v.get<int64_t>());
+        else
+          given[k] = ParamValue(v.get<double>());
+      }
+      set(resolve_params_or_throw(params(), given, "zhang_woern model '" + dir + "'"));
+      shape_ = j.at("shape");
+      spacing_ = j.at("spacing_mm");
+      ref_index_ = j.at("reference_index");
+      auto rp = j.at("reference_pose").get<std::vector<double>>(),
+           mp = j.at("mean_pose").get<std::vector<double>>();
+      for (int k = 0; k < 6; ++k) {
+        ref_pose_(k) = rp.at(static_cast<size_t>(k));
+        mean_pose_(k) = mp.at(static_cast<size_t>(k));
+      }
+      auto m = j.at("hexapod_to_oct").get<std::vector<double>>();
+      x_.matrix() = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(m.data());
+      auto flat = j.at("reference_points").get<std::vector<double>>();
+      PointCloud pts;
+      for (size_t k = 0; k + 2 < flat.size(); k += 3)
+        pts.emplace_back(flat[k], flat[k + 1], flat[k + 2]);
+      set_reference(std::move(pts));
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(fmt::format("model '{}': method.json is incomplete ({})", dir, e.what()));
+    }
+    fitted_ = true;
+  }
+
+ private:
+  FeatureOptions features_;
+  IcpOptions icp_;
+  int64_t densify_ = 4, min_points_ = 30, calibration_volumes_ = 600;
+  double max_rms_voxels_ = 2, reject_floor_voxels_ = 1;
+  std::array<int64_t, 3> shape_{0, 0, 0};
+  std::array<double, 3> spacing_{0, 0, 0};
+  int64_t ref_index_ = -1;
+  Pose6 ref_pose_ = Pose6::Zero(), mean_pose_ = Pose6::Zero();
+  Eigen::Isometry3d x_ = Eigen::Isometry3d::Identity();
+  std::unique_ptr<FixedCloud> reference_;
+  bool fitted_ = false;
+  double last_ms_per_volume_ = 0;
+  nlohmann::json summary_ = nlohmann::json::object(), report_ = nlohmann::json::object();
+
+  void set(const Params& p) {
+    features_.threshold_k = p.get_real("threshold_k");
+    features_.min_contrast = p.get_real("min_contrast");
+    features_.max_peaks = p.get_int("max_peaks");
+    densify_ = p.get_int("densify");
+    icp_.reject_k = p.get_real("reject_k");
+    reject_floor_voxels_ = p.get_real("reject_floor_voxels");
+    icp_.max_iterations = p.get_int("max_iterations");
+    min_points_ = p.get_int("min_points");
+    max_rms_voxels_ = p.get_real("max_rms_voxels");
+    calibration_volumes_ = p.get_int("calibration_volumes");
+  }
+  nlohmann::json params_json() const {
+    return {{"threshold_k", features_.threshold_k},
+            {"min_contrast", features_.min_contrast},
+            {"max_peaks", features_.max_peaks},
+            {"densify", densify_},
+            {"reject_k", icp_.reject_k},
+            {"reject_floor_voxels", reject_floor_voxels_},
+            {"max_iterations", icp_.max_iterations},
+            {"min_points", min_points_},
+            {"max_rms_voxels", max_rms_voxels_},
+            {"calibration_volumes", calibration_volumes_}};
+  }
+  static std::vector<double> iso_json(const Eigen::Isometry3d& t) {
+    Eigen::Matrix<double, 4, 4, Eigen::RowMajor> m = t.matrix();
+    return std::vector<double>(m.data(), m.data() + 16);
+  }
+  void set_reference(PointCloud pts) { reference_ = std::make_unique<FixedCloud>(std::move(pts)); }
+
+  // A (reference -> volume, OCT frame) -> hexapod pose: H = X⁻¹ A X H_ref
+  Pose6 to_pose(const Eigen::Isometry3d& a) const {
+    return isometry_to_pose(x_.inverse() * a * x_ * pose_to_isometry(ref_pose_));
+  }
+  // calibration residual of one pair: position (mm) + orientation (rad) of X⁻¹ A X B⁻¹
+  double residual(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) const {
+    const Eigen::Isometry3d e = x_.inverse() * a * x_ * b.inverse();
+    return e.translation().norm() + Eigen::AngleAxisd(e.linear()).angle();
+  }
+
+  Registered register_one(const uint8_t* v) const {
+    Registered r;
+    PointCloud pts = extract_features(v, shape_, spacing_, features_);
+    r.points = static_cast<int64_t>(pts.size());
+    if (r.points < min_points_) {
+      r.reason = fmt::format("too few feature points: {} (need {})", r.points, min_points_);
+      return r;
+    }
+    IcpOptions io = icp_;
+    io.reject_floor_mm = reject_floor_voxels_ * std::max(spacing_[1], spacing_[2]);
+    IcpResult icp = register_icp(pts, *reference_, io);
+    r.rms_mm = icp.rms_mm;
+    r.iterations = icp.iterations;
+    const double max_rms = max_rms_voxels_ * std::max(spacing_[1], spacing_[2]);
+    if (!icp.converged) {
+      r.reason = fmt::format("no convergence: {} iterations, RMS {:.1f} µm", icp.iterations,
+                             icp.rms_mm * 1000);
+      return r;
+    }
+    if (!icp.plausible) {
+      r.reason =
+          fmt::format("implausible rotation: {:.1f}° from the reference (ambiguous partial view?)",
+                      Eigen::AngleAxisd(icp.transform.linear()).angle() * 180 / M_PI);
+      return r;
+    }
+    if (icp.rms_mm > max_rms) {
+      r.reason =
+          fmt::format("poor fit: RMS {:.1f} µm above {:.1f} µm", icp.rms_mm * 1000, max_rms * 1000);
+      return r;
+    }
+    r.ok = true;
+    r.ref_to_volume = icp.transform.inverse();  // ICP maps the volume onto the reference
+    return r;
+  }
+
+  // Registers every volume; reads are sequential, registration runs on the
+  // harness's threads. Each volume is independent, so results do not depend on
+  // the thread count.
+  std::vector<Registered> register_all(const Dataset& d, const std::vector<int64_t>& idx) {
+    std::vector<Registered> out(idx.size());
+    const auto t0 = std::chrono::steady_clock::now();
+    const int64_t chunk = 64;
+    for (size_t start = 0; start < idx.size(); start += chunk) {
+      const size_t end = std::min(idx.size(), start + chunk);
+      std::vector<torch::Tensor> vols;
+      for (size_t k = start; k < end; ++k) vols.push_back(d.volume(idx[k]));
+#pragma omp parallel for schedule(dynamic) num_threads(std::max(1, at::get_num_threads()))
+      for (int64_t k = static_cast<int64_t>(start); k < static_cast<int64_t>(end); ++k)
+        out[static_cast<size_t>(k)] =
+            register_one(vols[static_cast<size_t>(k) - start].data_ptr<uint8_t>());
+    }
+    last_ms_per_volume_ =
+        idx.empty()
+            ? 0
+            : 1000 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+                  static_cast<double>(idx.size());
+    return out;
+  }
+};
+
+}  // namespace
+
+OCTB_REGISTER_METHOD(ZhangWoern, "zhang_woern");
+
+}  // namespace octb
