@@ -42,7 +42,7 @@ TEST_CASE("every built-in plugin is listed by octbench list --json", "[registry]
   using V = std::vector<std::string>;
   CHECK(names("architectures") == V{"inception", "resnet_a", "resnet_b", "resnext"});
   CHECK(names("metrics") == V{"acc", "mae", "mse", "rmae", "rmse"});
-  CHECK(names("methods") == V{"cnn"});
+  CHECK(names("methods") == V{"cnn", "zhang_woern"});
   CHECK(names("reporters") == V{"console", "csv", "json", "latex", "markdown"});
   CHECK(names("representations") == V{"d1", "d3", "m1", "m3", "md", "vol", "vol2d"});
   for (const auto& kind : {"architectures", "representations", "methods", "metrics", "reporters", "datasets"})
