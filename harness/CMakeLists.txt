@@ -11,6 +11,7 @@ target_sources(octbench_core PRIVATE
   src/npz.cpp
   src/cmd_import.cpp
   src/import_npz.cpp
+  src/html_report.cpp
   src/trainer.cpp
   src/evaluation.cpp
   src/plot.cpp

@@ -13,6 +13,7 @@ add_executable(octbench_tests
   test_import.cpp
   test_training.cpp
   test_baseline.cpp
+  test_tables.cpp
   test_suites.cpp
 )
 target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)

@@ -87,7 +87,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     nlohmann::json run{{"schema_version", 1}, {"kind", "octbench.run"}, {"suite", s.name},
                        {"suite_file", fs::absolute(a->suite).string()}, {"description", s.description},
                        {"scale", a->scale}, {"shard", a->shard.empty() ? "1/1" : a->shard},
-                       {"provenance", provenance(at::get_num_threads(), 0, g.device)}, {"cells", nlohmann::json::array()}};
+                       {"provenance", provenance(at::get_num_threads(), 0, g.device)}, {"tables", s.tables},
+                       {"references", s.references}, {"cells", nlohmann::json::array()}};
     fmt::print("suite {} at scale {}: {} cells -> {}\n", s.name, a->scale, cells.size(), out.string());
     std::map<std::string, std::string> dataset_paths;
     int failed = 0;

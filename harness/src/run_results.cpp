@@ -1,5 +1,6 @@
 #include "octbench/run_results.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -8,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "octbench/atomic_file.h"
+#include "octbench/html_report.h"
 #include "octbench/reporter.h"
 
 namespace octb {
@@ -65,6 +67,10 @@ void aggregate_run(nlohmann::json& run) {
     for (const auto& c : run.at("cells"))
       if (c.at("key").dump() == k && c.at("status") == "ok") nm.push_back(c["metrics"]["nmse"].get<double>());
     if (!nm.empty()) g["nmse"] = stats(nm);
+    double vf = 0;
+    for (const auto& c : run.at("cells"))
+      if (c.at("key").dump() == k && c.at("status") == "ok") vf += c["metrics"].value("failures", 0.0);
+    if (vf > 0) g["volume_failures"] = vf / static_cast<double>(nm.size());
     out.push_back(g);
   }
   // best per dataset by position MAE
@@ -80,33 +86,175 @@ void aggregate_run(nlohmann::json& run) {
   run["groups"] = out;
 }
 
+namespace {
+
+// "mean ± std": one seed: std over test samples (the paper's form); several:
+// std across seeds with the 95 % CI in brackets.
+std::string fmt_stat(const nlohmann::json& s, const char* f) {
+  if (s["n"].get<int64_t>() > 1)
+    return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"), s["mean"].get<double>(),
+                       s["std"].get<double>(), s["ci95"].get<double>());
+  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(), s["sample_std"].get<double>());
+}
+
+// A configuration value of a group: a key ("split", "dataset", ...) or one
+// parameter of a parameter list ("architecture_params.link").
+std::string key_value(const nlohmann::json& key, const std::string& name) {
+  const auto dot = name.find('.');
+  if (dot == std::string::npos) return key.contains(name) ? (key[name].is_string() ? key[name].get<std::string>() : key[name].dump()) : "";
+  const std::string list = key.value(name.substr(0, dot), std::string()), want = name.substr(dot + 1) + "=";
+  size_t start = 0;
+  while (start <= list.size()) {
+    size_t end = list.find(',', start);
+    if (end == std::string::npos) end = list.size();
+    const std::string kv = list.substr(start, end - start);
+    if (kv.rfind(want, 0) == 0) return kv.substr(want.size());
+    start = end + 1;
+  }
+  return "";
+}
+
+}  // namespace
+
 ResultTable result_table(const nlohmann::json& run) {
   ResultTable t;
+  t.title = fmt::format("{}: one row per configuration", run.value("suite", std::string("run")));
   t.header = {"dataset", "architecture", "representation", "split", "seeds", "pos. MAE (µm)", "pos. rMAE", "pos. aCC",
-              "orient. MAE (°)", "orient. rMAE", "orient. aCC"};
+              "orient. MAE (°)", "orient. rMAE", "orient. aCC", "nMSE"};
+  bool any_failures = false;
   for (const auto& g : run.at("groups")) {
     const auto& k = g.at("key");
     std::vector<std::string> r{k.at("dataset"), k.at("architecture"), k.at("representation"), k.at("split")};
     const int64_t n = g.contains("position") ? g["position"]["mae"]["n"].get<int64_t>() : 0;
-    r.push_back(g.at("failed").get<int>() ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>()) : std::to_string(n));
+    std::string seeds = g.at("failed").get<int>() ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>()) : std::to_string(n);
+    if (g.contains("volume_failures") && g["volume_failures"].get<double>() > 0) {
+      seeds += fmt::format(", {:g} vol. failed", g["volume_failures"].get<double>());
+      any_failures = true;
+    }
+    r.push_back(seeds);
     for (const char* part : {"position", "orientation"}) {
       if (!g.contains(part)) { r.insert(r.end(), {"failed", "", ""}); continue; }
       const auto& p = g[part];
-      auto fmt_err = [&](const nlohmann::json& s, const char* f) {
-        // one seed: mean ± std over test samples (the paper's form); several: mean ± std across seeds [95 % CI]
-        if (s["n"].get<int64_t>() > 1)
-          return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"), s["mean"].get<double>(),
-                             s["std"].get<double>(), s["ci95"].get<double>());
-        return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(), s["sample_std"].get<double>());
-      };
       const bool pos = std::string(part) == "position";
-      r.push_back(fmt_err(p["mae"], pos ? "{:.2f}" : "{:.3f}"));
-      r.push_back(fmt_err(p["rmae"], "{:.3f}"));
+      r.push_back(fmt_stat(p["mae"], pos ? "{:.2f}" : "{:.3f}"));
+      r.push_back(fmt_stat(p["rmae"], "{:.3f}"));
       r.push_back(fmt::format("{:.4f}", p["acc"]["mean"].get<double>()));
     }
+    r.push_back(g.contains("nmse") ? fmt::format("{:.5f}", g["nmse"]["mean"].get<double>()) : "");
     t.rows.push_back(r);
-    t.best.push_back(g.at("best").get<bool>());
+    std::vector<bool> b(r.size(), false);
+    b[5] = g.at("best").get<bool>();
+    t.bold.push_back(b);
   }
+  for (const auto& ref : run.value("references", nlohmann::json::array())) {
+    std::vector<std::string> r(t.header.size(), "");
+    r[0] = ref.value("dataset", std::string());
+    r[1] = ref.value("label", std::string("reference")) + " (literature)";
+    r[2] = ref.value("representation", std::string());
+    r[3] = ref.value("split", std::string());
+    if (ref.contains("position_mae_um")) r[5] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
+    if (ref.contains("orientation_mae_deg")) r[8] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
+    if (ref.contains("nmse")) r[11] = fmt::format("{:.5f}", ref["nmse"].get<double>());
+    t.rows.push_back(r);
+    t.bold.emplace_back(r.size(), false);
+    t.notes.push_back(fmt::format("{} (literature): {}", ref.value("label", std::string("reference")),
+                                  ref.value("source", std::string("not measured by this run"))));
+  }
+  t.notes.push_back("bold: best position MAE per dataset; ± is the std over test samples (one seed) or across seeds with [95 % CI]");
+  if (any_failures) t.notes.push_back("vol. failed: volumes a method could not register, predicted as the training mean and counted");
+  return t;
+}
+
+std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
+  std::vector<ResultTable> out;
+  for (const auto& spec : run.value("tables", nlohmann::json::array())) {
+    ResultTable t;
+    t.title = spec.value("title", std::string("table"));
+    const std::string col_key = spec.at("columns"), row_key = spec.value("rows", std::string());
+    const nlohmann::json where = spec.value("where", nlohmann::json::object());
+    std::vector<const nlohmann::json*> groups;
+    for (const auto& g : run.at("groups")) {
+      bool ok = true;
+      for (const auto& [k, v] : where.items()) ok &= key_value(g.at("key"), k) == v.get<std::string>();
+      if (ok) groups.push_back(&g);
+    }
+    auto values = [&](const std::string& key, const char* order_name) {
+      std::vector<std::string> v;
+      if (spec.contains(order_name)) {
+        for (const auto& x : spec[order_name]) v.push_back(x);
+        return v;
+      }
+      for (const auto* g : groups) {
+        const auto x = key_value(g->at("key"), key);
+        if (std::find(v.begin(), v.end(), x) == v.end()) v.push_back(x);
+      }
+      return v;
+    };
+    const auto cols = values(col_key, "order");
+    const auto rows = row_key.empty() ? std::vector<std::string>{""} : values(row_key, "row_order");
+    std::vector<std::string> col_labels = cols, row_labels = rows;
+    if (spec.contains("labels")) col_labels = spec["labels"].get<std::vector<std::string>>();
+    if (spec.contains("row_labels")) row_labels = spec["row_labels"].get<std::vector<std::string>>();
+    std::vector<std::string> parts = spec.value("parts", std::vector<std::string>{"position", "orientation"});
+    const size_t label_cols = row_key.empty() ? 1 : 2;
+    t.spans.emplace_back("", label_cols);
+    for (size_t c = 0; c < label_cols; ++c) t.header.push_back("");
+    for (const auto& part : parts) {
+      t.spans.emplace_back(part == "position" ? "Position" : "Orientation", cols.size());
+      for (const auto& l : col_labels) t.header.push_back(l);
+    }
+    auto find = [&](const std::string& row, const std::string& col) -> const nlohmann::json* {
+      for (const auto* g : groups)
+        if (key_value(g->at("key"), col_key) == col && (row_key.empty() || key_value(g->at("key"), row_key) == row)) return g;
+      return nullptr;
+    };
+    for (size_t ri = 0; ri < rows.size(); ++ri) {
+      for (const char* m : {"mae", "rmae", "acc"}) {
+        std::vector<std::string> r;
+        if (!row_key.empty()) r.push_back(std::string(m) == "mae" ? row_labels[ri] : "");
+        r.push_back(std::string(m) == "mae" ? "MAE" : std::string(m) == "rmae" ? "rMAE" : "aCC");
+        std::vector<bool> b(r.size(), false);
+        for (const auto& part : parts) {
+          const bool pos = part == "position";
+          std::vector<double> v;
+          const size_t first = r.size();
+          for (const auto& col : cols) {
+            const auto* g = find(rows[ri], col);
+            if (!g || !g->contains(part)) {
+              r.push_back("–");
+              v.push_back(std::nan(""));
+              continue;
+            }
+            const auto& s = (*g)[part][m];
+            v.push_back(s["mean"].get<double>());
+            if (std::string(m) == "acc") r.push_back(fmt::format("{:.4f}", s["mean"].get<double>()));
+            else if (std::string(m) == "mae") r.push_back(fmt_stat(s, pos ? "{:.2f}" : "{:.3f}") + (pos ? " µm" : "°"));
+            else r.push_back(fmt_stat(s, "{:.3f}"));
+          }
+          // the best of the row: lowest error, highest correlation
+          size_t best = v.size();
+          for (size_t c = 0; c < v.size(); ++c) {
+            if (std::isnan(v[c])) continue;
+            if (best == v.size() || (std::string(m) == "acc" ? v[c] > v[best] : v[c] < v[best])) best = c;
+          }
+          for (size_t c = 0; c < v.size(); ++c) b.push_back(c == best && v.size() > 1);
+          (void)first;
+        }
+        t.rows.push_back(r);
+        t.bold.push_back(b);
+      }
+    }
+    t.notes.push_back(spec.value("caption", std::string()));
+    if (t.notes.back().empty()) t.notes.pop_back();
+    t.notes.push_back("bold: best of each row; MAE ± std over test samples (one seed) or across seeds [95 % CI]");
+    out.push_back(t);
+  }
+  return out;
+}
+
+std::vector<ResultTable> all_tables(const nlohmann::json& run) {
+  std::vector<ResultTable> t{result_table(run)};
+  for (auto& x : layout_tables(run)) t.push_back(std::move(x));
   return t;
 }
 
@@ -120,6 +268,7 @@ nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run) {
     e->create()->report(run, s);
     write_text_atomic((d / ("table." + e->extension)).string(), s.str());
   }
+  write_text_atomic((d / "report.html").string(), html_report(dir, run));
   return run;
 }
 

@@ -164,6 +164,89 @@ void add_method_cells(Checker& c, Suite& s, const toml::table& t, const toml::no
   }
 }
 
+// [[tables]] and [[references]]: checked here, rendered by the reporters.
+void parse_tables(Checker& c, const toml::table& root, Suite& s) {
+  static const std::set<std::string> plain{"dataset", "method", "architecture", "representation", "split"};
+  auto key_ok = [&](const std::string& k) {
+    if (plain.count(k)) return true;
+    for (const char* p : {"architecture_params.", "representation_params.", "method_params."})
+      if (k.rfind(p, 0) == 0 && k.size() > std::string(p).size()) return true;
+    return false;
+  };
+  const char* key_help = "dataset, method, architecture, representation, split, or architecture_params.NAME, "
+                         "representation_params.NAME, method_params.NAME";
+  if (const toml::node* n = root.get("tables")) {
+    auto arr = n->as_array();
+    if (!arr) { c.error(n, "'tables' must be an array of tables ([[tables]])"); return; }
+    for (const auto& e : *arr) {
+      auto t = e.as_table();
+      if (!t) { c.error(&e, "each [[tables]] entry must be a table"); continue; }
+      c.keys(*t, {"title", "caption", "columns", "order", "labels", "rows", "row_order", "row_labels", "parts", "where"}, "[[tables]]");
+      nlohmann::json j;
+      j["title"] = (*t)["title"].value_or(std::string("table"));
+      if (auto cap = (*t)["caption"].value<std::string>()) j["caption"] = *cap;
+      auto cols = (*t)["columns"].value<std::string>();
+      if (!cols) c.error(&e, fmt::format("[[tables]] needs 'columns' ({})", key_help));
+      else if (!key_ok(*cols)) c.error(t->get("columns"), fmt::format("unknown column key '{}' (keys: {})", *cols, key_help));
+      else j["columns"] = *cols;
+      if (auto r = (*t)["rows"].value<std::string>()) {
+        if (!key_ok(*r)) c.error(t->get("rows"), fmt::format("unknown row key '{}' (keys: {})", *r, key_help));
+        else j["rows"] = *r;
+      }
+      for (const char* k : {"order", "labels", "row_order", "row_labels", "parts"}) {
+        auto v = c.strings(t->get(k), k);
+        if (!t->get(k)) continue;
+        std::vector<std::string> list;
+        for (const auto& [x, node] : v) list.push_back(x);
+        j[k] = list;
+      }
+      for (const auto& [x, node] : c.strings(t->get("parts"), "parts"))
+        if (x != "position" && x != "orientation") c.error(node, fmt::format("unknown part '{}' (parts: position, orientation)", x));
+      auto same_size = [&](const char* a, const char* b) {
+        if (j.contains(a) && j.contains(b) && j[a].size() != j[b].size())
+          c.error(t->get(b), fmt::format("'{}' has {} entries but '{}' has {}", b, j[b].size(), a, j[a].size()));
+        if (!j.contains(a) && j.contains(b)) c.error(t->get(b), fmt::format("'{}' needs '{}' (the values it labels)", b, a));
+      };
+      same_size("order", "labels");
+      same_size("row_order", "row_labels");
+      if (const toml::node* w = t->get("where")) {
+        auto wt = w->as_table();
+        if (!wt) c.error(w, "'where' must be a table of key = value");
+        else {
+          nlohmann::json wj = nlohmann::json::object();
+          for (const auto& [k, v] : *wt) {
+            if (!key_ok(std::string(k.str()))) c.error(&v, fmt::format("unknown key '{}' in 'where' (keys: {})", k.str(), key_help));
+            if (auto sv = v.value<std::string>()) wj[std::string(k.str())] = *sv;
+            else c.error(&v, "'where' values must be strings");
+          }
+          j["where"] = wj;
+        }
+      }
+      s.tables.push_back(j);
+    }
+  }
+  if (const toml::node* n = root.get("references")) {
+    auto arr = n->as_array();
+    if (!arr) { c.error(n, "'references' must be an array of tables ([[references]])"); return; }
+    for (const auto& e : *arr) {
+      auto t = e.as_table();
+      if (!t) { c.error(&e, "each [[references]] entry must be a table"); continue; }
+      c.keys(*t, {"label", "source", "dataset", "representation", "split", "nmse", "position_mae_um", "orientation_mae_deg"},
+             "[[references]]");
+      nlohmann::json j;
+      for (const char* k : {"label", "source", "dataset", "representation", "split"})
+        if (auto v = (*t)[k].value<std::string>()) j[k] = *v;
+      for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg"})
+        if (const toml::node* x = t->get(k)) {
+          if (auto v = x->value<double>()) j[k] = *v;
+          else c.error(x, fmt::format("'{}' must be a number", k));
+        }
+      if (!j.contains("label")) c.error(&e, "[[references]] needs 'label'");
+      s.references.push_back(j);
+    }
+  }
+}
+
 }  // namespace
 
 Suite load_suite(const std::string& path, const std::string& scale_name,
@@ -178,7 +261,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
   Checker c{path, {}};
   Suite s;
   s.path = path;
-  c.keys(root, {"name", "description", "seeds", "training", "datasets", "cells", "scales"}, "the suite");
+  c.keys(root, {"name", "description", "seeds", "training", "datasets", "cells", "scales", "tables", "references"}, "the suite");
   s.name = root["name"].value_or(fs::path(path).stem().string());
   s.description = root["description"].value_or(std::string());
 
@@ -401,6 +484,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
       }
     }
   }
+  parse_tables(c, root, s);
   if (!c.errors.empty()) {
     std::string msg = fmt::format("{} problem{} in suite:", c.errors.size(), c.errors.size() == 1 ? "" : "s");
     for (const auto& e : c.errors) msg += "\n  " + e;

@@ -1,6 +1,8 @@
 // Reporters: the run's comparison table as console text, Markdown, CSV, LaTeX
 // or the canonical JSON. The best entry per dataset (lowest position MAE) is
 // marked as in the paper: bold (Markdown, LaTeX) or '*' (console, CSV column).
+// Besides the one-row-per-configuration table, a suite's [[tables]] come out
+// in the paper's layouts (metric rows, one column per configuration value).
 #include <algorithm>
 
 #include <fmt/format.h>
@@ -11,43 +13,90 @@
 namespace octb {
 namespace {
 
+// Column labels with the spanning header folded in ("Position 6D Label"), for
+// formats without spanning cells.
+std::vector<std::string> flat_header(const ResultTable& t) {
+  std::vector<std::string> h = t.header;
+  size_t c = 0;
+  for (const auto& [label, n] : t.spans) {
+    for (size_t k = 0; k < n && c < h.size(); ++k, ++c)
+      if (!label.empty()) h[c] = label + " " + h[c];
+  }
+  return h;
+}
+
 struct Console : Reporter {
-  static std::string help() { return "aligned text table for a terminal"; }
+  static std::string help() { return "aligned text tables for a terminal"; }
   void report(const nlohmann::json& run, std::ostream& out) override {
-    auto t = result_table(run);
-    std::vector<size_t> w(t.header.size());
-    for (size_t i = 0; i < w.size(); ++i) w[i] = t.header[i].size();
-    for (const auto& r : t.rows) for (size_t i = 0; i < r.size(); ++i) w[i] = std::max(w[i], r[i].size());
-    auto line = [&](const std::vector<std::string>& r, bool star) {
-      std::string s = star ? "* " : "  ";
-      for (size_t i = 0; i < r.size(); ++i) s += fmt::format("{:<{}}  ", r[i], w[i]);
-      out << s << "\n";
-    };
     out << fmt::format("suite {} ({} cells)\n", run.value("suite", std::string("?")), run.at("cells").size());
-    line(t.header, false);
-    for (size_t i = 0; i < t.rows.size(); ++i) line(t.rows[i], t.best[i]);
-    out << "* best position MAE per dataset; ± is the std over test samples (one seed) or across seeds with [95 % CI]\n";
+    for (const auto& t : all_tables(run)) {
+      std::vector<std::vector<std::string>> cells;
+      for (size_t i = 0; i < t.rows.size(); ++i) {
+        std::vector<std::string> r = t.rows[i];
+        for (size_t j = 0; j < r.size(); ++j)
+          if (t.bold[i][j]) r[j] = "*" + r[j];
+        cells.push_back(r);
+      }
+      std::vector<size_t> w(t.header.size());
+      auto len = [](const std::string& s) {  // display width: UTF-8 continuation bytes do not count
+        size_t n = 0;
+        for (unsigned char ch : s) n += (ch & 0xC0) != 0x80;
+        return n;
+      };
+      for (size_t i = 0; i < w.size(); ++i) w[i] = len(t.header[i]);
+      for (const auto& r : cells) for (size_t i = 0; i < r.size() && i < w.size(); ++i) w[i] = std::max(w[i], len(r[i]));
+      auto line = [&](const std::vector<std::string>& r) {
+        std::string s = " ";
+        for (size_t i = 0; i < r.size(); ++i) s += " " + r[i] + std::string(w[i] - std::min(w[i], len(r[i])) + 1, ' ');
+        while (!s.empty() && s.back() == ' ') s.pop_back();
+        out << s << "\n";
+      };
+      out << "\n" << t.title << "\n";
+      if (!t.spans.empty()) {
+        std::string s = " ";
+        size_t c = 0;
+        for (const auto& [label, n] : t.spans) {
+          size_t width = 0;
+          for (size_t k = 0; k < n; ++k) width += w[c + k] + 2;
+          c += n;
+          s += " " + label + std::string(width - std::min(width, len(label)) - 1, ' ');
+        }
+        while (!s.empty() && s.back() == ' ') s.pop_back();
+        out << s << "\n";
+      }
+      line(t.header);
+      for (const auto& r : cells) line(r);
+      for (const auto& n : t.notes) out << "  " << (n.rfind("bold:", 0) == 0 ? "*" + n.substr(5) : n) << "\n";
+    }
   }
 };
 
 struct Markdown : Reporter {
-  static std::string help() { return "GitHub Markdown table"; }
+  static std::string help() { return "GitHub Markdown tables"; }
   void report(const nlohmann::json& run, std::ostream& out) override {
-    auto t = result_table(run);
-    out << "| " << fmt::format("{}", fmt::join(t.header, " | ")) << " |\n|";
-    for (size_t i = 0; i < t.header.size(); ++i) out << "---|";
-    out << "\n";
-    for (size_t i = 0; i < t.rows.size(); ++i) {
-      out << "|";
-      for (size_t j = 0; j < t.rows[i].size(); ++j)
-        out << " " << (t.best[i] && j == 5 ? "**" + t.rows[i][j] + "**" : t.rows[i][j]) << " |";
+    bool first = true;
+    for (const auto& t : all_tables(run)) {
+      if (!first) out << "\n";
+      first = false;
+      out << "**" << t.title << "**\n\n";
+      const auto h = flat_header(t);
+      out << "| " << fmt::format("{}", fmt::join(h, " | ")) << " |\n|";
+      for (size_t i = 0; i < h.size(); ++i) out << "---|";
       out << "\n";
+      for (size_t i = 0; i < t.rows.size(); ++i) {
+        out << "|";
+        for (size_t j = 0; j < t.rows[i].size(); ++j)
+          out << " " << (t.bold[i][j] && !t.rows[i][j].empty() ? "**" + t.rows[i][j] + "**" : t.rows[i][j]) << " |";
+        out << "\n";
+      }
+      out << "\n";
+      for (const auto& n : t.notes) out << "_" << n << "_\n";
     }
   }
 };
 
 struct Csv : Reporter {
-  static std::string help() { return "comma-separated values, one row per configuration"; }
+  static std::string help() { return "comma-separated values, one row per configuration (the paper layouts are in the other formats)"; }
   void report(const nlohmann::json& run, std::ostream& out) override {
     auto t = result_table(run);
     auto q = [](const std::string& s) { return s.find(',') == std::string::npos ? s : "\"" + s + "\""; };
@@ -59,15 +108,14 @@ struct Csv : Reporter {
     for (size_t i = 0; i < t.rows.size(); ++i) {
       line.clear();
       for (const auto& x : t.rows[i]) line += (line.empty() ? "" : ",") + q(x);
-      out << line << "," << (t.best[i] ? "1" : "0") << "\n";
+      out << line << "," << (t.bold[i][5] ? "1" : "0") << "\n";
     }
   }
 };
 
 struct Latex : Reporter {
-  static std::string help() { return "LaTeX tabular (booktabs)"; }
+  static std::string help() { return "LaTeX tabulars (booktabs), spanning Position / Orientation headers"; }
   void report(const nlohmann::json& run, std::ostream& out) override {
-    auto t = result_table(run);
     auto esc = [](std::string s) {
       std::string o;
       for (char c : s) {
@@ -78,19 +126,35 @@ struct Latex : Reporter {
       while ((p = o.find("±")) != std::string::npos) o.replace(p, std::string("±").size(), "$\\pm$");
       while ((p = o.find("µ")) != std::string::npos) o.replace(p, std::string("µ").size(), "$\\mu$");
       while ((p = o.find("°")) != std::string::npos) o.replace(p, std::string("°").size(), "$^\\circ$");
+      while ((p = o.find("–")) != std::string::npos) o.replace(p, std::string("–").size(), "--");
       return o;
     };
-    out << "\\begin{tabular}{" << std::string(t.header.size(), 'l') << "}\n\\toprule\n";
-    for (size_t i = 0; i < t.header.size(); ++i) out << (i ? " & " : "") << esc(t.header[i]);
-    out << " \\\\\n\\midrule\n";
-    for (size_t i = 0; i < t.rows.size(); ++i) {
-      for (size_t j = 0; j < t.rows[i].size(); ++j) {
-        const std::string c = esc(t.rows[i][j]);
-        out << (j ? " & " : "") << (t.best[i] && j == 5 ? "\\textbf{" + c + "}" : c);
+    bool first = true;
+    for (const auto& t : all_tables(run)) {
+      if (!first) out << "\n";
+      first = false;
+      out << "% " << esc(t.title) << "\n";
+      out << "\\begin{tabular}{" << std::string(t.header.size(), 'l') << "}\n\\toprule\n";
+      if (!t.spans.empty()) {
+        bool f = true;
+        for (const auto& [label, n] : t.spans) {
+          out << (f ? "" : " & ") << (label.empty() ? std::string(n > 1 ? std::string(n - 1, '&') : "")
+                                                   : fmt::format("\\multicolumn{{{}}}{{c}}{{{}}}", n, esc(label)));
+          f = false;
+        }
+        out << " \\\\\n";
       }
-      out << " \\\\\n";
+      for (size_t i = 0; i < t.header.size(); ++i) out << (i ? " & " : "") << esc(t.header[i]);
+      out << " \\\\\n\\midrule\n";
+      for (size_t i = 0; i < t.rows.size(); ++i) {
+        for (size_t j = 0; j < t.rows[i].size(); ++j) {
+          const std::string c = esc(t.rows[i][j]);
+          out << (j ? " & " : "") << (t.bold[i][j] && !c.empty() ? "\\textbf{" + c + "}" : c);
+        }
+        out << " \\\\\n";
+      }
+      out << "\\bottomrule\n\\end{tabular}\n";
     }
-    out << "\\bottomrule\n\\end{tabular}\n";
   }
 };
 

@@ -1,5 +1,9 @@
 // The canonical run JSON (run.json, schema_version 1) and its aggregation.
 #pragma once
+#include <string>
+#include <utility>
+#include <vector>
+
 #include <nlohmann/json.hpp>
 
 namespace octb {
@@ -9,16 +13,32 @@ namespace octb {
 /// (Student t). Adds run["groups"] and marks the best group per dataset.
 void aggregate_run(nlohmann::json& run);
 
-/// The table every reporter renders: a header row and one row per group.
+/// A table as reporters render it: an optional spanning header row (label,
+/// number of columns), the column header, the rows, and which cells are bold
+/// (the best entry, as the paper marks it).
 struct ResultTable {
+  std::string title;
+  std::vector<std::pair<std::string, size_t>> spans;
   std::vector<std::string> header;
   std::vector<std::vector<std::string>> rows;
-  std::vector<bool> best;  // per row: lowest position MAE on its dataset
+  std::vector<std::vector<bool>> bold;
+  std::vector<std::string> notes;
 };
+
+/// One row per configuration: every group of the run, plus the suite's
+/// literature reference rows. The best position MAE per dataset is bold.
 ResultTable result_table(const nlohmann::json& run);
 
+/// The suite's [[tables]] in the paper's layouts (docs/suites.md): metric rows
+/// (MAE, rMAE, aCC) per part, one column per value of a configuration key,
+/// optional row groups; the best entry of each row is bold.
+std::vector<ResultTable> layout_tables(const nlohmann::json& run);
+
+/// result_table() followed by layout_tables().
+std::vector<ResultTable> all_tables(const nlohmann::json& run);
+
 /// Aggregates `run` and writes dir/run.json and dir/table.<ext> for every
-/// registered reporter but json, each atomically. Returns the aggregated run.
+/// registered reporter but json, and report.html, each atomically. Returns the aggregated run.
 nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run);
 
 }  // namespace octb

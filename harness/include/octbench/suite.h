@@ -32,6 +32,8 @@ struct Suite {
   std::string name, description, path;
   std::map<std::string, SuiteDataset> datasets;
   std::vector<SuiteCell> cells;
+  nlohmann::json tables = nlohmann::json::array();      // [[tables]]: paper-layout tables (docs/suites.md)
+  nlohmann::json references = nlohmann::json::array();  // [[references]]: literature rows for the tables
 };
 
 /// Parses and validates `path` for scale `scale`. Every problem is reported
