@@ -117,6 +117,47 @@ training = { lr = 1000.0 }
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
 }
 
+TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupted run", "[suites]") {
+  auto d = octb_test::scratch_dir("suite-kill");
+  auto p = write_suite(d, R"(name = "k"
+[training]
+epochs = 4
+[datasets.b]
+simulate = { marker = "B", count = 40, split = [30, 5, 5], size = 32, seed = 5 }
+[[cells]]
+dataset = "b"
+representation = ["md", "vol"]
+architecture_params = { width = 0.25 }
+)");
+  auto straight = octbench("--threads 1 run " + p.string() + " --out " + (d / "straight").string());
+  REQUIRE(straight.rc == 0);
+  // kill -9 once the second cell has written its first checkpoint
+  const fs::path killed = d / "killed";
+  const std::string second = (killed / "cells" / "b-inception-vol-3d-s1" / "checkpoint-0.pt").string();
+  auto r = octb_test::run("env -u OCTBENCH_PLUGIN_PATH " + std::string(OCTB_BINARY) + " --threads 1 run " + p.string() +
+                          " --out " + killed.string() + " > /dev/null & pid=$!; for i in $(seq 1 600); do [ -f " + second +
+                          " ] && break; sleep 0.1; done; kill -9 $pid; wait $pid; echo killed");
+  REQUIRE_THAT(r.output, Catch::Contains("killed"));
+  REQUIRE(fs::exists(second));
+  auto partial = nlohmann::json::parse(octb_test::read_file(killed / "run.json"));
+  REQUIRE(partial["cells"].size() == 1);  // the first cell's results survived the kill
+  auto resumed = octbench("--threads 1 run " + p.string() + " --out " + killed.string() + " --resume");
+  INFO(resumed.output);
+  REQUIRE(resumed.rc == 0);
+  CHECK_THAT(resumed.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
+  auto a = nlohmann::json::parse(octb_test::read_file(d / "straight" / "run.json"));
+  auto b = nlohmann::json::parse(octb_test::read_file(killed / "run.json"));
+  REQUIRE(a["cells"].size() == 2);
+  REQUIRE(b["cells"].size() == 2);
+  for (size_t i = 0; i < 2; ++i) {
+    CHECK(a["cells"][i]["name"] == b["cells"][i]["name"]);
+    CHECK(a["cells"][i]["metrics"]["position"]["mae"]["mean"].get<double>() ==
+          b["cells"][i]["metrics"]["position"]["mae"]["mean"].get<double>());
+    CHECK(a["cells"][i]["metrics"]["orientation"]["mae"]["mean"].get<double>() ==
+          b["cells"][i]["metrics"]["orientation"]["mae"]["mean"].get<double>());
+  }
+}
+
 // A hand-made run.json: one configuration with three seeds of position MAE.
 static void write_run(const fs::path& dir, const std::vector<double>& pos_mae, const std::string& suite = "t",
                       int first_seed = 1) {
