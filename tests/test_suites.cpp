@@ -231,3 +231,32 @@ architecture_params = { width = 0.25 }
   for (const auto& c : merged["cells"]) m[c["name"]] = c["metrics"].dump();
   CHECK(a == m);
 }
+
+TEST_CASE("the real needle suite runs at smoke scale with its literature reference row", "[suites][real]") {
+  const std::string src = octb_test::shared_dir() + "/data/oct-needle-laves2020/volumes";
+  if (!fs::is_directory(src)) {
+    WARN("the needle data is not at " + src);
+    return;
+  }
+  auto d = octb_test::scratch_dir("suite-needle");
+  const std::string suite = std::string(OCTB_TEST_SOURCE_DIR) + "/suites/real/needle.toml";
+  auto r = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY +
+                          " --threads 2 run " + suite + " --scale smoke --dataset-dir needle=" + src + " --out run");
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto run = nlohmann::json::parse(octb_test::read_file(d / "run" / "run.json"));
+  REQUIRE(run["cells"].size() == 6);
+  for (const auto& c : run["cells"]) {
+    REQUIRE(c["status"] == "ok");
+    REQUIRE(c["metrics"]["label_max"] == nlohmann::json({1, 1, 0.6, 6, 6, 8}));
+  }
+  const std::string table = octb_test::read_file(d / "run" / "table.txt");
+  CHECK_THAT(table, Catch::Contains("(literature)"));
+  CHECK_THAT(table, Catch::Contains("0.00212"));
+  CHECK_THAT(table, Catch::Contains("Needle tip, 6D pose: 3D CNNs vs feature registration"));
+  // the import was cached under the working directory and is reused
+  auto again = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY + " --threads 2 run " +
+                              suite + " --scale smoke --dataset-dir needle=" + src + " --out run2 --cells 'needle-zhang*'");
+  REQUIRE(again.rc == 0);
+  CHECK_THAT(again.output, !Catch::Contains("importing dataset"));
+}

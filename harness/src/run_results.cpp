@@ -175,7 +175,12 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
     std::vector<const nlohmann::json*> groups;
     for (const auto& g : run.at("groups")) {
       bool ok = true;
-      for (const auto& [k, v] : where.items()) ok &= key_value(g.at("key"), k) == v.get<std::string>();
+      for (const auto& [k, v] : where.items()) {
+        const std::string x = key_value(g.at("key"), k);
+        bool any = false;
+        for (const auto& w : v) any |= w.get<std::string>() == x;  // any of the listed values
+        ok &= any;
+      }
       if (ok) groups.push_back(&g);
     }
     auto values = [&](const std::string& key, const char* order_name) {

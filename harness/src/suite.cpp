@@ -216,8 +216,12 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
           nlohmann::json wj = nlohmann::json::object();
           for (const auto& [k, v] : *wt) {
             if (!key_ok(std::string(k.str()))) c.error(&v, fmt::format("unknown key '{}' in 'where' (keys: {})", k.str(), key_help));
-            if (auto sv = v.value<std::string>()) wj[std::string(k.str())] = *sv;
-            else c.error(&v, "'where' values must be strings");
+            if (auto sv = v.value<std::string>()) wj[std::string(k.str())] = nlohmann::json::array({*sv});
+            else if (v.as_array()) {
+              nlohmann::json any = nlohmann::json::array();
+              for (const auto& [x, xn] : c.strings(&v, "where")) any.push_back(x);
+              wj[std::string(k.str())] = any;
+            } else c.error(&v, "'where' values must be strings or arrays of strings (any of)");
           }
           j["where"] = wj;
         }

@@ -43,12 +43,23 @@ PointCloud extract_features(const uint8_t* v, const std::array<int64_t, 3>& shap
   const double thr = nf.threshold;
   const int64_t stride = Y * X;
   std::vector<double> first(static_cast<size_t>(Y * X), std::nan(""));
+  // A bright band across most A-scans at the top (a probe reflection left by
+  // the crop) is not a surface: the search starts below it.
+  int64_t z0 = 0;
+  while (z0 < Z) {
+    int64_t bright = 0;
+    for (int64_t i = 0; i < Y * X; ++i) bright += v[z0 * stride + i] > thr;
+    if (bright * 2 < Y * X) break;
+    ++z0;
+  }
+  // ... and the sample right under such a band may still hold its tail
+  if (z0 > 0 && z0 < Z) ++z0;
   PointCloud deeper;
   for (int64_t y = 0; y < Y; ++y) {
     for (int64_t x = 0; x < X; ++x) {
       const uint8_t* a = v + y * X + x;
       int64_t peaks = 0;
-      int64_t z = 0;
+      int64_t z = z0;
       while (z < Z && peaks < o.max_peaks) {
         while (z < Z && a[z * stride] <= thr) ++z;  // next threshold crossing
         if (z >= Z) break;

@@ -77,24 +77,25 @@ class ZhangWoern : public Method {
     const auto t0 = std::chrono::steady_clock::now();
     shape_ = d.meta().shape;
     spacing_ = d.meta().spacing_mm;
-    // reference: the training volume closest to the centre of the pose range
+    // reference: of the 16 training volumes closest to the centre of the pose
+    // range, the one with the most feature points (a full view of the marker)
     const Eigen::MatrixXd& poses = d.poses();
-    Eigen::VectorXd range = poses.cwiseAbs().colwise().maxCoeff().transpose();
-    for (Eigen::Index k = 0; k < 6; ++k)
-      if (range(k) == 0) range(k) = 1;
-    double best = 1e300;
-    for (auto i : train) {
-      const double s = (poses.row(i).transpose().cwiseQuotient(range)).squaredNorm();
-      if (s < best) {
-        best = s;
-        ref_index_ = i;
-      }
+    Eigen::VectorXd lo = poses.colwise().minCoeff().transpose(), hi = poses.colwise().maxCoeff().transpose();
+    Eigen::VectorXd centre = 0.5 * (lo + hi), range = 0.5 * (hi - lo);
+    for (Eigen::Index k = 0; k < 6; ++k) if (range(k) == 0) range(k) = 1;
+    std::vector<std::pair<double, int64_t>> near;
+    for (auto i : train) near.emplace_back((poses.row(i).transpose() - centre).cwiseQuotient(range).squaredNorm(), i);
+    std::sort(near.begin(), near.end());
+    near.resize(std::min<size_t>(near.size(), 16));
+    PointCloud ref;
+    std::vector<double> depth;
+    for (const auto& [dist, i] : near) {
+      auto vol = d.volume(i);
+      std::vector<double> dm;
+      PointCloud pts = extract_features(vol.data_ptr<uint8_t>(), shape_, spacing_, features_, nullptr, &dm);
+      if (pts.size() > ref.size()) { ref = std::move(pts); depth = std::move(dm); ref_index_ = i; }
     }
     ref_pose_ = poses.row(ref_index_).transpose();
-    auto vol = d.volume(ref_index_);
-    std::vector<double> depth;
-    PointCloud ref =
-        extract_features(vol.data_ptr<uint8_t>(), shape_, spacing_, features_, nullptr, &depth);
     if (static_cast<int64_t>(ref.size()) < min_points_)
       throw InputError(fmt::format(
           "zhang_woern: the reference volume {} of '{}' has only {} feature points (need {}): "
