@@ -12,6 +12,9 @@ target_sources(octbench_core PRIVATE
   src/cmd_import.cpp
   src/import_npz.cpp
   src/html_report.cpp
+  src/load_method.cpp
+  src/cmd_track.cpp
+  src/cmd_saliency.cpp
   src/trainer.cpp
   src/evaluation.cpp
   src/plot.cpp

@@ -14,6 +14,8 @@ add_executable(octbench_tests
   test_training.cpp
   test_baseline.cpp
   test_tables.cpp
+  test_tracking.cpp
+  test_saliency.cpp
   test_suites.cpp
 )
 target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)

@@ -35,15 +35,6 @@ double parse_duration(const std::string& s) {
   }
 }
 
-std::string kv_text(const nlohmann::json& obj) {
-  std::string s;
-  for (auto it = obj.begin(); it != obj.end(); ++it) {
-    if (!s.empty()) s += ",";
-    s += it.key() + "=" + (it.value().is_string() ? it.value().get<std::string>() : it.value().dump());
-  }
-  return s;
-}
-
 Eigen::VectorXd parse_label_max(const std::string& s, const Dataset& d) {
   if (s.empty()) return label_maxima(d.poses());
   Eigen::VectorXd v(6);
@@ -143,21 +134,7 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate a trained run's model on a dataset split
   sub.add_option("--label-max", a->label_max, "per-component maxima for the normalised MSE");
   sub.add_option("--out", a->out, "write the metrics JSON here (default: print only)");
   return [a, &g] {
-    const fs::path mdir = fs::path(a->model) / "model";
-    std::ifstream f(mdir / "method.json");
-    if (!f) throw InputError(fmt::format("'{}' holds no trained model (model/method.json is missing)", a->model));
-    auto cfg = nlohmann::json::parse(f, nullptr, false);
-    if (cfg.is_discarded()) throw InputError(fmt::format("'{}' is not valid JSON", (mdir / "method.json").string()));
-    const std::string name = cfg.at("method");
-    std::map<std::string, ParamValue> mp;
-    if (name == "cnn")
-      mp = {{"architecture", cfg.at("architecture").get<std::string>()},
-            {"representation", cfg.at("representation").get<std::string>()},
-            {"split", cfg.at("split").get<std::string>()},
-            {"architecture_params", kv_text(cfg.at("architecture_params"))},
-            {"representation_params", kv_text(cfg.at("representation_params"))}};
-    auto method = make_method(name, mp);
-    method->load(mdir.string());
+    auto method = load_trained_method(a->model);
     auto data = Dataset::open(a->dataset);
     const auto& idx = data->split(a->split);
     if (idx.empty()) throw InputError(fmt::format("dataset '{}': split '{}' is empty", a->dataset, a->split));

@@ -47,7 +47,7 @@ class NormalBlockImpl : public torch::nn::Module {
     proj_ = register_module("project", ConvBn(ConvBnOptions(l, paths_->out(), in, 1).with_relu(false)));
   }
   torch::Tensor forward(torch::Tensor x) {
-    return torch::relu(0.8 * proj_->forward(paths_->forward(x)) + x);
+    return octb::relu(0.8 * proj_->forward(paths_->forward(x)) + x);
   }
 
  private:

@@ -9,6 +9,29 @@
 
 namespace octb {
 
+namespace {
+thread_local bool guided_backprop = false;
+
+struct GuidedRelu : torch::autograd::Function<GuidedRelu> {
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x) {
+    ctx->save_for_backward({x});
+    return x.clamp_min(0);
+  }
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx, torch::autograd::variable_list g) {
+    const auto x = ctx->get_saved_variables()[0];
+    // guided: the input was positive (ReLU's own rule) and the gradient is positive
+    return {g[0] * ((x > 0) & (g[0] > 0)).to(g[0].scalar_type())};
+  }
+};
+}  // namespace
+
+torch::Tensor relu(const torch::Tensor& x) { return guided_backprop ? GuidedRelu::apply(x) : torch::relu(x); }
+
+GuidedBackprop::GuidedBackprop() : previous_(guided_backprop) { guided_backprop = true; }
+GuidedBackprop::~GuidedBackprop() { guided_backprop = previous_; }
+bool GuidedBackprop::active() { return guided_backprop; }
+
+
 void truncated_normal_(torch::Tensor w, double std) {
   torch::NoGradGuard ng;
   w.normal_(0.0, std);
@@ -52,7 +75,7 @@ torch::Tensor ConvBnImpl::forward(torch::Tensor x) {
   const int64_t kvol = o_.layout == Layout::Volume ? o_.kernel * o_.kernel * o_.kernel : o_.kernel * o_.kernel;
   last_flops_ = 2 * (x.numel() / std::max<int64_t>(1, x.size(0))) * (o_.in / o_.groups) * kvol;
   x = o_.layout == Layout::Image ? bn2_->forward(x) : bn3_->forward(x);
-  return o_.relu ? torch::relu(x) : x;
+  return o_.relu ? octb::relu(x) : x;
 }
 
 torch::Tensor avg_pool2(const torch::Tensor& x, Layout layout) {

@@ -27,7 +27,7 @@ class ResBlockImpl : public torch::nn::Module {
     register_module("body", body_);
   }
   torch::Tensor forward(torch::Tensor x) {
-    return torch::relu(shortcut(x, layout_, stride_, out_) + body_->forward(x));
+    return octb::relu(shortcut(x, layout_, stride_, out_) + body_->forward(x));
   }
 
  private:

@@ -10,6 +10,7 @@
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/evaluation.h"
+#include "octbench/layers.h"
 #include "octbench/method.h"
 #include "octbench/representation.h"
 #include "octbench/trainer.h"
@@ -123,6 +124,22 @@ class CnnMethod : public Method {
         }
     }
     return out;
+  }
+
+  std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& d, int64_t index, int64_t network, bool guided) override {
+    if (nets_.empty()) throw Error("cnn: saliency() before fit() or load()");
+    if (network >= static_cast<int64_t>(nets_.size()))
+      throw InputError(fmt::format("--network {}: this model has {} network{} (0..{})", network, nets_.size(),
+                                   nets_.size() == 1 ? "" : "s", nets_.size() - 1));
+    auto x = (inputs(d, {index}) - mean_).detach().requires_grad_(true);
+    std::unique_ptr<GuidedBackprop> scope;
+    if (guided) scope = std::make_unique<GuidedBackprop>();
+    for (size_t k = 0; k < nets_.size(); ++k) {
+      if (network >= 0 && static_cast<int64_t>(k) != network) continue;
+      nets_[k]->eval();
+      nets_[k]->forward(x).sum().backward();
+    }
+    return {x.detach()[0], x.grad()[0].clone()};
   }
 
   void save(const std::string& dir) const override {

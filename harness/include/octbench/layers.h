@@ -14,6 +14,25 @@ constexpr double kBnMomentum = 0.1;
 /// Published weight init: truncated normal (±2σ), σ = 0.01.
 constexpr double kInitStd = 0.01;
 
+/// The ReLU every built-in architecture uses. Normally torch::relu; inside a
+/// GuidedBackprop scope its backward pass lets only positive gradients
+/// through to positive inputs (guided backpropagation, Springenberg et al.).
+/// Plugin architectures should call it too, so saliency maps cover them.
+torch::Tensor relu(const torch::Tensor& x);
+
+/// While alive, relu() on this thread uses the guided backward rule.
+class GuidedBackprop {
+ public:
+  GuidedBackprop();
+  ~GuidedBackprop();
+  GuidedBackprop(const GuidedBackprop&) = delete;
+  GuidedBackprop& operator=(const GuidedBackprop&) = delete;
+  static bool active();
+
+ private:
+  bool previous_;
+};
+
 /// Fills `w` in place with a normal(0, std) truncated to ±2 std.
 void truncated_normal_(torch::Tensor w, double std = kInitStd);
 

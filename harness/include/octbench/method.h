@@ -7,6 +7,7 @@
 #include <vector>
 
 #include <Eigen/Dense>
+#include <torch/torch.h>
 #include <nlohmann/json.hpp>
 
 #include "octbench/registry.h"
@@ -44,10 +45,20 @@ class Method {
   /// About the last predict() call: volumes the method could not handle
   /// ({"failures": n, "failed": [{"index", "reason"}...]}); empty if none can fail.
   virtual nlohmann::json prediction_report() const { return nlohmann::json::object(); }
+  /// Saliency of volume `index`: the gradient of the summed outputs of
+  /// network `network` (-1: all networks) with respect to the method's input
+  /// (the representation, mean-subtracted), with guided backpropagation when
+  /// `guided`. Returns {input, saliency}, both shaped like the input. Methods
+  /// without a differentiable input throw InputError.
+  virtual std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& data, int64_t index, int64_t network, bool guided);
 };
 
 /// Creates a registered method from user-given parameters (validated).
 std::unique_ptr<Method> make_method(const std::string& name, const std::map<std::string, ParamValue>& given = {});
+
+/// Loads the fitted method of a run folder (RUN/model/method.json and what it
+/// names), as written by `octbench train` or a suite cell. Bad input: InputError.
+std::unique_ptr<Method> load_trained_method(const std::string& run_dir);
 
 struct MethodEntry : EntryBase {
   std::function<std::unique_ptr<Method>(const Params&)> create;
