@@ -15,6 +15,7 @@ target_sources(octbench_core PRIVATE
   src/load_method.cpp
   src/cmd_track.cpp
   src/cmd_saliency.cpp
+  src/cmd_bench.cpp
   src/trainer.cpp
   src/evaluation.cpp
   src/plot.cpp

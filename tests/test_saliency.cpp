@@ -1,6 +1,9 @@
 // Guided backpropagation and `octbench saliency`.
 #include <catch2/catch.hpp>
 
+#include <nlohmann/json.hpp>
+
+#include "octbench/architecture.h"
 #include "octbench/layers.h"
 #include "test_util.h"
 
@@ -66,4 +69,52 @@ TEST_CASE("octbench saliency writes HDF5 and PNG overlays", "[saliency]") {
                                  " --index 2 --out " + (dir / "x").string());
   REQUIRE(bad.rc == 2);
   REQUIRE_THAT(bad.output, Catch::Contains("--network 5: this model has 2 networks (0..1)"));
+}
+
+TEST_CASE("the inference fast path (folded BatchNorm, oneDNN) matches the plain path", "[bench]") {
+  for (auto layout : {octb::Layout::Volume, octb::Layout::Image, octb::Layout::Slices}) {
+    torch::manual_seed(3);
+    octb::InputShape in{layout, 2, layout == octb::Layout::Image ? std::vector<int64_t>{32, 32} : std::vector<int64_t>{8, 32, 32}};
+    auto net = octb::make_network("inception", in, 3, {{"width", 0.25}});
+    // non-trivial BatchNorm statistics and affine parameters, as after training
+    for (auto& b : net->named_buffers()) {
+      if (b.key().find("running_mean") != std::string::npos) b.value().uniform_(-0.5, 0.5);
+      if (b.key().find("running_var") != std::string::npos) b.value().uniform_(0.5, 2.0);
+    }
+    {
+      torch::NoGradGuard ng;
+      for (auto& p : net->named_parameters())
+        if (p.key().find("bn") != std::string::npos) p.value().uniform_(0.5, 1.5);
+    }
+    net->eval();
+    auto sizes = in.sizes();
+    sizes.insert(sizes.begin(), 2);
+    auto x = torch::rand(sizes);
+    torch::NoGradGuard ng;
+    const bool before = octb::fast_inference();
+    octb::set_fast_inference(false);
+    auto plain = net->forward(x);
+    octb::set_fast_inference(true);
+    auto fast = net->forward(x);
+    octb::set_fast_inference(before);
+    INFO(octb::to_string(layout));
+    REQUIRE(plain.abs().max().item<double>() > 1e-3);  // a meaningful comparison
+    REQUIRE(torch::allclose(plain, fast, 1e-3, 1e-4));
+  }
+}
+
+TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]") {
+  auto dir = octb_test::scratch_dir("bench");
+  auto r = octb_test::octbench("--threads 1 bench --passes 3 --size 32 --width 0.25 --json " + (dir / "b.json").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  REQUIRE_THAT(r.output, Catch::Contains("Inception3D (Vol.)"));
+  REQUIRE_THAT(r.output, Catch::Contains("Inception2D (MD)"));
+  REQUIRE_THAT(r.output, Catch::Contains("20.95 ± 1.05"));
+  auto j = nlohmann::json::parse(octb_test::read_file(dir / "b.json"));
+  REQUIRE(j["rows"].size() == 3);
+  for (const auto& row : j["rows"]) {
+    REQUIRE(row["octbench_ms"][0].get<double>() > 0);
+    REQUIRE(row["max_abs_output_difference"].get<double>() < 1e-3);
+  }
 }

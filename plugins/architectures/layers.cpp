@@ -70,7 +70,42 @@ ConvBnImpl::ConvBnImpl(const ConvBnOptions& o) : o_(o) {
   }
 }
 
+namespace {
+bool fast_inference_enabled = std::getenv("OCTB_NO_FAST_INFERENCE") == nullptr;
+}  // namespace
+
+void set_fast_inference(bool on) { fast_inference_enabled = on; }
+bool fast_inference() { return fast_inference_enabled; }
+
 torch::Tensor ConvBnImpl::forward(torch::Tensor x) {
+  const bool is_image = o_.layout == Layout::Image;
+  if (fast_inference_enabled && !is_training() && !torch::GradMode::is_enabled() && x.device().is_cpu() &&
+      x.scalar_type() == torch::kFloat32) {
+    // Inference: BatchNorm folded into the convolution (w·γ/σ, β − μ·γ/σ), and
+    // the oneDNN convolution called directly, which LibTorch's dispatcher
+    // leaves for a slow native kernel at batch 1.
+    const auto& conv_w = is_image ? conv2_->weight : conv3_->weight;
+    const auto& mean = is_image ? bn2_->running_mean : bn3_->running_mean;
+    const auto& var = is_image ? bn2_->running_var : bn3_->running_var;
+    const auto& gamma = is_image ? bn2_->weight : bn3_->weight;
+    const auto& beta = is_image ? bn2_->bias : bn3_->bias;
+    const auto scale = gamma / torch::sqrt(var + kBnEps);
+    std::vector<int64_t> shape(static_cast<size_t>(conv_w.dim()), 1);
+    shape[0] = -1;
+    const auto w = (conv_w * scale.view(shape)).contiguous();
+    const auto b = beta - mean * scale;
+    const int64_t k = o_.kernel, s = o_.stride, p = k / 2;
+    std::vector<int64_t> stride, pad, dil;
+    if (is_image) stride = {s, s}, pad = {p, p}, dil = {1, 1};
+    else if (o_.layout == Layout::Volume) stride = {s, s, s}, pad = {p, p, p}, dil = {1, 1, 1};
+    else stride = {1, s, s}, pad = {0, p, p}, dil = {1, 1, 1};
+    const int64_t kvol = o_.layout == Layout::Volume ? k * k * k : k * k;
+    torch::Tensor y = at::hasMKLDNN() ? at::mkldnn_convolution(x.contiguous(), w, b, pad, stride, dil, o_.groups)
+                      : is_image     ? torch::conv2d(x, w, b, stride, pad, dil, o_.groups)
+                                     : torch::conv3d(x, w, b, stride, pad, dil, o_.groups);
+    last_flops_ = 2 * (y.numel() / std::max<int64_t>(1, y.size(0))) * (o_.in / o_.groups) * kvol;
+    return o_.relu ? octb::relu(y) : y;
+  }
   x = o_.layout == Layout::Image ? conv2_->forward(x) : conv3_->forward(x);
   const int64_t kvol = o_.layout == Layout::Volume ? o_.kernel * o_.kernel * o_.kernel : o_.kernel * o_.kernel;
   last_flops_ = 2 * (x.numel() / std::max<int64_t>(1, x.size(0))) * (o_.in / o_.groups) * kvol;

@@ -33,6 +33,13 @@ class GuidedBackprop {
   bool previous_;
 };
 
+/// The inference fast path of ConvBn (eval mode, no gradients, CPU fp32):
+/// BatchNorm folded into the convolution and oneDNN called directly. On by
+/// default; OCTB_NO_FAST_INFERENCE=1 or set_fast_inference(false) turns it
+/// off (for comparisons). Results agree with the plain path to float rounding.
+void set_fast_inference(bool on);
+bool fast_inference();
+
 /// Fills `w` in place with a normal(0, std) truncated to ±2 std.
 void truncated_normal_(torch::Tensor w, double std = kInitStd);
 
