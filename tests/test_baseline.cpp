@@ -1,38 +1,35 @@
 // The classical baseline (method zhang_woern): pose conversions, the
 // hexapod-to-OCT calibration, ICP, and end-to-end runs on simulated and real volumes.
 #include <catch2/catch.hpp>
-
 #include <fstream>
-#include <random>
-
 #include <nlohmann/json.hpp>
+#include <random>
 
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
 #include "octbench/feature_registration.h"
 #include "octbench/method.h"
+#include "pose_util.h"
 #include "test_util.h"
 
 using namespace octb;
+using octb_test::random_pose;
 using octb_test::octbench;
 
 namespace {
 
-Eigen::Matrix<double, 6, 1> random_pose(std::mt19937& g) {
-  std::uniform_real_distribution<double> t(-5, 5), a(-10, 10);
-  Eigen::Matrix<double, 6, 1> p;
-  p << t(g), t(g), t(g) / 4, a(g), a(g), a(g);
-  return p;
-}
 
-double angle_deg(const Eigen::Isometry3d& t) { return Eigen::AngleAxisd(t.linear()).angle() * 180 / M_PI; }
+double angle_deg(const Eigen::Isometry3d& t) {
+  return Eigen::AngleAxisd(t.linear()).angle() * 180 / M_PI;
+}
 
 std::string noise_free_dataset() {
   auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / "test-data";
   std::filesystem::create_directories(dir);
   auto path = dir / "noise-free-b64.h5";
   if (!std::filesystem::exists(path))
-    octb_test::run(std::string(OCTB_BINARY) + " --threads 2 simulate --marker B --size 64x64x64 --count 160 " +
+    octb_test::run(std::string(OCTB_BINARY) +
+                   " --threads 2 simulate --marker B --size 64x64x64 --count 160 " +
                    "--split 120,0,40 --no-speckle --seed 3 --out " + path.string());
   return path.string();
 }
@@ -49,7 +46,8 @@ TEST_CASE("hexapod poses round-trip through 4x4 transforms", "[baseline]") {
   // R = R(θx) R(θy) R(θz): a pure θz maps x onto (cos, sin)
   Eigen::Matrix<double, 6, 1> z;
   z << 0, 0, 0, 0, 0, 90;
-  REQUIRE((pose_to_isometry(z) * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitY()).norm() < 1e-12);
+  REQUIRE((pose_to_isometry(z) * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitY()).norm() <
+          1e-12);
 }
 
 TEST_CASE("AX = XB recovers a known hexapod-to-OCT transform", "[baseline]") {
@@ -71,7 +69,8 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
   const auto& m = d->meta();
   std::vector<double> depth;
   auto v = d->volume(d->split("train")[0]);
-  PointCloud pts = extract_features(v.data_ptr<uint8_t>(), m.shape, m.spacing_mm, FeatureOptions(), nullptr, &depth);
+  PointCloud pts = extract_features(v.data_ptr<uint8_t>(), m.shape, m.spacing_mm, FeatureOptions(),
+                                    nullptr, &depth);
   REQUIRE(pts.size() > 100);
   // every surface point lies in the volume, and most are sub-voxel (not on a sample centre)
   int64_t off_centre = 0;
@@ -91,7 +90,8 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
   c /= static_cast<double>(pts.size());
   Eigen::Matrix<double, 6, 1> motion;
   motion << 0.12, -0.2, 0.05, 3, -2, 4;
-  const Eigen::Isometry3d t = Eigen::Translation3d(c) * pose_to_isometry(motion) * Eigen::Translation3d(-c);
+  const Eigen::Isometry3d t =
+      Eigen::Translation3d(c) * pose_to_isometry(motion) * Eigen::Translation3d(-c);
   PointCloud moved;
   for (const auto& p : pts) moved.push_back(t * p);
   IcpOptions o;
@@ -104,10 +104,12 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
   REQUIRE(e.translation().norm() < 0.002);
 }
 
-TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures counted", "[baseline]") {
+TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures counted",
+          "[baseline]") {
   const std::string path = noise_free_dataset();
   auto dir = octb_test::scratch_dir("zw-noise-free");
-  auto r = octbench("--threads 2 train --dataset " + path + " --method zhang_woern --out " + (dir / "run").string());
+  auto r = octbench("--threads 2 train --dataset " + path + " --method zhang_woern --out " +
+                    (dir / "run").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "run" / "metrics.json"));
@@ -156,7 +158,8 @@ TEST_CASE("zhang_woern runs end to end on real needle volumes", "[baseline][real
     return;
   }
   auto dir = octb_test::scratch_dir("zw-needle");
-  auto r = octbench("import npz " + src + " --limit 60 --size 64x64x64 --out " + (dir / "needle.h5").string());
+  auto r = octbench("import npz " + src + " --limit 60 --size 64x64x64 --out " +
+                    (dir / "needle.h5").string());
   REQUIRE(r.rc == 0);
   r = octbench("--threads 2 train --dataset " + (dir / "needle.h5").string() +
                " --method zhang_woern --label-max 1,1,0.6,6,6,8 --out " + (dir / "run").string());
@@ -172,17 +175,18 @@ TEST_CASE("zhang_woern runs end to end on real needle volumes", "[baseline][real
 TEST_CASE("suite cells for the baseline are validated", "[baseline][suites]") {
   auto dir = octb_test::scratch_dir("zw-suite");
   std::ofstream(dir / "s.toml") << std::string(
-                        "name = \"zw\"\n"
-                        "[datasets.b]\n"
-                        "simulate = { marker = \"B\", count = 20, split = [10, 0, 10], size = 32 }\n"
-                        "[[cells]]\n"
-                        "dataset = \"b\"\n"
-                        "method = \"zhang_woern\"\n"
-                        "architecture = \"inception\"\n"
-                        "method_params = { trim = 0.5 }\n");
+      "name = \"zw\"\n"
+      "[datasets.b]\n"
+      "simulate = { marker = \"B\", count = 20, split = [10, 0, 10], size = 32 }\n"
+      "[[cells]]\n"
+      "dataset = \"b\"\n"
+      "method = \"zhang_woern\"\n"
+      "architecture = \"inception\"\n"
+      "method_params = { trim = 0.5 }\n");
   auto r = octbench("run " + (dir / "s.toml").string());
   REQUIRE(r.rc == 2);
-  REQUIRE(r.output.find("s.toml:7:16: 'architecture' does not apply to method 'zhang_woern'") != std::string::npos);
+  REQUIRE(r.output.find("s.toml:7:16: 'architecture' does not apply to method 'zhang_woern'") !=
+          std::string::npos);
   REQUIRE(r.output.find("s.toml:8:") != std::string::npos);
   REQUIRE(r.output.find("unknown parameter 'trim'") != std::string::npos);
 }

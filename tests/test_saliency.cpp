@@ -1,6 +1,5 @@
 // Guided backpropagation and `octbench saliency`.
 #include <catch2/catch.hpp>
-
 #include <nlohmann/json.hpp>
 
 #include "octbench/architecture.h"
@@ -51,22 +50,26 @@ TEST_CASE("octbench saliency writes HDF5 and PNG overlays", "[saliency]") {
   const std::string data = octb_test::small_dataset("saliency-b32", 40, "30,5,5", 8);
   auto dir = octb_test::scratch_dir("saliency");
   auto r = octb_test::octbench("--threads 2 train --dataset " + data +
-                               " --repr-param size=32 --arch-param width=0.25 --epochs 1 --out " + (dir / "cnn").string());
+                               " --repr-param size=32 --arch-param width=0.25 --epochs 1 --out " +
+                               (dir / "cnn").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
-  auto s = octb_test::octbench("saliency --model " + (dir / "cnn").string() + " --dataset " + data + " --index 2 --out " +
-                               (dir / "guided").string());
+  auto s = octb_test::octbench("saliency --model " + (dir / "cnn").string() + " --dataset " + data +
+                               " --index 2 --out " + (dir / "guided").string());
   INFO(s.output);
   REQUIRE(s.rc == 0);
-  for (const char* f : {"saliency.h5", "mip.png", "slice-y006.png"}) REQUIRE(fs::exists(dir / "guided" / f));
+  for (const char* f : {"saliency.h5", "mip.png", "slice-y006.png"})
+    REQUIRE(fs::exists(dir / "guided" / f));
   REQUIRE(octb_test::read_file(dir / "guided" / "mip.png").substr(1, 3) == "PNG");
   REQUIRE(octb_test::read_file(dir / "guided" / "saliency.h5").substr(1, 3) == "HDF");
-  auto p = octb_test::octbench("saliency --plain --network 0 --model " + (dir / "cnn").string() + " --dataset " + data +
-                               " --index 2 --out " + (dir / "plain").string());
+  auto p =
+      octb_test::octbench("saliency --plain --network 0 --model " + (dir / "cnn").string() +
+                          " --dataset " + data + " --index 2 --out " + (dir / "plain").string());
   REQUIRE(p.rc == 0);
-  REQUIRE(octb_test::read_file(dir / "plain" / "saliency.h5") != octb_test::read_file(dir / "guided" / "saliency.h5"));
-  auto bad = octb_test::octbench("saliency --network 5 --model " + (dir / "cnn").string() + " --dataset " + data +
-                                 " --index 2 --out " + (dir / "x").string());
+  REQUIRE(octb_test::read_file(dir / "plain" / "saliency.h5") !=
+          octb_test::read_file(dir / "guided" / "saliency.h5"));
+  auto bad = octb_test::octbench("saliency --network 5 --model " + (dir / "cnn").string() +
+                                 " --dataset " + data + " --index 2 --out " + (dir / "x").string());
   REQUIRE(bad.rc == 2);
   REQUIRE_THAT(bad.output, Catch::Contains("--network 5: this model has 2 networks (0..1)"));
 }
@@ -74,7 +77,9 @@ TEST_CASE("octbench saliency writes HDF5 and PNG overlays", "[saliency]") {
 TEST_CASE("the inference fast path (folded BatchNorm, oneDNN) matches the plain path", "[bench]") {
   for (auto layout : {octb::Layout::Volume, octb::Layout::Image, octb::Layout::Slices}) {
     torch::manual_seed(3);
-    octb::InputShape in{layout, 2, layout == octb::Layout::Image ? std::vector<int64_t>{32, 32} : std::vector<int64_t>{8, 32, 32}};
+    octb::InputShape in{layout, 2,
+                        layout == octb::Layout::Image ? std::vector<int64_t>{32, 32}
+                                                      : std::vector<int64_t>{8, 32, 32}};
     auto net = octb::make_network("inception", in, 3, {{"width", 0.25}});
     // non-trivial BatchNorm statistics and affine parameters, as after training
     for (auto& b : net->named_buffers()) {
@@ -105,7 +110,8 @@ TEST_CASE("the inference fast path (folded BatchNorm, oneDNN) matches the plain 
 
 TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]") {
   auto dir = octb_test::scratch_dir("bench");
-  auto r = octb_test::octbench("--threads 1 bench --passes 3 --size 32 --width 0.25 --json " + (dir / "b.json").string());
+  auto r = octb_test::octbench("--threads 1 bench --passes 3 --size 32 --width 0.25 --json " +
+                               (dir / "b.json").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   REQUIRE_THAT(r.output, Catch::Contains("Inception3D (Vol.)"));

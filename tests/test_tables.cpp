@@ -3,13 +3,11 @@
 // LaTeX renderings are compared with tests/golden/ after masking the numbers
 // (as approval tests mask timings). OCTB_UPDATE_GOLDEN=1 rewrites the files.
 #include <catch2/catch.hpp>
-
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
-
-#include <nlohmann/json.hpp>
 
 #include "octbench/reporter.h"
 #include "octbench/run_results.h"
@@ -25,20 +23,34 @@ nlohmann::json stat(double mean, double sd) { return {{"mean", mean}, {"std", sd
 // A run of `suite` whose cells have distinct, made-up metrics: cell i has
 // position MAE 40 − 3·((i·7) mod 11) µm, so the best entries are not simply the first.
 nlohmann::json fake_run(const octb::Suite& s) {
-  nlohmann::json run{{"schema_version", 1}, {"kind", "octbench.run"}, {"suite", s.name}, {"description", s.description},
-                     {"scale", "smoke"}, {"tables", s.tables}, {"references", s.references}, {"cells", nlohmann::json::array()}};
+  nlohmann::json run{{"schema_version", 1},
+                     {"kind", "octbench.run"},
+                     {"suite", s.name},
+                     {"description", s.description},
+                     {"scale", "smoke"},
+                     {"tables", s.tables},
+                     {"references", s.references},
+                     {"cells", nlohmann::json::array()}};
   for (size_t i = 0; i < s.cells.size(); ++i) {
     const double f = static_cast<double>((i * 7) % 11);
     nlohmann::json m;
     m["n"] = 100;
-    m["position"] = {{"unit", "um"}, {"mae", stat(40 - 3 * f, 10 + f)}, {"rmae", stat(0.05 - 0.003 * f, 0.02)},
+    m["position"] = {{"unit", "um"},
+                     {"mae", stat(40 - 3 * f, 10 + f)},
+                     {"rmae", stat(0.05 - 0.003 * f, 0.02)},
                      {"acc", stat(0.99 + 0.0005 * f, 0)}};
-    m["orientation"] = {{"unit", "deg"}, {"mae", stat(0.3 - 0.01 * f, 0.1)}, {"rmae", stat(0.04 - 0.001 * f, 0.01)},
+    m["orientation"] = {{"unit", "deg"},
+                        {"mae", stat(0.3 - 0.01 * f, 0.1)},
+                        {"rmae", stat(0.04 - 0.001 * f, 0.01)},
                         {"acc", stat(0.98 + 0.001 * f, 0)}};
     m["nmse"] = 0.002 + 0.0001 * f;
     if (s.cells[i].method == "zhang_woern") m["failures"] = 3;
-    run["cells"].push_back({{"name", s.cells[i].name}, {"key", s.cells[i].key}, {"seed", s.cells[i].train.seed},
-                            {"status", "ok"}, {"metrics", m}, {"summary", nlohmann::json::object()}});
+    run["cells"].push_back({{"name", s.cells[i].name},
+                            {"key", s.cells[i].key},
+                            {"seed", s.cells[i].train.seed},
+                            {"status", "ok"},
+                            {"metrics", m},
+                            {"summary", nlohmann::json::object()}});
   }
   octb::aggregate_run(run);
   return run;
@@ -94,11 +106,13 @@ TEST_CASE("every paper suite renders its table in the paper's layout", "[tables]
 }
 
 TEST_CASE("layout tables bold the best entry of each row", "[tables]") {
-  auto s = octb::load_suite((fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "label_split.toml").string(), "smoke");
+  auto s = octb::load_suite(
+      (fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "label_split.toml").string(), "smoke");
   auto run = fake_run(s);
   auto t = octb::layout_tables(run).at(0);
   // columns: 6d, 3d, 1d; cells in suite order 6d (f=0), 3d (f=7), 1d (f=3): 3d has the lowest MAE
-  REQUIRE(t.header == std::vector<std::string>{"", "6D Label", "3D Label", "1D Label", "6D Label", "3D Label", "1D Label"});
+  REQUIRE(t.header == std::vector<std::string>{"", "6D Label", "3D Label", "1D Label", "6D Label",
+                                               "3D Label", "1D Label"});
   REQUIRE(t.rows.size() == 3);
   REQUIRE(t.rows[0][0] == "MAE");
   REQUIRE(t.bold[0] == std::vector<bool>{false, false, true, false, false, true, false});
@@ -126,17 +140,20 @@ parts = ["speed"]
   auto r = octb_test::octbench("run " + (d / "s.toml").string());
   REQUIRE(r.rc == 2);
   REQUIRE(r.output.find("s.toml:7:11: unknown column key 'colour'") != std::string::npos);
-  REQUIRE(r.output.find("s.toml:11:10: 'labels' has 2 entries but 'order' has 1") != std::string::npos);
+  REQUIRE(r.output.find("s.toml:11:10: 'labels' has 2 entries but 'order' has 1") !=
+          std::string::npos);
   REQUIRE(r.output.find("s.toml:12:10: unknown part 'speed'") != std::string::npos);
 }
 
 TEST_CASE("report writes report.html with tables, curves and provenance", "[tables]") {
   auto d = octb_test::scratch_dir("tables-html");
-  auto s = octb::load_suite((fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "baseline.toml").string(), "smoke");
+  auto s = octb::load_suite(
+      (fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "baseline.toml").string(), "smoke");
   auto run = fake_run(s);
   run["provenance"] = {{"git_sha", "abc123"}};
   fs::create_directories(d / "cells" / s.cells[0].name);
-  std::ofstream(d / "cells" / s.cells[0].name / "curves.svg") << "<?xml version=\"1.0\"?>\n<svg id=\"curve-probe\"></svg>\n";
+  std::ofstream(d / "cells" / s.cells[0].name / "curves.svg")
+      << "<?xml version=\"1.0\"?>\n<svg id=\"curve-probe\"></svg>\n";
   std::ofstream(d / "run.json") << run.dump();
   auto r = octb_test::octbench("report " + d.string());
   INFO(r.output);

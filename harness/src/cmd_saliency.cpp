@@ -1,11 +1,11 @@
 // `octbench saliency`: guided-backpropagation saliency maps of a trained CNN
 // for one volume, as HDF5 (input and saliency) and PNG overlays like the
 // paper's figures.
-#include <filesystem>
-
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <hdf5.h>
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
 
 #include "octbench/cli.h"
 #include "octbench/dataset.h"
@@ -18,7 +18,8 @@ namespace fs = std::filesystem;
 namespace octb {
 namespace {
 
-void write_h5(const std::string& path, const torch::Tensor& input, const torch::Tensor& sal, const nlohmann::json& attrs) {
+void write_h5(const std::string& path, const torch::Tensor& input, const torch::Tensor& sal,
+              const nlohmann::json& attrs) {
   const std::string tmp = path + ".partial";
   hid_t f = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   if (f < 0) throw InputError(fmt::format("saliency: cannot create '{}'", tmp));
@@ -49,7 +50,8 @@ void write_h5(const std::string& path, const torch::Tensor& input, const torch::
 
 // Grey image (values mapped min..max to 0..255) with `heat` (≥ 0, max-normalised)
 // blended in red, each pixel scaled up `zoom` times.
-void write_overlay(const std::string& path, const torch::Tensor& image, const torch::Tensor& heat, int64_t zoom) {
+void write_overlay(const std::string& path, const torch::Tensor& image, const torch::Tensor& heat,
+                   int64_t zoom) {
   auto g = image.to(torch::kFloat32).contiguous();
   auto h = heat.to(torch::kFloat32).contiguous();
   const float lo = g.min().item<float>(), hi = g.max().item<float>();
@@ -72,7 +74,9 @@ void write_overlay(const std::string& path, const torch::Tensor& image, const to
 
 }  // namespace
 
-OCTB_CLI_COMMAND(saliency, "guided-backpropagation saliency of a trained CNN for one volume (HDF5 + PNG overlays)")
+OCTB_CLI_COMMAND(
+    saliency,
+    "guided-backpropagation saliency of a trained CNN for one volume (HDF5 + PNG overlays)")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
     std::string model, dataset, out;
@@ -84,31 +88,39 @@ OCTB_CLI_COMMAND(saliency, "guided-backpropagation saliency of a trained CNN for
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
   sub.add_option("--index", a->index, "volume index")->required();
   sub.add_option("--out", a->out, "folder for saliency.h5 and the PNGs")->required();
-  sub.add_option("--network", a->network, "only this network (3d split: 0 position, 1 orientation); default all");
-  sub.add_option("--zoom", a->zoom, "PNG pixels per input pixel")->check(CLI::Range(int64_t{1}, int64_t{64}));
+  sub.add_option("--network", a->network,
+                 "only this network (3d split: 0 position, 1 orientation); default all");
+  sub.add_option("--zoom", a->zoom, "PNG pixels per input pixel")
+      ->check(CLI::Range(int64_t{1}, int64_t{64}));
   sub.add_flag("--plain", a->plain, "plain gradients instead of guided backpropagation");
   return [a] {
     auto method = load_trained_method(a->model);
     auto data = Dataset::open(a->dataset);
     if (a->index < 0 || a->index >= data->size())
-      throw InputError(fmt::format("--index {}: '{}' has volumes 0..{}", a->index, a->dataset, data->size() - 1));
+      throw InputError(fmt::format("--index {}: '{}' has volumes 0..{}", a->index, a->dataset,
+                                   data->size() - 1));
     auto [input, sal] = method->saliency(*data, a->index, a->network, !a->plain);
     fs::create_directories(a->out);
-    const nlohmann::json attrs{{"model", fs::absolute(a->model).string()}, {"dataset", fs::absolute(a->dataset).string()},
-                               {"index", a->index}, {"network", a->network}, {"guided", !a->plain},
+    const nlohmann::json attrs{{"model", fs::absolute(a->model).string()},
+                               {"dataset", fs::absolute(a->dataset).string()},
+                               {"index", a->index},
+                               {"network", a->network},
+                               {"guided", !a->plain},
                                {"method", method->config()}};
     write_h5((fs::path(a->out) / "saliency.h5").string(), input, sal, attrs);
     std::vector<std::string> written{"saliency.h5"};
     const auto heat = a->plain ? sal.abs() : sal.clamp_min(0);
     if (input.dim() == 4) {  // [C, Z, Y, X] volume (or slices): MIP along depth, and lateral slices
       const auto in = input[0], ht = heat.sum(0);
-      write_overlay((fs::path(a->out) / "mip.png").string(), std::get<0>(in.max(0)), std::get<0>(ht.max(0)), a->zoom);
+      write_overlay((fs::path(a->out) / "mip.png").string(), std::get<0>(in.max(0)),
+                    std::get<0>(ht.max(0)), a->zoom);
       written.push_back("mip.png");
       const int64_t Y = in.size(1);
       for (int k = 1; k <= 4; ++k) {
         const int64_t y = k * Y / 5;
         const std::string name = fmt::format("slice-y{:03d}.png", y);
-        write_overlay((fs::path(a->out) / name).string(), in.select(1, y), ht.select(1, y), a->zoom);
+        write_overlay((fs::path(a->out) / name).string(), in.select(1, y), ht.select(1, y),
+                      a->zoom);
         written.push_back(name);
       }
     } else if (input.dim() == 3) {  // [C, H, W] image: one overlay per channel
@@ -118,9 +130,13 @@ OCTB_CLI_COMMAND(saliency, "guided-backpropagation saliency of a trained CNN for
         written.push_back(name);
       }
     }
-    const double pos = sal.clamp_min(0).sum().item<double>(), neg = -sal.clamp_max(0).sum().item<double>();
-    fmt::print("{} saliency of volume {} ({}): positive mass {:.4g}, negative mass {:.4g}\nwrote {} in {}\n",
-               a->plain ? "plain-gradient" : "guided", a->index, a->dataset, pos, neg, fmt::join(written, ", "), a->out);
+    const double pos = sal.clamp_min(0).sum().item<double>(),
+                 neg = -sal.clamp_max(0).sum().item<double>();
+    fmt::print(
+        "{} saliency of volume {} ({}): positive mass {:.4g}, negative mass {:.4g}\nwrote {} in "
+        "{}\n",
+        a->plain ? "plain-gradient" : "guided", a->index, a->dataset, pos, neg,
+        fmt::join(written, ", "), a->out);
     return 0;
   };
 }

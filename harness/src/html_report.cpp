@@ -1,10 +1,10 @@
 #include "octbench/html_report.h"
 
+#include <fmt/format.h>
+
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-
-#include <fmt/format.h>
 
 #include "octbench/run_results.h"
 
@@ -17,11 +17,20 @@ std::string esc(const std::string& s) {
   std::string o;
   for (char c : s) {
     switch (c) {
-      case '&': o += "&amp;"; break;
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '"': o += "&quot;"; break;
-      default: o += c;
+      case '&':
+        o += "&amp;";
+        break;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      default:
+        o += c;
     }
   }
   return o;
@@ -31,7 +40,8 @@ std::string table_html(const ResultTable& t) {
   std::string h = "<h2>" + esc(t.title) + "</h2>\n<table>\n";
   if (!t.spans.empty()) {
     h += "<tr>";
-    for (const auto& [label, n] : t.spans) h += fmt::format("<th colspan=\"{}\" class=\"span\">{}</th>", n, esc(label));
+    for (const auto& [label, n] : t.spans)
+      h += fmt::format("<th colspan=\"{}\" class=\"span\">{}</th>", n, esc(label));
     h += "</tr>\n";
   }
   h += "<tr>";
@@ -60,7 +70,8 @@ std::string read_text(const fs::path& p) {
 std::string html_report(const std::string& run_dir, const nlohmann::json& run) {
   std::string h = R"(<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
-<title>)" + esc(run.value("suite", std::string("octbench run"))) + R"( - octbench report</title>
+<title>)" + esc(run.value("suite", std::string("octbench run"))) +
+                  R"( - octbench report</title>
 <style>
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
 table { border-collapse: collapse; margin: 0.5em 0 0.3em; font-size: 14px; }
@@ -77,7 +88,8 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
 )";
   h += "<h1>" + esc(run.value("suite", std::string("run"))) + "</h1>\n";
   h += "<p>" + esc(run.value("description", std::string())) + "</p>\n";
-  h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n", esc(run.value("scale", std::string("?"))),
+  h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n",
+                   esc(run.value("scale", std::string("?"))),
                    esc(run.value("shard", std::string("1/1"))), run.at("cells").size());
   for (const auto& t : all_tables(run)) h += table_html(t);
   h += "<h2>Cells</h2>\n<div class=\"cells\">\n";
@@ -87,9 +99,11 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
     if (c.at("status") == "ok") {
       const auto& m = c.at("metrics");
       h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {:.0f} s{}</p>\n",
-                       m["position"]["mae"]["mean"].get<double>(), m["orientation"]["mae"]["mean"].get<double>(),
-                       c.value("seconds", 0.0), m.contains("failures") ? fmt::format(", {} volumes failed to register",
-                                                                                    m["failures"].get<int64_t>()) : "");
+                       m["position"]["mae"]["mean"].get<double>(),
+                       m["orientation"]["mae"]["mean"].get<double>(), c.value("seconds", 0.0),
+                       m.contains("failures") ? fmt::format(", {} volumes failed to register",
+                                                            m["failures"].get<int64_t>())
+                                              : "");
     } else {
       h += "<p class=\"failed\">failed: " + esc(c.value("error", std::string("?"))) + "</p>\n";
     }
@@ -104,7 +118,8 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
     }
     h += "</div>\n";
   }
-  h += "</div>\n<h2>Provenance</h2>\n<pre>" + esc(run.value("provenance", nlohmann::json::object()).dump(2)) + "</pre>\n";
+  h += "</div>\n<h2>Provenance</h2>\n<pre>" +
+       esc(run.value("provenance", nlohmann::json::object()).dump(2)) + "</pre>\n";
   h += "</body></html>\n";
   return h;
 }

@@ -124,6 +124,15 @@ std::string sanitize(std::string s) {
   return s;
 }
 
+// A cell's dataset must be one the suite defines.
+bool known_dataset(Checker& c, const Suite& s, const std::string& name, const toml::node* where) {
+  if (s.datasets.count(name)) return true;
+  std::string list;
+  for (const auto& [k, v] : s.datasets) list += (list.empty() ? "" : ", ") + k;
+  c.error(where, fmt::format("unknown dataset '{}' (defined: {})", name, list.empty() ? "none" : list));
+  return false;
+}
+
 // Cells of a method that is not a CNN (the classical baseline): dataset ×
 // method parameters. Such methods are deterministic, so they run once, with
 // the first seed; architecture and representation do not apply.
@@ -145,12 +154,7 @@ void add_method_cells(Checker& c, Suite& s, const toml::table& t, const toml::no
   std::string kv;
   for (const auto& [k, v] : mp) kv += (kv.empty() ? "" : ",") + k + "=" + format_value(v);
   for (const auto& [dn, dnode] : dsets) {
-    if (!s.datasets.count(dn)) {
-      std::string list;
-      for (const auto& [k, v] : s.datasets) list += (list.empty() ? "" : ", ") + k;
-      c.error(dnode, fmt::format("unknown dataset '{}' (defined: {})", dn, list.empty() ? "none" : list));
-      continue;
-    }
+    if (!known_dataset(c, s, dn, dnode)) continue;
     SuiteCell cell;
     cell.dataset = dn;
     cell.method = method;
@@ -427,12 +431,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
       for (const auto& [sp, sn] : splits)
         if (sp != "6d" && sp != "3d" && sp != "1d") c.error(sn, fmt::format("unknown label split '{}' (splits: 6d, 3d, 1d)", sp));
       for (const auto& [dn, dnode] : dsets) {
-        if (!s.datasets.count(dn)) {
-          std::string list;
-          for (const auto& [k, v] : s.datasets) list += (list.empty() ? "" : ", ") + k;
-          c.error(dnode, fmt::format("unknown dataset '{}' (defined: {})", dn, list.empty() ? "none" : list));
-          continue;
-        }
+        if (!known_dataset(c, s, dn, dnode)) continue;
         for (const auto& [an, anode] : archs) {
           const auto* ae = architectures().find(an);
           if (!ae) { c.error(anode, architectures().unknown_message(an)); continue; }

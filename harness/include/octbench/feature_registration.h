@@ -3,13 +3,12 @@
 // A-scan, trimmed ICP seeded by centroids and principal axes, the closed-form
 // rigid fit (Umeyama), and the hexapod-to-OCT calibration (AX = XB).
 #pragma once
+#include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
-
-#include <Eigen/Geometry>
 
 namespace octb {
 
@@ -18,11 +17,11 @@ namespace octb {
 using PointCloud = std::vector<Eigen::Vector3d>;
 
 struct FeatureOptions {
-  double threshold_k = 8;      // threshold = noise median + k · noise sigma (MAD-based) ...
-  double min_contrast = 25;    // ... and at least the median plus this many grey levels
-  int64_t max_peaks = 1;       // 1: surface only; more: also deeper interfaces
-  int64_t min_gap = 3;         // samples between two peaks of one A-scan
-  double max_slope = 1.5;      // surface points with a steeper depth step to a neighbour are left out
+  double threshold_k = 8;    // threshold = noise median + k · noise sigma (MAD-based) ...
+  double min_contrast = 25;  // ... and at least the median plus this many grey levels
+  int64_t max_peaks = 1;     // 1: surface only; more: also deeper interfaces
+  int64_t min_gap = 3;       // samples between two peaks of one A-scan
+  double max_slope = 1.5;    // surface points with a steeper depth step to a neighbour are left out
 };
 
 /// Noise statistics of a volume: median and robust sigma (1.4826 · MAD) of all voxels.
@@ -45,24 +44,26 @@ PointCloud extract_features(const uint8_t* volume, const std::array<int64_t, 3>&
 /// less than max_step_mm. Makes a reference cloud dense enough that
 /// point-to-point ICP does not snap to the A-scan grid.
 PointCloud densify_surface(const std::vector<double>& surface_depth, int64_t Y, int64_t X,
-                           const std::array<double, 3>& spacing_mm, int64_t factor, double max_step_mm);
+                           const std::array<double, 3>& spacing_mm, int64_t factor,
+                           double max_step_mm);
 
 struct IcpOptions {
-  double reject_k = 3;         // pairs farther than max(reject_k · median distance, ...
+  double reject_k = 3;            // pairs farther than max(reject_k · median distance, ...
   double reject_floor_mm = 0.15;  // ... this floor) are outliers
   int64_t max_iterations = 60;
-  double tolerance_mm = 2e-4;  // stop when the update moves no point more than this
-  double max_rotation_deg = 45; // a result rotated further from the reference is implausible
+  double tolerance_mm = 2e-4;    // stop when the update moves no point more than this
+  double max_rotation_deg = 45;  // a result rotated further from the reference is implausible
 };
 
 struct IcpResult {
-  Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  // maps the moving cloud onto the fixed one
-  double rms_mm = 0;           // RMS distance of the kept correspondences
-  int64_t kept = 0;            // correspondences kept in the last iteration
+  Eigen::Isometry3d transform =
+      Eigen::Isometry3d::Identity();  // maps the moving cloud onto the fixed one
+  double rms_mm = 0;                  // RMS distance of the kept correspondences
+  int64_t kept = 0;                   // correspondences kept in the last iteration
   int64_t iterations = 0;
   bool converged = false;
-  bool plausible = true;       // rotation within max_rotation_deg
-  std::string seed;            // which initialisation won: "centroid" or "principal-axes"
+  bool plausible = true;  // rotation within max_rotation_deg
+  std::string seed;       // which initialisation won: "centroid" or "principal-axes"
 };
 
 /// A k-d tree over a fixed cloud (nanoflann), queried by ICP.
@@ -94,7 +95,8 @@ IcpResult register_icp_from(const PointCloud& moving, const FixedCloud& fixed, c
 /// Solves A_i X = X B_i for a rigid X in the least-squares sense: rotation by
 /// aligning the rotation vectors (Kabsch), then translation by linear least
 /// squares. Needs at least 3 pairs with non-parallel rotation axes.
-Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a, const std::vector<Eigen::Isometry3d>& b);
+Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a,
+                              const std::vector<Eigen::Isometry3d>& b);
 
 /// Hexapod pose labels <-> 4×4: t in mm, θ in degrees, R = R(θx)·R(θy)·R(θz).
 Eigen::Isometry3d pose_to_isometry(const Eigen::Matrix<double, 6, 1>& pose);

@@ -1,9 +1,8 @@
 // report.html: a run's tables, training curves and provenance in one file
 // that a browser opens offline (no scripts, no external resources).
 #pragma once
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace octb {
 
