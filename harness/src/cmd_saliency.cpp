@@ -55,7 +55,10 @@ void write_overlay(const std::string& path, const torch::Tensor& image, const to
   auto g = image.to(torch::kFloat32).contiguous();
   auto h = heat.to(torch::kFloat32).contiguous();
   const float lo = g.min().item<float>(), hi = g.max().item<float>();
-  const float hmax = std::max(h.max().item<float>(), 1e-20f);
+  // scale the heat to its 99th percentile, not its maximum: a few hot voxels
+  // would otherwise leave the rest of the map invisible
+  const auto flat = std::get<0>(h.flatten().sort());
+  const float hmax = std::max(flat[static_cast<int64_t>(0.99 * static_cast<double>(flat.numel() - 1))].item<float>(), 1e-20f);
   const int64_t H = g.size(0), W = g.size(1);
   std::vector<uint8_t> rgb(static_cast<size_t>(H * zoom * W * zoom * 3));
   auto ga = g.accessor<float, 2>();
