@@ -18,6 +18,14 @@ static fs::path write_suite(const fs::path& dir, const std::string& text) {
   return p;
 }
 
+// A small suite: Inception (width 0.25) on two representations of 40 simulated marker-B volumes.
+static std::string two_cell_suite(const std::string& name, int epochs, int seed, const std::string& representations) {
+  return "name = \"" + name + "\"\n[training]\nepochs = " + std::to_string(epochs) +
+         "\n[datasets.b]\nsimulate = { marker = \"B\", count = 40, split = [30, 5, 5], size = 32, seed = " +
+         std::to_string(seed) + " }\n[[cells]]\ndataset = \"b\"\nrepresentation = [" + representations +
+         "]\narchitecture_params = { width = 0.25 }\n";
+}
+
 TEST_CASE("suite validation reports every problem with line and column", "[suites]") {
   auto d = octb_test::scratch_dir("suite-invalid");
   auto p = write_suite(d, R"(name = "bad"
@@ -119,16 +127,7 @@ training = { lr = 1000.0 }
 
 TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupted run", "[suites]") {
   auto d = octb_test::scratch_dir("suite-kill");
-  auto p = write_suite(d, R"(name = "k"
-[training]
-epochs = 4
-[datasets.b]
-simulate = { marker = "B", count = 40, split = [30, 5, 5], size = 32, seed = 5 }
-[[cells]]
-dataset = "b"
-representation = ["md", "vol"]
-architecture_params = { width = 0.25 }
-)");
+  auto p = write_suite(d, two_cell_suite("k", 4, 5, "\"md\", \"vol\""));
   auto straight = octbench("--threads 1 run " + p.string() + " --out " + (d / "straight").string());
   REQUIRE(straight.rc == 0);
   // kill -9 once the second cell has written its first checkpoint
@@ -208,16 +207,7 @@ TEST_CASE("merge combines shards and refuses overlapping ones", "[suites]") {
 
 TEST_CASE("shards merged equal a single run", "[suites]") {
   auto d = octb_test::scratch_dir("suite-shards");
-  auto p = write_suite(d, R"(name = "sh"
-[training]
-epochs = 1
-[datasets.b]
-simulate = { marker = "B", count = 40, split = [30, 5, 5], size = 32, seed = 4 }
-[[cells]]
-dataset = "b"
-representation = ["vol", "md"]
-architecture_params = { width = 0.25 }
-)");
+  auto p = write_suite(d, two_cell_suite("sh", 1, 4, "\"vol\", \"md\""));
   const std::string run = "--threads 1 run " + p.string() + " --out ";
   REQUIRE(octbench(run + (d / "all").string()).rc == 0);
   REQUIRE(octbench(run + (d / "s1").string() + " --shard 1/2").rc == 0);

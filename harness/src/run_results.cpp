@@ -222,7 +222,6 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
         for (const auto& part : parts) {
           const bool pos = part == "position";
           std::vector<double> v;
-          const size_t first = r.size();
           for (const auto& col : cols) {
             const auto* g = find(rows[ri], col);
             if (!g || !g->contains(part)) {
@@ -243,7 +242,6 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
             if (best == v.size() || (std::string(m) == "acc" ? v[c] > v[best] : v[c] < v[best])) best = c;
           }
           for (size_t c = 0; c < v.size(); ++c) b.push_back(c == best && v.size() > 1);
-          (void)first;
         }
         t.rows.push_back(r);
         t.bold.push_back(b);

@@ -263,14 +263,6 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
 
 }  // namespace
 
-IcpResult register_icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpOptions& o,
-                            const Eigen::Isometry3d& initial) {
-  if (moving.size() < 3) throw Error("registration: fewer than 3 moving points");
-  IcpResult r = icp_from(moving, fixed, o, initial);
-  r.seed = "given";
-  return r;
-}
-
 IcpResult register_icp(const PointCloud& moving, const FixedCloud& fixed, const IcpOptions& o) {
   if (moving.size() < 3) throw Error("registration: fewer than 3 moving points");
   const Eigen::Vector3d cm = centroid(moving), cf = centroid(fixed.points());

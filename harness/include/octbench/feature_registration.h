@@ -88,10 +88,6 @@ class FixedCloud {
 /// that keeps more pairs (then: the lower RMS).
 IcpResult register_icp(const PointCloud& moving, const FixedCloud& fixed, const IcpOptions& o);
 
-/// Robust ICP from a given initial transform (e.g. the previous volume's).
-IcpResult register_icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpOptions& o,
-                            const Eigen::Isometry3d& initial);
-
 /// Solves A_i X = X B_i for a rigid X in the least-squares sense: rotation by
 /// aligning the rotation vectors (Kabsch), then translation by linear least
 /// squares. Needs at least 3 pairs with non-parallel rotation axes.
