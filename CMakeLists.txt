@@ -63,6 +63,9 @@ add_subdirectory(metrics)
 add_executable(octbench harness/cli/main.cpp)
 target_link_libraries(octbench PRIVATE octbench_core CLI11::CLI11)
 set_target_properties(octbench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+# `octbench bench` finds the PyTorch reference next to its executable.
+configure_file(bench/reference_inception3d.py ${CMAKE_BINARY_DIR}/reference_inception3d.py COPYONLY)
+install(FILES bench/reference_inception3d.py DESTINATION bin)
 
 # Export for out-of-tree plugins: find_package(octbench) against this build
 # tree (octbench_DIR=build) or an install prefix.

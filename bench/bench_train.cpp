@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "octbench/architecture.h"
+#include "octbench/frozen_network.h"
 
 using namespace octb;
 
@@ -53,3 +54,17 @@ static void BM_InferOne(benchmark::State& state) {
   state.SetLabel(fmt::format("inception, 1x16x64x64, batch 1, {} threads", at::get_num_threads()));
 }
 BENCHMARK(BM_InferOne)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3);
+
+// The frozen TorchScript path (octbench bench's "octbench" column).
+static void BM_InferOneFrozen(benchmark::State& state) {
+  set_threads();
+  InputShape in{Layout::Volume, 1, {16, 64, 64}};
+  auto net = make_network("inception", in, 3);
+  net->eval();
+  FrozenNetwork frozen(*net, {1, 1, 16, 64, 64});
+  auto x = torch::rand({1, 1, 16, 64, 64});
+  for (auto _ : state) benchmark::DoNotOptimize(frozen.forward(x));
+  state.SetItemsProcessed(state.iterations());
+  state.SetLabel(fmt::format("inception frozen, 1x16x64x64, batch 1, {} threads", at::get_num_threads()));
+}
+BENCHMARK(BM_InferOneFrozen)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3);

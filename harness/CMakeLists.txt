@@ -16,6 +16,8 @@ target_sources(octbench_core PRIVATE
   src/cmd_track.cpp
   src/cmd_saliency.cpp
   src/cmd_bench.cpp
+  src/frozen_network.cpp
+  src/memory.cpp
   src/trainer.cpp
   src/evaluation.cpp
   src/plot.cpp

@@ -3,6 +3,8 @@
 #include <nlohmann/json.hpp>
 
 #include "octbench/architecture.h"
+#include "octbench/error.h"
+#include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "test_util.h"
 
@@ -108,19 +110,89 @@ TEST_CASE("the inference fast path (folded BatchNorm, oneDNN) matches the plain 
   }
 }
 
+TEST_CASE("a frozen network computes what the network computes, at its traced shape only", "[bench]") {
+  for (const char* arch : {"inception", "resnet_b"})
+    for (auto layout : {octb::Layout::Volume, octb::Layout::Image, octb::Layout::Slices}) {
+      torch::manual_seed(4);
+      octb::InputShape in{layout, 1,
+                          layout == octb::Layout::Image ? std::vector<int64_t>{32, 32}
+                                                        : std::vector<int64_t>{8, 32, 32}};
+      auto net = octb::make_network(arch, in, 3, {{"width", 0.25}});
+      {
+        torch::NoGradGuard ng;
+        for (auto& b : net->named_buffers()) {
+          if (b.key().find("running_mean") != std::string::npos) b.value().uniform_(-0.5, 0.5);
+          if (b.key().find("running_var") != std::string::npos) b.value().uniform_(0.5, 2.0);
+        }
+        for (auto& p : net->named_parameters())
+          if (p.key().find("bn") != std::string::npos) p.value().uniform_(0.5, 1.5);
+      }
+      net->eval();
+      auto sizes = in.sizes();
+      sizes.insert(sizes.begin(), 1);
+      octb::FrozenNetwork frozen(*net, sizes);
+      INFO(arch << " on " << octb::to_string(layout));
+      CHECK(frozen.prepacked_convolutions() > 10);  // oneDNN with prepacked weights, not a plain copy
+      auto x = torch::rand(sizes);
+      torch::NoGradGuard ng;
+      octb::set_fast_inference(false);
+      auto plain = net->forward(x);
+      octb::set_fast_inference(true);
+      auto fro = frozen.forward(x);
+      REQUIRE(plain.abs().max().item<double>() > 1e-3);
+      CHECK(torch::allclose(plain, fro, 1e-3, 1e-4));
+      // the network keeps training: parameters still require gradients after the trace
+      for (const auto& p : net->parameters()) REQUIRE(p.requires_grad());
+      sizes[0] = 2;
+      CHECK_THROWS_AS(frozen.forward(torch::rand(sizes)), octb::InputError);
+    }
+}
+
 TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]") {
   auto dir = octb_test::scratch_dir("bench");
-  auto r = octb_test::octbench("--threads 1 bench --passes 3 --size 32 --width 0.25 --json " +
-                               (dir / "b.json").string());
+  auto r = octb_test::octbench("--threads 1 bench --passes 3 --size 32 --width 0.25 --reference none --train-steps 1 "
+                               "--json " + (dir / "b.json").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   REQUIRE_THAT(r.output, Catch::Contains("Inception3D (Vol.)"));
   REQUIRE_THAT(r.output, Catch::Contains("Inception2D (MD)"));
+  REQUIRE_THAT(r.output, Catch::Contains("folded BN (ms)"));
   REQUIRE_THAT(r.output, Catch::Contains("20.95 ± 1.05"));
+  REQUIRE_THAT(r.output, Catch::Contains("training, Inception3D (Vol.), Adam, batch 15, 1 steps: octbench"));
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "b.json"));
   REQUIRE(j["rows"].size() == 3);
   for (const auto& row : j["rows"]) {
     REQUIRE(row["octbench_ms"][0].get<double>() > 0);
-    REQUIRE(row["max_abs_output_difference"].get<double>() < 1e-3);
+    REQUIRE(row["folded_batchnorm_ms"][0].get<double>() > 0);
+    REQUIRE(row["max_relative_output_difference"].get<double>() < 1e-4);
+    REQUIRE(row["prepacked_convolutions"].get<int64_t>() > 10);
+  }
+  REQUIRE(j["training"]["octbench_samples_per_s"].get<double>() > 0);
+  REQUIRE_FALSE(j.contains("reference"));
+}
+
+TEST_CASE("octbench bench runs the PyTorch reference with the same weights", "[bench]") {
+  // python3-torch comes from scripts/install-deps.sh; the bench must not hide its absence
+  auto dir = octb_test::scratch_dir("bench_reference");
+  auto r = octb_test::octbench("--threads 1 bench --passes 2 --size 32 --width 0.25 --reference require "
+                               "--train-steps 1 --json " + (dir / "b.json").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  REQUIRE_THAT(r.output, Catch::Contains("PyTorch eager"));
+  auto j = nlohmann::json::parse(octb_test::read_file(dir / "b.json"));
+  const auto& ref = j["reference"];
+  // the Python network is the same function: same parameter count, same outputs
+  CHECK(ref["parameters"].get<int64_t>() > 10000);
+  CHECK(ref["parameters"] == ref["octbench_parameters"]);
+  CHECK(ref["max_abs_output_difference"].get<double>() < 1e-4);
+  CHECK(ref["eager_ms"][0].get<double>() > 0);
+  CHECK(ref["train_samples_per_s"].get<double>() > 0);
+  CHECK(j["training"]["ratio"].get<double>() > 0);
+
+  SECTION("a Python without torch is refused with the fix") {
+    auto bad = octb_test::octbench("bench --passes 2 --size 32 --width 0.25 --reference require --train-steps 0 "
+                                   "--python /bin/false");
+    CHECK(bad.rc != 0);
+    CHECK_THAT(bad.output, Catch::Contains("install python3-torch"));
   }
 }

@@ -1,3 +1,4 @@
+#include <sstream>
 #include <catch2/catch.hpp>
 
 #include <signal.h>
@@ -46,9 +47,28 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
   CHECK(mae < 0.6 * base_mae);
   // Curves and model were written.
   CHECK(fs::exists(d / "curves.svg"));
-  CHECK(octb_test::read_file(d / "curves.csv").rfind("network,epoch,train_loss,val_loss,lr,seconds\n", 0) == 0);
+  CHECK(octb_test::read_file(d / "curves.csv").rfind("network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n", 0) == 0);
   CHECK(fs::exists(d / "model" / "method.json"));
   CHECK(m["provenance"].contains("git_sha"));
+  // Resident memory is reported per epoch and does not grow across epochs.
+  REQUIRE(m["summary"]["peak_rss_mib"].get<double>() > 10);
+  {
+    std::istringstream csv(octb_test::read_file(d / "curves.csv"));
+    std::string line;
+    std::getline(csv, line);
+    std::vector<double> rss;  // network 0, epochs 2.. (epoch 1 includes allocator warm-up)
+    while (std::getline(csv, line)) {
+      std::vector<std::string> f;
+      std::stringstream ls(line);
+      for (std::string v; std::getline(ls, v, ',');) f.push_back(v);
+      if (f.size() == 7 && f[0] == "0" && f[1] != "1") rss.push_back(std::stod(f[6]));
+    }
+    REQUIRE(rss.size() >= 5);
+    const double growth = *std::max_element(rss.begin(), rss.end()) - rss.front();
+    INFO("resident memory at epoch 2: " << rss.front() << " MiB, growth after it " << growth << " MiB");
+    CHECK(rss.front() > 10);
+    CHECK(growth < 16 + 0.05 * rss.front());
+  }
 
   SECTION("evaluate re-computes the same test metrics from the saved model") {
     auto e = octbench("evaluate --model " + d.string() + " --dataset " + data + " --out " + (d / "eval.json").string());

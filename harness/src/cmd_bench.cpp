@@ -1,15 +1,23 @@
 // `octbench bench`: the paper's inference table (mean ± std over single-volume
 // passes) for Inception3D on Vol, Inception2D on MD and Inception2D on slices,
-// with the octbench fast path and plain LibTorch eager measured in the same run.
+// with the octbench fast path and plain LibTorch eager measured in the same run;
+// then the PyTorch reference (bench/reference_inception3d.py) with the same
+// weights and threads, and a training-throughput comparison at batch 15.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <unistd.h>
 
 #include "octbench/architecture.h"
 #include "octbench/atomic_file.h"
 #include "octbench/cli.h"
+#include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "octbench/provenance.h"
 
@@ -20,14 +28,14 @@ struct Timing {
   double mean_ms = 0, std_ms = 0;
 };
 
-Timing time_passes(Network& net, const torch::Tensor& x, int64_t passes, bool fast) {
-  set_fast_inference(fast);
+Timing time_passes(const std::function<torch::Tensor(const torch::Tensor&)>& forward,
+                   const torch::Tensor& x, int64_t passes) {
   torch::NoGradGuard ng;
-  for (int i = 0; i < 3; ++i) net.forward(x);  // warm-up: allocations, oneDNN primitive cache
+  for (int i = 0; i < 3; ++i) forward(x);  // warm-up: allocations, oneDNN primitive cache
   std::vector<double> ms;
   for (int64_t i = 0; i < passes; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
-    auto y = net.forward(x);
+    auto y = forward(x);
     (void)y.sum().item<float>();
     ms.push_back(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
@@ -39,16 +47,105 @@ Timing time_passes(Network& net, const torch::Tensor& x, int64_t passes, bool fa
   return t;
 }
 
+namespace fs = std::filesystem;
+
+// BatchNorm statistics and affine parameters away from their initial values,
+// so that output comparisons between paths mean something.
+void trained_like_batchnorm(torch::nn::Module& net) {
+  torch::NoGradGuard ng;
+  for (const auto& p : net.named_buffers(true)) {
+    if (p.key().find("running_mean") != std::string::npos) p.value().uniform_(-0.1, 0.1);
+    if (p.key().find("running_var") != std::string::npos) p.value().uniform_(0.5, 2.0);
+  }
+  for (const auto& p : net.named_parameters(true)) {
+    if (p.key().find(".bn.weight") != std::string::npos) p.value().uniform_(0.5, 1.5);
+    if (p.key().find(".bn.bias") != std::string::npos) p.value().uniform_(-0.1, 0.1);
+  }
+}
+
+void write_floats(const fs::path& file, const std::vector<torch::Tensor>& ts) {
+  std::ofstream f(file, std::ios::binary);
+  for (const auto& t : ts) {
+    const auto c = t.detach().to(torch::kFloat32).contiguous();
+    f.write(reinterpret_cast<const char*>(c.data_ptr<float>()),
+            static_cast<std::streamsize>(c.numel() * sizeof(float)));
+  }
+  if (!f) throw std::runtime_error("bench: cannot write " + file.string());
+}
+
+// The network's floating-point parameters and buffers, input and output, in the
+// raw float32 form bench/reference_inception3d.py --weights reads.
+void export_for_reference(torch::nn::Module& net, const torch::Tensor& x, const torch::Tensor& y,
+                          const fs::path& dir) {
+  fs::create_directories(dir);
+  nlohmann::json manifest{{"input_shape", x.sizes().vec()}, {"tensors", nlohmann::json::array()}};
+  std::vector<torch::Tensor> blob;
+  int64_t offset = 0;
+  auto add = [&](const std::string& name, const torch::Tensor& t) {
+    if (!t.is_floating_point()) return;  // num_batches_tracked
+    manifest["tensors"].push_back({{"name", name}, {"shape", t.sizes().vec()}, {"offset", offset}});
+    offset += t.numel();
+    blob.push_back(t);
+  };
+  for (const auto& p : net.named_parameters(true)) add(p.key(), p.value());
+  for (const auto& b : net.named_buffers(true)) add(b.key(), b.value());
+  write_floats(dir / "weights.bin", blob);
+  write_floats(dir / "input.bin", {x});
+  write_floats(dir / "output.bin", {y});
+  write_text_atomic((dir / "manifest.json").string(), manifest.dump() + "\n");
+}
+
+struct Captured {
+  int rc = -1;
+  std::string text;
+};
+
+Captured capture(const std::string& cmd) {
+  Captured c;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  if (!p) return c;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) c.text.append(buf, n);
+  const int status = pclose(p);
+  c.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return c;
+}
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+// Adam training steps at the given batch: samples per second after one warm-up step.
+double train_samples_per_s(Network& net, const torch::Tensor& x, const torch::Tensor& y, int64_t steps) {
+  net.train();
+  torch::optim::Adam opt(net.parameters(), torch::optim::AdamOptions(1e-4));
+  auto step = [&] {
+    opt.zero_grad();
+    torch::mse_loss(net.forward(x), y).backward();
+    opt.step();
+  };
+  step();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int64_t i = 0; i < steps; ++i) step();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  net.eval();
+  return static_cast<double>(steps * x.size(0)) / s;
+}
+
 }  // namespace
 
 OCTB_CLI_COMMAND(
     bench,
-    "the paper's inference table: single-volume passes, octbench fast path vs LibTorch eager")
+    "the paper's inference table: single-volume passes of octbench's frozen path, its folded-BN path, "
+    "LibTorch eager and the PyTorch reference; training throughput")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
-    int64_t passes = 100, size = 64;
+    int64_t passes = 100, size = 64, train_steps = 5, batch = 15;
     double width = 1.0;
-    std::string json;
+    std::string json, reference = "auto", python = "/usr/bin/python3", script;
   };
   auto a = std::make_shared<Args>();
   sub.add_option("--passes", a->passes,
@@ -59,6 +156,19 @@ OCTB_CLI_COMMAND(
   sub.add_option("--width", a->width, "width multiplier (1 = published widths)")
       ->check(CLI::Range(0.05, 4.0));
   sub.add_option("--json", a->json, "also write the figures as JSON here");
+  sub.add_option("--reference", a->reference,
+                 "PyTorch reference: auto (run it when the Python has torch), require (fail "
+                 "without it), none")
+      ->check(CLI::IsMember({"auto", "require", "none"}));
+  sub.add_option("--python", a->python,
+                 "the Python with torch (Debian's python3-torch lives in /usr/bin/python3)");
+  sub.add_option("--reference-script", a->script,
+                 "reference_inception3d.py (default: next to the octbench executable)");
+  sub.add_option("--train-steps", a->train_steps,
+                 "timed Adam training steps of Inception3D, octbench and reference (0: none)")
+      ->check(CLI::Range(int64_t{0}, int64_t{100000}));
+  sub.add_option("--batch", a->batch, "training batch (the paper: 15)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1024}));
   return [a] {
     struct Row {
       const char* label;
@@ -77,49 +187,154 @@ OCTB_CLI_COMMAND(
                        {"width", a->width},
                        {"rows", nlohmann::json::array()}};
     const bool before = fast_inference();
+    std::shared_ptr<Network> vol_net;
+    torch::Tensor vol_x, vol_y;
+    double vol_ours_ms = 0;
     fmt::print(
         "single-sample inference, {} passes each, {} threads, width {}, batch 1 (paper: GTX 1080 "
         "Ti, TensorFlow)\n",
         a->passes, at::get_num_threads(), a->width);
-    fmt::print("  {:<27} {:<18} {:>22} {:>22} {:>9} {:>18}\n", "network", "input", "octbench (ms)",
-               "LibTorch eager (ms)", "speed-up", "paper GPU (ms)");
+    fmt::print("  {:<27} {:<11} {:>17} {:>17} {:>20} {:>9} {:>16}\n", "network", "input",
+               "octbench (ms)", "folded BN (ms)", "LibTorch eager (ms)", "speed-up", "paper GPU (ms)");
+    double worst_rel = 0;
     for (const auto& r : rows) {
       torch::manual_seed(1);
       auto net = make_network("inception", r.in, 3, {{"width", a->width}});
+      trained_like_batchnorm(*net);
       net->eval();
       auto sizes = r.in.sizes();
       sizes.insert(sizes.begin(), 1);
       auto x = torch::rand(sizes);
-      // both paths give the same outputs
+      FrozenNetwork frozen(*net, sizes);
+      // every path gives the same outputs
       set_fast_inference(false);
-      torch::Tensor ref, fast;
+      torch::Tensor ref, fast, fro;
       {
         torch::NoGradGuard ng;
         ref = net->forward(x);
         set_fast_inference(true);
         fast = net->forward(x);
+        fro = frozen.forward(x);
       }
-      const double diff = (ref - fast).abs().max().item<double>();
-      const Timing eager = time_passes(*net, x, a->passes, false),
-                   ours = time_passes(*net, x, a->passes, true);
+      const double scale = std::max(1e-30, ref.abs().max().item<double>());
+      const double rel = std::max((ref - fast).abs().max().item<double>(),
+                                  (ref - fro).abs().max().item<double>()) / scale;
+      worst_rel = std::max(worst_rel, rel);
+      auto eager_fn = [&](const torch::Tensor& v) { return net->forward(v); };
+      auto frozen_fn = [&](const torch::Tensor& v) { return frozen.forward(v); };
+      set_fast_inference(false);
+      const Timing eager = time_passes(eager_fn, x, a->passes);
+      set_fast_inference(true);
+      const Timing folded = time_passes(eager_fn, x, a->passes);
+      const Timing ours = time_passes(frozen_fn, x, a->passes);
+      if (r.in.layout == Layout::Volume) vol_net = net, vol_x = x, vol_y = ref, vol_ours_ms = ours.mean_ms;
       fmt::print(
-          "  {:<27} {:<18} {:>13.2f} ± {:<6.2f} {:>13.2f} ± {:<6.2f} {:>8.2f}x {:>10.2f} ± "
-          "{:.2f}\n",
+          "  {:<27} {:<11} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>11.2f} ± {:<6.2f} {:>8.2f}x "
+          "{:>8.2f} ± {:.2f}\n",
           r.label, r.in.str().substr(0, r.in.str().find(' ')), ours.mean_ms, ours.std_ms,
-          eager.mean_ms, eager.std_ms, eager.mean_ms / ours.mean_ms, r.paper_ms, r.paper_std);
+          folded.mean_ms, folded.std_ms, eager.mean_ms, eager.std_ms, eager.mean_ms / ours.mean_ms,
+          r.paper_ms, r.paper_std);
       out["rows"].push_back({{"network", r.label},
                              {"input", r.in.str()},
                              {"octbench_ms", {ours.mean_ms, ours.std_ms}},
+                             {"folded_batchnorm_ms", {folded.mean_ms, folded.std_ms}},
                              {"libtorch_eager_ms", {eager.mean_ms, eager.std_ms}},
                              {"speedup", eager.mean_ms / ours.mean_ms},
-                             {"max_abs_output_difference", diff},
+                             {"frozen_prepare_s", frozen.prepare_seconds()},
+                             {"prepacked_convolutions", frozen.prepacked_convolutions()},
+                             {"max_relative_output_difference", rel},
                              {"paper_gpu_ms", {r.paper_ms, r.paper_std}}});
     }
     set_fast_inference(before);
     fmt::print(
-        "  octbench: BatchNorm folded into the convolutions, oneDNN called directly at batch 1 "
-        "(outputs agree to {:.1e})\n",
-        out["rows"][0]["max_abs_output_difference"].get<double>());
+        "  octbench: traced and frozen (TorchScript), oneDNN with prepacked weights; folded BN: "
+        "BatchNorm folded, oneDNN per call.\n  Outputs of all three agree to {:.1e} of their "
+        "largest value (BatchNorm statistics set trained-like).\n",
+        worst_rel);
+
+    // The PyTorch reference: the same Inception3D, weights and threads.
+    nlohmann::json ref_json;
+    std::string ref_why;
+    if (a->reference != "none") {
+      const fs::path script =
+          a->script.empty() ? fs::read_symlink("/proc/self/exe").parent_path() / "reference_inception3d.py"
+                            : fs::path(a->script);
+      const fs::path dir =
+          fs::temp_directory_path() / fmt::format("octbench-bench-{}", static_cast<long>(getpid()));
+      if (!fs::exists(script)) {
+        ref_why = "reference script " + script.string() + " not found (pass --reference-script)";
+      } else if (capture(quote(a->python) + " -c 'import torch'").rc != 0) {
+        ref_why = a->python +
+                  " cannot import torch: install python3-torch (scripts/install-deps.sh) or pass "
+                  "--python";
+      } else {
+        export_for_reference(*vol_net, vol_x, vol_y, dir);
+        const auto c = capture(fmt::format(
+            "{} {} --threads {} --size {} --width {} --passes {} --train-steps {} --batch {} "
+            "--weights {}",
+            quote(a->python), quote(script.string()), at::get_num_threads(), a->size, a->width,
+            a->passes, a->train_steps, a->batch, quote(dir.string())));
+        const auto brace = c.text.rfind("\n{");
+        const std::string last = brace == std::string::npos ? c.text : c.text.substr(brace + 1);
+        if (c.rc == 0) ref_json = nlohmann::json::parse(last, nullptr, false);
+        if (c.rc != 0 || ref_json.is_discarded() || !ref_json.is_object()) {
+          ref_why = fmt::format("reference exited with {}: {}", c.rc, c.text.substr(0, 2000));
+          ref_json = nullptr;
+        }
+        std::error_code ec;
+        fs::remove_all(dir, ec);
+      }
+      if (a->reference == "require" && !ref_why.empty())
+        throw std::runtime_error("bench --reference require: " + ref_why);
+    }
+    if (ref_json.is_object()) {
+      const double eager_ms = ref_json["eager_ms"][0].get<double>();
+      ref_json["octbench_speedup_vs_eager"] = eager_ms / vol_ours_ms;
+      ref_json["octbench_parameters"] = count_parameters(*vol_net);
+      fmt::print(
+          "PyTorch reference (bench/reference_inception3d.py, torch {}, {} threads, same weights: "
+          "{} parameters, outputs agree to {:.1e} of their largest value), Inception3D (Vol.):\n",
+          ref_json["torch_version"].get<std::string>(), ref_json["threads"].get<int>(),
+          ref_json["parameters"].get<int64_t>(),
+          ref_json["max_abs_output_difference"].get<double>() /
+              std::max(1e-30, vol_y.abs().max().item<double>()));
+      fmt::print("  PyTorch eager              {:>10.2f} ± {:<6.2f} ms   octbench {:.2f}x faster\n",
+                 eager_ms, ref_json["eager_ms"][1].get<double>(), eager_ms / vol_ours_ms);
+      if (ref_json["frozen_ms"].is_array()) {
+        const double frozen_ms = ref_json["frozen_ms"][0].get<double>();
+        ref_json["octbench_speedup_vs_frozen"] = frozen_ms / vol_ours_ms;
+        fmt::print("  TorchScript frozen         {:>10.2f} ± {:<6.2f} ms   octbench {:.2f}x faster\n",
+                   frozen_ms, ref_json["frozen_ms"][1].get<double>(), frozen_ms / vol_ours_ms);
+      } else {
+        fmt::print("  TorchScript frozen         not measured: {}\n",
+                   ref_json.value("frozen_error", std::string("unknown")));
+      }
+      out["reference"] = ref_json;
+    } else if (a->reference != "none") {
+      fmt::print("PyTorch reference: not run: {}\n", ref_why);
+      out["reference"] = {{"error", ref_why}};
+    }
+
+    if (a->train_steps > 0) {
+      const int64_t d = std::max<int64_t>(1, a->size / 4);
+      torch::manual_seed(2);
+      auto xb = torch::rand({a->batch, 1, d, a->size, a->size}), yb = torch::rand({a->batch, 3});
+      const double ours = train_samples_per_s(*vol_net, xb, yb, a->train_steps);
+      nlohmann::json tr{{"network", "Inception3D (Vol.)"},
+                        {"batch", a->batch},
+                        {"steps", a->train_steps},
+                        {"octbench_samples_per_s", ours}};
+      std::string vs;
+      if (ref_json.is_object() && ref_json.contains("train_samples_per_s")) {
+        const double theirs = ref_json["train_samples_per_s"].get<double>();
+        tr["reference_samples_per_s"] = theirs;
+        tr["ratio"] = ours / theirs;
+        vs = fmt::format(", PyTorch eager {:.3f} samples/s: {:.2f}x", theirs, ours / theirs);
+      }
+      fmt::print("training, Inception3D (Vol.), Adam, batch {}, {} steps: octbench {:.3f} samples/s{}\n",
+                 a->batch, a->train_steps, ours, vs);
+      out["training"] = tr;
+    }
     if (!a->json.empty()) write_text_atomic(a->json, out.dump(2) + "\n");
     return 0;
   };

@@ -117,6 +117,14 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
                a->method == "cnn" ? a->architecture + "/" + a->representation + "/" + a->split : a->method, a->dataset,
                out["metrics"]["n"].get<int64_t>(), out["summary"].value("samples_per_s", 0.0));
     print_metrics(out["metrics"]);
+    if (out["summary"].contains("peak_rss_mib")) {
+      std::string per_net;
+      for (const auto& n : out["summary"]["networks"])
+        per_net += fmt::format("{}{:.0f} -> {:.0f}", per_net.empty() ? "" : ", ",
+                               n.value("rss_first_epoch_mib", 0.0), n.value("rss_last_epoch_mib", 0.0));
+      fmt::print("memory: peak resident {:.0f} MiB; resident at the first -> last epoch, per network: {} MiB\n",
+                 out["summary"]["peak_rss_mib"].get<double>(), per_net);
+    }
     fmt::print("wrote {}\n", (fs::path(a->out) / "metrics.json").string());
     return 0;
   };

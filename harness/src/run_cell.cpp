@@ -20,10 +20,11 @@ namespace octb {
 namespace {
 
 void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve) {
-  std::string csv = "network,epoch,train_loss,val_loss,lr,seconds\n";
+  std::string csv = "network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n";
   std::map<int64_t, std::pair<Series, Series>> by_net;
   for (const auto& r : curve) {
-    csv += fmt::format("{},{},{:.8g},{:.8g},{:.6g},{:.3f}\n", r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds);
+    csv += fmt::format("{},{},{:.8g},{:.8g},{:.6g},{:.3f},{:.1f}\n", r.network, r.epoch, r.train_loss, r.val_loss, r.lr,
+                       r.seconds, r.rss_mib);
     auto& [tr, va] = by_net[r.network];
     tr.label = fmt::format("net {} train", r.network);
     va.label = fmt::format("net {} val", r.network);
@@ -66,8 +67,8 @@ nlohmann::json run_cell(const CellRequest& r) {
   ctx.on_epoch = [&](const EpochRecord& e) {
     curve.push_back(e);
     if (r.print_epochs) {
-      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s)\n", e.network, e.epoch,
-                 e.train_loss, e.val_loss, e.lr, e.seconds);
+      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s, RSS {:.0f} MiB)\n", e.network,
+                 e.epoch, e.train_loss, e.val_loss, e.lr, e.seconds, e.rss_mib);
       std::fflush(stdout);
     }
     write_curves(r.out_dir, curve);

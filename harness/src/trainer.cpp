@@ -1,4 +1,5 @@
 #include "octbench/trainer.h"
+#include "octbench/memory.h"
 
 #include <unistd.h>
 
@@ -89,7 +90,7 @@ struct Schedule {
   nlohmann::json to_json() const {
     nlohmann::json c = nlohmann::json::array();
     for (const auto& r : curve)
-      c.push_back({r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds});
+      c.push_back({r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds, r.rss_mib});
     return {{"epoch", epoch}, {"lr", lr}, {"best_val", best_val}, {"best_epoch", best_epoch}, {"stale", stale},
             {"drops", drops}, {"done", done}, {"seconds", seconds}, {"samples", samples}, {"curve", c}};
   }
@@ -100,7 +101,7 @@ struct Schedule {
     curve.clear();
     for (const auto& r : j.at("curve"))
       curve.push_back({r[0].get<int64_t>(), r[1].get<int64_t>(), r[2].get<double>(), r[3].get<double>(),
-                       r[4].get<double>(), r[5].get<double>()});
+                       r[4].get<double>(), r[5].get<double>(), r.size() > 6 ? r[6].get<double>() : 0.0});
   }
 };
 
@@ -251,7 +252,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     ++sch.epoch;
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     sch.seconds += secs;
-    EpochRecord rec{network_index, sch.epoch, loss_sum / std::max<int64_t>(1, seen), val, sch.lr, secs};
+    EpochRecord rec{network_index, sch.epoch, loss_sum / std::max<int64_t>(1, seen), val, sch.lr, secs, resident_mib()};
     sch.curve.push_back(rec);
     if (o.time_budget_s > 0 &&
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() + seconds_before >= o.time_budget_s)
@@ -265,6 +266,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   result.best_val = sch.best_val;
   result.seconds = sch.seconds;
   result.samples_per_s = sch.seconds > 0 ? static_cast<double>(sch.samples) / sch.seconds : 0;
+  result.peak_rss_mib = peak_resident_mib();
   return result;
 }
 

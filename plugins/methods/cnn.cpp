@@ -84,7 +84,7 @@ class CnnMethod : public Method {
     summary_ = {{"networks", nlohmann::json::array()}};
     const auto groups = label_groups(split_);
     const std::string hash = config_hash(ctx);
-    double seconds = 0;
+    double seconds = 0, peak_rss = 0;
     int64_t samples = 0;
     for (size_t k = 0; k < groups.size(); ++k) {
       torch::manual_seed(ctx.train.seed * 7919 + k);
@@ -98,12 +98,17 @@ class CnnMethod : public Method {
       nets_.push_back(net);
       seconds += r.seconds;
       samples += static_cast<int64_t>(r.samples_per_s * r.seconds + 0.5);
+      peak_rss = std::max(peak_rss, r.peak_rss_mib);
       summary_["networks"].push_back({{"outputs", groups[k]}, {"epochs", r.curve.size()}, {"best_epoch", r.best_epoch},
                                       {"best_val_mse", r.best_val}, {"seconds", r.seconds},
-                                      {"samples_per_s", r.samples_per_s}, {"resumed", r.resumed}});
+                                      {"samples_per_s", r.samples_per_s}, {"resumed", r.resumed},
+                                      {"peak_rss_mib", r.peak_rss_mib},
+                                      {"rss_first_epoch_mib", r.curve.empty() ? 0.0 : r.curve.front().rss_mib},
+                                      {"rss_last_epoch_mib", r.curve.empty() ? 0.0 : r.curve.back().rss_mib}});
     }
     summary_["seconds"] = seconds;
     summary_["samples_per_s"] = seconds > 0 ? samples / seconds : 0;
+    summary_["peak_rss_mib"] = peak_rss;
     summary_["parameters"] = count_parameters(*nets_.front());
     summary_["config_hash"] = hash;
   }

@@ -39,6 +39,7 @@ struct TrainData {
 struct EpochRecord {
   int64_t network = 0, epoch = 0;
   double train_loss = 0, val_loss = 0, lr = 0, seconds = 0;
+  double rss_mib = 0;  // resident memory of the process at the end of the epoch
 };
 
 /// Raised for a non-finite loss; the run records it instead of crashing.
@@ -57,6 +58,7 @@ struct TrainResult {
   std::vector<EpochRecord> curve;
   int64_t best_epoch = 0;
   double best_val = 0, seconds = 0, samples_per_s = 0;
+  double peak_rss_mib = 0;  // the process's peak resident memory when training ended
   bool resumed = false;
 };
 TrainResult train_network(Network& net, const TrainData& data, const TrainOptions& o, int64_t network_index,

@@ -1,0 +1,44 @@
+// A network traced at one input shape, then frozen and optimised for CPU
+// inference with TorchScript (torch::jit::freeze + optimize_for_inference):
+// BatchNorm folded into the convolutions, oneDNN convolutions with weights
+// prepacked once, ReLU fused into them, activations kept in oneDNN's blocked
+// layout between layers. The fastest single-volume path octbench has
+// (`octbench bench` measures it against the others).
+#pragma once
+#include <torch/script.h>
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "octbench/architecture.h"
+
+namespace octb {
+
+class FrozenNetwork {
+ public:
+  /// Traces `net` (in eval mode, on its plain LibTorch path) with one input of
+  /// `input_sizes` (batch dimension included) and freezes the trace. The
+  /// weights are copied in: later changes to `net` are not seen. Contract:
+  /// `net`'s forward must not branch on values, only on shapes (true of every
+  /// built-in architecture); guided-backprop state is ignored. Throws Error
+  /// when TorchScript cannot freeze the trace.
+  FrozenNetwork(Network& net, std::vector<int64_t> input_sizes);
+
+  /// Runs the frozen trace. `x` must be a CPU float tensor of exactly the
+  /// traced sizes (InputError otherwise).
+  torch::Tensor forward(const torch::Tensor& x);
+
+  const std::vector<int64_t>& input_sizes() const { return sizes_; }
+  /// Seconds spent tracing, freezing and optimising.
+  double prepare_seconds() const { return prepare_s_; }
+  /// Convolutions in the optimised graph that run on prepacked oneDNN weights.
+  int64_t prepacked_convolutions() const { return prepacked_; }
+
+ private:
+  std::vector<int64_t> sizes_;
+  torch::jit::Module module_;
+  double prepare_s_ = 0;
+  int64_t prepacked_ = 0;
+};
+
+}  // namespace octb
