@@ -11,7 +11,7 @@ packages=(
   libbenchmark-dev catch2 libtomlplusplus-dev
   libcli11-dev libfmt-dev libspdlog-dev nlohmann-json3-dev
   libzip-dev libpng-dev libnanoflann-dev
-  python3-numpy python3-torch
+  python3-numpy python3-torch time
 )
 
 missing=()

@@ -94,14 +94,20 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
       Eigen::Translation3d(c) * pose_to_isometry(motion) * Eigen::Translation3d(-c);
   PointCloud moved;
   for (const auto& p : pts) moved.push_back(t * p);
-  IcpOptions o;
-  o.max_iterations = 200;
-  o.reject_floor_mm = m.spacing_mm[1];
-  auto r = register_icp(moved, fc, o);
-  const Eigen::Isometry3d e = r.transform * t;
-  CHECK(r.converged);
-  REQUIRE(angle_deg(e) < 0.01);
-  REQUIRE(e.translation().norm() < 0.002);
+  for (bool plane : {false, true}) {
+    INFO((plane ? "point-to-plane" : "point-to-point"));
+    IcpOptions o;
+    o.max_iterations = 200;
+    o.reject_floor_mm = m.spacing_mm[1];
+    o.point_to_plane = plane;
+    auto r = register_icp(moved, fc, o);
+    const Eigen::Isometry3d e = r.transform * t;
+    CHECK(r.converged);
+    REQUIRE(angle_deg(e) < 0.01);
+    REQUIRE(e.translation().norm() < 0.002);
+  }
+  // normals of a surface cloud are unit length
+  for (size_t i = 0; i < fc.normals().size(); i += 97) REQUIRE(fc.normals()[i].norm() == Approx(1).epsilon(1e-9));
 }
 
 TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures counted",

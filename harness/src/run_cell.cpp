@@ -67,8 +67,9 @@ nlohmann::json run_cell(const CellRequest& r) {
   ctx.on_epoch = [&](const EpochRecord& e) {
     curve.push_back(e);
     if (r.print_epochs) {
-      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s, RSS {:.0f} MiB)\n", e.network,
-                 e.epoch, e.train_loss, e.val_loss, e.lr, e.seconds, e.rss_mib);
+      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s{})\n", e.network, e.epoch,
+                 e.train_loss, e.val_loss, e.lr, e.seconds,
+                 e.rss_mib > 0 ? fmt::format(", RSS {:.0f} MiB", e.rss_mib) : std::string());
       std::fflush(stdout);
     }
     write_curves(r.out_dir, curve);

@@ -177,6 +177,25 @@ struct FixedCloud::Tree {
 FixedCloud::FixedCloud(PointCloud points) : points_(std::move(points)) {
   if (points_.empty()) throw Error("registration: the fixed cloud is empty");
   tree_ = std::make_unique<Tree>(&points_);
+  const size_t k = std::min<size_t>(8, points_.size());
+  std::vector<size_t> idx(k);
+  std::vector<double> d2(k);
+  normals_.resize(points_.size(), Eigen::Vector3d::UnitZ());
+  for (size_t i = 0; i < points_.size() && k >= 3; ++i) {
+    nanoflann::KNNResultSet<double> rs(k);
+    rs.init(idx.data(), d2.data());
+#if NANOFLANN_VERSION >= 0x150
+    tree_->index.findNeighbors(rs, points_[i].data(), nanoflann::SearchParameters());
+#else
+    tree_->index.findNeighbors(rs, points_[i].data(), nanoflann::SearchParams(10));
+#endif
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (size_t j = 0; j < k; ++j) mean += points_[idx[j]];
+    mean /= static_cast<double>(k);
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (size_t j = 0; j < k; ++j) cov += (points_[idx[j]] - mean) * (points_[idx[j]] - mean).transpose();
+    normals_[i] = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvectors().col(0);
+  }
 }
 FixedCloud::~FixedCloud() = default;
 
@@ -246,7 +265,30 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
     if (kept < 3) break;
     r.kept = static_cast<int64_t>(kept);
     r.rms_mm = std::sqrt(sum / static_cast<double>(kept));
-    Eigen::Isometry3d step(Eigen::umeyama(src.leftCols(kept), dst.leftCols(kept), false));
+    Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
+    if (o.point_to_plane) {
+      // minimise sum ((p + w×p + v − q)·n)²: rows [p×n, n], residual (p − q)·n
+      Eigen::Matrix<double, 6, 6> a = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+      Eigen::Index k = 0;
+      for (size_t i = 0; i < n; ++i) {
+        if (d2[i] > cut * cut) continue;
+        const Eigen::Vector3d p = src.col(k), q = dst.col(k), nn = fixed.normals()[match[i]];
+        Eigen::Matrix<double, 6, 1> row;
+        row << p.cross(nn), nn;
+        a += row * row.transpose();
+        b += row * (p - q).dot(nn);
+        ++k;
+      }
+      // damping keeps directions no normal constrains (sliding on a flat face) still
+      a.diagonal().array() += 1e-9 * std::max(1.0, a.trace());
+      const Eigen::Matrix<double, 6, 1> x = a.ldlt().solve(-b);
+      const Eigen::Vector3d w = x.head<3>();
+      if (w.norm() > 0) step.linear() = Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix();
+      step.translation() = x.tail<3>();
+    } else {
+      step = Eigen::Isometry3d(Eigen::umeyama(src.leftCols(kept), dst.leftCols(kept), false));
+    }
     t = step * t;
     double moved = 0;
     for (Eigen::Index k = 0; k < kept; k += std::max<Eigen::Index>(1, kept / 64))

@@ -54,6 +54,9 @@ class ZhangWoern : public Method {
             ParamSpec::real("reject_floor_voxels", 1.0, 0.1, 100,
                             "... and than this many lateral voxels"),
             ParamSpec::integer("max_iterations", 150, 5, 1000, "ICP iterations"),
+            ParamSpec::choice("icp", "point_to_point", {"point_to_point", "point_to_plane"},
+                              "ICP error: point distances (Umeyama) or distances along the "
+                              "reference's normals"),
             ParamSpec::integer("min_points", 30, 3, 1000000,
                                "fewer feature points: registration failure"),
             ParamSpec::real("max_rms_voxels", 2.0, 0.1, 100,
@@ -237,7 +240,11 @@ class ZhangWoern : public Method {
     try {
       std::map<std::string, ParamValue> given;
       for (const auto& [k, v] : j.at("params").items()) {
-        if (v.is_number_integer())
+        if (v.is_string())
+          given[k] = ParamValue(v.get<std::string>());
+        else if (v.is_boolean())
+          given[k] = ParamValue(v.get<bool>());
+        else if (v.is_number_integer())
           given[k] = ParamValue(v.get<int64_t>());
         else
           given[k] = ParamValue(v.get<double>());
@@ -288,6 +295,7 @@ class ZhangWoern : public Method {
     icp_.reject_k = p.get_real("reject_k");
     reject_floor_voxels_ = p.get_real("reject_floor_voxels");
     icp_.max_iterations = p.get_int("max_iterations");
+    icp_.point_to_plane = p.get_string("icp") == "point_to_plane";
     min_points_ = p.get_int("min_points");
     max_rms_voxels_ = p.get_real("max_rms_voxels");
     calibration_volumes_ = p.get_int("calibration_volumes");
@@ -300,6 +308,7 @@ class ZhangWoern : public Method {
             {"reject_k", icp_.reject_k},
             {"reject_floor_voxels", reject_floor_voxels_},
             {"max_iterations", icp_.max_iterations},
+            {"icp", icp_.point_to_plane ? "point_to_plane" : "point_to_point"},
             {"min_points", min_points_},
             {"max_rms_voxels", max_rms_voxels_},
             {"calibration_volumes", calibration_volumes_}};

@@ -53,6 +53,8 @@ struct IcpOptions {
   int64_t max_iterations = 60;
   double tolerance_mm = 2e-4;    // stop when the update moves no point more than this
   double max_rotation_deg = 45;  // a result rotated further from the reference is implausible
+  bool point_to_plane = false;   // minimise distances along the fixed cloud's normals
+                                 // (linearised, 6×6 normal equations) instead of Umeyama
 };
 
 struct IcpResult {
@@ -74,12 +76,15 @@ class FixedCloud {
   FixedCloud(const FixedCloud&) = delete;
   FixedCloud& operator=(const FixedCloud&) = delete;
   const PointCloud& points() const { return points_; }
+  /// Unit surface normal per point: the least-variance axis of its 8 nearest
+  /// neighbours (sign arbitrary).
+  const PointCloud& normals() const { return normals_; }
   /// Index of the nearest fixed point and the squared distance.
   std::pair<size_t, double> nearest(const Eigen::Vector3d& q) const;
 
  private:
   struct Tree;
-  PointCloud points_;
+  PointCloud points_, normals_;
   std::unique_ptr<Tree> tree_;
 };
 
