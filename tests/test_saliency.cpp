@@ -158,7 +158,8 @@ TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]"
   REQUIRE_THAT(r.output, Catch::Contains("Inception2D (MD)"));
   REQUIRE_THAT(r.output, Catch::Contains("folded BN (ms)"));
   REQUIRE_THAT(r.output, Catch::Contains("20.95 ± 1.05"));
-  REQUIRE_THAT(r.output, Catch::Contains("training, Inception3D (Vol.), Adam, batch 15, 1 steps: octbench"));
+  REQUIRE_THAT(r.output, Catch::Contains("training, Inception3D (Vol.), Adam, batch 15, 1 steps:"));
+  REQUIRE_THAT(r.output, Catch::Contains("octbench fp32"));
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "b.json"));
   REQUIRE(j["rows"].size() == 3);
   for (const auto& row : j["rows"]) {
@@ -168,6 +169,7 @@ TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]"
     REQUIRE(row["prepacked_convolutions"].get<int64_t>() > 10);
   }
   REQUIRE(j["training"]["octbench_samples_per_s"].get<double>() > 0);
+  REQUIRE((j["training"].contains("octbench_bf16_samples_per_s") || j["training"].contains("bf16_error")));
   REQUIRE_FALSE(j.contains("reference"));
 }
 

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <thread>
 
@@ -123,6 +124,28 @@ TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterru
     CHECK(x.rc == 2);
     CHECK_THAT(x.output, Catch::Contains("was written by a different configuration"));
   }
+}
+
+TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("train-bf16");
+  auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
+                    " --epochs 3 --lr 1e-3 --precision bf16 --out " + d.string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto m = metrics_of(d);
+  REQUIRE(m["status"] == "ok");
+  CHECK(m["training"]["precision"] == "bf16");
+  CHECK(std::isfinite(m["metrics"]["position"]["mae"]["mean"].get<double>()));
+  // the default leaves the recorded settings (and config hashes) as before
+  auto d32 = octb_test::scratch_dir("train-fp32");
+  REQUIRE(octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet + " --epochs 1 --out " +
+                   d32.string()).rc == 0);
+  CHECK_FALSE(metrics_of(d32)["training"].contains("precision"));
+  auto bad = octbench(std::string("train --dataset ") + data + kSmallNet + " --precision fp8 --out " +
+                      (d / "x").string());
+  CHECK(bad.rc != 0);
+  CHECK_THAT(bad.output, Catch::Contains("fp8"));
 }
 
 TEST_CASE("a non-finite loss stops the run with the error recorded", "[training]") {

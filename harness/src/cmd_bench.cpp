@@ -20,6 +20,7 @@
 #include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "octbench/provenance.h"
+#include "octbench/trainer.h"
 
 namespace octb {
 namespace {
@@ -119,12 +120,18 @@ std::string quote(const std::string& s) {
 }
 
 // Adam training steps at the given batch: samples per second after one warm-up step.
-double train_samples_per_s(Network& net, const torch::Tensor& x, const torch::Tensor& y, int64_t steps) {
+double train_samples_per_s(Network& net, const torch::Tensor& x, const torch::Tensor& y, int64_t steps,
+                           bool bf16) {
   net.train();
   torch::optim::Adam opt(net.parameters(), torch::optim::AdamOptions(1e-4));
   auto step = [&] {
     opt.zero_grad();
-    torch::mse_loss(net.forward(x), y).backward();
+    torch::Tensor out;
+    {
+      LowPrecisionScope lp(bf16);  // as the trainer does with precision = "bf16"
+      out = net.forward(x);
+    }
+    torch::mse_loss(out.to(torch::kFloat32), y).backward();
     opt.step();
   };
   step();
@@ -319,20 +326,38 @@ OCTB_CLI_COMMAND(
       const int64_t d = std::max<int64_t>(1, a->size / 4);
       torch::manual_seed(2);
       auto xb = torch::rand({a->batch, 1, d, a->size, a->size}), yb = torch::rand({a->batch, 3});
-      const double ours = train_samples_per_s(*vol_net, xb, yb, a->train_steps);
+      const double ours = train_samples_per_s(*vol_net, xb, yb, a->train_steps, false);
+      double ours_bf16 = 0;
+      std::string bf16_error;
+      try {
+        ours_bf16 = train_samples_per_s(*vol_net, xb, yb, a->train_steps, true);
+      } catch (const std::exception& e) {
+        bf16_error = std::string(e.what()).substr(0, 300);
+      }
       nlohmann::json tr{{"network", "Inception3D (Vol.)"},
                         {"batch", a->batch},
                         {"steps", a->train_steps},
                         {"octbench_samples_per_s", ours}};
-      std::string vs;
-      if (ref_json.is_object() && ref_json.contains("train_samples_per_s")) {
-        const double theirs = ref_json["train_samples_per_s"].get<double>();
+      if (bf16_error.empty()) tr["octbench_bf16_samples_per_s"] = ours_bf16;
+      else tr["bf16_error"] = bf16_error;
+      const bool have_ref = ref_json.is_object() && ref_json.contains("train_samples_per_s");
+      const double theirs = have_ref ? ref_json["train_samples_per_s"].get<double>() : 0;
+      auto vs = [&](double v) {
+        return have_ref ? fmt::format(" ({:.2f}x the reference)", v / theirs) : std::string();
+      };
+      if (have_ref) {
         tr["reference_samples_per_s"] = theirs;
         tr["ratio"] = ours / theirs;
-        vs = fmt::format(", PyTorch eager {:.3f} samples/s: {:.2f}x", theirs, ours / theirs);
+        if (bf16_error.empty()) tr["bf16_ratio"] = ours_bf16 / theirs;
       }
-      fmt::print("training, Inception3D (Vol.), Adam, batch {}, {} steps: octbench {:.3f} samples/s{}\n",
-                 a->batch, a->train_steps, ours, vs);
+      fmt::print("training, Inception3D (Vol.), Adam, batch {}, {} steps:{}\n", a->batch, a->train_steps,
+                 have_ref ? fmt::format(" PyTorch eager fp32 {:.3f} samples/s", theirs) : std::string());
+      fmt::print("  octbench fp32 {:.3f} samples/s{}\n", ours, vs(ours));
+      if (bf16_error.empty())
+        fmt::print("  octbench bf16 {:.3f} samples/s{} (train --precision bf16; see README for accuracy)\n",
+                   ours_bf16, vs(ours_bf16));
+      else
+        fmt::print("  octbench bf16 not measured: {}\n", bf16_error);
       out["training"] = tr;
     }
     if (!a->json.empty()) write_text_atomic(a->json, out.dump(2) + "\n");

@@ -56,6 +56,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     double lr = 0;
     uint64_t seed = 1;
     bool resume = false, ema = false;
+    std::string precision = "fp32";
   };
   auto a = std::make_shared<Args>();
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
@@ -77,6 +78,9 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--variant", a->variant, "paper | code (the authors' code: lr 5e-4, eps 1e-6, halving after 150, EMA)")
       ->check(CLI::IsMember({"paper", "code"}));
   sub.add_flag("--ema", a->ema, "evaluate an exponential moving average of weights (decay 0.99)");
+  sub.add_option("--precision", a->precision,
+                 "fp32, or bf16: training forward passes under CPU autocast (validation and test stay fp32)")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   sub.add_option("--label-max", a->label_max, "per-component maxima for the normalised MSE (default: max |label|)");
   sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
   return [a, &g] {
@@ -105,6 +109,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     if (a->patience >= 0) req.train.patience = a->patience;
     if (a->max_drops >= 0) req.train.max_drops = a->max_drops;
     if (a->ema) req.train.ema = true;
+    req.train.precision = a->precision;
     req.resume = a->resume;
     if (!a->label_max.empty()) req.label_max = parse_label_max(a->label_max, *Dataset::open(a->dataset));
     auto out = run_cell(req);

@@ -81,7 +81,8 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   if (!n) return;
   auto t = n->as_table();
   if (!t) { c.error(n, "'training' must be a table"); return; }
-  c.keys(*t, {"epochs", "lr", "batch", "patience", "max_drops", "variant", "ema", "time_budget_s"}, "training");
+  c.keys(*t, {"epochs", "lr", "batch", "patience", "max_drops", "variant", "ema", "time_budget_s", "precision"},
+         "training");
   if (auto v = (*t)["variant"].value<std::string>()) {
     try { o.variant(*v); } catch (const InputError& e) { c.error(t->get("variant"), e.what()); }
   }
@@ -104,6 +105,11 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   if (const toml::node* e = t->get("ema")) {
     if (auto b = e->as_boolean()) o.ema = b->get();
     else c.error(e, "'training.ema' must be true or false");
+  }
+  if (const toml::node* p = t->get("precision")) {
+    auto v = p->value<std::string>();
+    if (v && (*v == "fp32" || *v == "bf16")) o.precision = *v;
+    else c.error(p, "'training.precision' must be \"fp32\" or \"bf16\"");
   }
 }
 

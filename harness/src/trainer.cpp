@@ -1,6 +1,8 @@
 #include "octbench/trainer.h"
 #include "octbench/memory.h"
 
+#include <ATen/autocast_mode.h>
+
 #include <unistd.h>
 
 #include <chrono>
@@ -26,11 +28,30 @@ void TrainOptions::variant(const std::string& v) {
   ema_decay = 0.99;
 }
 
+LowPrecisionScope::LowPrecisionScope(bool on) : on_(on) {
+  if (!on_) return;
+  was_enabled_ = at::autocast::is_cpu_enabled();
+  was_dtype_ = at::autocast::get_autocast_cpu_dtype();
+  at::autocast::set_cpu_enabled(true);
+  at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  at::autocast::increment_nesting();
+}
+
+LowPrecisionScope::~LowPrecisionScope() {
+  if (!on_) return;
+  if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
+  at::autocast::set_cpu_enabled(was_enabled_);
+  at::autocast::set_autocast_cpu_dtype(was_dtype_);
+}
+
 nlohmann::json TrainOptions::to_json() const {
-  return {{"max_epochs", max_epochs}, {"time_budget_s", time_budget_s}, {"batch", batch}, {"lr", lr},
+  nlohmann::json j{{"max_epochs", max_epochs}, {"time_budget_s", time_budget_s}, {"batch", batch}, {"lr", lr},
           {"beta1", beta1}, {"beta2", beta2}, {"adam_eps", adam_eps}, {"lr_factor", lr_factor},
           {"patience", patience}, {"max_drops", max_drops}, {"ema", ema}, {"ema_decay", ema_decay},
           {"seed", seed}, {"device", device}};
+  // "precision" joins only when not the default, so earlier runs' config hashes still match
+  if (precision != "fp32") j["precision"] = precision;
+  return j;
 }
 
 namespace {
@@ -193,6 +214,11 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   const auto start = std::chrono::steady_clock::now();
   const double seconds_before = sch.seconds;
   const bool have_val = data.x_val.defined() && data.x_val.size(0) > 0;
+  if (o.precision != "fp32" && o.precision != "bf16")
+    throw InputError(fmt::format("unknown precision '{}' (fp32, bf16)", o.precision));
+  const bool bf16 = o.precision == "bf16";
+  if (bf16 && !dev.is_cpu())
+    throw InputError(fmt::format("precision bf16 is CPU autocast; on device '{}' use fp32", o.device));
 
   while (!sch.done && sch.epoch < o.max_epochs) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -207,7 +233,12 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
       auto idx = torch::from_blob(order.data() + i, {m}, torch::kInt64);
       auto xb = data.x_train.index_select(0, idx).to(dev), yb = data.y_train.index_select(0, idx).to(dev);
       opt.zero_grad();
-      auto loss = torch::mse_loss(net.forward(xb), yb);
+      torch::Tensor out;
+      {
+        LowPrecisionScope lp(bf16);
+        out = net.forward(xb);
+      }
+      auto loss = torch::mse_loss(out.to(torch::kFloat32), yb);
       const double l = loss.item<double>();
       if (!std::isfinite(l))
         throw TrainingDiverged(fmt::format("non-finite training loss ({}) in epoch {} of network {}", l, sch.epoch + 1,

@@ -12,6 +12,21 @@
 
 namespace octb {
 
+/// While alive (and constructed with true), CPU operations run under autocast
+/// to bfloat16, as inside torch.autocast("cpu"): convolutions and matrix
+/// products in bf16, reductions in fp32.
+class LowPrecisionScope {
+ public:
+  explicit LowPrecisionScope(bool on);
+  ~LowPrecisionScope();
+  LowPrecisionScope(const LowPrecisionScope&) = delete;
+  LowPrecisionScope& operator=(const LowPrecisionScope&) = delete;
+
+ private:
+  bool on_, was_enabled_ = false;
+  c10::ScalarType was_dtype_ = c10::kBFloat16;
+};
+
 /// Published defaults; `variant("code")` switches to the authors' code settings.
 struct TrainOptions {
   int64_t max_epochs = 1000;        // budget in epochs (the schedule usually ends first)
@@ -25,6 +40,9 @@ struct TrainOptions {
   double ema_decay = 0.99;
   uint64_t seed = 1;
   std::string device = "cpu";
+  /// "fp32", or "bf16": training forward passes under CPU autocast to bfloat16
+  /// (weights, gradients, optimiser and validation stay fp32). CPU only.
+  std::string precision = "fp32";
   /// "paper" (defaults above) or "code": lr 5e-4, eps 1e-6, halving after 150 stale epochs, EMA 0.99.
   void variant(const std::string& v);
   nlohmann::json to_json() const;
