@@ -62,23 +62,18 @@ dataset = "nope"
 
 TEST_CASE("training.precision is validated", "[suites]") {
   auto d = octb_test::scratch_dir("suite-precision");
-  auto p = write_suite(d, R"(name = "p"
-training = { precision = "fp16" }
+  auto with = [&](const std::string& precision) {
+    return write_suite(d, "name = \"p\"\ntraining = { precision = \"" + precision + R"(" }
 [datasets.b]
 simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
 [[cells]]
 dataset = "b"
 )");
-  CHECK_THROWS_WITH(octb::load_suite(p.string(), "paper"),
-                    Catch::Contains(p.string() + ":2:26: 'training.precision' must be \"fp32\" or \"bf16\""));
-  auto ok = write_suite(d, R"(name = "p"
-training = { precision = "bf16" }
-[datasets.b]
-simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
-[[cells]]
-dataset = "b"
-)");
-  auto suite = octb::load_suite(ok.string(), "paper");
+  };
+  const auto bad = with("fp16");
+  CHECK_THROWS_WITH(octb::load_suite(bad.string(), "paper"),
+                    Catch::Contains(bad.string() + ":2:26: 'training.precision' must be \"fp32\" or \"bf16\""));
+  auto suite = octb::load_suite(with("bf16").string(), "paper");
   REQUIRE_FALSE(suite.cells.empty());
   CHECK(suite.cells.front().train.precision == "bf16");
 }
