@@ -14,6 +14,7 @@
 
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
+#include "octbench/trainer.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -132,6 +133,11 @@ TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training]")
   auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
                     " --epochs 3 --lr 1e-3 --precision bf16 --out " + d.string());
   INFO(r.output);
+  if (!octb::cpu_has_bf16_convolutions()) {  // refused up front, with the fix
+    CHECK(r.rc != 0);
+    CHECK_THAT(r.output, Catch::Contains("use fp32"));
+    return;
+  }
   REQUIRE(r.rc == 0);
   auto m = metrics_of(d);
   REQUIRE(m["status"] == "ok");

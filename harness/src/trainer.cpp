@@ -2,6 +2,9 @@
 #include "octbench/memory.h"
 
 #include <ATen/autocast_mode.h>
+#include <iterator>
+#include <set>
+#include <fstream>
 
 #include <unistd.h>
 
@@ -42,6 +45,21 @@ LowPrecisionScope::~LowPrecisionScope() {
   if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
   at::autocast::set_cpu_enabled(was_enabled_);
   at::autocast::set_autocast_cpu_dtype(was_dtype_);
+}
+
+bool cpu_has_bf16_convolutions() {
+  static const bool has = [] {
+    std::ifstream f("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(f, line)) {
+      if (line.rfind("flags", 0) != 0) continue;
+      std::istringstream ss(line);
+      std::set<std::string> flags{std::istream_iterator<std::string>(ss), std::istream_iterator<std::string>()};
+      return flags.count("avx512bw") && flags.count("avx512vl") && flags.count("avx512dq");
+    }
+    return false;
+  }();
+  return has;
 }
 
 nlohmann::json TrainOptions::to_json() const {
@@ -219,6 +237,9 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   const bool bf16 = o.precision == "bf16";
   if (bf16 && !dev.is_cpu())
     throw InputError(fmt::format("precision bf16 is CPU autocast; on device '{}' use fp32", o.device));
+  if (bf16 && !cpu_has_bf16_convolutions())
+    throw InputError("precision bf16 needs a CPU with AVX-512 (avx512bw, avx512vl, avx512dq) for oneDNN's "
+                     "bf16 convolutions; this CPU lacks them: use fp32");
 
   while (!sch.done && sch.epoch < o.max_epochs) {
     const auto t0 = std::chrono::steady_clock::now();

@@ -27,6 +27,10 @@ class LowPrecisionScope {
   c10::ScalarType was_dtype_ = c10::kBFloat16;
 };
 
+/// Whether this CPU runs oneDNN's bf16 convolutions (AVX-512 BW/VL/DQ), which
+/// precision "bf16" needs; read from /proc/cpuinfo once.
+bool cpu_has_bf16_convolutions();
+
 /// Published defaults; `variant("code")` switches to the authors' code settings.
 struct TrainOptions {
   int64_t max_epochs = 1000;        // budget in epochs (the schedule usually ends first)
