@@ -329,10 +329,14 @@ OCTB_CLI_COMMAND(
       const double ours = train_samples_per_s(*vol_net, xb, yb, a->train_steps, false);
       double ours_bf16 = 0;
       std::string bf16_error;
-      try {
-        ours_bf16 = train_samples_per_s(*vol_net, xb, yb, a->train_steps, true);
-      } catch (const std::exception& e) {
-        bf16_error = std::string(e.what()).substr(0, 300);
+      if (!cpu_has_bf16_convolutions()) {
+        bf16_error = "this CPU lacks AVX-512 BW/VL/DQ for oneDNN's bf16 convolutions";
+      } else {
+        try {
+          ours_bf16 = train_samples_per_s(*vol_net, xb, yb, a->train_steps, true);
+        } catch (const std::exception& e) {
+          bf16_error = std::string(e.what()).substr(0, 300);
+        }
       }
       nlohmann::json tr{{"network", "Inception3D (Vol.)"},
                         {"batch", a->batch},
