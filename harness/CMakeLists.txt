@@ -18,6 +18,7 @@ target_sources(octbench_core PRIVATE
   src/cmd_bench.cpp
   src/frozen_network.cpp
   src/memory.cpp
+  src/subprocess.cpp
   src/trainer.cpp
   src/evaluation.cpp
   src/plot.cpp

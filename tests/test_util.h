@@ -4,25 +4,14 @@
 #include <filesystem>
 #include <string>
 
+#include "octbench/subprocess.h"
+
 namespace octb_test {
 
-struct CommandResult {
-  int rc = -1;
-  std::string output;  // stdout and stderr together
-};
+using CommandResult = octb::CommandResult;
 
 /// Runs a shell command line, capturing stdout+stderr.
-inline CommandResult run(const std::string& cmd) {
-  CommandResult r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
-  int status = pclose(p);
-  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return r;
-}
+inline CommandResult run(const std::string& cmd) { return octb::run_command(cmd); }
 
 /// octbench with arguments (the OCTBENCH_PLUGIN_PATH of the environment is cleared).
 inline CommandResult octbench(const std::string& args) {

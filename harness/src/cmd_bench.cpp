@@ -20,6 +20,7 @@
 #include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "octbench/provenance.h"
+#include "octbench/subprocess.h"
 #include "octbench/trainer.h"
 
 namespace octb {
@@ -94,23 +95,6 @@ void export_for_reference(torch::nn::Module& net, const torch::Tensor& x, const 
   write_floats(dir / "input.bin", {x});
   write_floats(dir / "output.bin", {y});
   write_text_atomic((dir / "manifest.json").string(), manifest.dump() + "\n");
-}
-
-struct Captured {
-  int rc = -1;
-  std::string text;
-};
-
-Captured capture(const std::string& cmd) {
-  Captured c;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return c;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) c.text.append(buf, n);
-  const int status = pclose(p);
-  c.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return c;
 }
 
 std::string quote(const std::string& s) {
@@ -270,22 +254,22 @@ OCTB_CLI_COMMAND(
           fs::temp_directory_path() / fmt::format("octbench-bench-{}", static_cast<long>(getpid()));
       if (!fs::exists(script)) {
         ref_why = "reference script " + script.string() + " not found (pass --reference-script)";
-      } else if (capture(quote(a->python) + " -c 'import torch'").rc != 0) {
+      } else if (run_command(quote(a->python) + " -c 'import torch'").rc != 0) {
         ref_why = a->python +
                   " cannot import torch: install python3-torch (scripts/install-deps.sh) or pass "
                   "--python";
       } else {
         export_for_reference(*vol_net, vol_x, vol_y, dir);
-        const auto c = capture(fmt::format(
+        const auto c = run_command(fmt::format(
             "{} {} --threads {} --size {} --width {} --passes {} --train-steps {} --batch {} "
             "--weights {}",
             quote(a->python), quote(script.string()), at::get_num_threads(), a->size, a->width,
             a->passes, a->train_steps, a->batch, quote(dir.string())));
-        const auto brace = c.text.rfind("\n{");
-        const std::string last = brace == std::string::npos ? c.text : c.text.substr(brace + 1);
+        const auto brace = c.output.rfind("\n{");
+        const std::string last = brace == std::string::npos ? c.output : c.output.substr(brace + 1);
         if (c.rc == 0) ref_json = nlohmann::json::parse(last, nullptr, false);
         if (c.rc != 0 || ref_json.is_discarded() || !ref_json.is_object()) {
-          ref_why = fmt::format("reference exited with {}: {}", c.rc, c.text.substr(0, 2000));
+          ref_why = fmt::format("reference exited with {}: {}", c.rc, c.output.substr(0, 2000));
           ref_json = nullptr;
         }
         std::error_code ec;

@@ -3,6 +3,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
+#include <mutex>
 #include <algorithm>
 #include <cmath>
 #include <nanoflann.hpp>
@@ -177,39 +178,45 @@ struct FixedCloud::Tree {
 FixedCloud::FixedCloud(PointCloud points) : points_(std::move(points)) {
   if (points_.empty()) throw Error("registration: the fixed cloud is empty");
   tree_ = std::make_unique<Tree>(&points_);
-  const size_t k = std::min<size_t>(8, points_.size());
-  std::vector<size_t> idx(k);
-  std::vector<double> d2(k);
-  normals_.resize(points_.size(), Eigen::Vector3d::UnitZ());
-  for (size_t i = 0; i < points_.size() && k >= 3; ++i) {
-    nanoflann::KNNResultSet<double> rs(k);
-    rs.init(idx.data(), d2.data());
-#if NANOFLANN_VERSION >= 0x150
-    tree_->index.findNeighbors(rs, points_[i].data(), nanoflann::SearchParameters());
-#else
-    tree_->index.findNeighbors(rs, points_[i].data(), nanoflann::SearchParams(10));
-#endif
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (size_t j = 0; j < k; ++j) mean += points_[idx[j]];
-    mean /= static_cast<double>(k);
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (size_t j = 0; j < k; ++j) cov += (points_[idx[j]] - mean) * (points_[idx[j]] - mean).transpose();
-    normals_[i] = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvectors().col(0);
-  }
 }
 FixedCloud::~FixedCloud() = default;
 
-std::pair<size_t, double> FixedCloud::nearest(const Eigen::Vector3d& q) const {
-  size_t idx = 0;
-  double d2 = 0;
-  nanoflann::KNNResultSet<double> rs(1);
-  rs.init(&idx, &d2);
+size_t FixedCloud::knn(const Eigen::Vector3d& q, size_t k, size_t* idx, double* d2) const {
+  nanoflann::KNNResultSet<double> rs(k);
+  rs.init(idx, d2);
 #if NANOFLANN_VERSION >= 0x150
   tree_->index.findNeighbors(rs, q.data(), nanoflann::SearchParameters());
 #else
   tree_->index.findNeighbors(rs, q.data(), nanoflann::SearchParams(10));
 #endif
+  return rs.size();
+}
+
+std::pair<size_t, double> FixedCloud::nearest(const Eigen::Vector3d& q) const {
+  size_t idx = 0;
+  double d2 = 0;
+  knn(q, 1, &idx, &d2);
   return {idx, d2};
+}
+
+const PointCloud& FixedCloud::normals() const {
+  // computed on first use: point-to-point registration never needs them
+  std::call_once(normals_once_, [this] {
+    const size_t k = std::min<size_t>(8, points_.size());
+    std::vector<size_t> idx(k);
+    std::vector<double> d2(k);
+    normals_.assign(points_.size(), Eigen::Vector3d::UnitZ());
+    for (size_t i = 0; i < points_.size() && k >= 3; ++i) {
+      const size_t found = knn(points_[i], k, idx.data(), d2.data());
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (size_t j = 0; j < found; ++j) mean += points_[idx[j]];
+      mean /= static_cast<double>(found);
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (size_t j = 0; j < found; ++j) cov += (points_[idx[j]] - mean) * (points_[idx[j]] - mean).transpose();
+      normals_[i] = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvectors().col(0);
+    }
+  });
+  return normals_;
 }
 
 // ---- ICP ----------------------------------------------------------------------
@@ -237,7 +244,9 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
   const size_t n = moving.size();
   std::vector<double> d2(n), sorted(n);
   std::vector<size_t> match(n);
-  Eigen::Matrix3Xd src(3, static_cast<Eigen::Index>(n)), dst(3, static_cast<Eigen::Index>(n));
+  Eigen::Matrix3Xd src(3, static_cast<Eigen::Index>(n)), dst(3, static_cast<Eigen::Index>(n)),
+      nrm(3, o.point_to_plane ? static_cast<Eigen::Index>(n) : 0);
+  const PointCloud* normals = o.point_to_plane ? &fixed.normals() : nullptr;
   for (r.iterations = 1; r.iterations <= o.max_iterations; ++r.iterations) {
     for (size_t i = 0; i < n; ++i) {
       auto [j, e] = fixed.nearest(t * moving[i]);
@@ -259,6 +268,7 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
       if (d2[i] > cut * cut) continue;
       src.col(kept) = t * moving[i];
       dst.col(kept) = fixed.points()[match[i]];
+      if (normals) nrm.col(kept) = (*normals)[match[i]];
       sum += d2[i];
       ++kept;
     }
@@ -270,15 +280,12 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
       // minimise sum ((p + w×p + v − q)·n)²: rows [p×n, n], residual (p − q)·n
       Eigen::Matrix<double, 6, 6> a = Eigen::Matrix<double, 6, 6>::Zero();
       Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
-      Eigen::Index k = 0;
-      for (size_t i = 0; i < n; ++i) {
-        if (d2[i] > cut * cut) continue;
-        const Eigen::Vector3d p = src.col(k), q = dst.col(k), nn = fixed.normals()[match[i]];
+      for (Eigen::Index k = 0; k < kept; ++k) {
+        const Eigen::Vector3d p = src.col(k), q = dst.col(k), nn = nrm.col(k);
         Eigen::Matrix<double, 6, 1> row;
         row << p.cross(nn), nn;
         a += row * row.transpose();
         b += row * (p - q).dot(nn);
-        ++k;
       }
       // damping keeps directions no normal constrains (sliding on a flat face) still
       a.diagonal().array() += 1e-9 * std::max(1.0, a.trace());

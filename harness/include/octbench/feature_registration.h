@@ -4,6 +4,7 @@
 // rigid fit (Umeyama), and the hexapod-to-OCT calibration (AX = XB).
 #pragma once
 #include <Eigen/Geometry>
+#include <mutex>
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -77,14 +78,18 @@ class FixedCloud {
   FixedCloud& operator=(const FixedCloud&) = delete;
   const PointCloud& points() const { return points_; }
   /// Unit surface normal per point: the least-variance axis of its 8 nearest
-  /// neighbours (sign arbitrary).
-  const PointCloud& normals() const { return normals_; }
+  /// neighbours (sign arbitrary). Computed on first call (thread-safe).
+  const PointCloud& normals() const;
   /// Index of the nearest fixed point and the squared distance.
   std::pair<size_t, double> nearest(const Eigen::Vector3d& q) const;
 
  private:
   struct Tree;
-  PointCloud points_, normals_;
+  /// The k nearest fixed points of q (indices, squared distances); returns how many.
+  size_t knn(const Eigen::Vector3d& q, size_t k, size_t* idx, double* d2) const;
+  PointCloud points_;
+  mutable PointCloud normals_;
+  mutable std::once_flag normals_once_;
   std::unique_ptr<Tree> tree_;
 };
 
