@@ -8,6 +8,8 @@
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
 #include "octbench/feature_registration.h"
+#include "octbench/marker_model.h"
+#include "octbench/simulator.h"
 #include "octbench/method.h"
 #include "pose_util.h"
 #include "test_util.h"
@@ -64,6 +66,96 @@ TEST_CASE("AX = XB recovers a known hexapod-to-OCT transform", "[baseline]") {
   REQUIRE_THROWS(solve_ax_xb({a[0], a[1]}, {b[0], b[1]}));
 }
 
+TEST_CASE("T = X H Y recovers the hexapod-to-OCT and marker-to-platform transforms",
+          "[baseline]") {
+  std::mt19937 g(4);
+  Eigen::Matrix<double, 6, 1> px, py;
+  px << 5, 4.5, 2.3, 178, 3, -2;
+  py << 0.1, -0.05, -1.0, 1, -2, 0.5;
+  const Eigen::Isometry3d x = pose_to_isometry(px), y = pose_to_isometry(py);
+  std::vector<Eigen::Isometry3d> t, h;
+  for (int i = 0; i < 40; ++i) {
+    h.push_back(pose_to_isometry(random_pose(g)));
+    t.push_back(x * h.back() * y);
+  }
+  auto [ex, ey] = solve_ax_yb(t, h);
+  REQUIRE(angle_deg(ex.inverse() * x) < 1e-8);
+  REQUIRE((ex.inverse() * x).translation().norm() < 1e-8);
+  REQUIRE(angle_deg(ey.inverse() * y) < 1e-8);
+  REQUIRE((ey.inverse() * y).translation().norm() < 1e-8);
+  REQUIRE_THROWS(solve_ax_yb({t[0], t[1]}, {h[0], h[1]}));
+}
+
+TEST_CASE("marker models: geometry, outline and coverage", "[baseline]") {
+  REQUIRE_FALSE(MarkerModel::builtin("needle").has_value());
+  auto b = MarkerModel::builtin("B");
+  REQUIRE(b.has_value());
+  REQUIRE(b->has_cavities());
+  REQUIRE_FALSE(MarkerModel::builtin("A")->has_cavities());
+  // inside the body negative, on the base zero, the base's corners lie on z = 0
+  REQUIRE(b->distance({0, 0, 1}) < -0.5);
+  REQUIRE(b->distance({0, 0, 0}) == Approx(0).margin(1e-12));
+  REQUIRE(b->distance({0, 0, 3}) > 0.9);
+  int base = 0;
+  for (const auto& c : b->corners()) {
+    REQUIRE(b->distance(c) == Approx(0).margin(1e-9));
+    base += std::abs(c.z()) < 1e-9;
+  }
+  REQUIRE(base == 5);  // a rectangle with one chamfered corner
+  for (const auto& c : b->top_corners()) REQUIRE(c.z() > 1.0);
+  // the sphere cavity: its wall is 0.35 mm from its centre
+  REQUIRE(b->cavity_distance({-0.6, 0.3, 1.15}) == Approx(0.35).margin(1e-9));
+  REQUIRE(b->cavity_distance({-0.6, 0.3, 1.5}) == Approx(0).margin(1e-9));
+  // 2D helpers: a unit square
+  auto hull = convex_hull_2d({{0, 0}, {1, 0}, {1, 1}, {0, 1}, {0.5, 0.5}, {1, 0.5}});
+  REQUIRE(hull.size() == 4);
+  REQUIRE(polygon_distance(hull, {0.5, 0.5}) == Approx(-0.5));
+  REQUIRE(polygon_distance(hull, {2, 0.5}) == Approx(1));
+  REQUIRE(polygon_distance(hull, {2, 2}) == Approx(std::sqrt(2.0)));
+}
+
+TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[baseline]") {
+  SimulatorOptions o("B");
+  o.speckle = false;
+  o.seed = 3;
+  Simulator sim(o);
+  const auto model = *MarkerModel::builtin("B");
+  const std::array<int64_t, 3> shape{64, 64, 64};
+  const std::array<double, 3> sp{o.fov_mm[0] / 64, o.fov_mm[1] / 64, o.fov_mm[2] / 64};
+  std::vector<double> pos, ang;
+  for (int i = 0; i < 9; ++i) {
+    std::vector<uint8_t> v;
+    const SceneInfo info = sim.render(i, v);
+    // the true model -> OCT transform, in extract_features' frame (origin at the corner)
+    Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
+    const Eigen::Vector3d o0 = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Zero());
+    for (int k = 0; k < 3; ++k)
+      truth.linear().col(k) = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Unit(k)) - o0;
+    truth.translation() = o0 + Eigen::Vector3d(o.fov_mm[2] / 2, o.fov_mm[1] / 2, 0);
+    std::vector<double> depth;
+    std::vector<int8_t> status;
+    NoiseFloor nf;
+    extract_features(v.data(), shape, sp, FeatureOptions(), &nf, &depth, &status);
+    const MarkerView view = marker_view(v.data(), shape, sp, depth, status, nf.median, {2, 2});
+    if (view.surface.size() < 150) continue;  // a partial view
+    REQUIRE(view.outline.size() > 20);
+    REQUIRE(view.coverage.size() > view.outline.size());
+    Eigen::Matrix<double, 6, 1> off;
+    off << 0.25, -0.2, 0.05, 1.5, -1, 3;  // about 1.5 voxels and 3° off, as ICP leaves it
+    const ModelFitResult f = fit_marker_model(model, view, truth * pose_to_isometry(off), ModelFitOptions());
+    const Eigen::Vector3d c(0, 0, 1);
+    pos.push_back((f.model_to_oct * c - truth * c).norm());
+    ang.push_back(angle_deg(truth.inverse() * f.model_to_oct));
+    CHECK(f.surface_rms_mm < 0.01);
+  }
+  REQUIRE(pos.size() >= 5);
+  std::sort(pos.begin(), pos.end());
+  std::sort(ang.begin(), ang.end());
+  // measured: 14–17 µm and 0.1–0.25° for the median of such volumes
+  REQUIRE(pos[pos.size() / 2] < 0.04);
+  REQUIRE(ang[ang.size() / 2] < 0.4);
+}
+
 TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]") {
   auto d = Dataset::open(noise_free_dataset());
   const auto& m = d->meta();
@@ -110,6 +202,39 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
   for (size_t i = 0; i < fc.normals().size(); i += 97) REQUIRE(fc.normals()[i].norm() == Approx(1).epsilon(1e-9));
 }
 
+namespace {
+struct Errors {
+  double median_position = 0, median_max_angle = 0, median_angle_mae = 0;
+  Eigen::MatrixXd predicted;
+};
+// per-volume accuracy of a saved zhang_woern model on the test split, against the labels
+Errors test_errors(const std::string& dataset, const std::filesystem::path& model) {
+  auto data = Dataset::open(dataset);
+  auto m = make_method("zhang_woern");
+  m->load(model.string());
+  const auto& test = data->split("test");
+  Errors e;
+  e.predicted = m->predict(*data, test);
+  const Eigen::MatrixXd t = select_rows(data->poses(), test);
+  std::vector<double> pos, ori, mae;
+  for (Eigen::Index i = 0; i < t.rows(); ++i) {
+    pos.push_back((e.predicted.row(i).head<3>() - t.row(i).head<3>()).norm());
+    ori.push_back((e.predicted.row(i).tail<3>() - t.row(i).tail<3>()).cwiseAbs().maxCoeff());
+    mae.push_back((e.predicted.row(i).tail<3>() - t.row(i).tail<3>()).cwiseAbs().mean());
+  }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  e.median_position = median(pos);
+  e.median_max_angle = median(ori);
+  e.median_angle_mae = median(mae);
+  // deterministic: a second predict gives the same numbers
+  REQUIRE((m->predict(*data, test) - e.predicted).cwiseAbs().maxCoeff() == 0);
+  return e;
+}
+}  // namespace
+
 TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures counted",
           "[baseline]") {
   const std::string path = noise_free_dataset();
@@ -121,40 +246,50 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "run" / "metrics.json"));
   REQUIRE(j["status"] == "ok");
   REQUIRE(j["metrics"].contains("failures"));
+  REQUIRE(j["summary"]["reference"] == "model of marker B");
   const auto& pred = j["prediction"];
   REQUIRE(pred["volumes"] == 40);
   REQUIRE(pred["failures"].get<int64_t>() == static_cast<int64_t>(pred["failed"].size()));
-  REQUIRE(pred["failures"].get<int64_t>() <= 8);
+  REQUIRE(pred["failures"].get<int64_t>() <= 4);
   REQUIRE(j["summary"]["calibration_volumes"].get<int64_t>() >= 100);
 
-  // per-volume accuracy against the labels, through the library
   auto data = Dataset::open(path);
-  auto m = make_method("zhang_woern");
-  m->load((dir / "run" / "model").string());
-  const auto& test = data->split("test");
-  Eigen::MatrixXd p = m->predict(*data, test), t = select_rows(data->poses(), test);
-  std::vector<double> pos, ori;
-  for (Eigen::Index i = 0; i < p.rows(); ++i) {
-    pos.push_back((p.row(i).head<3>() - t.row(i).head<3>()).norm());
-    ori.push_back((p.row(i).tail<3>() - t.row(i).tail<3>()).cwiseAbs().maxCoeff());
-  }
-  std::sort(pos.begin(), pos.end());
-  std::sort(ori.begin(), ori.end());
   const double voxel = data->meta().spacing_mm[2];
-  // Measured: the median volume is 2.0 lateral voxels off (316 µm at 64³), short of the
-  // one-voxel goal; docs/baseline.md says why (weak in-plane constraints of a flat top face).
-  REQUIRE(pos[pos.size() / 2] < 2.5 * voxel);
-  REQUIRE(ori[ori.size() / 2] < 4.5);  // measured 3.6° (largest component), the goal is 0.2°
+  const Errors e = test_errors(path, dir / "run" / "model");
+  // Measured: the median volume is 22.6 µm off (0.14 lateral voxels); its largest
+  // angle error (the rotation about the top face's normal) 0.225°, its mean over
+  // the three angles 0.09°. The goal is one voxel and 0.2°.
+  REQUIRE(e.median_position < 0.5 * voxel);
+  REQUIRE(e.median_max_angle < 0.3);
+  REQUIRE(e.median_angle_mae < 0.2);
   // far better than predicting the training mean
+  const auto& test = data->split("test");
+  const Eigen::MatrixXd t = select_rows(data->poses(), test);
   const Eigen::RowVectorXd mean = select_rows(data->poses(), data->split("train")).colwise().mean();
   double base = 0, ours = 0;
-  for (Eigen::Index i = 0; i < p.rows(); ++i) {
+  for (Eigen::Index i = 0; i < t.rows(); ++i) {
     base += (t.row(i).head<3>() - mean.head<3>()).cwiseAbs().mean();
-    ours += (t.row(i).head<3>() - p.row(i).head<3>()).cwiseAbs().mean();
+    ours += (t.row(i).head<3>() - e.predicted.row(i).head<3>()).cwiseAbs().mean();
   }
-  REQUIRE(ours < 0.35 * base);
-  // deterministic: a second predict gives the same numbers
-  REQUIRE((m->predict(*data, test) - p).cwiseAbs().maxCoeff() == 0);
+  REQUIRE(ours < 0.2 * base);
+}
+
+TEST_CASE("zhang_woern with a reference scan instead of the marker model", "[baseline]") {
+  const std::string path = noise_free_dataset();
+  auto dir = octb_test::scratch_dir("zw-noise-free-scan");
+  auto r = octbench("--threads 2 train --dataset " + path +
+                    " --method zhang_woern --method-param reference=scan --out " + (dir / "run").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto j = nlohmann::json::parse(octb_test::read_file(dir / "run" / "metrics.json"));
+  REQUIRE(j["summary"]["reference"] == "scan");
+  auto data = Dataset::open(path);
+  const double voxel = data->meta().spacing_mm[2];
+  const Errors e = test_errors(path, dir / "run" / "model");
+  // Measured: 2.0 lateral voxels and 3.6° (largest angle) for the median volume:
+  // a reference scan holds the in-plane pose only through its A-scan grid.
+  REQUIRE(e.median_position < 2.5 * voxel);
+  REQUIRE(e.median_max_angle < 4.5);
 }
 
 TEST_CASE("zhang_woern runs end to end on real needle volumes", "[baseline][real]") {
@@ -176,6 +311,15 @@ TEST_CASE("zhang_woern runs end to end on real needle volumes", "[baseline][real
   REQUIRE(std::isfinite(j["metrics"]["nmse"].get<double>()));
   REQUIRE(j["metrics"]["failures"].get<int64_t>() >= 0);
   REQUIRE(j["prediction"]["volumes"].get<int64_t>() == j["metrics"]["n"].get<int64_t>());
+  REQUIRE(j["summary"]["reference"] == "scan");  // auto: no model of a needle
+  // asking for the model on a marker without one names the marker and the fix
+  r = octbench("--threads 2 train --dataset " + (dir / "needle.h5").string() +
+               " --method zhang_woern --method-param reference=model --label-max 1,1,0.6,6,6,8 --out " +
+               (dir / "run-model").string());
+  REQUIRE(r.rc != 0);
+  INFO(r.output);
+  REQUIRE(r.output.find("needs a marker with a built-in model (A, B)") != std::string::npos);
+  REQUIRE(r.output.find("use reference = \"scan\"") != std::string::npos);
 }
 
 TEST_CASE("suite cells for the baseline are validated", "[baseline][suites]") {

@@ -13,6 +13,7 @@
 
 #include "octbench/dataset.h"
 #include "octbench/error.h"
+#include "octbench/marker_model.h"
 
 namespace octb {
 
@@ -159,37 +160,27 @@ struct Solid {
 // Marker geometry in the marker frame (mm, z up toward the probe, base at z = 0).
 std::shared_ptr<Polyhedron> marker_body(const std::string& marker) {
   auto p = std::make_shared<Polyhedron>();
-  using V = Eigen::Vector3d;
-  if (marker == "A") {  // 3.75 x 2.4 x 2 mm asymmetric prism
-    p->add(V(1, 0, 0), 1.875); p->add(V(-1, 0, 0), 1.875);
-    p->add(V(0, 1, 0), 1.2); p->add(V(0, -1, 0), 1.2);
-    p->add(V(0, 0, -1), 0); p->add(V(0, 0, 1), 2.0);
-    p->add(V(0.18667, 0, 1), 1.65);  // top slanted along x
-    p->add(V(1, 1, 0), 2.4);         // vertical chamfer on the +x+y edge
-    p->add(V(0, -1, 1), 2.6);        // bevel on the -y top edge
-  } else {  // B: 3.2 x 2.68 x 1.9 mm
-    p->add(V(1, 0, 0), 1.6); p->add(V(-1, 0, 0), 1.6);
-    p->add(V(0, 1, 0), 1.34); p->add(V(0, -1, 0), 1.34);
-    p->add(V(0, 0, -1), 0); p->add(V(0, 0, 1), 1.9);
-    p->add(V(0, 0.149, 1), 1.7);     // top slanted along y
-    p->add(V(1, -1, 0), 2.3);        // chamfer on the +x-y edge
-    p->add(V(0.3, 0, 1), 2.1);       // bevel on the +x top edge
-  }
+  for (const auto& [n, c] : marker_half_spaces(marker)) p->add(n, c);  // octbench/marker_model.h
   return p;
 }
 
-std::vector<std::shared_ptr<Shape>> marker_cavities(const std::string& marker) {
-  if (marker != "B") return {};
-  using V = Eigen::Vector3d;
-  return {std::make_shared<Sphere>(V(-0.6, 0.3, 1.15), 0.35),
-          std::make_shared<Cylinder>(V(0, -0.55, 1.3), 0.16, 1.1),
-          std::make_shared<Polyhedron>([] {  // a rectangular channel along y (a box)
-            Polyhedron b;
-            b.add(V(1, 0, 0), 1.0); b.add(V(-1, 0, 0), -0.6);
-            b.add(V(0, 1, 0), 0.9); b.add(V(0, -1, 0), 0.9);
-            b.add(V(0, 0, 1), 1.05); b.add(V(0, 0, -1), -0.8);
-            return b;
-          }())};
+std::vector<std::shared_ptr<Shape>> cavity_shapes(const std::string& marker) {
+  std::vector<std::shared_ptr<Shape>> out;
+  for (const auto& c : marker_cavities(marker)) {  // octbench/marker_model.h
+    switch (c.kind) {
+      case MarkerCavity::Kind::kSphere: out.push_back(std::make_shared<Sphere>(c.centre, c.radius)); break;
+      case MarkerCavity::Kind::kCylinderX:
+        out.push_back(std::make_shared<Cylinder>(c.centre, c.radius, c.half_length));
+        break;
+      case MarkerCavity::Kind::kBox: {
+        auto b = std::make_shared<Polyhedron>();
+        for (const auto& [n, k] : c.half_spaces) b->add(n, k);
+        out.push_back(b);
+        break;
+      }
+    }
+  }
+  return out;
 }
 
 Eigen::Matrix3d rot_xyz(const Eigen::Vector3d& deg) {
@@ -353,7 +344,7 @@ SceneInfo Simulator::render(int64_t index, std::vector<uint8_t>& stored, bool te
   {
     Solid m;
     m.shape = marker_body(o_.marker);
-    m.cavities = marker_cavities(o_.marker);
+    m.cavities = cavity_shapes(o_.marker);
     m.m = o_.marker == "A" ? kPom : kResin;
     const Pose& p = info.rendered;
     // marker frame -> hexapod: R (x - c) + c + t ; then hexapod -> OCT

@@ -36,7 +36,8 @@ NoiseFloor estimate_noise(const uint8_t* v, int64_t n) {
 
 PointCloud extract_features(const uint8_t* v, const std::array<int64_t, 3>& shape,
                             const std::array<double, 3>& sp, const FeatureOptions& o,
-                            NoiseFloor* noise_out, std::vector<double>* surface) {
+                            NoiseFloor* noise_out, std::vector<double>* surface,
+                            std::vector<int8_t>* status) {
   const int64_t Z = shape[0], Y = shape[1], X = shape[2];
   NoiseFloor nf = estimate_noise(v, Z * Y * X);
   nf.threshold = std::max(nf.median + o.threshold_k * nf.sigma, nf.median + o.min_contrast);
@@ -44,6 +45,7 @@ PointCloud extract_features(const uint8_t* v, const std::array<int64_t, 3>& shap
   const double thr = nf.threshold;
   const int64_t stride = Y * X;
   std::vector<double> first(static_cast<size_t>(Y * X), std::nan(""));
+  if (status) status->assign(static_cast<size_t>(Y * X), 0);
   // A bright band across most A-scans at the top (a probe reflection left by
   // the crop) is not a surface: the search starts below it.
   int64_t z0 = 0;
@@ -64,8 +66,11 @@ PointCloud extract_features(const uint8_t* v, const std::array<int64_t, 3>& shap
       while (z < Z && peaks < o.max_peaks) {
         while (z < Z && a[z * stride] <= thr) ++z;  // next threshold crossing
         if (z >= Z) break;
-        if (z == 0)
-          break;        // bright from the first sample: the surface lies above the field of view
+        if (z == 0) {  // bright from the first sample: the surface lies above the field of view
+          if (status) (*status)[static_cast<size_t>(y * X + x)] = -1;
+          break;
+        }
+        if (status && peaks == 0) (*status)[static_cast<size_t>(y * X + x)] = 1;
         int64_t m = z;  // climb to the local maximum
         while (m + 1 < Z && a[(m + 1) * stride] >= a[m * stride]) ++m;
         // sub-voxel depth: where the rising edge crosses half way from the
@@ -381,6 +386,53 @@ Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a,
   x.linear() = rx;
   x.translation() = m.colPivHouseholderQr().solve(rhs);
   return x;
+}
+
+std::pair<Eigen::Isometry3d, Eigen::Isometry3d> solve_ax_yb(const std::vector<Eigen::Isometry3d>& t,
+                                                            const std::vector<Eigen::Isometry3d>& h) {
+  if (t.size() != h.size() || t.size() < 3)
+    throw Error("the marker and hexapod calibration needs at least 3 pose pairs");
+  std::vector<Eigen::Isometry3d> a, b;
+  for (size_t i = 1; i < t.size(); ++i) {
+    a.push_back(t[i] * t[0].inverse());
+    b.push_back(h[i] * h[0].inverse());
+  }
+  Eigen::Isometry3d x = a.size() >= 3 ? solve_ax_xb(a, b) : Eigen::Isometry3d::Identity();
+  // rotations: R_T = R_X R_H R_Y, alternating the two projected means
+  Eigen::Matrix3d rx = x.linear(), ry = Eigen::Matrix3d::Identity();
+  auto project = [](const Eigen::Matrix3d& s) {
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(s, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+    d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+    return Eigen::Matrix3d(svd.matrixU() * d * svd.matrixV().transpose());
+  };
+  for (int it = 0; it < 200; ++it) {
+    Eigen::Matrix3d sy = Eigen::Matrix3d::Zero(), sx = Eigen::Matrix3d::Zero();
+    for (size_t i = 0; i < t.size(); ++i) sy += h[i].linear().transpose() * rx.transpose() * t[i].linear();
+    ry = project(sy);
+    for (size_t i = 0; i < t.size(); ++i) sx += t[i].linear() * ry.transpose() * h[i].linear().transpose();
+    const Eigen::Matrix3d next = project(sx);
+    const double change = Eigen::AngleAxisd(next * rx.transpose()).angle();
+    rx = next;
+    if (change < 1e-13) break;
+  }
+  // translations, linear given the rotations: t_T - R_X t_H = R_X R_H t_Y + t_X
+  Eigen::MatrixXd m(3 * t.size(), 6);
+  Eigen::VectorXd rhs(3 * t.size());
+  for (size_t i = 0; i < t.size(); ++i) {
+    const auto k = static_cast<Eigen::Index>(3 * i);
+    m.block<3, 3>(k, 0) = Eigen::Matrix3d::Identity();
+    m.block<3, 3>(k, 3) = rx * h[i].linear();
+    rhs.segment<3>(k) = t[i].translation() - rx * h[i].translation();
+  }
+  const Eigen::VectorXd sol = m.colPivHouseholderQr().solve(rhs);
+  x = Eigen::Isometry3d::Identity();
+  x.linear() = rx;
+  x.translation() = sol.head<3>();
+  Eigen::Isometry3d y = Eigen::Isometry3d::Identity();
+  y.linear() = ry;
+  y.translation() = sol.tail<3>();
+  return {x, y};
 }
 
 Eigen::Isometry3d pose_to_isometry(const Eigen::Matrix<double, 6, 1>& p) {

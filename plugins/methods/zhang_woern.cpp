@@ -6,14 +6,18 @@
 #include <omp.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <limits>
+#include <optional>
 
 #include "octbench/atomic_file.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/evaluation.h"
 #include "octbench/feature_registration.h"
+#include "octbench/marker_model.h"
 #include "octbench/method.h"
 
 namespace fs = std::filesystem;
@@ -30,6 +34,8 @@ struct Registered {
       Eigen::Isometry3d::Identity();  // A: reference -> this volume (OCT frame)
   double rms_mm = 0;
   int64_t points = 0, iterations = 0;
+  int64_t outline_points = 0;  // model reference only
+  Eigen::Isometry3d model_to_oct = Eigen::Isometry3d::Identity();  // model reference only
 };
 
 class ZhangWoern : public Method {
@@ -57,6 +63,9 @@ class ZhangWoern : public Method {
             ParamSpec::choice("icp", "point_to_point", {"point_to_point", "point_to_plane"},
                               "ICP error: point distances (Umeyama) or distances along the "
                               "reference's normals"),
+            ParamSpec::choice("reference", "auto", {"auto", "scan", "model"},
+                              "register to a reference scan, or to the marker's model (markers "
+                              "A and B); auto: the model where the dataset's marker has one"),
             ParamSpec::integer("min_points", 30, 3, 1000000,
                                "fewer feature points: registration failure"),
             ParamSpec::real("max_rms_voxels", 2.0, 0.1, 100,
@@ -90,13 +99,22 @@ class ZhangWoern : public Method {
     for (auto i : train) near.emplace_back((poses.row(i).transpose() - centre).cwiseQuotient(range).squaredNorm(), i);
     std::sort(near.begin(), near.end());
     near.resize(std::min<size_t>(near.size(), 16));
+    choose_model(d);
     PointCloud ref;
     std::vector<double> depth;
+    MarkerView ref_view;
     for (const auto& [dist, i] : near) {
       auto vol = d.volume(i);
       std::vector<double> dm;
-      PointCloud pts = extract_features(vol.data_ptr<uint8_t>(), shape_, spacing_, features_, nullptr, &dm);
-      if (pts.size() > ref.size()) { ref = std::move(pts); depth = std::move(dm); ref_index_ = i; }
+      std::vector<int8_t> status;
+      NoiseFloor nf;
+      PointCloud pts = extract_features(vol.data_ptr<uint8_t>(), shape_, spacing_, features_, &nf, &dm, &status);
+      if (pts.size() > ref.size()) {
+        if (model_)
+          ref_view = marker_view(vol.data_ptr<uint8_t>(), shape_, spacing_, dm, status, nf.median,
+                                 acquired_per_stored(d));
+        ref = std::move(pts); depth = std::move(dm); ref_index_ = i;
+      }
     }
     ref_pose_ = poses.row(ref_index_).transpose();
     if (static_cast<int64_t>(ref.size()) < min_points_)
@@ -107,6 +125,7 @@ class ZhangWoern : public Method {
     auto dense = densify_surface(depth, shape_[1], shape_[2], spacing_, densify_, 3 * spacing_[1]);
     ref.insert(ref.end(), dense.begin(), dense.end());
     set_reference(std::move(ref));
+    if (model_) fit_reference_model(ref_view, d.path());
 
     // calibration: register training volumes, solve A X = X B
     std::vector<int64_t> cal;
@@ -116,45 +135,29 @@ class ZhangWoern : public Method {
          k += step)
       if (train[k] != ref_index_) cal.push_back(train[k]);
     auto regs = register_all(d, cal);
-    std::vector<Eigen::Isometry3d> a, b;
+    int64_t failed = 0, outliers = 0;
     std::vector<size_t> used;
-    const Eigen::Isometry3d href_inv = pose_to_isometry(ref_pose_).inverse();
-    int64_t failed = 0;
     for (size_t k = 0; k < cal.size(); ++k) {
-      if (!regs[k].ok) {
+      if (regs[k].ok)
+        used.push_back(k);
+      else
         ++failed;
-        continue;
-      }
-      a.push_back(regs[k].ref_to_volume);
-      b.push_back(pose_to_isometry(poses.row(cal[k]).transpose()) * href_inv);
-      used.push_back(k);
     }
-    if (a.size() < 3)
+    if (used.size() < 3)
       throw InputError(
           fmt::format("zhang_woern: only {} of {} calibration volumes of '{}' registered; "
                       "check the feature thresholds",
-                      a.size(), cal.size(), d.path()));
-    x_ = solve_ax_xb(a, b);
-    // one robust pass: drop pairs whose residual exceeds 3× the median, solve again
-    std::vector<double> res(a.size());
-    for (size_t k = 0; k < a.size(); ++k) res[k] = residual(a[k], b[k]);
-    std::vector<double> sorted = res;
-    std::nth_element(sorted.begin(),
-                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-    const double cut = 3 * sorted[sorted.size() / 2];
-    std::vector<Eigen::Isometry3d> a2, b2;
-    for (size_t k = 0; k < a.size(); ++k)
-      if (res[k] <= cut) {
-        a2.push_back(a[k]);
-        b2.push_back(b[k]);
-      }
-    if (a2.size() >= 3) x_ = solve_ax_xb(a2, b2);
+                      used.size(), cal.size(), d.path()));
+    if (model_)
+      outliers = calibrate_model(regs, used, cal, poses);
+    else
+      outliers = calibrate_scan(regs, used, cal, poses);
     fitted_ = true;
     // training-split error of the calibrated model (what the calibration explains)
     Eigen::MatrixXd pred(static_cast<Eigen::Index>(used.size()), 6),
         truth(static_cast<Eigen::Index>(used.size()), 6);
     for (size_t k = 0; k < used.size(); ++k) {
-      pred.row(static_cast<Eigen::Index>(k)) = to_pose(regs[used[k]].ref_to_volume).transpose();
+      pred.row(static_cast<Eigen::Index>(k)) = to_pose(regs[used[k]]).transpose();
       truth.row(static_cast<Eigen::Index>(k)) = poses.row(cal[used[k]]);
     }
     mean_pose_ = select_rows(poses, train).colwise().mean().transpose();
@@ -168,12 +171,14 @@ class ZhangWoern : public Method {
                 {"reference_points", reference_->points().size()},
                 {"calibration_volumes", cal.size()},
                 {"calibration_failures", failed},
-                {"calibration_outliers", a.size() - a2.size()},
+                {"calibration_outliers", outliers},
                 {"calibration_position_mae_um", pos_mae},
                 {"calibration_orientation_mae_deg", ori_mae},
                 {"fit_seconds", secs},
                 {"ms_per_volume", 1000 * secs / static_cast<double>(cal.size() + 1)},
-                {"hexapod_to_oct", iso_json(x_)}};
+                {"hexapod_to_oct", iso_json(x_)},
+                {"reference", model_ ? "model of marker " + marker_ : std::string("scan")}};
+    if (model_) summary_["reference_model_fit"] = ref_fit_;
     if (ctx.on_epoch) {
       EpochRecord e;
       e.epoch = 1;
@@ -191,13 +196,17 @@ class ZhangWoern : public Method {
           "zhang_woern: dataset '{}' has volumes {}×{}×{}, the model was fitted on {}×{}×{}",
           d.path(), d.meta().shape[0], d.meta().shape[1], d.meta().shape[2], shape_[0], shape_[1],
           shape_[2]));
+    if (model_ && d.meta().marker != marker_)
+      throw InputError(fmt::format(
+          "zhang_woern: dataset '{}' shows marker '{}', the model was fitted to marker {}",
+          d.path(), d.meta().marker, marker_));
     auto regs = register_all(d, idx);
     Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 6);
     nlohmann::json failed = nlohmann::json::array();
     std::map<std::string, int64_t> reasons;
     for (size_t k = 0; k < idx.size(); ++k) {
       if (regs[k].ok) {
-        out.row(static_cast<Eigen::Index>(k)) = to_pose(regs[k].ref_to_volume).transpose();
+        out.row(static_cast<Eigen::Index>(k)) = to_pose(regs[k]).transpose();
       } else {
         // a failed registration predicts the training mean pose and is counted, never dropped
         out.row(static_cast<Eigen::Index>(k)) = mean_pose_.transpose();
@@ -228,6 +237,11 @@ class ZhangWoern : public Method {
     j["mean_pose"] = std::vector<double>(mean_pose_.data(), mean_pose_.data() + 6);
     j["hexapod_to_oct"] = iso_json(x_);
     j["reference_points"] = flat;
+    j["marker_model"] = model_ ? marker_ : std::string();
+    if (model_) {
+      j["reference_model_to_oct"] = iso_json(ref_model_);
+      j["marker_to_platform"] = iso_json(y_);
+    }
     write_text_atomic((fs::path(dir) / "method.json").string(), j.dump() + "\n");
   }
 
@@ -266,6 +280,17 @@ class ZhangWoern : public Method {
       for (size_t k = 0; k + 2 < flat.size(); k += 3)
         pts.emplace_back(flat[k], flat[k + 1], flat[k + 2]);
       set_reference(std::move(pts));
+      marker_ = j.value("marker_model", std::string());
+      model_.reset();
+      if (!marker_.empty()) {
+        model_ = MarkerModel::builtin(marker_);
+        if (!model_)
+          throw InputError(fmt::format("model '{}': no built-in model of marker '{}'", dir, marker_));
+        auto r = j.at("reference_model_to_oct").get<std::vector<double>>();
+        ref_model_.matrix() = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(r.data());
+        auto y = j.at("marker_to_platform").get<std::vector<double>>();
+        y_.matrix() = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(y.data());
+      }
     } catch (const nlohmann::json::exception& e) {
       throw InputError(fmt::format("model '{}': method.json is incomplete ({})", dir, e.what()));
     }
@@ -281,8 +306,13 @@ class ZhangWoern : public Method {
   std::array<double, 3> spacing_{0, 0, 0};
   int64_t ref_index_ = -1;
   Pose6 ref_pose_ = Pose6::Zero(), mean_pose_ = Pose6::Zero();
-  Eigen::Isometry3d x_ = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d x_ = Eigen::Isometry3d::Identity();  // hexapod -> OCT
+  Eigen::Isometry3d y_ = Eigen::Isometry3d::Identity();  // model -> hexapod platform (model reference)
   std::unique_ptr<FixedCloud> reference_;
+  std::string reference_mode_ = "auto", marker_;
+  std::optional<MarkerModel> model_;  // set: register through the marker's model
+  Eigen::Isometry3d ref_model_ = Eigen::Isometry3d::Identity();  // model -> reference volume
+  nlohmann::json ref_fit_ = nlohmann::json::object();
   bool fitted_ = false;
   double last_ms_per_volume_ = 0;
   nlohmann::json summary_ = nlohmann::json::object(), report_ = nlohmann::json::object();
@@ -296,6 +326,7 @@ class ZhangWoern : public Method {
     reject_floor_voxels_ = p.get_real("reject_floor_voxels");
     icp_.max_iterations = p.get_int("max_iterations");
     icp_.point_to_plane = p.get_string("icp") == "point_to_plane";
+    reference_mode_ = p.get_string("reference");
     min_points_ = p.get_int("min_points");
     max_rms_voxels_ = p.get_real("max_rms_voxels");
     calibration_volumes_ = p.get_int("calibration_volumes");
@@ -309,6 +340,7 @@ class ZhangWoern : public Method {
             {"reject_floor_voxels", reject_floor_voxels_},
             {"max_iterations", icp_.max_iterations},
             {"icp", icp_.point_to_plane ? "point_to_plane" : "point_to_point"},
+            {"reference", reference_mode_},
             {"min_points", min_points_},
             {"max_rms_voxels", max_rms_voxels_},
             {"calibration_volumes", calibration_volumes_}};
@@ -319,19 +351,138 @@ class ZhangWoern : public Method {
   }
   void set_reference(PointCloud pts) { reference_ = std::make_unique<FixedCloud>(std::move(pts)); }
 
-  // A (reference -> volume, OCT frame) -> hexapod pose: H = X⁻¹ A X H_ref
-  Pose6 to_pose(const Eigen::Isometry3d& a) const {
-    return isometry_to_pose(x_.inverse() * a * x_ * pose_to_isometry(ref_pose_));
+  // Reference scan: A_i X = X B_i with A_i reference -> volume i (OCT frame) and
+  // B_i = H_i H_ref⁻¹, then once more without pairs above 3× the median residual.
+  int64_t calibrate_scan(const std::vector<Registered>& regs, const std::vector<size_t>& used,
+                         const std::vector<int64_t>& cal, const Eigen::MatrixXd& poses) {
+    std::vector<Eigen::Isometry3d> a, b;
+    const Eigen::Isometry3d href_inv = pose_to_isometry(ref_pose_).inverse();
+    for (size_t k : used) {
+      a.push_back(regs[k].ref_to_volume);
+      b.push_back(pose_to_isometry(poses.row(cal[k]).transpose()) * href_inv);
+    }
+    x_ = solve_ax_xb(a, b);
+    std::vector<double> res(a.size());
+    for (size_t k = 0; k < a.size(); ++k) res[k] = residual(x_.inverse() * a[k] * x_ * b[k].inverse());
+    const double cut = 3 * median(res);
+    std::vector<Eigen::Isometry3d> a2, b2;
+    for (size_t k = 0; k < a.size(); ++k)
+      if (res[k] <= cut) {
+        a2.push_back(a[k]);
+        b2.push_back(b[k]);
+      }
+    if (a2.size() >= 3) x_ = solve_ax_xb(a2, b2);
+    return static_cast<int64_t>(a.size() - a2.size());
   }
-  // calibration residual of one pair: position (mm) + orientation (rad) of X⁻¹ A X B⁻¹
-  double residual(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) const {
-    const Eigen::Isometry3d e = x_.inverse() * a * x_ * b.inverse();
+  // Marker model: T_i = X H_i Y with T_i the model's pose in volume i, then
+  // once more without pairs above 3× the median residual.
+  int64_t calibrate_model(const std::vector<Registered>& regs, const std::vector<size_t>& used,
+                          const std::vector<int64_t>& cal, const Eigen::MatrixXd& poses) {
+    std::vector<Eigen::Isometry3d> t, h;
+    for (size_t k : used) {
+      t.push_back(regs[k].model_to_oct);
+      h.push_back(pose_to_isometry(poses.row(cal[k]).transpose()));
+    }
+    std::tie(x_, y_) = solve_ax_yb(t, h);
+    std::vector<double> res(t.size());
+    for (size_t k = 0; k < t.size(); ++k) res[k] = residual(t[k].inverse() * x_ * h[k] * y_);
+    const double cut = 3 * median(res);
+    std::vector<Eigen::Isometry3d> t2, h2;
+    for (size_t k = 0; k < t.size(); ++k)
+      if (res[k] <= cut) {
+        t2.push_back(t[k]);
+        h2.push_back(h[k]);
+      }
+    if (t2.size() >= 3) std::tie(x_, y_) = solve_ax_yb(t2, h2);
+    return static_cast<int64_t>(t.size() - t2.size());
+  }
+  static double median(std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  }
+  // hexapod pose of a registered volume: H = X⁻¹ T Y⁻¹ (model) or H = X⁻¹ A X H_ref (scan)
+  Pose6 to_pose(const Registered& r) const {
+    if (model_) return isometry_to_pose(x_.inverse() * r.model_to_oct * y_.inverse());
+    return isometry_to_pose(x_.inverse() * r.ref_to_volume * x_ * pose_to_isometry(ref_pose_));
+  }
+  // calibration residual of one pair: position (mm) + orientation (rad) of the misfit
+  static double residual(const Eigen::Isometry3d& e) {
     return e.translation().norm() + Eigen::AngleAxisd(e.linear()).angle();
   }
 
-  Registered register_one(const uint8_t* v) const {
+  ModelFitOptions model_fit_options() const {
+    return ModelFitOptions();
+  }
+
+  // reference = "model": is there a model of the dataset's marker?
+  void choose_model(const Dataset& d) {
+    model_.reset();
+    marker_.clear();
+    if (reference_mode_ == "scan") return;
+    model_ = MarkerModel::builtin(d.meta().marker);
+    if (model_) {
+      marker_ = d.meta().marker;
+    } else if (reference_mode_ == "model") {
+      throw InputError(fmt::format(
+          "zhang_woern: reference = \"model\" needs a marker with a built-in model (A, B); "
+          "dataset '{}' has marker '{}': use reference = \"scan\"",
+          d.path(), d.meta().marker));
+    }
+  }
+
+  // The pose of the model in the reference volume: marker z up toward the
+  // probe (OCT z is depth), centroids aligned, three starts about the marker's axis.
+  void fit_reference_model(const MarkerView& view, const std::string& path) {
+    if (view.surface.size() < static_cast<size_t>(min_points_))
+      throw InputError(fmt::format(
+          "zhang_woern: the reference volume {} of '{}' shows too little of marker {} for its model "
+          "({} surface points): use reference = \"scan\"",
+          ref_index_, path, marker_, view.surface.size()));
+    Eigen::Vector3d seen = Eigen::Vector3d::Zero(), top = Eigen::Vector3d::Zero();
+    for (const auto& p : view.surface) seen += p;
+    seen /= static_cast<double>(view.surface.size());
+    int64_t nt = 0;
+    for (const auto& c : model_->corners())
+      if (c.z() > 1.0) top += c, ++nt;
+    top /= static_cast<double>(std::max<int64_t>(nt, 1));
+    const Eigen::Matrix3d flip = Eigen::Vector3d(1, -1, -1).asDiagonal();
+    ModelFitResult best;
+    best.cost = std::numeric_limits<double>::infinity();
+    for (double yaw : {-12.0, 0.0, 12.0}) {
+      Eigen::Isometry3d s = Eigen::Isometry3d::Identity();
+      s.linear() = flip * Eigen::AngleAxisd(yaw * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      s.translation() = seen - s.linear() * top;
+      ModelFitResult f = fit_marker_model(*model_, view, s, model_fit_options());
+      if (f.cost < best.cost) best = f;
+    }
+    ref_model_ = best.model_to_oct;
+    ref_fit_ = {{"surface_points", view.surface.size()},
+                {"outline_points", view.outline.size()},
+                {"surface_rms_um", best.surface_rms_mm * 1000},
+                {"outline_rms_um", best.outline_rms_mm * 1000},
+                {"iterations", best.iterations}};
+  }
+
+  // Acquired A-scans per stored one (y, x): from the simulator's record, else 1.
+  static std::array<int64_t, 2> acquired_per_stored(const Dataset& d) {
+    std::array<int64_t, 2> f{1, 1};
+    const auto& src = d.meta().source;
+    if (src.contains("acquisition") && src["acquisition"].is_array() && src["acquisition"].size() == 3)
+      for (int k = 0; k < 2; ++k) {
+        const int64_t a = src["acquisition"][static_cast<size_t>(k + 1)].get<int64_t>(),
+                      n = d.meta().shape[static_cast<size_t>(k + 1)];
+        if (n > 0 && a >= n && a % n == 0) f[static_cast<size_t>(k)] = a / n;
+      }
+    return f;
+  }
+
+  Registered register_one(const uint8_t* v, std::array<int64_t, 2> per_stored) const {
     Registered r;
-    PointCloud pts = extract_features(v, shape_, spacing_, features_);
+    std::vector<double> depth;
+    std::vector<int8_t> status;
+    NoiseFloor nf;
+    PointCloud pts = extract_features(v, shape_, spacing_, features_, &nf, model_ ? &depth : nullptr,
+                                      model_ ? &status : nullptr);
     r.points = static_cast<int64_t>(pts.size());
     if (r.points < min_points_) {
       r.reason = fmt::format("too few feature points: {} (need {})", r.points, min_points_);
@@ -361,6 +512,31 @@ class ZhangWoern : public Method {
     }
     r.ok = true;
     r.ref_to_volume = icp.transform.inverse();  // ICP maps the volume onto the reference
+    if (model_) {  // refine: the model, started where ICP puts it
+      MarkerView view = marker_view(v, shape_, spacing_, depth, status, nf.median, per_stored);
+      // with max_peaks > 1, the deeper peaks (after the first-surface points) meet the cavities
+      const auto first = static_cast<std::ptrdiff_t>(
+          std::count_if(depth.begin(), depth.end(), [](double z) { return std::isfinite(z); }));
+      if (features_.max_peaks > 1) view.interfaces.assign(pts.begin() + first, pts.end());
+      r.outline_points = static_cast<int64_t>(view.outline.size());
+      if (view.surface.size() < static_cast<size_t>(min_points_)) {
+        r.ok = false;
+        r.reason = fmt::format("too few surface points for the model: {} (need {})",
+                               view.surface.size(), min_points_);
+        return r;
+      }
+      const ModelFitResult f =
+          fit_marker_model(*model_, view, r.ref_to_volume * ref_model_, model_fit_options());
+      r.rms_mm = f.surface_rms_mm;
+      if (f.surface_rms_mm > max_rms) {
+        r.ok = false;
+        r.reason = fmt::format("poor model fit: surface RMS {:.1f} µm above {:.1f} µm",
+                               f.surface_rms_mm * 1000, max_rms * 1000);
+        return r;
+      }
+      r.ref_to_volume = f.model_to_oct * ref_model_.inverse();
+      r.model_to_oct = f.model_to_oct;
+    }
     return r;
   }
 
@@ -371,6 +547,7 @@ class ZhangWoern : public Method {
     std::vector<Registered> out(idx.size());
     const auto t0 = std::chrono::steady_clock::now();
     const int64_t chunk = 64;
+    const auto per_stored = acquired_per_stored(d);
     for (size_t start = 0; start < idx.size(); start += chunk) {
       const size_t end = std::min(idx.size(), start + chunk);
       std::vector<torch::Tensor> vols;
@@ -378,7 +555,7 @@ class ZhangWoern : public Method {
 #pragma omp parallel for schedule(dynamic) num_threads(std::max(1, at::get_num_threads()))
       for (int64_t k = static_cast<int64_t>(start); k < static_cast<int64_t>(end); ++k)
         out[static_cast<size_t>(k)] =
-            register_one(vols[static_cast<size_t>(k) - start].data_ptr<uint8_t>());
+            register_one(vols[static_cast<size_t>(k) - start].data_ptr<uint8_t>(), per_stored);
     }
     last_ms_per_volume_ =
         idx.empty()

@@ -35,10 +35,14 @@ NoiseFloor estimate_noise(const uint8_t* volume, int64_t n);
 /// maximum that follows with a parabolic (sub-voxel) fit; with max_peaks > 1
 /// also later maxima separated from the previous one by a dip under the
 /// threshold. `surface` (if given) receives the first peak's depth per A-scan
-/// (NaN where none), Y × X. volume is Z × Y × X (z fastest-varying last: index (z·Y + y)·X + x).
+/// (NaN where none or on a steep wall), Y × X; `status` (if given) per A-scan
+/// 1 = something above the threshold, 0 = nothing, -1 = bright from the first
+/// sample (the surface lies above the field of view). Returns the first-surface
+/// points first (one per finite `surface` entry), then the deeper ones. volume is Z × Y × X (z fastest-varying last: index (z·Y + y)·X + x).
 PointCloud extract_features(const uint8_t* volume, const std::array<int64_t, 3>& shape,
                             const std::array<double, 3>& spacing_mm, const FeatureOptions& o,
-                            NoiseFloor* noise = nullptr, std::vector<double>* surface = nullptr);
+                            NoiseFloor* noise = nullptr, std::vector<double>* surface = nullptr,
+                            std::vector<int8_t>* status = nullptr);
 
 /// Extra points on the first-peak surface between neighbouring A-scans
 /// (bilinear, `factor` per pitch and axis), where the four depths differ by
@@ -103,6 +107,16 @@ IcpResult register_icp(const PointCloud& moving, const FixedCloud& fixed, const 
 /// squares. Needs at least 3 pairs with non-parallel rotation axes.
 Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a,
                               const std::vector<Eigen::Isometry3d>& b);
+
+/// Solves T_i = X H_i Y for rigid X and Y in the least-squares sense, where T_i
+/// are measured marker poses (marker -> OCT) and H_i the hexapod poses: X is
+/// the hexapod-to-OCT transform, Y the marker-to-platform one. Starts from
+/// AX = XB on the motions relative to the first pair; the rotations then
+/// alternate R_Y = mean(R_H⁻¹ R_X⁻¹ R_T) and R_X = mean(R_T R_Y⁻¹ R_H⁻¹)
+/// (projected onto SO(3)) until they stop changing, and the translations are
+/// the linear least-squares solution given them. Needs 3 pairs or more.
+std::pair<Eigen::Isometry3d, Eigen::Isometry3d> solve_ax_yb(
+    const std::vector<Eigen::Isometry3d>& t, const std::vector<Eigen::Isometry3d>& h);
 
 /// Hexapod pose labels <-> 4×4: t in mm, θ in degrees, R = R(θx)·R(θy)·R(θz).
 Eigen::Isometry3d pose_to_isometry(const Eigen::Matrix<double, 6, 1>& pose);

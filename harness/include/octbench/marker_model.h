@@ -1,0 +1,123 @@
+// The geometry of the simulated markers A and B (a convex body in the marker
+// frame) and the fit of one volume's features to it: the "model" reference of
+// the classical baseline (docs/baseline.md). The simulator renders the same
+// planes, so the model is the marker's construction drawing, not a scan.
+#pragma once
+#include <Eigen/Geometry>
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace octb {
+
+/// The half-spaces n·x <= c (marker frame, mm, z up toward the probe, base at
+/// z = 0) whose intersection is the body of marker "A" or "B", as listed in
+/// docs/simulator.md; empty for any other name. n is not normalised.
+std::vector<std::pair<Eigen::Vector3d, double>> marker_half_spaces(const std::string& marker);
+
+/// An air cavity inside a marker body (marker frame, mm).
+struct MarkerCavity {
+  enum class Kind { kSphere, kCylinderX, kBox };
+  Kind kind = Kind::kSphere;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // sphere centre; a point on the cylinder's axis
+  double radius = 0;                                   // sphere, cylinder
+  double half_length = 0;                              // cylinder: |x - centre.x| <= half_length
+  std::vector<std::pair<Eigen::Vector3d, double>> half_spaces;  // box: n·x <= c
+};
+/// The cavities of marker "B" (a sphere, a cylinder along x, a box channel); none for others.
+std::vector<MarkerCavity> marker_cavities(const std::string& marker);
+
+/// A marker body as unit-normal half-spaces, with its cavities.
+class MarkerModel {
+ public:
+  /// The model of marker "A" or "B"; nullopt for markers without one (e.g. real data).
+  static std::optional<MarkerModel> builtin(const std::string& marker);
+  explicit MarkerModel(std::vector<std::pair<Eigen::Vector3d, double>> half_spaces,
+                       std::vector<MarkerCavity> cavities = {});
+
+  /// Signed distance of q (marker frame) to the body's faces: the largest
+  /// plane distance (exact inside and next to a face; an underestimate near
+  /// edges outside).
+  double distance(const Eigen::Vector3d& q) const;
+  /// Corners of the body intersected with extra half-spaces (same frame).
+  std::vector<Eigen::Vector3d> corners(
+      const std::vector<std::pair<Eigen::Vector3d, double>>& extra = {}) const;
+  /// Corners of the top faces (normal within 45° of the marker's z axis): their
+  /// outline seen from the probe is what marker_view measures.
+  std::vector<Eigen::Vector3d> top_corners() const;
+  const std::vector<std::pair<Eigen::Vector3d, double>>& planes() const { return planes_; }
+  /// Unsigned distance of q to the nearest cavity wall (infinity without cavities).
+  double cavity_distance(const Eigen::Vector3d& q) const;
+  bool has_cavities() const { return !cavities_.empty(); }
+
+ private:
+  std::vector<std::pair<Eigen::Vector3d, double>> planes_;  // unit n, c
+  std::vector<MarkerCavity> cavities_;
+};
+
+/// What a volume shows of a marker for a model fit, in OCT coordinates (mm,
+/// as extract_features): first-surface points of the top faces (not on steep
+/// walls, not at their edge) and outline points of the top faces, where their
+/// coverage of the A-scans crosses one half between two neighbouring A-scans
+/// (linear interpolation).
+struct MarkerView {
+  std::vector<Eigen::Vector3d> surface;
+  std::vector<Eigen::Vector2d> outline;
+  /// Stored A-scans near the outline: centre (x, y) and the measured coverage 0..1.
+  std::vector<std::pair<Eigen::Vector2d, double>> coverage;
+  std::array<double, 2> pitch_mm{0, 0};         // stored A-scan pitch, y and x
+  std::array<int64_t, 2> acquired_per_stored{1, 1};  // acquired A-scans per stored one, y and x
+  std::vector<Eigen::Vector3d> interfaces;  // deeper peaks (cavity floors), filled by the caller
+};
+
+/// Builds the view of one volume (Z × Y × X, as extract_features).
+/// surface_depth: first-peak depth per A-scan (NaN: none or steep), status:
+/// per A-scan 1 = marker seen, 0 = nothing above the threshold, -1 = unknown
+/// (bright from the first sample), noise_median: the volume's noise median.
+/// An A-scan's coverage is its peak above the noise median at the depth the
+/// neighbouring top surface predicts there, over the median peak of interior
+/// top A-scans (all 8 neighbours on the top) within 3 pitches.
+/// acquired_per_stored: how many acquired A-scans (y, x) were averaged into one
+/// stored A-scan (simulated data: acquisition / stored size; 1 when unknown).
+MarkerView marker_view(const uint8_t* volume, const std::array<int64_t, 3>& shape,
+                       const std::array<double, 3>& spacing_mm,
+                       const std::vector<double>& surface_depth, const std::vector<int8_t>& status,
+                       double noise_median, std::array<int64_t, 2> acquired_per_stored = {1, 1});
+
+struct ModelFitOptions {
+  int64_t max_iterations = 150;
+};
+
+struct ModelFitResult {
+  Eigen::Isometry3d model_to_oct = Eigen::Isometry3d::Identity();
+  double surface_rms_mm = 0;  // RMS distance of the surface points to the faces (inliers)
+  double outline_rms_mm = 0;  // RMS distance of the outline points to the silhouette
+  double interface_rms_mm = 0;  // RMS distance of the interface points to the cavities
+  double cost = 0;            // the robust cost at the end (for comparing starts)
+  int64_t iterations = 0;
+  bool converged = false;
+};
+
+/// Fits the marker's pose to a view by Levenberg–Marquardt from `start`, in two
+/// stages. Both fit surface points to the model's faces and interface points to
+/// the nearest cavity wall (when the model has cavities). The first fits the
+/// outline points to the outline of the top faces projected along the beam
+/// (OCT z); the second, from there, the measured coverage of the A-scans near
+/// the outline to the coverage the model predicts: the share of the acquired
+/// A-scans inside the outline, each counted with a logistic ramp a fifth of
+/// the acquired pitch wide (the edge's sub-A-scan position is what the
+/// averaged A-scans still record). Each term is weighted by its
+/// own robust spread (1.4826 · MAD), with Huber weights at 2 spreads.
+ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view,
+                                const Eigen::Isometry3d& start, const ModelFitOptions& o);
+
+/// Signed distance of p to the convex polygon `hull` (counter-clockwise,
+/// from convex_hull_2d); negative inside.
+double polygon_distance(const std::vector<Eigen::Vector2d>& hull, const Eigen::Vector2d& p);
+/// Convex hull, counter-clockwise, without collinear points (Andrew's monotone chain).
+std::vector<Eigen::Vector2d> convex_hull_2d(std::vector<Eigen::Vector2d> pts);
+
+}  // namespace octb
