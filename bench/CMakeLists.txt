@@ -1,5 +1,5 @@
 find_package(benchmark REQUIRED)
-add_executable(octbench_bench bench_data.cpp bench_train.cpp)
+add_executable(octbench_bench bench_data.cpp bench_train.cpp bench_baseline.cpp)
 target_link_libraries(octbench_bench PRIVATE octbench_core benchmark::benchmark)
 if(OCTB_USE_PCH)
   target_precompile_headers(octbench_bench PRIVATE <torch/torch.h>)

@@ -36,7 +36,12 @@ struct Registered {
   int64_t points = 0, iterations = 0;
   int64_t outline_points = 0;  // model reference only
   Eigen::Isometry3d model_to_oct = Eigen::Isometry3d::Identity();  // model reference only
+  bool model_fit_skipped = false;  // model reference: too few top-face points, ICP's pose kept
+  int64_t surface_points = 0;      // model reference: top-face points in the fit
 };
+
+// Fewer top-face points than this: the model fit is skipped and ICP's pose kept.
+constexpr size_t kModelFitMinPoints = 10;
 
 class ZhangWoern : public Method {
  public:
@@ -214,7 +219,10 @@ class ZhangWoern : public Method {
         ++reasons[regs[k].reason.substr(0, regs[k].reason.find(':'))];
       }
     }
+    int64_t skipped = 0;
+    for (const auto& r : regs) skipped += r.ok && r.model_fit_skipped;
     report_ = {{"volumes", idx.size()},
+               {"model_fits_skipped", skipped},
                {"failures", failed.size()},
                {"failed", failed},
                {"reasons", reasons},
@@ -378,8 +386,13 @@ class ZhangWoern : public Method {
   // once more without pairs above 3× the median residual.
   int64_t calibrate_model(const std::vector<Registered>& regs, const std::vector<size_t>& used,
                           const std::vector<int64_t>& cal, const Eigen::MatrixXd& poses) {
+    // calibrate on well-seen volumes (min_points top-face points) where there are enough
+    std::vector<size_t> good;
+    for (size_t k : used)
+      if (regs[k].surface_points >= min_points_) good.push_back(k);
+    if (good.size() < 3) good = used;
     std::vector<Eigen::Isometry3d> t, h;
-    for (size_t k : used) {
+    for (size_t k : good) {
       t.push_back(regs[k].model_to_oct);
       h.push_back(pose_to_isometry(poses.row(cal[k]).transpose()));
     }
@@ -394,7 +407,7 @@ class ZhangWoern : public Method {
         h2.push_back(h[k]);
       }
     if (t2.size() >= 3) std::tie(x_, y_) = solve_ax_yb(t2, h2);
-    return static_cast<int64_t>(t.size() - t2.size());
+    return static_cast<int64_t>(used.size() - t2.size());
   }
   static double median(std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
@@ -519,14 +532,13 @@ class ZhangWoern : public Method {
           std::count_if(depth.begin(), depth.end(), [](double z) { return std::isfinite(z); }));
       if (features_.max_peaks > 1) view.interfaces.assign(pts.begin() + first, pts.end());
       r.outline_points = static_cast<int64_t>(view.outline.size());
-      if (view.surface.size() < static_cast<size_t>(min_points_)) {
-        r.ok = false;
-        r.reason = fmt::format("too few surface points for the model: {} (need {})",
-                               view.surface.size(), min_points_);
+      r.model_to_oct = r.ref_to_volume * ref_model_;  // where ICP puts the model
+      r.surface_points = static_cast<int64_t>(view.surface.size());
+      if (view.surface.size() < kModelFitMinPoints) {
+        r.model_fit_skipped = true;  // too little of the top for the fit: ICP's pose stands
         return r;
       }
-      const ModelFitResult f =
-          fit_marker_model(*model_, view, r.ref_to_volume * ref_model_, model_fit_options());
+      const ModelFitResult f = fit_marker_model(*model_, view, r.model_to_oct, model_fit_options());
       r.rms_mm = f.surface_rms_mm;
       if (f.surface_rms_mm > max_rms) {
         r.ok = false;
