@@ -286,7 +286,7 @@ TEST_CASE("zhang_woern with a reference scan instead of the marker model", "[bas
   auto data = Dataset::open(path);
   const double voxel = data->meta().spacing_mm[2];
   const Errors e = test_errors(path, dir / "run" / "model");
-  // Measured: 2.0 lateral voxels and 3.6° (largest angle) for the median volume:
+  // Measured: 2.38 lateral voxels and 2.60° (largest angle) for the median volume:
   // a reference scan holds the in-plane pose only through its A-scan grid.
   REQUIRE(e.median_position < 2.5 * voxel);
   REQUIRE(e.median_max_angle < 4.5);

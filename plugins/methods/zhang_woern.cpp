@@ -1,7 +1,7 @@
 // Method "zhang_woern": the classical baseline after Zhang & Wörn (2014):
-// surface (and interface) points per A-scan, rigid registration to a
-// reference acquisition of known pose, and the hexapod-to-OCT transform
-// calibrated on the training split (docs/baseline.md).
+// surface (and interface) points per A-scan, rigid registration to the
+// marker's model or to a reference acquisition of known pose, and the
+// hexapod-to-OCT transform calibrated on the training split (docs/baseline.md).
 #include <fmt/format.h>
 #include <omp.h>
 #include <torch/torch.h>
@@ -48,8 +48,8 @@ class ZhangWoern : public Method {
   explicit ZhangWoern(const Params& p) { set(p); }
 
   static std::string help() {
-    return "classical baseline: per-A-scan surface points, trimmed ICP to a reference volume, "
-           "hexapod-to-OCT calibration";
+    return "classical baseline: per-A-scan surface points, registration to the marker's model "
+           "(markers A, B) or by ICP to a reference volume, hexapod-to-OCT calibration";
   }
   static std::vector<ParamSpec> params() {
     return {ParamSpec::real("threshold_k", 8, 1, 100,
