@@ -151,9 +151,9 @@ TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[
   REQUIRE(pos.size() >= 5);
   std::sort(pos.begin(), pos.end());
   std::sort(ang.begin(), ang.end());
-  // measured: 14–17 µm and 0.1–0.25° for the median of such volumes
-  REQUIRE(pos[pos.size() / 2] < 0.04);
-  REQUIRE(ang[ang.size() / 2] < 0.4);
+  INFO("median " << pos[pos.size() / 2] * 1000 << " µm, " << ang[ang.size() / 2] << "°");
+  REQUIRE(pos[pos.size() / 2] < 0.03);
+  REQUIRE(ang[ang.size() / 2] < 0.25);
 }
 
 TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]") {
@@ -204,7 +204,8 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
 
 namespace {
 struct Errors {
-  double median_position = 0, median_max_angle = 0, median_angle_mae = 0;
+  double median_position = 0, median_max_angle = 0;
+  int64_t within_goal = 0;  // volumes within one lateral voxel and 0.2°
   Eigen::MatrixXd predicted;
 };
 // per-volume accuracy of a saved zhang_woern model on the test split, against the labels
@@ -216,11 +217,12 @@ Errors test_errors(const std::string& dataset, const std::filesystem::path& mode
   Errors e;
   e.predicted = m->predict(*data, test);
   const Eigen::MatrixXd t = select_rows(data->poses(), test);
-  std::vector<double> pos, ori, mae;
+  std::vector<double> pos, ori;
+  const double voxel = data->meta().spacing_mm[2];
   for (Eigen::Index i = 0; i < t.rows(); ++i) {
     pos.push_back((e.predicted.row(i).head<3>() - t.row(i).head<3>()).norm());
     ori.push_back((e.predicted.row(i).tail<3>() - t.row(i).tail<3>()).cwiseAbs().maxCoeff());
-    mae.push_back((e.predicted.row(i).tail<3>() - t.row(i).tail<3>()).cwiseAbs().mean());
+    e.within_goal += pos.back() < voxel && ori.back() < 0.2;
   }
   auto median = [](std::vector<double> v) {
     std::sort(v.begin(), v.end());
@@ -228,7 +230,6 @@ Errors test_errors(const std::string& dataset, const std::filesystem::path& mode
   };
   e.median_position = median(pos);
   e.median_max_angle = median(ori);
-  e.median_angle_mae = median(mae);
   // deterministic: a second predict gives the same numbers
   REQUIRE((m->predict(*data, test) - e.predicted).cwiseAbs().maxCoeff() == 0);
   return e;
@@ -256,12 +257,11 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   auto data = Dataset::open(path);
   const double voxel = data->meta().spacing_mm[2];
   const Errors e = test_errors(path, dir / "run" / "model");
-  // Measured: the median volume is 22.6 µm off (0.14 lateral voxels); its largest
-  // angle error (the rotation about the top face's normal) 0.225°, its mean over
-  // the three angles 0.09°. The goal is one voxel and 0.2°.
+  // The goal: one voxel and 0.2°. Measured: the median volume is 23.6 µm off
+  // (0.15 lateral voxels), 0.089° in its largest angle; 29 of 40 within both.
   REQUIRE(e.median_position < 0.5 * voxel);
-  REQUIRE(e.median_max_angle < 0.3);
-  REQUIRE(e.median_angle_mae < 0.2);
+  REQUIRE(e.median_max_angle < 0.15);
+  REQUIRE(e.within_goal >= 24);
   // far better than predicting the training mean
   const auto& test = data->split("test");
   const Eigen::MatrixXd t = select_rows(data->poses(), test);

@@ -301,6 +301,18 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   double ramp = sub_pitch;
   const double pitch = std::max(view.pitch_mm[0], view.pitch_mm[1]);
   int stage = 1;
+  // coverage residual of A-scan i, in mm of edge shift (× the stored pitch);
+  // `near` (if given) tells whether any sub-A-scan lies within 8 ramps of the outline
+  auto coverage_residual = [&](const std::vector<Eigen::Vector2d>& hull, size_t i, bool* near = nullptr) {
+    double c = 0;
+    if (near) *near = false;
+    for (const auto& o : sub) {
+      const double d = polygon_distance(hull, view.coverage[i].first + o);
+      if (near && std::abs(d) < 8 * ramp) *near = true;
+      c += 1.0 / (1.0 + std::exp(std::clamp(d / ramp, -50.0, 50.0)));
+    }
+    return (view.coverage[i].second - c / static_cast<double>(sub.size())) * pitch;
+  };
   auto residuals = [&](const Eigen::Isometry3d& t, Groups& r) {
     const Eigen::Isometry3d inv = t.inverse();
     r[0].resize(view.surface.size());
@@ -311,17 +323,10 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
         const auto hull = outline_of(top, t);
         for (size_t i = 0; i < view.outline.size(); ++i) r[1][i] = polygon_distance(hull, view.outline[i]);
       }
-    } else {  // coverage residuals, in mm of edge shift (× the stored pitch)
+    } else {
       r[1].resize(view.coverage.size());
       const auto hull = outline_of(top, t);
-      for (size_t i = 0; i < view.coverage.size(); ++i) {
-        double c = 0;
-        for (const auto& o : sub) {
-          const double d = polygon_distance(hull, view.coverage[i].first + o);
-          c += 1.0 / (1.0 + std::exp(std::clamp(d / ramp, -50.0, 50.0)));
-        }
-        r[1][i] = (view.coverage[i].second - c / static_cast<double>(sub.size())) * pitch;
-      }
+      for (size_t i = 0; i < view.coverage.size(); ++i) r[1][i] = coverage_residual(hull, i);
     }
     r[2].resize(ni);
     for (size_t i = 0; i < ni; ++i) r[2][i] = model.cavity_distance(inv * view.interfaces[i]);
@@ -345,10 +350,10 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   ModelFitResult res;
   Eigen::Isometry3d t = start;
   Groups r, r2, rp, rm;
-  // stage 1: outline points; stages 2-4: coverage, the ramp narrowed from one
-  // acquired pitch to a fifth of it (wide ramps first: fewer local minima)
-  const double ramps[3] = {1.0, 0.45, 0.2};
-  for (stage = 1; stage <= 4; ++stage) {
+  // stage 1: outline points; stages 2-5: coverage, the ramp narrowed from one
+  // acquired pitch to a twentieth of it (wide ramps first: fewer local minima)
+  const double ramps[4] = {1.0, 0.45, 0.2, 0.05};
+  for (stage = 1; stage <= 5; ++stage) {
   if (stage >= 2 && (view.coverage.empty() || view.outline.empty())) break;
   if (stage >= 2) ramp = ramps[stage - 2] * sub_pitch;
   double lambda = 1e-3;
@@ -380,7 +385,28 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
       j.tail<3>() = -n;
       add(j, r[0][i], sp[0]);
     }
-    if (!view.outline.empty() || ni > 0) {  // numeric for the outline and the cavities
+    if (stage >= 2) {  // numeric for the coverage, only where the ramp has a slope
+      const auto hull = outline_of(top, t);
+      std::vector<size_t> active;
+      for (size_t i = 0; i < view.coverage.size(); ++i) {
+        bool near = false;
+        coverage_residual(hull, i, &near);
+        if (near) active.push_back(i);
+      }
+      Eigen::MatrixXd jc(static_cast<Eigen::Index>(active.size()), 6);
+      const double step = 1e-5;
+      for (int k = 0; k < 6; ++k) {
+        Vec6 d = Vec6::Zero();
+        d(k) = step;
+        const auto hp = outline_of(top, t * exp_se3(d)), hm = outline_of(top, t * exp_se3(-d));
+        for (size_t a = 0; a < active.size(); ++a)
+          jc(static_cast<Eigen::Index>(a), k) =
+              (coverage_residual(hp, active[a]) - coverage_residual(hm, active[a])) / (2 * step);
+      }
+      for (size_t a = 0; a < active.size(); ++a)
+        add(jc.row(static_cast<Eigen::Index>(a)).transpose(), r[1][active[a]], sp[1]);
+    }
+    if ((stage == 1 && !view.outline.empty()) || ni > 0) {  // numeric for the outline and the cavities
       std::array<Eigen::MatrixXd, 3> jac;
       for (int gi = 1; gi < 3; ++gi) jac[gi].resize(static_cast<Eigen::Index>(r[gi].size()), 6);
       const double step = 1e-5;
@@ -393,7 +419,7 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
           for (size_t i = 0; i < r[gi].size(); ++i)
             jac[gi](static_cast<Eigen::Index>(i), k) = (rp[gi][i] - rm[gi][i]) / (2 * step);
       }
-      for (int gi = 1; gi < 3; ++gi)
+      for (int gi = stage == 1 ? 1 : 2; gi < 3; ++gi)
         for (size_t i = 0; i < r[gi].size(); ++i)
           add(jac[gi].row(static_cast<Eigen::Index>(i)).transpose(), r[gi][i], sp[gi]);
     }
