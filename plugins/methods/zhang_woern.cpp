@@ -372,15 +372,10 @@ class ZhangWoern : public Method {
     x_ = solve_ax_xb(a, b);
     std::vector<double> res(a.size());
     for (size_t k = 0; k < a.size(); ++k) res[k] = residual(x_.inverse() * a[k] * x_ * b[k].inverse());
-    const double cut = 3 * median(res);
-    std::vector<Eigen::Isometry3d> a2, b2;
-    for (size_t k = 0; k < a.size(); ++k)
-      if (res[k] <= cut) {
-        a2.push_back(a[k]);
-        b2.push_back(b[k]);
-      }
-    if (a2.size() >= 3) x_ = solve_ax_xb(a2, b2);
-    return static_cast<int64_t>(a.size() - a2.size());
+    const size_t n = a.size();
+    keep_inliers(res, a, b);
+    if (a.size() >= 3) x_ = solve_ax_xb(a, b);
+    return static_cast<int64_t>(n - a.size());
   }
   // Marker model: T_i = X H_i Y with T_i the model's pose in volume i, then
   // once more without pairs above 3× the median residual.
@@ -399,19 +394,26 @@ class ZhangWoern : public Method {
     std::tie(x_, y_) = solve_ax_yb(t, h);
     std::vector<double> res(t.size());
     for (size_t k = 0; k < t.size(); ++k) res[k] = residual(t[k].inverse() * x_ * h[k] * y_);
-    const double cut = 3 * median(res);
-    std::vector<Eigen::Isometry3d> t2, h2;
-    for (size_t k = 0; k < t.size(); ++k)
-      if (res[k] <= cut) {
-        t2.push_back(t[k]);
-        h2.push_back(h[k]);
-      }
-    if (t2.size() >= 3) std::tie(x_, y_) = solve_ax_yb(t2, h2);
-    return static_cast<int64_t>(used.size() - t2.size());
+    keep_inliers(res, t, h);
+    if (t.size() >= 3) std::tie(x_, y_) = solve_ax_yb(t, h);
+    return static_cast<int64_t>(used.size() - t.size());
   }
-  static double median(std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-    return v[v.size() / 2];
+  // Keeps the pairs whose residual is at most 3× the median residual.
+  static void keep_inliers(std::vector<double> res, std::vector<Eigen::Isometry3d>& a,
+                           std::vector<Eigen::Isometry3d>& b) {
+    std::vector<double> sorted = res;
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                     sorted.end());
+    const double cut = 3 * sorted[sorted.size() / 2];
+    size_t kept = 0;
+    for (size_t k = 0; k < res.size(); ++k)
+      if (res[k] <= cut) {
+        a[kept] = a[k];
+        b[kept] = b[k];
+        ++kept;
+      }
+    a.resize(kept);
+    b.resize(kept);
   }
   // hexapod pose of a registered volume: H = X⁻¹ T Y⁻¹ (model) or H = X⁻¹ A X H_ref (scan)
   Pose6 to_pose(const Registered& r) const {
