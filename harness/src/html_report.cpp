@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "octbench/plot.h"
 #include "octbench/run_results.h"
 
 namespace fs = std::filesystem;
@@ -83,6 +84,7 @@ p.note { color: #555; font-size: 13px; margin: 0.2em 0; }
 .cells { display: flex; flex-wrap: wrap; gap: 1.2em; }
 .cell { border: 1px solid #ddd; padding: 0.6em; width: 440px; }
 .cell svg { width: 100%; height: auto; }
+.figure svg { max-width: 100%; height: auto; }
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
 </style></head><body>
 )";
@@ -91,7 +93,10 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
   h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n",
                    esc(run.value("scale", std::string("?"))),
                    esc(run.value("shard", std::string("1/1"))), run.at("cells").size());
-  for (const auto& t : all_tables(run)) h += table_html(t);
+  for (const auto& t : all_tables(run)) {
+    h += table_html(t);
+    if (!t.figure.empty()) h += "<div class=\"figure\">" + svg_bar_chart(t.title, t.figure) + "</div>\n";
+  }
   h += "<h2>Cells</h2>\n<div class=\"cells\">\n";
   for (const auto& c : run.at("cells")) {
     const std::string name = c.at("name");

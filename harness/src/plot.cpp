@@ -19,6 +19,61 @@ static std::string esc(const std::string& s) {
   return o;
 }
 
+std::string svg_bar_chart(const std::string& title, const std::vector<BarPanel>& panels) {
+  const double PW = 380, H = 340, L = 64, R = 16, T = 46, B = 86;
+  const double W = PW * static_cast<double>(std::max<size_t>(panels.size(), 1));
+  static const char* colours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+                                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"};
+  std::string svg = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"bars\" width=\"{0}\" height=\"{1}\" "
+      "viewBox=\"0 0 {0} {1}\" font-family=\"sans-serif\" font-size=\"12\">\n"
+      "<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n"
+      "<text x=\"{2}\" y=\"18\" text-anchor=\"middle\" font-size=\"14\">{3}</text>\n",
+      W, H, W / 2, esc(title));
+  for (size_t p = 0; p < panels.size(); ++p) {
+    const auto& panel = panels[p];
+    const double x0 = PW * static_cast<double>(p) + L, x1 = PW * static_cast<double>(p + 1) - R;
+    double top = 0;
+    for (size_t i = 0; i < panel.value.size(); ++i)
+      if (std::isfinite(panel.value[i]))
+        top = std::max(top, panel.value[i] + (std::isfinite(panel.error[i]) ? panel.error[i] : 0));
+    if (top <= 0) top = 1;
+    // a round tick step: 1, 2 or 5 times a power of ten, about 5 ticks
+    const double raw = top / 5, mag = std::pow(10.0, std::floor(std::log10(raw)));
+    const double step = raw / mag < 1.5 ? mag : raw / mag < 3.5 ? 2 * mag : raw / mag < 7.5 ? 5 * mag : 10 * mag;
+    const double ymax = std::ceil(top / step) * step;
+    auto py = [&](double y) { return H - B - y / ymax * (H - T - B); };
+    svg += fmt::format("<text x=\"{}\" y=\"36\" text-anchor=\"middle\">{}</text>\n", (x0 + x1) / 2,
+                       esc(panel.title + (panel.unit.empty() ? "" : " (" + panel.unit + ")")));
+    for (double y = 0; y <= ymax + step * 1e-6; y += step) {
+      svg += fmt::format("<line x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"#ddd\"/>\n", x0, py(y), x1, py(y));
+      svg += fmt::format("<text x=\"{:.1f}\" y=\"{:.1f}\" text-anchor=\"end\">{:g}</text>\n", x0 - 5, py(y) + 4, y);
+    }
+    svg += fmt::format("<line x1=\"{0:.1f}\" y1=\"{1:.1f}\" x2=\"{0:.1f}\" y2=\"{2:.1f}\" stroke=\"#444\"/>\n", x0, py(0), py(ymax));
+    const size_t n = panel.labels.size();
+    const double slot = (x1 - x0) / static_cast<double>(std::max<size_t>(n, 1)), bw = slot * 0.6;
+    for (size_t i = 0; i < n; ++i) {
+      const double cx = x0 + slot * (static_cast<double>(i) + 0.5);
+      svg += fmt::format(
+          "<text transform=\"translate({:.1f},{:.1f}) rotate(-25)\" text-anchor=\"end\">{}</text>\n", cx + 4,
+          H - B + 16, esc(panel.labels[i]));
+      if (i >= panel.value.size() || !std::isfinite(panel.value[i])) continue;
+      const double v = panel.value[i], e = std::isfinite(panel.error[i]) ? panel.error[i] : 0;
+      svg += fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{:.1f}\" fill=\"{}\"/>\n",
+                         cx - bw / 2, py(v), bw, py(0) - py(v), colours[i % 10]);
+      if (e > 0) {
+        const double lo = py(std::max(0.0, v - e)), hi = py(v + e);
+        svg += fmt::format("<path d=\"M{0:.1f},{1:.1f} V{2:.1f} M{3:.1f},{1:.1f} H{4:.1f} M{3:.1f},{2:.1f} H{4:.1f}\" "
+                           "stroke=\"#222\" fill=\"none\"/>\n",
+                           cx, lo, hi, cx - bw / 5, cx + bw / 5);
+      }
+      svg += fmt::format("<text x=\"{:.1f}\" y=\"{:.1f}\" text-anchor=\"middle\" font-size=\"11\">{:.4g}</text>\n", cx,
+                         py(v + e) - 4, v);
+    }
+  }
+  return svg + "</svg>\n";
+}
+
 void write_svg_plot(const std::string& path, const std::string& title, const std::string& x_label,
                     const std::string& y_label, const std::vector<Series>& series, bool log_y) {
   const double W = 720, H = 420, L = 70, R = 170, T = 40, B = 50;

@@ -213,7 +213,25 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
         if (key_value(g->at("key"), col_key) == col && (row_key.empty() || key_value(g->at("key"), row_key) == row)) return g;
       return nullptr;
     };
+    for (const auto& part : parts)
+      t.figure.push_back({part == "position" ? "Position MAE" : "Orientation MAE",
+                          part == "position" ? "µm" : "°", {}, {}, {}});
     for (size_t ri = 0; ri < rows.size(); ++ri) {
+      for (size_t pi = 0; pi < parts.size(); ++pi)
+        for (size_t ci = 0; ci < cols.size(); ++ci) {
+          auto& panel = t.figure[pi];
+          panel.labels.push_back(row_key.empty() ? col_labels[ci] : row_labels[ri] + ", " + col_labels[ci]);
+          const auto* g = find(rows[ri], cols[ci]);
+          if (!g || !g->contains(parts[pi])) {
+            panel.value.push_back(std::nan(""));
+            panel.error.push_back(std::nan(""));
+            continue;
+          }
+          const auto& s = (*g)[parts[pi]]["mae"];
+          panel.value.push_back(s["mean"].get<double>());
+          // the spread the table prints: across seeds, or over test samples for one seed
+          panel.error.push_back(s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>());
+        }
       for (const char* m : {"mae", "rmae", "acc"}) {
         std::vector<std::string> r;
         if (!row_key.empty()) r.push_back(std::string(m) == "mae" ? row_labels[ri] : "");
@@ -270,6 +288,12 @@ nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run) {
     std::ostringstream s;
     e->create()->report(run, s);
     write_text_atomic((d / ("table." + e->extension)).string(), s.str());
+  }
+  size_t k = 0;
+  for (const auto& t : layout_tables(run)) {
+    ++k;
+    if (!t.figure.empty())
+      write_text_atomic((d / fmt::format("figure-{}.svg", k)).string(), svg_bar_chart(t.title, t.figure));
   }
   write_text_atomic((d / "report.html").string(), html_report(dir, run));
   return run;

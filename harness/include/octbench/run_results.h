@@ -1,5 +1,6 @@
 // The canonical run JSON (run.json, schema_version 1) and its aggregation.
 #pragma once
+#include "octbench/plot.h"
 #include <string>
 #include <utility>
 #include <vector>
@@ -23,6 +24,9 @@ struct ResultTable {
   std::vector<std::vector<std::string>> rows;
   std::vector<std::vector<bool>> bold;
   std::vector<std::string> notes;
+  /// Layout tables: MAE ± std per column (and row group), one panel per part,
+  /// drawn in report.html and written as figure-N.svg.
+  std::vector<BarPanel> figure;
 };
 
 /// One row per configuration: every group of the run, plus the suite's
