@@ -36,13 +36,18 @@ static void BM_ZhangWoern(benchmark::State& state) {
   const bool model = state.range(0) == 1;
   at::set_num_threads(static_cast<int>(state.range(1)));
   auto d = baseline_data();
-  auto m = make_method("zhang_woern", {{"reference", ParamValue(std::string(model ? "model" : "scan"))}});
+  auto m = make_method("zhang_woern",
+                       {{"reference", ParamValue(std::string(model ? "model" : "scan"))}});
   FitContext ctx;
   ctx.data = d;
   m->fit(ctx);
   const auto& test = d->split("test");
   for (auto _ : state) benchmark::DoNotOptimize(m->predict(*d, test));
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(test.size()));
-  state.SetLabel(std::string(model ? "model" : "scan") + ", threads " + std::to_string(state.range(1)));
+  state.SetLabel(std::string(model ? "model" : "scan") + ", threads " +
+                 std::to_string(state.range(1)));
 }
-BENCHMARK(BM_ZhangWoern)->ArgsProduct({{0, 1}, {1, 2}})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ZhangWoern)
+    ->ArgsProduct({{0, 1}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();

@@ -10,17 +10,16 @@ namespace octb {
 std::vector<std::pair<Eigen::Vector3d, double>> marker_half_spaces(const std::string& marker) {
   using V = Eigen::Vector3d;
   if (marker == "A")  // 3.75 x 2.4 x 2 mm asymmetric prism
-    return {{V(1, 0, 0), 1.875},  {V(-1, 0, 0), 1.875}, {V(0, 1, 0), 1.2},
-            {V(0, -1, 0), 1.2},   {V(0, 0, -1), 0},     {V(0, 0, 1), 2.0},
-            {V(0.18667, 0, 1), 1.65},  // top slanted along x
-            {V(1, 1, 0), 2.4},         // vertical chamfer on the +x+y edge
-            {V(0, -1, 1), 2.6}};       // bevel on the -y top edge
-  if (marker == "B")                   // 3.2 x 2.68 x 1.9 mm
-    return {{V(1, 0, 0), 1.6},    {V(-1, 0, 0), 1.6}, {V(0, 1, 0), 1.34},
-            {V(0, -1, 0), 1.34},  {V(0, 0, -1), 0},   {V(0, 0, 1), 1.9},
-            {V(0, 0.149, 1), 1.7},  // top slanted along y
-            {V(1, -1, 0), 2.3},     // chamfer on the +x-y edge
-            {V(0.3, 0, 1), 2.1}};   // bevel on the +x top edge
+    return {
+        {V(1, 0, 0), 1.875}, {V(-1, 0, 0), 1.875}, {V(0, 1, 0), 1.2},        {V(0, -1, 0), 1.2},
+        {V(0, 0, -1), 0},    {V(0, 0, 1), 2.0},    {V(0.18667, 0, 1), 1.65},  // top slanted along x
+        {V(1, 1, 0), 2.4},    // vertical chamfer on the +x+y edge
+        {V(0, -1, 1), 2.6}};  // bevel on the -y top edge
+  if (marker == "B")          // 3.2 x 2.68 x 1.9 mm
+    return {{V(1, 0, 0), 1.6},  {V(-1, 0, 0), 1.6}, {V(0, 1, 0), 1.34},    {V(0, -1, 0), 1.34},
+            {V(0, 0, -1), 0},   {V(0, 0, 1), 1.9},  {V(0, 0.149, 1), 1.7},  // top slanted along y
+            {V(1, -1, 0), 2.3},    // chamfer on the +x-y edge
+            {V(0.3, 0, 1), 2.1}};  // bevel on the +x top edge
   return {};
 }
 
@@ -71,9 +70,9 @@ double MarkerModel::cavity_distance(const Eigen::Vector3d& q) const {
         break;
       case MarkerCavity::Kind::kCylinderX: {
         const Eigen::Vector3d e = q - c.centre;
-        const double radial = std::hypot(e.y(), e.z()) - c.radius, along = std::abs(e.x()) - c.half_length;
-        d = along <= 0 ? std::abs(radial)
-                       : (radial <= 0 ? along : std::hypot(radial, along));
+        const double radial = std::hypot(e.y(), e.z()) - c.radius,
+                     along = std::abs(e.x()) - c.half_length;
+        d = along <= 0 ? std::abs(radial) : (radial <= 0 ? along : std::hypot(radial, along));
         break;
       }
       case MarkerCavity::Kind::kBox: {
@@ -92,7 +91,8 @@ std::vector<Eigen::Vector3d> MarkerModel::top_corners() const {
   std::vector<Eigen::Vector3d> out;
   for (const auto& c : corners()) {
     bool on_top = false;
-    for (const auto& [n, d] : planes_) on_top = on_top || (n.z() > 0.7 && std::abs(n.dot(c) - d) < 1e-7);
+    for (const auto& [n, d] : planes_)
+      on_top = on_top || (n.z() > 0.7 && std::abs(n.dot(c) - d) < 1e-7);
     if (on_top) out.push_back(c);
   }
   return out;
@@ -118,7 +118,8 @@ std::vector<Eigen::Vector3d> MarkerModel::corners(
         a.row(1) = p[j].first.transpose();
         a.row(2) = p[k].first.transpose();
         if (std::abs(a.determinant()) < 1e-9) continue;
-        const Eigen::Vector3d x = a.partialPivLu().solve(Eigen::Vector3d(p[i].second, p[j].second, p[k].second));
+        const Eigen::Vector3d x =
+            a.partialPivLu().solve(Eigen::Vector3d(p[i].second, p[j].second, p[k].second));
         bool inside = true;
         for (size_t q = 0; q < m && inside; ++q) inside = p[q].first.dot(x) <= p[q].second + 1e-9;
         if (inside) out.push_back(x);
@@ -172,12 +173,14 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
   // top: a surface point off the steep walls; interior: top with 8 top neighbours
   std::vector<uint8_t> top(static_cast<size_t>(n), 0), interior(static_cast<size_t>(n), 0);
   for (int64_t i = 0; i < n; ++i)
-    top[static_cast<size_t>(i)] = status[static_cast<size_t>(i)] == 1 && std::isfinite(depth[static_cast<size_t>(i)]);
+    top[static_cast<size_t>(i)] =
+        status[static_cast<size_t>(i)] == 1 && std::isfinite(depth[static_cast<size_t>(i)]);
   for (int64_t y = 0; y < Y; ++y)
     for (int64_t x = 0; x < X; ++x) {
       bool all = top[at(y, x)];
       for (int64_t dy = -1; dy <= 1 && all; ++dy)
-        for (int64_t dx = -1; dx <= 1 && all; ++dx) all = in(y + dy, x + dx) && top[at(y + dy, x + dx)];
+        for (int64_t dx = -1; dx <= 1 && all; ++dx)
+          all = in(y + dy, x + dx) && top[at(y + dy, x + dx)];
       interior[at(y, x)] = all;
     }
   // brightest sample above the noise median within 1.5 samples of depth d
@@ -199,7 +202,10 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
   for (int64_t y = 0; y < Y; ++y)
     for (int64_t x = 0; x < X; ++x) {
       if (status[at(y, x)] < 0) continue;
-      if (interior[at(y, x)]) { cover[at(y, x)] = 1; continue; }
+      if (interior[at(y, x)]) {
+        cover[at(y, x)] = 1;
+        continue;
+      }
       Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
       Eigen::Vector3d b = Eigen::Vector3d::Zero();
       int64_t k = 0;
@@ -218,7 +224,8 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
           if (in(y + dy, x + dx) && interior[at(y + dy, x + dx)])
             local.push_back(peak(y + dy, x + dx, depth[at(y + dy, x + dx)]));
       if (local.empty()) continue;
-      std::nth_element(local.begin(), local.begin() + static_cast<std::ptrdiff_t>(local.size() / 2), local.end());
+      std::nth_element(local.begin(), local.begin() + static_cast<std::ptrdiff_t>(local.size() / 2),
+                       local.end());
       const double ref = local[local.size() / 2];
       if (ref <= 0) continue;
       const double d = a.ldlt().solve(b)(0);
@@ -227,10 +234,12 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
     }
   MarkerView out;
   out.pitch_mm = {sp[1], sp[2]};
-  out.acquired_per_stored = {std::max<int64_t>(1, acquired_per_stored[0]), std::max<int64_t>(1, acquired_per_stored[1])};
+  out.acquired_per_stored = {std::max<int64_t>(1, acquired_per_stored[0]),
+                             std::max<int64_t>(1, acquired_per_stored[1])};
   for (int64_t y = 0; y < Y; ++y)
     for (int64_t x = 0; x < X; ++x) {
-      const Eigen::Vector2d c((static_cast<double>(x) + 0.5) * sp[2], (static_cast<double>(y) + 0.5) * sp[1]);
+      const Eigen::Vector2d c((static_cast<double>(x) + 0.5) * sp[2],
+                              (static_cast<double>(y) + 0.5) * sp[1]);
       if (band[at(y, x)]) out.coverage.emplace_back(c, cover[at(y, x)]);
       if (top[at(y, x)]) {
         bool inner = true;
@@ -247,7 +256,8 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
         if (std::isnan(fb) || (fa >= 0.5) == (fb >= 0.5)) continue;
         if (!band[at(y, x)] && !band[at(ny[k], nx[k])]) continue;
         const double t = (fa - 0.5) / (fa - fb);
-        const Eigen::Vector2d cb((static_cast<double>(nx[k]) + 0.5) * sp[2], (static_cast<double>(ny[k]) + 0.5) * sp[1]);
+        const Eigen::Vector2d cb((static_cast<double>(nx[k]) + 0.5) * sp[2],
+                                 (static_cast<double>(ny[k]) + 0.5) * sp[1]);
         out.outline.push_back(c + t * (cb - c));
       }
     }
@@ -265,7 +275,8 @@ Eigen::Isometry3d exp_se3(const Eigen::Matrix<double, 6, 1>& d) {
 }
 
 // The outline of the top faces along OCT z.
-std::vector<Eigen::Vector2d> outline_of(const std::vector<Eigen::Vector3d>& top, const Eigen::Isometry3d& t) {
+std::vector<Eigen::Vector2d> outline_of(const std::vector<Eigen::Vector3d>& top,
+                                        const Eigen::Isometry3d& t) {
   std::vector<Eigen::Vector2d> p;
   p.reserve(top.size());
   for (const auto& c : top) p.push_back((t * c).head<2>());
@@ -288,22 +299,26 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   const std::vector<Eigen::Vector3d> top = model.top_corners();
   const size_t ni = model.has_cavities() ? view.interfaces.size() : 0;
   // three groups of residuals (mm), each weighted by its own robust spread:
-  // 0 surface points to the faces, 1 outline points to the top outline, 2 interface points to the cavities
+  // 0 surface points to the faces, 1 outline points to the top outline, 2 interface points to the
+  // cavities
   using Groups = std::array<std::vector<double>, 3>;
   // sub-A-scan offsets within a stored A-scan, and the logistic ramp width
   std::vector<Eigen::Vector2d> sub;
   const auto [fy, fx] = view.acquired_per_stored;
   for (int64_t j = 0; j < fy; ++j)
     for (int64_t i = 0; i < fx; ++i)
-      sub.emplace_back(((static_cast<double>(i) + 0.5) / static_cast<double>(fx) - 0.5) * view.pitch_mm[1],
-                       ((static_cast<double>(j) + 0.5) / static_cast<double>(fy) - 0.5) * view.pitch_mm[0]);
-  const double sub_pitch = std::min(view.pitch_mm[0] / static_cast<double>(fy), view.pitch_mm[1] / static_cast<double>(fx));
+      sub.emplace_back(
+          ((static_cast<double>(i) + 0.5) / static_cast<double>(fx) - 0.5) * view.pitch_mm[1],
+          ((static_cast<double>(j) + 0.5) / static_cast<double>(fy) - 0.5) * view.pitch_mm[0]);
+  const double sub_pitch = std::min(view.pitch_mm[0] / static_cast<double>(fy),
+                                    view.pitch_mm[1] / static_cast<double>(fx));
   double ramp = sub_pitch;
   const double pitch = std::max(view.pitch_mm[0], view.pitch_mm[1]);
   int stage = 1;
   // coverage residual of A-scan i, in mm of edge shift (× the stored pitch);
   // `near` (if given) tells whether any sub-A-scan lies within 8 ramps of the outline
-  auto coverage_residual = [&](const std::vector<Eigen::Vector2d>& hull, size_t i, bool* near = nullptr) {
+  auto coverage_residual = [&](const std::vector<Eigen::Vector2d>& hull, size_t i,
+                               bool* near = nullptr) {
     double c = 0;
     if (near) *near = false;
     for (const auto& o : sub) {
@@ -316,12 +331,14 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   auto residuals = [&](const Eigen::Isometry3d& t, Groups& r) {
     const Eigen::Isometry3d inv = t.inverse();
     r[0].resize(view.surface.size());
-    for (size_t i = 0; i < view.surface.size(); ++i) r[0][i] = model.distance(inv * view.surface[i]);
+    for (size_t i = 0; i < view.surface.size(); ++i)
+      r[0][i] = model.distance(inv * view.surface[i]);
     if (stage == 1) {
       r[1].resize(view.outline.size());
       if (!view.outline.empty()) {
         const auto hull = outline_of(top, t);
-        for (size_t i = 0; i < view.outline.size(); ++i) r[1][i] = polygon_distance(hull, view.outline[i]);
+        for (size_t i = 0; i < view.outline.size(); ++i)
+          r[1][i] = polygon_distance(hull, view.outline[i]);
       }
     } else {
       r[1].resize(view.coverage.size());
@@ -332,7 +349,7 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
     for (size_t i = 0; i < ni; ++i) r[2][i] = model.cavity_distance(inv * view.interfaces[i]);
   };
   const std::array<double, 3> floors{1e-3, 2e-3, 1e-3};  // spreads below these are not believed
-  auto huber = [](double r, double s) {  // cost and IRLS weight at 2 spreads
+  auto huber = [](double r, double s) {                  // cost and IRLS weight at 2 spreads
     const double a = std::abs(r) / s, k = 2;
     return a <= k ? std::make_pair(0.5 * a * a, 1.0) : std::make_pair(k * a - 0.5 * k * k, k / a);
   };
@@ -354,96 +371,104 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   // acquired pitch to a twentieth of it (wide ramps first: fewer local minima)
   const double ramps[4] = {1.0, 0.45, 0.2, 0.05};
   for (stage = 1; stage <= 5; ++stage) {
-  if (stage >= 2 && (view.coverage.empty() || view.outline.empty())) break;
-  if (stage >= 2) ramp = ramps[stage - 2] * sub_pitch;
-  double lambda = 1e-3;
-  res.converged = false;
-  for (int64_t it = 0; it < o.max_iterations; ++it) {
-    residuals(t, r);
-    const auto sp = spreads(r);
-    const double cost = cost_of(r, sp);
-    Mat6 h = Mat6::Zero();
-    Vec6 g = Vec6::Zero();
-    auto add = [&](const Vec6& j, double x, double s) {
-      if (!std::isfinite(x) || !j.allFinite()) return;
-      const double w = huber(x, s).second / (s * s);
-      h += w * j * j.transpose();
-      g += w * j * x;
-    };
-    const Eigen::Isometry3d inv = t.inverse();
-    for (size_t i = 0; i < view.surface.size(); ++i) {  // analytic: r = n·q - c at the active face, q = T⁻¹p
-      const Eigen::Vector3d q = inv * view.surface[i];
-      size_t best = 0;
-      double d = -std::numeric_limits<double>::infinity();
-      for (size_t k = 0; k < model.planes().size(); ++k) {
-        const double e = model.planes()[k].first.dot(q) - model.planes()[k].second;
-        if (e > d) { d = e; best = k; }
+    if (stage >= 2 && (view.coverage.empty() || view.outline.empty())) break;
+    if (stage >= 2) ramp = ramps[stage - 2] * sub_pitch;
+    double lambda = 1e-3;
+    res.converged = false;
+    for (int64_t it = 0; it < o.max_iterations; ++it) {
+      residuals(t, r);
+      const auto sp = spreads(r);
+      const double cost = cost_of(r, sp);
+      Mat6 h = Mat6::Zero();
+      Vec6 g = Vec6::Zero();
+      auto add = [&](const Vec6& j, double x, double s) {
+        if (!std::isfinite(x) || !j.allFinite()) return;
+        const double w = huber(x, s).second / (s * s);
+        h += w * j * j.transpose();
+        g += w * j * x;
+      };
+      const Eigen::Isometry3d inv = t.inverse();
+      for (size_t i = 0; i < view.surface.size();
+           ++i) {  // analytic: r = n·q - c at the active face, q = T⁻¹p
+        const Eigen::Vector3d q = inv * view.surface[i];
+        size_t best = 0;
+        double d = -std::numeric_limits<double>::infinity();
+        for (size_t k = 0; k < model.planes().size(); ++k) {
+          const double e = model.planes()[k].first.dot(q) - model.planes()[k].second;
+          if (e > d) {
+            d = e;
+            best = k;
+          }
+        }
+        const Eigen::Vector3d& n = model.planes()[best].first;
+        Vec6 j;
+        j.head<3>() = -q.cross(n);
+        j.tail<3>() = -n;
+        add(j, r[0][i], sp[0]);
       }
-      const Eigen::Vector3d& n = model.planes()[best].first;
-      Vec6 j;
-      j.head<3>() = -q.cross(n);
-      j.tail<3>() = -n;
-      add(j, r[0][i], sp[0]);
-    }
-    if (stage >= 2) {  // numeric for the coverage, only where the ramp has a slope
-      const auto hull = outline_of(top, t);
-      std::vector<size_t> active;
-      for (size_t i = 0; i < view.coverage.size(); ++i) {
-        bool near = false;
-        coverage_residual(hull, i, &near);
-        if (near) active.push_back(i);
-      }
-      Eigen::MatrixXd jc(static_cast<Eigen::Index>(active.size()), 6);
-      const double step = 1e-5;
-      for (int k = 0; k < 6; ++k) {
-        Vec6 d = Vec6::Zero();
-        d(k) = step;
-        const auto hp = outline_of(top, t * exp_se3(d)), hm = outline_of(top, t * exp_se3(-d));
+      if (stage >= 2) {  // numeric for the coverage, only where the ramp has a slope
+        const auto hull = outline_of(top, t);
+        std::vector<size_t> active;
+        for (size_t i = 0; i < view.coverage.size(); ++i) {
+          bool near = false;
+          coverage_residual(hull, i, &near);
+          if (near) active.push_back(i);
+        }
+        Eigen::MatrixXd jc(static_cast<Eigen::Index>(active.size()), 6);
+        const double step = 1e-5;
+        for (int k = 0; k < 6; ++k) {
+          Vec6 d = Vec6::Zero();
+          d(k) = step;
+          const auto hp = outline_of(top, t * exp_se3(d)), hm = outline_of(top, t * exp_se3(-d));
+          for (size_t a = 0; a < active.size(); ++a)
+            jc(static_cast<Eigen::Index>(a), k) =
+                (coverage_residual(hp, active[a]) - coverage_residual(hm, active[a])) / (2 * step);
+        }
         for (size_t a = 0; a < active.size(); ++a)
-          jc(static_cast<Eigen::Index>(a), k) =
-              (coverage_residual(hp, active[a]) - coverage_residual(hm, active[a])) / (2 * step);
+          add(jc.row(static_cast<Eigen::Index>(a)).transpose(), r[1][active[a]], sp[1]);
       }
-      for (size_t a = 0; a < active.size(); ++a)
-        add(jc.row(static_cast<Eigen::Index>(a)).transpose(), r[1][active[a]], sp[1]);
-    }
-    if ((stage == 1 && !view.outline.empty()) || ni > 0) {  // numeric for the outline and the cavities
-      std::array<Eigen::MatrixXd, 3> jac;
-      for (int gi = 1; gi < 3; ++gi) jac[gi].resize(static_cast<Eigen::Index>(r[gi].size()), 6);
-      const double step = 1e-5;
-      for (int k = 0; k < 6; ++k) {
-        Vec6 d = Vec6::Zero();
-        d(k) = step;
-        residuals(t * exp_se3(d), rp);
-        residuals(t * exp_se3(-d), rm);
-        for (int gi = 1; gi < 3; ++gi)
+      if ((stage == 1 && !view.outline.empty()) ||
+          ni > 0) {  // numeric for the outline and the cavities
+        std::array<Eigen::MatrixXd, 3> jac;
+        for (int gi = 1; gi < 3; ++gi) jac[gi].resize(static_cast<Eigen::Index>(r[gi].size()), 6);
+        const double step = 1e-5;
+        for (int k = 0; k < 6; ++k) {
+          Vec6 d = Vec6::Zero();
+          d(k) = step;
+          residuals(t * exp_se3(d), rp);
+          residuals(t * exp_se3(-d), rm);
+          for (int gi = 1; gi < 3; ++gi)
+            for (size_t i = 0; i < r[gi].size(); ++i)
+              jac[gi](static_cast<Eigen::Index>(i), k) = (rp[gi][i] - rm[gi][i]) / (2 * step);
+        }
+        for (int gi = stage == 1 ? 1 : 2; gi < 3; ++gi)
           for (size_t i = 0; i < r[gi].size(); ++i)
-            jac[gi](static_cast<Eigen::Index>(i), k) = (rp[gi][i] - rm[gi][i]) / (2 * step);
+            add(jac[gi].row(static_cast<Eigen::Index>(i)).transpose(), r[gi][i], sp[gi]);
       }
-      for (int gi = stage == 1 ? 1 : 2; gi < 3; ++gi)
-        for (size_t i = 0; i < r[gi].size(); ++i)
-          add(jac[gi].row(static_cast<Eigen::Index>(i)).transpose(), r[gi][i], sp[gi]);
-    }
-    bool improved = false;
-    for (int tries = 0; tries < 8 && !improved; ++tries) {
-      Mat6 a = h;
-      for (int k = 0; k < 6; ++k) a(k, k) += lambda * std::max(h(k, k), 1e-9);
-      const Vec6 delta = a.ldlt().solve(-g);
-      if (!delta.allFinite()) { lambda *= 10; continue; }
-      const Eigen::Isometry3d cand = t * exp_se3(delta);
-      residuals(cand, r2);
-      if (cost_of(r2, sp) <= cost) {
-        improved = true;
-        t = cand;
-        lambda = std::max(1e-7, lambda / 3);
-        ++res.iterations;
-        if (delta.head<3>().norm() < 1e-8 && delta.tail<3>().norm() < 1e-7) res.converged = true;
-      } else {
-        lambda *= 4;
+      bool improved = false;
+      for (int tries = 0; tries < 8 && !improved; ++tries) {
+        Mat6 a = h;
+        for (int k = 0; k < 6; ++k) a(k, k) += lambda * std::max(h(k, k), 1e-9);
+        const Vec6 delta = a.ldlt().solve(-g);
+        if (!delta.allFinite()) {
+          lambda *= 10;
+          continue;
+        }
+        const Eigen::Isometry3d cand = t * exp_se3(delta);
+        residuals(cand, r2);
+        if (cost_of(r2, sp) <= cost) {
+          improved = true;
+          t = cand;
+          lambda = std::max(1e-7, lambda / 3);
+          ++res.iterations;
+          if (delta.head<3>().norm() < 1e-8 && delta.tail<3>().norm() < 1e-7) res.converged = true;
+        } else {
+          lambda *= 4;
+        }
       }
+      if (!improved) res.converged = true;  // no step lowers the cost: a minimum at this scale
+      if (res.converged) break;
     }
-    if (!improved) res.converged = true;  // no step lowers the cost: a minimum at this scale
-    if (res.converged) break;
-  }
   }
   stage = 1;
   residuals(t, r);

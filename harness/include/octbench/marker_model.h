@@ -22,9 +22,10 @@ std::vector<std::pair<Eigen::Vector3d, double>> marker_half_spaces(const std::st
 struct MarkerCavity {
   enum class Kind { kSphere, kCylinderX, kBox };
   Kind kind = Kind::kSphere;
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // sphere centre; a point on the cylinder's axis
-  double radius = 0;                                   // sphere, cylinder
-  double half_length = 0;                              // cylinder: |x - centre.x| <= half_length
+  Eigen::Vector3d centre =
+      Eigen::Vector3d::Zero();  // sphere centre; a point on the cylinder's axis
+  double radius = 0;            // sphere, cylinder
+  double half_length = 0;       // cylinder: |x - centre.x| <= half_length
   std::vector<std::pair<Eigen::Vector3d, double>> half_spaces;  // box: n·x <= c
 };
 /// The cavities of marker "B" (a sphere, a cylinder along x, a box channel); none for others.
@@ -68,7 +69,7 @@ struct MarkerView {
   std::vector<Eigen::Vector2d> outline;
   /// Stored A-scans near the outline: centre (x, y) and the measured coverage 0..1.
   std::vector<std::pair<Eigen::Vector2d, double>> coverage;
-  std::array<double, 2> pitch_mm{0, 0};         // stored A-scan pitch, y and x
+  std::array<double, 2> pitch_mm{0, 0};              // stored A-scan pitch, y and x
   std::array<int64_t, 2> acquired_per_stored{1, 1};  // acquired A-scans per stored one, y and x
   std::vector<Eigen::Vector3d> interfaces;  // deeper peaks (cavity floors), filled by the caller
 };
@@ -93,10 +94,10 @@ struct ModelFitOptions {
 
 struct ModelFitResult {
   Eigen::Isometry3d model_to_oct = Eigen::Isometry3d::Identity();
-  double surface_rms_mm = 0;  // RMS distance of the surface points to the faces (inliers)
-  double outline_rms_mm = 0;  // RMS distance of the outline points to the silhouette
+  double surface_rms_mm = 0;    // RMS distance of the surface points to the faces (inliers)
+  double outline_rms_mm = 0;    // RMS distance of the outline points to the silhouette
   double interface_rms_mm = 0;  // RMS distance of the interface points to the cavities
-  double cost = 0;            // the robust cost at the end (for comparing starts)
+  double cost = 0;              // the robust cost at the end (for comparing starts)
   int64_t iterations = 0;
   bool converged = false;
 };
