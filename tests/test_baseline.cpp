@@ -226,7 +226,8 @@ Errors test_errors(const std::string& dataset, const std::filesystem::path& mode
   }
   auto median = [](std::vector<double> v) {
     std::sort(v.begin(), v.end());
-    return v[v.size() / 2];
+    const size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
   };
   e.median_position = median(pos);
   e.median_max_angle = median(ori);
@@ -257,7 +258,17 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   auto data = Dataset::open(path);
   const double voxel = data->meta().spacing_mm[2];
   const Errors e = test_errors(path, dir / "run" / "model");
-  // The goal: one voxel and 0.2°. Measured: the median volume is 23.6 µm off
+  // metrics.json and predictions.csv carry the same per-volume errors
+  const auto& pv = j["per_volume"];
+  REQUIRE(pv["volumes"] == 40);
+  REQUIRE(pv["median_position_error_um"].get<double>() > 0);
+  REQUIRE(pv["median_position_error_um"].get<double>() < 500 * voxel);
+  REQUIRE(pv["median_largest_angle_error_deg"].get<double>() < 0.15);
+  const std::string csv = octb_test::read_file(dir / "run" / "predictions.csv");
+  REQUIRE(std::count(csv.begin(), csv.end(), '\n') == 41);
+  REQUIRE(csv.rfind("index,t_x_mm,", 0) == 0);
+  REQUIRE(r.output.find("per volume   median position error") != std::string::npos);
+  // The goal: one voxel and 0.2°. Measured: the median volume is 23.3 µm off
   // (0.15 lateral voxels), 0.089° in its largest angle; 29 of 40 within both.
   REQUIRE(e.median_position < 0.5 * voxel);
   REQUIRE(e.median_max_angle < 0.15);
@@ -286,7 +297,7 @@ TEST_CASE("zhang_woern with a reference scan instead of the marker model", "[bas
   auto data = Dataset::open(path);
   const double voxel = data->meta().spacing_mm[2];
   const Errors e = test_errors(path, dir / "run" / "model");
-  // Measured: 2.38 lateral voxels and 2.60° (largest angle) for the median volume:
+  // Measured: 2.34 lateral voxels and 2.58° (largest angle) for the median volume:
   // a reference scan holds the in-plane pose only through its A-scan grid.
   REQUIRE(e.median_position < 2.5 * voxel);
   REQUIRE(e.median_max_angle < 4.5);

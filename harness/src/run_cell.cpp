@@ -1,6 +1,8 @@
 // One train-and-evaluate job (docs/training.md).
 #include "octbench/run_cell.h"
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 
@@ -52,6 +54,42 @@ void print_metrics(const nlohmann::json& m) {
 
 
 
+namespace {
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n == 0 ? std::nan("") : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+double percentile90(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? std::nan("") : v[std::min(v.size() - 1, static_cast<size_t>(std::ceil(0.9 * static_cast<double>(v.size()))) - 1)];
+}
+// Per-volume errors of the test split: predictions.csv (labels, predictions,
+// errors) and the summary that goes into metrics.json as "per_volume".
+nlohmann::json write_predictions(const std::string& dir, const std::vector<int64_t>& idx, const Eigen::MatrixXd& pred,
+                                 const Eigen::MatrixXd& truth) {
+  std::string csv =
+      "index,t_x_mm,t_y_mm,t_z_mm,theta_x_deg,theta_y_deg,theta_z_deg,pred_t_x_mm,pred_t_y_mm,pred_t_z_mm,"
+      "pred_theta_x_deg,pred_theta_y_deg,pred_theta_z_deg,position_error_um,largest_angle_error_deg\n";
+  std::vector<double> pos, ang;
+  for (Eigen::Index i = 0; i < pred.rows(); ++i) {
+    pos.push_back((pred.row(i).head<3>() - truth.row(i).head<3>()).norm() * 1000);
+    ang.push_back((pred.row(i).tail<3>() - truth.row(i).tail<3>()).cwiseAbs().maxCoeff());
+    csv += fmt::format("{}", idx[static_cast<size_t>(i)]);
+    for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", truth(i, k));
+    for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", pred(i, k));
+    csv += fmt::format(",{:.3f},{:.5f}\n", pos.back(), ang.back());
+  }
+  write_text_atomic((fs::path(dir) / "predictions.csv").string(), csv);
+  return {{"volumes", pos.size()},
+          {"median_position_error_um", median(pos)},
+          {"p90_position_error_um", percentile90(pos)},
+          {"median_largest_angle_error_deg", median(ang)},
+          {"p90_largest_angle_error_deg", percentile90(ang)},
+          {"file", "predictions.csv"}};
+}
+}  // namespace
+
 nlohmann::json run_cell(const CellRequest& r) {
   fs::create_directories(r.out_dir);
   if (!r.resume && (fs::exists(fs::path(r.out_dir) / "checkpoint-0.pt") || fs::exists(fs::path(r.out_dir) / "metrics.json")))
@@ -99,6 +137,7 @@ nlohmann::json run_cell(const CellRequest& r) {
   out["summary"] = method->training_summary();
   out["metrics"] = evaluate_poses(pred, select_rows(data->poses(), test),
                                   r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
+  out["per_volume"] = write_predictions(r.out_dir, test, pred, select_rows(data->poses(), test));
   auto report = method->prediction_report();
   if (!report.empty()) {
     out["metrics"]["failures"] = report.value("failures", 0);
