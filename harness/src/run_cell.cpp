@@ -135,9 +135,9 @@ nlohmann::json run_cell(const CellRequest& r) {
   out["status"] = "ok";
   out["split"] = "test";
   out["summary"] = method->training_summary();
-  out["metrics"] = evaluate_poses(pred, select_rows(data->poses(), test),
-                                  r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
-  out["per_volume"] = write_predictions(r.out_dir, test, pred, select_rows(data->poses(), test));
+  const Eigen::MatrixXd truth = select_rows(data->poses(), test);
+  out["metrics"] = evaluate_poses(pred, truth, r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
+  out["per_volume"] = write_predictions(r.out_dir, test, pred, truth);
   auto report = method->prediction_report();
   if (!report.empty()) {
     out["metrics"]["failures"] = report.value("failures", 0);

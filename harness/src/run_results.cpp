@@ -90,11 +90,16 @@ namespace {
 
 // "mean ± std": one seed: std over test samples (the paper's form); several:
 // std across seeds with the 95 % CI in brackets.
+// The spread a statistic is shown with: the std across seeds, or over test samples for one seed.
+double spread_of(const nlohmann::json& s) {
+  return s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>();
+}
+
 std::string fmt_stat(const nlohmann::json& s, const char* f) {
   if (s["n"].get<int64_t>() > 1)
     return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"), s["mean"].get<double>(),
-                       s["std"].get<double>(), s["ci95"].get<double>());
-  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(), s["sample_std"].get<double>());
+                       spread_of(s), s["ci95"].get<double>());
+  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(), spread_of(s));
 }
 
 // A configuration value of a group: a key ("split", "dataset", ...) or one
@@ -229,8 +234,7 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
           }
           const auto& s = (*g)[parts[pi]]["mae"];
           panel.value.push_back(s["mean"].get<double>());
-          // the spread the table prints: across seeds, or over test samples for one seed
-          panel.error.push_back(s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>());
+          panel.error.push_back(spread_of(s));  // the spread the table prints
         }
       for (const char* m : {"mae", "rmae", "acc"}) {
         std::vector<std::string> r;

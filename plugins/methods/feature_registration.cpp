@@ -360,6 +360,21 @@ IcpResult register_icp(const PointCloud& moving, const FixedCloud& fixed, const 
 
 // ---- AX = XB ------------------------------------------------------------------
 
+namespace {
+// The rotation nearest to m (Frobenius): U diag(1, 1, ±1) Vᵀ from m's SVD.
+Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& m) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  return svd.matrixU() * d * svd.matrixV().transpose();
+}
+}  // namespace
+
+double median_of(std::vector<double> v) {
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
 Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a,
                               const std::vector<Eigen::Isometry3d>& b) {
   if (a.size() != b.size() || a.size() < 3)
@@ -370,10 +385,7 @@ Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a,
     Eigen::AngleAxisd aa(a[i].linear()), ab(b[i].linear());
     h += (ab.angle() * ab.axis()) * (aa.angle() * aa.axis()).transpose();
   }
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
-  const Eigen::Matrix3d rx = svd.matrixV() * d * svd.matrixU().transpose();
+  const Eigen::Matrix3d rx = nearest_rotation(h.transpose());
   // translation: (R_A − I) t_X = R_X t_B − t_A
   Eigen::MatrixXd m(3 * a.size(), 3);
   Eigen::VectorXd rhs(3 * a.size());
@@ -400,18 +412,12 @@ std::pair<Eigen::Isometry3d, Eigen::Isometry3d> solve_ax_yb(const std::vector<Ei
   Eigen::Isometry3d x = a.size() >= 3 ? solve_ax_xb(a, b) : Eigen::Isometry3d::Identity();
   // rotations: R_T = R_X R_H R_Y, alternating the two projected means
   Eigen::Matrix3d rx = x.linear(), ry = Eigen::Matrix3d::Identity();
-  auto project = [](const Eigen::Matrix3d& s) {
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(s, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-    d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
-    return Eigen::Matrix3d(svd.matrixU() * d * svd.matrixV().transpose());
-  };
   for (int it = 0; it < 200; ++it) {
     Eigen::Matrix3d sy = Eigen::Matrix3d::Zero(), sx = Eigen::Matrix3d::Zero();
     for (size_t i = 0; i < t.size(); ++i) sy += h[i].linear().transpose() * rx.transpose() * t[i].linear();
-    ry = project(sy);
+    ry = nearest_rotation(sy);
     for (size_t i = 0; i < t.size(); ++i) sx += t[i].linear() * ry.transpose() * h[i].linear().transpose();
-    const Eigen::Matrix3d next = project(sx);
+    const Eigen::Matrix3d next = nearest_rotation(sx);
     const double change = Eigen::AngleAxisd(next * rx.transpose()).angle();
     rx = next;
     if (change < 1e-13) break;

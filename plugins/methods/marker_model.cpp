@@ -3,7 +3,10 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
+
+#include "octbench/feature_registration.h"
 
 namespace octb {
 
@@ -98,11 +101,20 @@ std::vector<Eigen::Vector3d> MarkerModel::top_corners() const {
   return out;
 }
 
-double MarkerModel::distance(const Eigen::Vector3d& q) const {
+std::pair<size_t, double> MarkerModel::active_face(const Eigen::Vector3d& q) const {
+  size_t best = 0;
   double d = -std::numeric_limits<double>::infinity();
-  for (const auto& [n, c] : planes_) d = std::max(d, n.dot(q) - c);
-  return d;
+  for (size_t k = 0; k < planes_.size(); ++k) {
+    const double e = planes_[k].first.dot(q) - planes_[k].second;
+    if (e > d) {
+      d = e;
+      best = k;
+    }
+  }
+  return {best, d};
 }
+
+double MarkerModel::distance(const Eigen::Vector3d& q) const { return active_face(q).second; }
 
 std::vector<Eigen::Vector3d> MarkerModel::corners(
     const std::vector<std::pair<Eigen::Vector3d, double>>& extra) const {
@@ -224,9 +236,7 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
           if (in(y + dy, x + dx) && interior[at(y + dy, x + dx)])
             local.push_back(peak(y + dy, x + dx, depth[at(y + dy, x + dx)]));
       if (local.empty()) continue;
-      std::nth_element(local.begin(), local.begin() + static_cast<std::ptrdiff_t>(local.size() / 2),
-                       local.end());
-      const double ref = local[local.size() / 2];
+      const double ref = median_of(local);
       if (ref <= 0) continue;
       const double d = a.ldlt().solve(b)(0);
       cover[at(y, x)] = std::clamp(peak(y, x, d) / ref, 0.0, 1.0);
@@ -286,8 +296,7 @@ std::vector<Eigen::Vector2d> outline_of(const std::vector<Eigen::Vector3d>& top,
 double robust_spread(std::vector<double> r, double floor) {
   if (r.empty()) return floor;
   for (auto& x : r) x = std::abs(x);
-  std::nth_element(r.begin(), r.begin() + static_cast<std::ptrdiff_t>(r.size() / 2), r.end());
-  return std::max(floor, 1.4826 * r[r.size() / 2]);
+  return std::max(floor, 1.4826 * median_of(std::move(r)));
 }
 
 }  // namespace
@@ -299,8 +308,9 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   const std::vector<Eigen::Vector3d> top = model.top_corners();
   const size_t ni = model.has_cavities() ? view.interfaces.size() : 0;
   // three groups of residuals (mm), each weighted by its own robust spread:
-  // 0 surface points to the faces, 1 outline points to the top outline, 2 interface points to the
-  // cavities
+  // 0 surface points to the faces, 1 the outline (stage 1: outline points to
+  // the top outline; later stages: the A-scans' coverage), 2 interface points
+  // to the cavities
   using Groups = std::array<std::vector<double>, 3>;
   // sub-A-scan offsets within a stored A-scan, and the logistic ramp width
   std::vector<Eigen::Vector2d> sub;
@@ -328,26 +338,54 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
     }
     return (view.coverage[i].second - c / static_cast<double>(sub.size())) * pitch;
   };
-  auto residuals = [&](const Eigen::Isometry3d& t, Groups& r) {
+  // group 1 at pose t; `near` (stage 2 on, if given) receives the A-scans with a slope
+  auto outline_residuals = [&](const Eigen::Isometry3d& t, std::vector<double>& r,
+                               std::vector<size_t>* near = nullptr) {
+    const auto hull = outline_of(top, t);
+    if (stage == 1) {
+      r.resize(view.outline.size());
+      for (size_t i = 0; i < view.outline.size(); ++i)
+        r[i] = polygon_distance(hull, view.outline[i]);
+      return;
+    }
+    r.resize(view.coverage.size());
+    if (near) near->clear();
+    for (size_t i = 0; i < view.coverage.size(); ++i) {
+      bool slope = false;
+      r[i] = coverage_residual(hull, i, near ? &slope : nullptr);
+      if (slope) near->push_back(i);
+    }
+  };
+  auto cavity_residuals = [&](const Eigen::Isometry3d& t, std::vector<double>& r) {
+    const Eigen::Isometry3d inv = t.inverse();
+    r.resize(ni);
+    for (size_t i = 0; i < ni; ++i) r[i] = model.cavity_distance(inv * view.interfaces[i]);
+  };
+  auto residuals = [&](const Eigen::Isometry3d& t, Groups& r, std::vector<size_t>* near = nullptr) {
     const Eigen::Isometry3d inv = t.inverse();
     r[0].resize(view.surface.size());
     for (size_t i = 0; i < view.surface.size(); ++i)
       r[0][i] = model.distance(inv * view.surface[i]);
-    if (stage == 1) {
-      r[1].resize(view.outline.size());
-      if (!view.outline.empty()) {
-        const auto hull = outline_of(top, t);
-        for (size_t i = 0; i < view.outline.size(); ++i)
-          r[1][i] = polygon_distance(hull, view.outline[i]);
-      }
-    } else {
-      r[1].resize(view.coverage.size());
-      const auto hull = outline_of(top, t);
-      for (size_t i = 0; i < view.coverage.size(); ++i) r[1][i] = coverage_residual(hull, i);
-    }
-    r[2].resize(ni);
-    for (size_t i = 0; i < ni; ++i) r[2][i] = model.cavity_distance(inv * view.interfaces[i]);
+    outline_residuals(t, r[1], near);
+    cavity_residuals(t, r[2]);
   };
+  // central differences of f (n residuals at a pose) about t, one column per update direction
+  auto numeric_jacobian =
+      [](const Eigen::Isometry3d& t, size_t n,
+         const std::function<void(const Eigen::Isometry3d&, std::vector<double>&)>& f) {
+        Eigen::MatrixXd j(static_cast<Eigen::Index>(n), 6);
+        std::vector<double> rp, rm;
+        const double step = 1e-5;
+        for (int k = 0; k < 6; ++k) {
+          Vec6 d = Vec6::Zero();
+          d(k) = step;
+          f(t * exp_se3(d), rp);
+          f(t * exp_se3(-d), rm);
+          for (size_t i = 0; i < n; ++i)
+            j(static_cast<Eigen::Index>(i), k) = (rp[i] - rm[i]) / (2 * step);
+        }
+        return j;
+      };
   const std::array<double, 3> floors{1e-3, 2e-3, 1e-3};  // spreads below these are not believed
   auto huber = [](double r, double s) {                  // cost and IRLS weight at 2 spreads
     const double a = std::abs(r) / s, k = 2;
@@ -366,7 +404,8 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
   };
   ModelFitResult res;
   Eigen::Isometry3d t = start;
-  Groups r, r2, rp, rm;
+  Groups r, r2;
+  std::vector<size_t> active;  // coverage A-scans where the ramp has a slope
   // stage 1: outline points; stages 2-5: coverage, the ramp narrowed from one
   // acquired pitch to a twentieth of it (wide ramps first: fewer local minima)
   const double ramps[4] = {1.0, 0.45, 0.2, 0.05};
@@ -376,7 +415,7 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
     double lambda = 1e-3;
     res.converged = false;
     for (int64_t it = 0; it < o.max_iterations; ++it) {
-      residuals(t, r);
+      residuals(t, r, &active);
       const auto sp = spreads(r);
       const double cost = cost_of(r, sp);
       Mat6 h = Mat6::Zero();
@@ -391,59 +430,34 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
       for (size_t i = 0; i < view.surface.size();
            ++i) {  // analytic: r = n·q - c at the active face, q = T⁻¹p
         const Eigen::Vector3d q = inv * view.surface[i];
-        size_t best = 0;
-        double d = -std::numeric_limits<double>::infinity();
-        for (size_t k = 0; k < model.planes().size(); ++k) {
-          const double e = model.planes()[k].first.dot(q) - model.planes()[k].second;
-          if (e > d) {
-            d = e;
-            best = k;
-          }
-        }
-        const Eigen::Vector3d& n = model.planes()[best].first;
+        const Eigen::Vector3d& n = model.planes()[model.active_face(q).first].first;
         Vec6 j;
         j.head<3>() = -q.cross(n);
         j.tail<3>() = -n;
         add(j, r[0][i], sp[0]);
       }
-      if (stage >= 2) {  // numeric for the coverage, only where the ramp has a slope
-        const auto hull = outline_of(top, t);
-        std::vector<size_t> active;
-        for (size_t i = 0; i < view.coverage.size(); ++i) {
-          bool near = false;
-          coverage_residual(hull, i, &near);
-          if (near) active.push_back(i);
-        }
-        Eigen::MatrixXd jc(static_cast<Eigen::Index>(active.size()), 6);
-        const double step = 1e-5;
-        for (int k = 0; k < 6; ++k) {
-          Vec6 d = Vec6::Zero();
-          d(k) = step;
-          const auto hp = outline_of(top, t * exp_se3(d)), hm = outline_of(top, t * exp_se3(-d));
-          for (size_t a = 0; a < active.size(); ++a)
-            jc(static_cast<Eigen::Index>(a), k) =
-                (coverage_residual(hp, active[a]) - coverage_residual(hm, active[a])) / (2 * step);
-        }
+      // numeric: the outline points (stage 1) or the coverage where the ramp has
+      // a slope (later stages), and the cavities
+      if (stage == 1 && !r[1].empty()) {
+        const Eigen::MatrixXd jo = numeric_jacobian(
+            t, r[1].size(),
+            [&](const Eigen::Isometry3d& p, std::vector<double>& x) { outline_residuals(p, x); });
+        for (size_t i = 0; i < r[1].size(); ++i)
+          add(jo.row(static_cast<Eigen::Index>(i)).transpose(), r[1][i], sp[1]);
+      } else if (stage >= 2) {
+        const Eigen::MatrixXd jc = numeric_jacobian(
+            t, active.size(), [&](const Eigen::Isometry3d& p, std::vector<double>& x) {
+              const auto hull = outline_of(top, p);
+              x.resize(active.size());
+              for (size_t a = 0; a < active.size(); ++a) x[a] = coverage_residual(hull, active[a]);
+            });
         for (size_t a = 0; a < active.size(); ++a)
           add(jc.row(static_cast<Eigen::Index>(a)).transpose(), r[1][active[a]], sp[1]);
       }
-      if ((stage == 1 && !view.outline.empty()) ||
-          ni > 0) {  // numeric for the outline and the cavities
-        std::array<Eigen::MatrixXd, 3> jac;
-        for (int gi = 1; gi < 3; ++gi) jac[gi].resize(static_cast<Eigen::Index>(r[gi].size()), 6);
-        const double step = 1e-5;
-        for (int k = 0; k < 6; ++k) {
-          Vec6 d = Vec6::Zero();
-          d(k) = step;
-          residuals(t * exp_se3(d), rp);
-          residuals(t * exp_se3(-d), rm);
-          for (int gi = 1; gi < 3; ++gi)
-            for (size_t i = 0; i < r[gi].size(); ++i)
-              jac[gi](static_cast<Eigen::Index>(i), k) = (rp[gi][i] - rm[gi][i]) / (2 * step);
-        }
-        for (int gi = stage == 1 ? 1 : 2; gi < 3; ++gi)
-          for (size_t i = 0; i < r[gi].size(); ++i)
-            add(jac[gi].row(static_cast<Eigen::Index>(i)).transpose(), r[gi][i], sp[gi]);
+      if (ni > 0) {
+        const Eigen::MatrixXd jv = numeric_jacobian(t, ni, cavity_residuals);
+        for (size_t i = 0; i < ni; ++i)
+          add(jv.row(static_cast<Eigen::Index>(i)).transpose(), r[2][i], sp[2]);
       }
       bool improved = false;
       for (int tries = 0; tries < 8 && !improved; ++tries) {

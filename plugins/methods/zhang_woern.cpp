@@ -34,7 +34,6 @@ struct Registered {
       Eigen::Isometry3d::Identity();  // A: reference -> this volume (OCT frame)
   double rms_mm = 0;
   int64_t points = 0, iterations = 0;
-  int64_t outline_points = 0;  // model reference only
   Eigen::Isometry3d model_to_oct = Eigen::Isometry3d::Identity();  // model reference only
   bool model_fit_skipped = false;  // model reference: too few top-face points, ICP's pose kept
   int64_t surface_points = 0;      // model reference: top-face points in the fit
@@ -107,7 +106,9 @@ class ZhangWoern : public Method {
     choose_model(d);
     PointCloud ref;
     std::vector<double> depth;
-    MarkerView ref_view;
+    std::vector<int8_t> ref_status;
+    NoiseFloor ref_noise;
+    torch::Tensor ref_volume;
     for (const auto& [dist, i] : near) {
       auto vol = d.volume(i);
       std::vector<double> dm;
@@ -115,10 +116,8 @@ class ZhangWoern : public Method {
       NoiseFloor nf;
       PointCloud pts = extract_features(vol.data_ptr<uint8_t>(), shape_, spacing_, features_, &nf, &dm, &status);
       if (pts.size() > ref.size()) {
-        if (model_)
-          ref_view = marker_view(vol.data_ptr<uint8_t>(), shape_, spacing_, dm, status, nf.median,
-                                 acquired_per_stored(d));
-        ref = std::move(pts); depth = std::move(dm); ref_index_ = i;
+        ref = std::move(pts); depth = std::move(dm); ref_status = std::move(status);
+        ref_noise = nf; ref_volume = vol; ref_index_ = i;
       }
     }
     ref_pose_ = poses.row(ref_index_).transpose();
@@ -130,7 +129,10 @@ class ZhangWoern : public Method {
     auto dense = densify_surface(depth, shape_[1], shape_[2], spacing_, densify_, 3 * spacing_[1]);
     ref.insert(ref.end(), dense.begin(), dense.end());
     set_reference(std::move(ref));
-    if (model_) fit_reference_model(ref_view, d.path());
+    if (model_)
+      fit_reference_model(marker_view(ref_volume.data_ptr<uint8_t>(), shape_, spacing_, depth, ref_status,
+                                      ref_noise.median, acquired_per_stored(d)),
+                          d.path());
 
     // calibration: register training volumes, solve A X = X B
     std::vector<int64_t> cal;
@@ -399,12 +401,9 @@ class ZhangWoern : public Method {
     return static_cast<int64_t>(used.size() - t.size());
   }
   // Keeps the pairs whose residual is at most 3× the median residual.
-  static void keep_inliers(std::vector<double> res, std::vector<Eigen::Isometry3d>& a,
+  static void keep_inliers(const std::vector<double>& res, std::vector<Eigen::Isometry3d>& a,
                            std::vector<Eigen::Isometry3d>& b) {
-    std::vector<double> sorted = res;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
-                     sorted.end());
-    const double cut = 3 * sorted[sorted.size() / 2];
+    const double cut = 3 * median_of(res);
     size_t kept = 0;
     for (size_t k = 0; k < res.size(); ++k)
       if (res[k] <= cut) {
@@ -423,10 +422,6 @@ class ZhangWoern : public Method {
   // calibration residual of one pair: position (mm) + orientation (rad) of the misfit
   static double residual(const Eigen::Isometry3d& e) {
     return e.translation().norm() + Eigen::AngleAxisd(e.linear()).angle();
-  }
-
-  ModelFitOptions model_fit_options() const {
-    return ModelFitOptions();
   }
 
   // reference = "model": is there a model of the dataset's marker?
@@ -456,10 +451,9 @@ class ZhangWoern : public Method {
     Eigen::Vector3d seen = Eigen::Vector3d::Zero(), top = Eigen::Vector3d::Zero();
     for (const auto& p : view.surface) seen += p;
     seen /= static_cast<double>(view.surface.size());
-    int64_t nt = 0;
-    for (const auto& c : model_->corners())
-      if (c.z() > 1.0) top += c, ++nt;
-    top /= static_cast<double>(std::max<int64_t>(nt, 1));
+    const auto corners = model_->top_corners();
+    for (const auto& c : corners) top += c;
+    top /= static_cast<double>(std::max<size_t>(corners.size(), 1));
     const Eigen::Matrix3d flip = Eigen::Vector3d(1, -1, -1).asDiagonal();
     ModelFitResult best;
     best.cost = std::numeric_limits<double>::infinity();
@@ -467,7 +461,7 @@ class ZhangWoern : public Method {
       Eigen::Isometry3d s = Eigen::Isometry3d::Identity();
       s.linear() = flip * Eigen::AngleAxisd(yaw * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
       s.translation() = seen - s.linear() * top;
-      ModelFitResult f = fit_marker_model(*model_, view, s, model_fit_options());
+      ModelFitResult f = fit_marker_model(*model_, view, s, ModelFitOptions());
       if (f.cost < best.cost) best = f;
     }
     ref_model_ = best.model_to_oct;
@@ -530,17 +524,18 @@ class ZhangWoern : public Method {
     if (model_) {  // refine: the model, started where ICP puts it
       MarkerView view = marker_view(v, shape_, spacing_, depth, status, nf.median, per_stored);
       // with max_peaks > 1, the deeper peaks (after the first-surface points) meet the cavities
-      const auto first = static_cast<std::ptrdiff_t>(
-          std::count_if(depth.begin(), depth.end(), [](double z) { return std::isfinite(z); }));
-      if (features_.max_peaks > 1) view.interfaces.assign(pts.begin() + first, pts.end());
-      r.outline_points = static_cast<int64_t>(view.outline.size());
+      if (features_.max_peaks > 1) {
+        const auto first = static_cast<std::ptrdiff_t>(
+            std::count_if(depth.begin(), depth.end(), [](double z) { return std::isfinite(z); }));
+        view.interfaces.assign(pts.begin() + first, pts.end());
+      }
       r.model_to_oct = r.ref_to_volume * ref_model_;  // where ICP puts the model
       r.surface_points = static_cast<int64_t>(view.surface.size());
       if (view.surface.size() < kModelFitMinPoints) {
         r.model_fit_skipped = true;  // too little of the top for the fit: ICP's pose stands
         return r;
       }
-      const ModelFitResult f = fit_marker_model(*model_, view, r.model_to_oct, model_fit_options());
+      const ModelFitResult f = fit_marker_model(*model_, view, r.model_to_oct, ModelFitOptions());
       r.rms_mm = f.surface_rms_mm;
       if (f.surface_rms_mm > max_rms) {
         r.ok = false;
@@ -548,7 +543,6 @@ class ZhangWoern : public Method {
                                f.surface_rms_mm * 1000, max_rms * 1000);
         return r;
       }
-      r.ref_to_volume = f.model_to_oct * ref_model_.inverse();
       r.model_to_oct = f.model_to_oct;
     }
     return r;

@@ -25,6 +25,10 @@ struct FeatureOptions {
   double max_slope = 1.5;    // surface points with a steeper depth step to a neighbour are left out
 };
 
+/// The median of v by nth_element: for an even count, the upper of the two
+/// middle values. v must not be empty.
+double median_of(std::vector<double> v);
+
 /// Noise statistics of a volume: median and robust sigma (1.4826 · MAD) of all voxels.
 struct NoiseFloor {
   double median = 0, sigma = 0, threshold = 0;

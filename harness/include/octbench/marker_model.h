@@ -43,6 +43,8 @@ class MarkerModel {
   /// plane distance (exact inside and next to a face; an underestimate near
   /// edges outside).
   double distance(const Eigen::Vector3d& q) const;
+  /// The face that distance() takes (index into planes()) and that distance.
+  std::pair<size_t, double> active_face(const Eigen::Vector3d& q) const;
   /// Corners of the body intersected with extra half-spaces (same frame).
   std::vector<Eigen::Vector3d> corners(
       const std::vector<std::pair<Eigen::Vector3d, double>>& extra = {}) const;
