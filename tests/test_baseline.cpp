@@ -267,6 +267,11 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   const std::string csv = octb_test::read_file(dir / "run" / "predictions.csv");
   REQUIRE(std::count(csv.begin(), csv.end(), '\n') == 41);
   REQUIRE(csv.rfind("index,t_x_mm,", 0) == 0);
+  REQUIRE(csv.find(",largest_angle_error_deg,failed\n") != std::string::npos);
+  // the failed volumes are marked: as many 1s in the last column as failures
+  int64_t marked = 0;
+  for (size_t at = csv.find(",1\n"); at != std::string::npos; at = csv.find(",1\n", at + 1)) ++marked;
+  REQUIRE(marked == pred["failures"].get<int64_t>());
   REQUIRE(r.output.find("per volume   median position error") != std::string::npos);
   // The goal: one voxel and 0.2°. Measured: the median volume is 23.3 µm off
   // (0.15 lateral voxels), 0.089° in its largest angle; 29 of 40 within both.

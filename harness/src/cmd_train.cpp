@@ -118,9 +118,10 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
                 << (fs::path(a->out) / "metrics.json").string() << ")\n";
       return 3;
     }
-    fmt::print("{} on {} ({} test volumes), {:.1f} training samples/s:\n",
+    const double sps = out["summary"].value("samples_per_s", 0.0);
+    fmt::print("{} on {} ({} test volumes){}:\n",
                a->method == "cnn" ? a->architecture + "/" + a->representation + "/" + a->split : a->method, a->dataset,
-               out["metrics"]["n"].get<int64_t>(), out["summary"].value("samples_per_s", 0.0));
+               out["metrics"]["n"].get<int64_t>(), sps > 0 ? fmt::format(", {:.1f} training samples/s", sps) : "");
     print_metrics(out["metrics"]);
     if (out.contains("per_volume")) {
       const auto& v = out["per_volume"];

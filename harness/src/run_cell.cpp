@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <set>
 #include <iostream>
 
 #include <fmt/format.h>
@@ -67,10 +68,10 @@ double percentile90(std::vector<double> v) {
 // Per-volume errors of the test split: predictions.csv (labels, predictions,
 // errors) and the summary that goes into metrics.json as "per_volume".
 nlohmann::json write_predictions(const std::string& dir, const std::vector<int64_t>& idx, const Eigen::MatrixXd& pred,
-                                 const Eigen::MatrixXd& truth) {
+                                 const Eigen::MatrixXd& truth, const std::set<int64_t>& failed) {
   std::string csv =
       "index,t_x_mm,t_y_mm,t_z_mm,theta_x_deg,theta_y_deg,theta_z_deg,pred_t_x_mm,pred_t_y_mm,pred_t_z_mm,"
-      "pred_theta_x_deg,pred_theta_y_deg,pred_theta_z_deg,position_error_um,largest_angle_error_deg\n";
+      "pred_theta_x_deg,pred_theta_y_deg,pred_theta_z_deg,position_error_um,largest_angle_error_deg,failed\n";
   std::vector<double> pos, ang;
   for (Eigen::Index i = 0; i < pred.rows(); ++i) {
     pos.push_back((pred.row(i).head<3>() - truth.row(i).head<3>()).norm() * 1000);
@@ -78,7 +79,7 @@ nlohmann::json write_predictions(const std::string& dir, const std::vector<int64
     csv += fmt::format("{}", idx[static_cast<size_t>(i)]);
     for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", truth(i, k));
     for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", pred(i, k));
-    csv += fmt::format(",{:.3f},{:.5f}\n", pos.back(), ang.back());
+    csv += fmt::format(",{:.3f},{:.5f},{}\n", pos.back(), ang.back(), failed.count(idx[static_cast<size_t>(i)]) ? 1 : 0);
   }
   write_text_atomic((fs::path(dir) / "predictions.csv").string(), csv);
   return {{"volumes", pos.size()},
@@ -137,8 +138,10 @@ nlohmann::json run_cell(const CellRequest& r) {
   out["summary"] = method->training_summary();
   const Eigen::MatrixXd truth = select_rows(data->poses(), test);
   out["metrics"] = evaluate_poses(pred, truth, r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
-  out["per_volume"] = write_predictions(r.out_dir, test, pred, truth);
   auto report = method->prediction_report();
+  std::set<int64_t> failed;  // volumes the method could not predict (it reports them; predicted as a fallback)
+  for (const auto& f : report.value("failed", nlohmann::json::array())) failed.insert(f.at("index").get<int64_t>());
+  out["per_volume"] = write_predictions(r.out_dir, test, pred, truth, failed);
   if (!report.empty()) {
     out["metrics"]["failures"] = report.value("failures", 0);
     out["prediction"] = report;
