@@ -4,6 +4,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <sstream>
 
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
@@ -156,6 +157,56 @@ TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[
   REQUIRE(ang[ang.size() / 2] < 0.25);
 }
 
+TEST_CASE("a model fit is checked against the whole view", "[baseline]") {
+  SimulatorOptions o("B");
+  o.speckle = false;
+  o.seed = 3;
+  Simulator sim(o);
+  const auto model = *MarkerModel::builtin("B");
+  const std::array<int64_t, 3> shape{64, 64, 64};
+  const std::array<double, 3> sp{o.fov_mm[0] / 64, o.fov_mm[1] / 64, o.fov_mm[2] / 64};
+  int64_t checked = 0;
+  for (int i = 0; i < 6; ++i) {
+    std::vector<uint8_t> v;
+    const SceneInfo info = sim.render(i, v);
+    Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
+    const Eigen::Vector3d o0 = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Zero());
+    for (int k = 0; k < 3; ++k)
+      truth.linear().col(k) = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Unit(k)) - o0;
+    truth.translation() = o0 + Eigen::Vector3d(o.fov_mm[2] / 2, o.fov_mm[1] / 2, 0);
+    std::vector<double> depth;
+    std::vector<int8_t> status;
+    NoiseFloor nf;
+    extract_features(v.data(), shape, sp, FeatureOptions(), &nf, &depth, &status);
+    const MarkerView view = marker_view(v.data(), shape, sp, depth, status, nf.median, {2, 2});
+    if (view.surface.size() < 30) continue;
+    ++checked;
+    // the true pose agrees with the view
+    const FitCheck c = check_fit(model, view, truth);
+    INFO("volume " << i << ": covered " << c.covered << ", empty " << c.covered_empty << ", top points "
+                   << c.surface << ", outside " << c.surface_outside << ", off the faces " << c.surface_far);
+    REQUIRE(c.covered > 0);
+    REQUIRE(c.surface == static_cast<int64_t>(view.surface.size()));
+    REQUIRE(c.empty_share() < 0.05);
+    REQUIRE(c.outside_share() < 0.05);
+    REQUIRE(c.far_share() < 0.05);
+    REQUIRE(c.contradiction(0.25).empty());
+    // a pose 1.5 mm to the side, or tilted by 20°, does not
+    Eigen::Isometry3d side = truth;
+    side.translation() += Eigen::Vector3d(1.5, 0, 0);
+    const std::string w1 = check_fit(model, view, side).contradiction(0.25);
+    INFO("shifted: " << w1);
+    REQUIRE(!w1.empty());
+    Eigen::Isometry3d tilt = truth * Eigen::Isometry3d(Eigen::AngleAxisd(20 * M_PI / 180, Eigen::Vector3d::UnitX()));
+    const std::string w2 = check_fit(model, view, tilt).contradiction(0.25);
+    INFO("tilted: " << w2);
+    REQUIRE(!w2.empty());
+    // k = 1 switches the check off
+    REQUIRE(check_fit(model, view, side).contradiction(1).empty());
+  }
+  REQUIRE(checked >= 4);
+}
+
 TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]") {
   auto d = Dataset::open(noise_free_dataset());
   const auto& m = d->meta();
@@ -272,6 +323,26 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   int64_t marked = 0;
   for (size_t at = csv.find(",1\n"); at != std::string::npos; at = csv.find(",1\n", at + 1)) ++marked;
   REQUIRE(marked == pred["failures"].get<int64_t>());
+  // every volume not marked failed is registered: the check against the view
+  // turns the wrong fits of partial views into failures (measured: all 38
+  // within 45 µm; before the check one was 2.1 mm off)
+  {
+    std::istringstream lines(csv);
+    std::string line;
+    std::getline(lines, line);
+    int64_t ok = 0;
+    while (std::getline(lines, line)) {
+      std::vector<std::string> f;
+      std::istringstream cells(line);
+      for (std::string x; std::getline(cells, x, ',');) f.push_back(x);
+      REQUIRE(f.size() == 16);
+      if (f.back() == "1") continue;
+      ++ok;
+      INFO(line);
+      REQUIRE(std::stod(f[13]) < 200);  // position_error_um
+    }
+    REQUIRE(ok >= 36);
+  }
   REQUIRE(r.output.find("per volume   median position error") != std::string::npos);
   // The goal: one voxel and 0.2°. Measured: the median volume is 23.3 µm off
   // (0.15 lateral voxels), 0.089° in its largest angle; 29 of 40 within both.

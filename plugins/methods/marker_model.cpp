@@ -1,6 +1,8 @@
 #include "octbench/marker_model.h"
 
 #include <Eigen/Dense>
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -244,6 +246,11 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
     }
   MarkerView out;
   out.pitch_mm = {sp[1], sp[2]};
+  out.grid = {Y, X};
+  out.depth_mm = static_cast<double>(Z) * sp[0];
+  out.axial_mm = sp[0];
+  out.empty.resize(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) out.empty[static_cast<size_t>(i)] = status[static_cast<size_t>(i)] == 0;
   out.acquired_per_stored = {std::max<int64_t>(1, acquired_per_stored[0]),
                              std::max<int64_t>(1, acquired_per_stored[1])};
   for (int64_t y = 0; y < Y; ++y)
@@ -300,6 +307,52 @@ double robust_spread(std::vector<double> r, double floor) {
 }
 
 }  // namespace
+
+std::string FitCheck::contradiction(double k) const {
+  if (empty_share() > k)
+    return fmt::format("{} of the {} A-scans under its top show nothing", covered_empty, covered);
+  if (outside_share() > k)
+    return fmt::format("{} of the {} top-face points lie outside its top", surface_outside,
+                       surface);
+  if (far_share() > k)
+    return fmt::format("{} of the {} top-face points lie off its faces", surface_far, surface);
+  if (k < 1 && static_cast<double>(covered) < k * static_cast<double>(surface))
+    return fmt::format("its top covers {} A-scans in the depth range, the view shows {} top-face "
+                       "points",
+                       covered, surface);
+  return {};
+}
+
+FitCheck check_fit(const MarkerModel& model, const MarkerView& view,
+                   const Eigen::Isometry3d& model_to_oct) {
+  const auto hull = outline_of(model.top_corners(), model_to_oct);
+  const double pitch = std::max(view.pitch_mm[0], view.pitch_mm[1]);
+  const Eigen::Isometry3d inv = model_to_oct.inverse();
+  const Eigen::Vector3d dq = inv.linear() * Eigen::Vector3d::UnitZ();  // the beam, model frame
+  FitCheck c;
+  for (int64_t y = 0; y < view.grid[0]; ++y)
+    for (int64_t x = 0; x < view.grid[1]; ++x) {
+      const Eigen::Vector2d a((static_cast<double>(x) + 0.5) * view.pitch_mm[1],
+                              (static_cast<double>(y) + 0.5) * view.pitch_mm[0]);
+      if (polygon_distance(hull, a) > -pitch) continue;
+      // depth where the beam enters the body: the largest entering plane crossing
+      const Eigen::Vector3d q0 = inv * Eigen::Vector3d(a.x(), a.y(), 0);
+      double entry = -std::numeric_limits<double>::infinity();
+      for (const auto& [n, cn] : model.planes()) {
+        const double s = n.dot(dq);
+        if (s < -1e-12) entry = std::max(entry, (cn - n.dot(q0)) / s);
+      }
+      if (!(entry >= 2 * view.axial_mm && entry <= view.depth_mm - 2 * view.axial_mm)) continue;
+      ++c.covered;
+      c.covered_empty += view.empty[static_cast<size_t>(y * view.grid[1] + x)];
+    }
+  for (const auto& p : view.surface) {
+    ++c.surface;
+    c.surface_outside += polygon_distance(hull, p.head<2>()) > pitch;
+    c.surface_far += std::abs(model.distance(inv * p)) > pitch;
+  }
+  return c;
+}
 
 ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view,
                                 const Eigen::Isometry3d& start, const ModelFitOptions& o) {

@@ -75,7 +75,12 @@ class ZhangWoern : public Method {
             ParamSpec::real("max_rms_voxels", 2.0, 0.1, 100,
                             "RMS above this many lateral voxels: failure"),
             ParamSpec::integer("calibration_volumes", 600, 3, 1000000,
-                               "training volumes used for the hexapod-to-OCT fit")};
+                               "training volumes used for the hexapod-to-OCT fit"),
+            ParamSpec::real("max_contradiction", 0.25, 0, 1,
+                            "model fit against the view: failure when more than this share of "
+                            "the A-scans under its top show nothing, or of the top-face points "
+                            "lie off it, or when it covers fewer A-scans than this share of the "
+                            "top-face points; 1: no check")};
   }
 
   nlohmann::json config() const override {
@@ -311,7 +316,7 @@ class ZhangWoern : public Method {
   FeatureOptions features_;
   IcpOptions icp_;
   int64_t densify_ = 4, min_points_ = 30, calibration_volumes_ = 600;
-  double max_rms_voxels_ = 2, reject_floor_voxels_ = 1;
+  double max_rms_voxels_ = 2, reject_floor_voxels_ = 1, max_contradiction_ = 0.25;
   std::array<int64_t, 3> shape_{0, 0, 0};
   std::array<double, 3> spacing_{0, 0, 0};
   int64_t ref_index_ = -1;
@@ -340,6 +345,7 @@ class ZhangWoern : public Method {
     min_points_ = p.get_int("min_points");
     max_rms_voxels_ = p.get_real("max_rms_voxels");
     calibration_volumes_ = p.get_int("calibration_volumes");
+    max_contradiction_ = p.get_real("max_contradiction");
   }
   nlohmann::json params_json() const {
     return {{"threshold_k", features_.threshold_k},
@@ -353,7 +359,8 @@ class ZhangWoern : public Method {
             {"reference", reference_mode_},
             {"min_points", min_points_},
             {"max_rms_voxels", max_rms_voxels_},
-            {"calibration_volumes", calibration_volumes_}};
+            {"calibration_volumes", calibration_volumes_},
+            {"max_contradiction", max_contradiction_}};
   }
   static std::vector<double> iso_json(const Eigen::Isometry3d& t) {
     Eigen::Matrix<double, 4, 4, Eigen::RowMajor> m = t.matrix();
@@ -544,6 +551,13 @@ class ZhangWoern : public Method {
         return r;
       }
       r.model_to_oct = f.model_to_oct;
+      // a wrong fit of a partial view can have small residuals: check it against the whole view
+      const FitCheck c = check_fit(*model_, view, f.model_to_oct);
+      const std::string why = c.contradiction(max_contradiction_);
+      if (!why.empty()) {
+        r.ok = false;
+        r.reason = "model fit contradicts the view: " + why;
+      }
     }
     return r;
   }

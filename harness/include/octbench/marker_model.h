@@ -74,6 +74,10 @@ struct MarkerView {
   std::array<double, 2> pitch_mm{0, 0};              // stored A-scan pitch, y and x
   std::array<int64_t, 2> acquired_per_stored{1, 1};  // acquired A-scans per stored one, y and x
   std::vector<Eigen::Vector3d> interfaces;  // deeper peaks (cavity floors), filled by the caller
+  /// Stored A-scans (Y × X, row-major) with nothing above the feature threshold.
+  std::array<int64_t, 2> grid{0, 0};
+  std::vector<uint8_t> empty;
+  double depth_mm = 0, axial_mm = 0;  // the volume's depth range (Z × spacing) and its spacing
 };
 
 /// Builds the view of one volume (Z × Y × X, as extract_features).
@@ -104,18 +108,50 @@ struct ModelFitResult {
   bool converged = false;
 };
 
-/// Fits the marker's pose to a view by Levenberg–Marquardt from `start`, in two
-/// stages. Both fit surface points to the model's faces and interface points to
-/// the nearest cavity wall (when the model has cavities). The first fits the
-/// outline points to the outline of the top faces projected along the beam
-/// (OCT z); the second, from there, the measured coverage of the A-scans near
-/// the outline to the coverage the model predicts: the share of the acquired
-/// A-scans inside the outline, each counted with a logistic ramp a fifth of
-/// the acquired pitch wide (the edge's sub-A-scan position is what the
-/// averaged A-scans still record). Each term is weighted by its
-/// own robust spread (1.4826 · MAD), with Huber weights at 2 spreads.
+/// Fits the marker's pose to a view by Levenberg–Marquardt from `start`, in
+/// five stages. All fit surface points to the model's faces and interface
+/// points to the nearest cavity wall (when the model has cavities). The first
+/// fits the outline points to the outline of the top faces projected along the
+/// beam (OCT z); the other four, each from the one before, the measured
+/// coverage of the A-scans near the outline to the coverage the model predicts:
+/// the share of the acquired A-scans inside the outline, each counted with a
+/// logistic ramp that narrows from one acquired pitch to 0.45, 0.2 and 0.05 of
+/// it (wide ramps first: fewer local minima; the edge's sub-A-scan position is
+/// what the averaged A-scans still record). Each term is weighted by its own
+/// robust spread (1.4826 · MAD), with Huber weights at 2 spreads.
 ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view,
                                 const Eigen::Isometry3d& start, const ModelFitOptions& o);
+
+/// How far a fitted pose agrees with what the volume shows. A wrong fit of a
+/// partial view can have small residuals on the few points it explains; it
+/// still puts the top faces over A-scans that show nothing, or leaves the
+/// top-face points outside them.
+struct FitCheck {
+  int64_t covered = 0;  // A-scans the top outline covers by at least one pitch, the top in range
+  int64_t covered_empty = 0;    // ... of them with nothing above the threshold
+  int64_t surface = 0;          // top-face points of the view
+  int64_t surface_outside = 0;  // ... of them more than one pitch outside the top outline
+  int64_t surface_far = 0;      // ... of them more than one pitch from the body's faces
+  double empty_share() const {
+    return covered ? static_cast<double>(covered_empty) / static_cast<double>(covered) : 0.0;
+  }
+  double outside_share() const {
+    return surface ? static_cast<double>(surface_outside) / static_cast<double>(surface) : 0.0;
+  }
+  double far_share() const {
+    return surface ? static_cast<double>(surface_far) / static_cast<double>(surface) : 0.0;
+  }
+  /// Empty when the fit agrees with the view at share k (0..1); otherwise what
+  /// contradicts it: more than k of the covered A-scans empty, more than k of
+  /// the top-face points outside the top or off the faces, or fewer covered
+  /// A-scans than k × the top-face points. k = 1 never contradicts.
+  std::string contradiction(double k) const;
+};
+/// The check of the pose model_to_oct against view.empty and view.surface: the
+/// model's top outline along OCT z, and where a covered A-scan's beam enters
+/// the body (it counts only within the depth range, two samples from its ends).
+FitCheck check_fit(const MarkerModel& model, const MarkerView& view,
+                   const Eigen::Isometry3d& model_to_oct);
 
 /// Signed distance of p to the convex polygon `hull` (counter-clockwise,
 /// from convex_hull_2d); negative inside.
