@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <memory>
 #include <random>
 #include <sstream>
 
@@ -115,29 +116,43 @@ TEST_CASE("marker models: geometry, outline and coverage", "[baseline]") {
   REQUIRE(polygon_distance(hull, {2, 2}) == Approx(std::sqrt(2.0)));
 }
 
-TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[baseline]") {
-  SimulatorOptions o("B");
-  o.speckle = false;
-  o.seed = 3;
-  Simulator sim(o);
-  const auto model = *MarkerModel::builtin("B");
+namespace {
+// Noise-free simulated marker B volumes at 64³ (seed 3) with their true
+// model -> OCT transform, in extract_features' frame (origin at the corner).
+struct SimulatedViews {
+  SimulatorOptions o{"B"};
+  std::unique_ptr<Simulator> sim;
   const std::array<int64_t, 3> shape{64, 64, 64};
-  const std::array<double, 3> sp{o.fov_mm[0] / 64, o.fov_mm[1] / 64, o.fov_mm[2] / 64};
-  std::vector<double> pos, ang;
-  for (int i = 0; i < 9; ++i) {
+  std::array<double, 3> sp{};
+  SimulatedViews() {
+    o.speckle = false;
+    o.seed = 3;
+    sim = std::make_unique<Simulator>(o);
+    sp = {o.fov_mm[0] / 64, o.fov_mm[1] / 64, o.fov_mm[2] / 64};
+  }
+  std::pair<Eigen::Isometry3d, MarkerView> operator()(int i) const {
     std::vector<uint8_t> v;
-    const SceneInfo info = sim.render(i, v);
-    // the true model -> OCT transform, in extract_features' frame (origin at the corner)
+    const SceneInfo info = sim->render(i, v);
     Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
-    const Eigen::Vector3d o0 = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Zero());
+    const Eigen::Vector3d o0 = sim->marker_to_oct(info.rendered, Eigen::Vector3d::Zero());
     for (int k = 0; k < 3; ++k)
-      truth.linear().col(k) = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Unit(k)) - o0;
+      truth.linear().col(k) = sim->marker_to_oct(info.rendered, Eigen::Vector3d::Unit(k)) - o0;
     truth.translation() = o0 + Eigen::Vector3d(o.fov_mm[2] / 2, o.fov_mm[1] / 2, 0);
     std::vector<double> depth;
     std::vector<int8_t> status;
     NoiseFloor nf;
     extract_features(v.data(), shape, sp, FeatureOptions(), &nf, &depth, &status);
-    const MarkerView view = marker_view(v.data(), shape, sp, depth, status, nf.median, {2, 2});
+    return {truth, marker_view(v.data(), shape, sp, depth, status, nf.median, {2, 2})};
+  }
+};
+}  // namespace
+
+TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[baseline]") {
+  const SimulatedViews views;
+  const auto model = *MarkerModel::builtin("B");
+  std::vector<double> pos, ang;
+  for (int i = 0; i < 9; ++i) {
+    const auto [truth, view] = views(i);
     if (view.surface.size() < 150) continue;  // a partial view
     REQUIRE(view.outline.size() > 20);
     REQUIRE(view.coverage.size() > view.outline.size());
@@ -158,27 +173,11 @@ TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[
 }
 
 TEST_CASE("a model fit is checked against the whole view", "[baseline]") {
-  SimulatorOptions o("B");
-  o.speckle = false;
-  o.seed = 3;
-  Simulator sim(o);
+  const SimulatedViews views;
   const auto model = *MarkerModel::builtin("B");
-  const std::array<int64_t, 3> shape{64, 64, 64};
-  const std::array<double, 3> sp{o.fov_mm[0] / 64, o.fov_mm[1] / 64, o.fov_mm[2] / 64};
   int64_t checked = 0;
   for (int i = 0; i < 6; ++i) {
-    std::vector<uint8_t> v;
-    const SceneInfo info = sim.render(i, v);
-    Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
-    const Eigen::Vector3d o0 = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Zero());
-    for (int k = 0; k < 3; ++k)
-      truth.linear().col(k) = sim.marker_to_oct(info.rendered, Eigen::Vector3d::Unit(k)) - o0;
-    truth.translation() = o0 + Eigen::Vector3d(o.fov_mm[2] / 2, o.fov_mm[1] / 2, 0);
-    std::vector<double> depth;
-    std::vector<int8_t> status;
-    NoiseFloor nf;
-    extract_features(v.data(), shape, sp, FeatureOptions(), &nf, &depth, &status);
-    const MarkerView view = marker_view(v.data(), shape, sp, depth, status, nf.median, {2, 2});
+    const auto [truth, view] = views(i);
     if (view.surface.size() < 30) continue;
     ++checked;
     // the true pose agrees with the view
