@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -25,6 +26,19 @@ static const char* kSmallNet =
 
 static nlohmann::json metrics_of(const fs::path& dir) {
   return nlohmann::json::parse(octb_test::read_file(dir / "metrics.json"));
+}
+
+TEST_CASE("the default thread count (--threads 0) is every core the machine reports", "[training]") {
+  auto data = octb_test::small_dataset("learn", 160, "128,16,16");
+  for (const char* t : {"", "--threads 1 "}) {
+    auto d = octb_test::scratch_dir(std::string("train-threads") + (*t ? "-1" : "-default"));
+    auto r = octbench(std::string(t) + "train --dataset " + data + kSmallNet +
+                      " --split 3d --epochs 1 --seed 1 --out " + d.string());
+    INFO(r.output);
+    REQUIRE(r.rc == 0);
+    const int want = *t ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    REQUIRE(metrics_of(d)["provenance"]["threads"].get<int>() == want);
+  }
 }
 
 TEST_CASE("a small training run learns: test MAE well below predicting the training mean", "[training]") {

@@ -1,6 +1,8 @@
 // Top-level CLI: global options, plugin loading, dispatch, and `list`.
+#include <algorithm>
 #include <cstdlib>
 #include <iostream>
+#include <thread>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -43,10 +45,11 @@ void apply_threads(int threads) {
   static bool done = false;
   if (done) return;
   done = true;
-  if (threads > 0) {
-    torch::set_num_threads(threads);
-    torch::set_num_interop_threads(1);
-  }
+  // 0: every core the machine reports. LibTorch's own default can be lower (it
+  // counts physical cores through cpuinfo, and gave 1 on a 2-core VM).
+  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  torch::set_num_threads(threads);
+  torch::set_num_interop_threads(1);
 }
 
 namespace {
