@@ -67,10 +67,15 @@ void aggregate_run(nlohmann::json& run) {
     for (const auto& c : run.at("cells"))
       if (c.at("key").dump() == k && c.at("status") == "ok") nm.push_back(c["metrics"]["nmse"].get<double>());
     if (!nm.empty()) g["nmse"] = stats(nm);
+    // methods that register volume by volume report their failures (0 included)
     double vf = 0;
+    bool reports = false;
     for (const auto& c : run.at("cells"))
-      if (c.at("key").dump() == k && c.at("status") == "ok") vf += c["metrics"].value("failures", 0.0);
-    if (vf > 0) g["volume_failures"] = vf / static_cast<double>(nm.size());
+      if (c.at("key").dump() == k && c.at("status") == "ok" && c["metrics"].contains("failures")) {
+        vf += c["metrics"]["failures"].get<double>();
+        reports = true;
+      }
+    if (reports) g["volume_failures"] = vf / static_cast<double>(nm.size());
     out.push_back(g);
   }
   // best per dataset by position MAE
@@ -124,19 +129,22 @@ std::string key_value(const nlohmann::json& key, const std::string& name) {
 ResultTable result_table(const nlohmann::json& run) {
   ResultTable t;
   t.title = fmt::format("{}: one row per configuration", run.value("suite", std::string("run")));
-  t.header = {"dataset", "architecture", "representation", "split", "seeds", "pos. MAE (µm)", "pos. rMAE", "pos. aCC",
-              "orient. MAE (°)", "orient. rMAE", "orient. aCC", "nMSE"};
-  bool any_failures = false;
+  // a "vol. failed" column when a method of the run reports per-volume failures
+  bool vol_col = false;
+  for (const auto& g : run.at("groups")) vol_col = vol_col || g.contains("volume_failures");
+  t.header = {"dataset", "architecture", "representation", "split", "seeds"};
+  if (vol_col) t.header.push_back("vol. failed");
+  const size_t pos_mae = t.header.size();
+  t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)", "orient. rMAE",
+                                   "orient. aCC", "nMSE"});
   for (const auto& g : run.at("groups")) {
     const auto& k = g.at("key");
     std::vector<std::string> r{k.at("dataset"), k.at("architecture"), k.at("representation"), k.at("split")};
     const int64_t n = g.contains("position") ? g["position"]["mae"]["n"].get<int64_t>() : 0;
     std::string seeds = g.at("failed").get<int>() ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>()) : std::to_string(n);
-    if (g.contains("volume_failures") && g["volume_failures"].get<double>() > 0) {
-      seeds += fmt::format(", {:g} vol. failed", g["volume_failures"].get<double>());
-      any_failures = true;
-    }
     r.push_back(seeds);
+    if (vol_col)
+      r.push_back(g.contains("volume_failures") ? fmt::format("{:g}", g["volume_failures"].get<double>()) : "");
     for (const char* part : {"position", "orientation"}) {
       if (!g.contains(part)) { r.insert(r.end(), {"failed", "", ""}); continue; }
       const auto& p = g[part];
@@ -148,7 +156,7 @@ ResultTable result_table(const nlohmann::json& run) {
     r.push_back(g.contains("nmse") ? fmt::format("{:.5f}", g["nmse"]["mean"].get<double>()) : "");
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
-    b[5] = g.at("best").get<bool>();
+    b[pos_mae] = g.at("best").get<bool>();
     t.bold.push_back(b);
   }
   for (const auto& ref : run.value("references", nlohmann::json::array())) {
@@ -157,16 +165,20 @@ ResultTable result_table(const nlohmann::json& run) {
     r[1] = ref.value("label", std::string("reference")) + " (literature)";
     r[2] = ref.value("representation", std::string());
     r[3] = ref.value("split", std::string());
-    if (ref.contains("position_mae_um")) r[5] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
-    if (ref.contains("orientation_mae_deg")) r[8] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
-    if (ref.contains("nmse")) r[11] = fmt::format("{:.5f}", ref["nmse"].get<double>());
+    if (ref.contains("position_mae_um")) r[pos_mae] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
+    if (ref.contains("orientation_mae_deg"))
+      r[pos_mae + 3] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
+    if (ref.contains("nmse")) r[pos_mae + 6] = fmt::format("{:.5f}", ref["nmse"].get<double>());
     t.rows.push_back(r);
     t.bold.emplace_back(r.size(), false);
     t.notes.push_back(fmt::format("{} (literature): {}", ref.value("label", std::string("reference")),
                                   ref.value("source", std::string("not measured by this run"))));
   }
   t.notes.push_back("bold: best position MAE per dataset; ± is the std over test samples (one seed) or across seeds with [95 % CI]");
-  if (any_failures) t.notes.push_back("vol. failed: volumes a method could not register, predicted as the training mean and counted");
+  if (vol_col)
+    t.notes.push_back(
+        "vol. failed: test volumes a method could not register (mean over seeds), predicted as the training mean "
+        "and counted in every metric");
   return t;
 }
 

@@ -102,13 +102,15 @@ struct Csv : Reporter {
     auto q = [](const std::string& s) { return s.find(',') == std::string::npos ? s : "\"" + s + "\""; };
     std::vector<std::string> h = t.header;
     h.push_back("best");
+    const size_t pos_mae = static_cast<size_t>(
+        std::find(t.header.begin(), t.header.end(), "pos. MAE (µm)") - t.header.begin());
     std::string line;
     for (const auto& x : h) line += (line.empty() ? "" : ",") + q(x);
     out << line << "\n";
     for (size_t i = 0; i < t.rows.size(); ++i) {
       line.clear();
       for (const auto& x : t.rows[i]) line += (line.empty() ? "" : ",") + q(x);
-      out << line << "," << (t.bold[i][5] ? "1" : "0") << "\n";
+      out << line << "," << (pos_mae < t.bold[i].size() && t.bold[i][pos_mae] ? "1" : "0") << "\n";
     }
   }
 };
