@@ -1,8 +1,8 @@
 #include "octbench/marker_model.h"
 
-#include <Eigen/Dense>
 #include <fmt/format.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -250,7 +250,8 @@ MarkerView marker_view(const uint8_t* v, const std::array<int64_t, 3>& shape,
   out.depth_mm = static_cast<double>(Z) * sp[0];
   out.axial_mm = sp[0];
   out.empty.resize(static_cast<size_t>(n));
-  for (int64_t i = 0; i < n; ++i) out.empty[static_cast<size_t>(i)] = status[static_cast<size_t>(i)] == 0;
+  for (int64_t i = 0; i < n; ++i)
+    out.empty[static_cast<size_t>(i)] = status[static_cast<size_t>(i)] == 0;
   out.acquired_per_stored = {std::max<int64_t>(1, acquired_per_stored[0]),
                              std::max<int64_t>(1, acquired_per_stored[1])};
   for (int64_t y = 0; y < Y; ++y)
@@ -317,9 +318,10 @@ std::string FitCheck::contradiction(double k) const {
   if (far_share() > k)
     return fmt::format("{} of the {} top-face points lie off its faces", surface_far, surface);
   if (k < 1 && static_cast<double>(covered) < k * static_cast<double>(surface))
-    return fmt::format("its top covers {} A-scans in the depth range, the view shows {} top-face "
-                       "points",
-                       covered, surface);
+    return fmt::format(
+        "its top covers {} A-scans in the depth range, the view shows {} top-face "
+        "points",
+        covered, surface);
   return {};
 }
 
