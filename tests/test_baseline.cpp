@@ -2,8 +2,8 @@
 // hexapod-to-OCT calibration, ICP, and end-to-end runs on simulated and real volumes.
 #include <catch2/catch.hpp>
 #include <fstream>
-#include <nlohmann/json.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 
@@ -11,8 +11,8 @@
 #include "octbench/evaluation.h"
 #include "octbench/feature_registration.h"
 #include "octbench/marker_model.h"
-#include "octbench/simulator.h"
 #include "octbench/method.h"
+#include "octbench/simulator.h"
 #include "pose_util.h"
 #include "test_util.h"
 
@@ -182,8 +182,9 @@ TEST_CASE("a model fit is checked against the whole view", "[baseline]") {
     ++checked;
     // the true pose agrees with the view
     const FitCheck c = check_fit(model, view, truth);
-    INFO("volume " << i << ": covered " << c.covered << ", empty " << c.covered_empty << ", top points "
-                   << c.surface << ", outside " << c.surface_outside << ", off the faces " << c.surface_far);
+    INFO("volume " << i << ": covered " << c.covered << ", empty " << c.covered_empty
+                   << ", top points " << c.surface << ", outside " << c.surface_outside
+                   << ", off the faces " << c.surface_far);
     REQUIRE(c.covered > 0);
     REQUIRE(c.surface == static_cast<int64_t>(view.surface.size()));
     REQUIRE(c.empty_share() < 0.05);
@@ -196,7 +197,8 @@ TEST_CASE("a model fit is checked against the whole view", "[baseline]") {
     const std::string w1 = check_fit(model, view, side).contradiction(0.25);
     INFO("shifted: " << w1);
     REQUIRE(!w1.empty());
-    Eigen::Isometry3d tilt = truth * Eigen::Isometry3d(Eigen::AngleAxisd(20 * M_PI / 180, Eigen::Vector3d::UnitX()));
+    Eigen::Isometry3d tilt =
+        truth * Eigen::Isometry3d(Eigen::AngleAxisd(20 * M_PI / 180, Eigen::Vector3d::UnitX()));
     const std::string w2 = check_fit(model, view, tilt).contradiction(0.25);
     INFO("tilted: " << w2);
     REQUIRE(!w2.empty());

@@ -1,17 +1,15 @@
-#include <sstream>
-#include <catch2/catch.hpp>
-
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
 
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
@@ -28,7 +26,8 @@ static nlohmann::json metrics_of(const fs::path& dir) {
   return nlohmann::json::parse(octb_test::read_file(dir / "metrics.json"));
 }
 
-TEST_CASE("the default thread count (--threads 0) is every core the machine reports", "[training]") {
+TEST_CASE("the default thread count (--threads 0) is every core the machine reports",
+          "[training]") {
   auto data = octb_test::small_dataset("learn", 160, "128,16,16");
   for (const char* t : {"", "--threads 1 "}) {
     auto d = octb_test::scratch_dir(std::string("train-threads") + (*t ? "-1" : "-default"));

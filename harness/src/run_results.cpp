@@ -135,16 +135,20 @@ ResultTable result_table(const nlohmann::json& run) {
   t.header = {"dataset", "architecture", "representation", "split", "seeds"};
   if (vol_col) t.header.push_back("vol. failed");
   const size_t pos_mae = t.header.size();
-  t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)", "orient. rMAE",
-                                   "orient. aCC", "nMSE"});
+  t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)",
+                                   "orient. rMAE", "orient. aCC", "nMSE"});
   for (const auto& g : run.at("groups")) {
     const auto& k = g.at("key");
     std::vector<std::string> r{k.at("dataset"), k.at("architecture"), k.at("representation"), k.at("split")};
     const int64_t n = g.contains("position") ? g["position"]["mae"]["n"].get<int64_t>() : 0;
-    std::string seeds = g.at("failed").get<int>() ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>()) : std::to_string(n);
+    std::string seeds = g.at("failed").get<int>()
+                            ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>())
+                            : std::to_string(n);
     r.push_back(seeds);
     if (vol_col)
-      r.push_back(g.contains("volume_failures") ? fmt::format("{:g}", g["volume_failures"].get<double>()) : "");
+      r.push_back(g.contains("volume_failures")
+                      ? fmt::format("{:g}", g["volume_failures"].get<double>())
+                      : "");
     for (const char* part : {"position", "orientation"}) {
       if (!g.contains(part)) { r.insert(r.end(), {"failed", "", ""}); continue; }
       const auto& p = g[part];
@@ -165,7 +169,8 @@ ResultTable result_table(const nlohmann::json& run) {
     r[1] = ref.value("label", std::string("reference")) + " (literature)";
     r[2] = ref.value("representation", std::string());
     r[3] = ref.value("split", std::string());
-    if (ref.contains("position_mae_um")) r[pos_mae] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
+    if (ref.contains("position_mae_um"))
+      r[pos_mae] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
     if (ref.contains("orientation_mae_deg"))
       r[pos_mae + 3] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
     if (ref.contains("nmse")) r[pos_mae + 6] = fmt::format("{:.5f}", ref["nmse"].get<double>());
@@ -177,8 +182,8 @@ ResultTable result_table(const nlohmann::json& run) {
   t.notes.push_back("bold: best position MAE per dataset; ± is the std over test samples (one seed) or across seeds with [95 % CI]");
   if (vol_col)
     t.notes.push_back(
-        "vol. failed: test volumes a method could not register (mean over seeds), predicted as the training mean "
-        "and counted in every metric");
+        "vol. failed: test volumes a method could not register (mean over seeds), predicted as the "
+        "training mean and counted in every metric");
   return t;
 }
 
