@@ -73,17 +73,9 @@ struct Polyhedron : Shape {  // intersection of half-spaces n·p <= c
   std::vector<std::pair<Eigen::Vector3d, double>> planes;
   void add(Eigen::Vector3d n, double c) { double l = n.norm(); planes.push_back({n / l, c / l}); }
   bool intersect(const Eigen::Vector3d& o, const Eigen::Vector3d& d, Hit& h) const override {
-    double t0 = -1e30, t1 = 1e30;
-    Eigen::Vector3d n0 = Eigen::Vector3d::Zero(), n1 = Eigen::Vector3d::Zero();
-    for (const auto& [n, c] : planes) {
-      double dn = n.dot(d), on = n.dot(o) - c;
-      if (std::abs(dn) < 1e-12) { if (on > 0) return false; continue; }
-      double t = -on / dn;
-      if (dn < 0) { if (t > t0) { t0 = t; n0 = n; } } else { if (t < t1) { t1 = t; n1 = n; } }
-    }
-    if (t0 >= t1) return false;
-    h = {t0, t1, n0, n1};
-    return true;
+    const auto c = cross_half_spaces(planes, o, d);  // octbench/marker_model.h
+    if (c) h = {c->t0, c->t1, c->n0, c->n1};
+    return c.has_value();
   }
 };
 

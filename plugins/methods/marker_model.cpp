@@ -63,6 +63,35 @@ MarkerModel::MarkerModel(std::vector<std::pair<Eigen::Vector3d, double>> half_sp
       n /= l;
       c /= l;
     }
+  for (const auto& c : corners()) {
+    bool on_top = false;
+    for (const auto& [n, d] : planes_)
+      on_top = on_top || (n.z() > 0.7 && std::abs(n.dot(c) - d) < 1e-7);
+    if (on_top) top_.push_back(c);
+  }
+}
+
+std::optional<RayCrossing> cross_half_spaces(
+    const std::vector<std::pair<Eigen::Vector3d, double>>& planes, const Eigen::Vector3d& o,
+    const Eigen::Vector3d& d) {
+  RayCrossing h;
+  h.t0 = -1e30;
+  h.t1 = 1e30;
+  for (const auto& [n, c] : planes) {
+    const double dn = n.dot(d), on = n.dot(o) - c;
+    if (std::abs(dn) < 1e-12) {
+      if (on > 0) return std::nullopt;  // parallel to the plane, outside it
+      continue;
+    }
+    const double t = -on / dn;
+    if (dn < 0) {
+      if (t > h.t0) h.t0 = t, h.n0 = n;
+    } else if (t < h.t1) {
+      h.t1 = t, h.n1 = n;
+    }
+  }
+  if (h.t0 >= h.t1) return std::nullopt;
+  return h;
 }
 
 double MarkerModel::cavity_distance(const Eigen::Vector3d& q) const {
@@ -92,16 +121,6 @@ double MarkerModel::cavity_distance(const Eigen::Vector3d& q) const {
   return best;
 }
 
-std::vector<Eigen::Vector3d> MarkerModel::top_corners() const {
-  std::vector<Eigen::Vector3d> out;
-  for (const auto& c : corners()) {
-    bool on_top = false;
-    for (const auto& [n, d] : planes_)
-      on_top = on_top || (n.z() > 0.7 && std::abs(n.dot(c) - d) < 1e-7);
-    if (on_top) out.push_back(c);
-  }
-  return out;
-}
 
 std::pair<size_t, double> MarkerModel::active_face(const Eigen::Vector3d& q) const {
   size_t best = 0;
@@ -337,19 +356,14 @@ FitCheck check_fit(const MarkerModel& model, const MarkerView& view,
       const Eigen::Vector2d a((static_cast<double>(x) + 0.5) * view.pitch_mm[1],
                               (static_cast<double>(y) + 0.5) * view.pitch_mm[0]);
       if (polygon_distance(hull, a) > -pitch) continue;
-      // depth where the beam enters the body: the largest entering plane crossing
-      const Eigen::Vector3d q0 = inv * Eigen::Vector3d(a.x(), a.y(), 0);
-      double entry = -std::numeric_limits<double>::infinity();
-      for (const auto& [n, cn] : model.planes()) {
-        const double s = n.dot(dq);
-        if (s < -1e-12) entry = std::max(entry, (cn - n.dot(q0)) / s);
-      }
-      if (!(entry >= 2 * view.axial_mm && entry <= view.depth_mm - 2 * view.axial_mm)) continue;
+      // the depth where the beam enters the body
+      const auto hit = cross_half_spaces(model.planes(), inv * Eigen::Vector3d(a.x(), a.y(), 0), dq);
+      if (!hit || hit->t0 < 2 * view.axial_mm || hit->t0 > view.depth_mm - 2 * view.axial_mm) continue;
       ++c.covered;
       c.covered_empty += view.empty[static_cast<size_t>(y * view.grid[1] + x)];
     }
+  c.surface = static_cast<int64_t>(view.surface.size());
   for (const auto& p : view.surface) {
-    ++c.surface;
     c.surface_outside += polygon_distance(hull, p.head<2>()) > pitch;
     c.surface_far += std::abs(model.distance(inv * p)) > pitch;
   }
@@ -360,7 +374,7 @@ ModelFitResult fit_marker_model(const MarkerModel& model, const MarkerView& view
                                 const Eigen::Isometry3d& start, const ModelFitOptions& o) {
   using Vec6 = Eigen::Matrix<double, 6, 1>;
   using Mat6 = Eigen::Matrix<double, 6, 6>;
-  const std::vector<Eigen::Vector3d> top = model.top_corners();
+  const std::vector<Eigen::Vector3d>& top = model.top_corners();
   const size_t ni = model.has_cavities() ? view.interfaces.size() : 0;
   // three groups of residuals (mm), each weighted by its own robust spread:
   // 0 surface points to the faces, 1 the outline (stage 1: outline points to

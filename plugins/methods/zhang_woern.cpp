@@ -458,7 +458,7 @@ class ZhangWoern : public Method {
     Eigen::Vector3d seen = Eigen::Vector3d::Zero(), top = Eigen::Vector3d::Zero();
     for (const auto& p : view.surface) seen += p;
     seen /= static_cast<double>(view.surface.size());
-    const auto corners = model_->top_corners();
+    const auto& corners = model_->top_corners();
     for (const auto& c : corners) top += c;
     top /= static_cast<double>(std::max<size_t>(corners.size(), 1));
     const Eigen::Matrix3d flip = Eigen::Vector3d(1, -1, -1).asDiagonal();

@@ -18,6 +18,18 @@ namespace octb {
 /// docs/simulator.md; empty for any other name. n is not normalised.
 std::vector<std::pair<Eigen::Vector3d, double>> marker_half_spaces(const std::string& marker);
 
+/// Where the ray o + t·d crosses the convex body {x : n·x <= c for every plane}
+/// (n of unit length): entry t0 < exit t1, with the planes' normals there.
+struct RayCrossing {
+  double t0 = 0, t1 = 0;
+  Eigen::Vector3d n0 = Eigen::Vector3d::Zero(), n1 = Eigen::Vector3d::Zero();
+};
+/// nullopt when the ray misses the body. The simulator renders the markers
+/// with this, and check_fit finds where a beam enters the model.
+std::optional<RayCrossing> cross_half_spaces(
+    const std::vector<std::pair<Eigen::Vector3d, double>>& planes, const Eigen::Vector3d& o,
+    const Eigen::Vector3d& d);
+
 /// An air cavity inside a marker body (marker frame, mm).
 struct MarkerCavity {
   enum class Kind { kSphere, kCylinderX, kBox };
@@ -49,8 +61,9 @@ class MarkerModel {
   std::vector<Eigen::Vector3d> corners(
       const std::vector<std::pair<Eigen::Vector3d, double>>& extra = {}) const;
   /// Corners of the top faces (normal within 45° of the marker's z axis): their
-  /// outline seen from the probe is what marker_view measures.
-  std::vector<Eigen::Vector3d> top_corners() const;
+  /// outline seen from the probe is what marker_view measures. Found once, at
+  /// construction.
+  const std::vector<Eigen::Vector3d>& top_corners() const { return top_; }
   const std::vector<std::pair<Eigen::Vector3d, double>>& planes() const { return planes_; }
   /// Unsigned distance of q to the nearest cavity wall (infinity without cavities).
   double cavity_distance(const Eigen::Vector3d& q) const;
@@ -59,6 +72,7 @@ class MarkerModel {
  private:
   std::vector<std::pair<Eigen::Vector3d, double>> planes_;  // unit n, c
   std::vector<MarkerCavity> cavities_;
+  std::vector<Eigen::Vector3d> top_;  // top_corners()
 };
 
 /// What a volume shows of a marker for a model fit, in OCT coordinates (mm,
