@@ -321,29 +321,22 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   REQUIRE(csv.rfind("index,t_x_mm,", 0) == 0);
   REQUIRE(csv.find(",largest_angle_error_deg,failed\n") != std::string::npos);
   // the failed volumes are marked: as many 1s in the last column as failures
-  int64_t marked = 0;
-  for (size_t at = csv.find(",1\n"); at != std::string::npos; at = csv.find(",1\n", at + 1)) ++marked;
-  REQUIRE(marked == pred["failures"].get<int64_t>());
-  // every volume not marked failed is registered: the check against the view
-  // turns the wrong fits of partial views into failures (measured: all 38
+  // and every volume not marked failed is registered: the check against the
+  // view turns the wrong fits of partial views into failures (measured: all 38
   // within 45 µm; before the check one was 2.1 mm off)
-  {
-    std::istringstream lines(csv);
-    std::string line;
-    std::getline(lines, line);
-    int64_t ok = 0;
-    while (std::getline(lines, line)) {
-      std::vector<std::string> f;
-      std::istringstream cells(line);
-      for (std::string x; std::getline(cells, x, ',');) f.push_back(x);
-      REQUIRE(f.size() == 16);
-      if (f.back() == "1") continue;
-      ++ok;
-      INFO(line);
-      REQUIRE(std::stod(f[13]) < 200);  // position_error_um
+  int64_t marked = 0, ok = 0;
+  for (const auto& f : octb_test::csv_rows(csv)) {
+    REQUIRE(f.size() == 16);
+    if (f.back() == "1") {
+      ++marked;
+      continue;
     }
-    REQUIRE(ok >= 36);
+    ++ok;
+    INFO("volume " << f[0] << ": " << f[13] << " µm");
+    REQUIRE(std::stod(f[13]) < 200);  // position_error_um
   }
+  REQUIRE(marked == pred["failures"].get<int64_t>());
+  REQUIRE(ok >= 36);
   REQUIRE(r.output.find("per volume   median position error") != std::string::npos);
   // The goal: one voxel and 0.2°. Measured: the median volume is 23.3 µm off
   // (0.15 lateral voxels), 0.089° in its largest angle; 29 of 40 within both.

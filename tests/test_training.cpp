@@ -68,16 +68,9 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
   // Resident memory is reported per epoch and does not grow across epochs.
   REQUIRE(m["summary"]["peak_rss_mib"].get<double>() > 10);
   {
-    std::istringstream csv(octb_test::read_file(d / "curves.csv"));
-    std::string line;
-    std::getline(csv, line);
     std::vector<double> rss;  // network 0, epochs 2.. (epoch 1 includes allocator warm-up)
-    while (std::getline(csv, line)) {
-      std::vector<std::string> f;
-      std::stringstream ls(line);
-      for (std::string v; std::getline(ls, v, ',');) f.push_back(v);
+    for (const auto& f : octb_test::csv_rows(octb_test::read_file(d / "curves.csv")))
       if (f.size() == 7 && f[0] == "0" && f[1] != "1") rss.push_back(std::stod(f[6]));
-    }
     REQUIRE(rss.size() >= 5);
     const double growth = *std::max_element(rss.begin(), rss.end()) - rss.front();
     INFO("resident memory at epoch 2: " << rss.front() << " MiB, growth after it " << growth << " MiB");

@@ -2,7 +2,9 @@
 #pragma once
 #include <cstdio>
 #include <filesystem>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "octbench/subprocess.h"
 
@@ -16,6 +18,20 @@ inline CommandResult run(const std::string& cmd) { return octb::run_command(cmd)
 /// octbench with arguments (the OCTBENCH_PLUGIN_PATH of the environment is cleared).
 inline CommandResult octbench(const std::string& args) {
   return run(std::string("env -u OCTBENCH_PLUGIN_PATH ") + OCTB_BINARY + " " + args);
+}
+
+/// The rows of a CSV text after its header line, split at commas (no quoting).
+inline std::vector<std::vector<std::string>> csv_rows(const std::string& text) {
+  std::istringstream lines(text);
+  std::string line;
+  std::getline(lines, line);
+  std::vector<std::vector<std::string>> rows;
+  while (std::getline(lines, line)) {
+    std::istringstream cells(line);
+    rows.emplace_back();
+    for (std::string x; std::getline(cells, x, ',');) rows.back().push_back(x);
+  }
+  return rows;
 }
 
 /// A fresh scratch directory under the build tree, removed first if present.
