@@ -121,7 +121,6 @@ double MarkerModel::cavity_distance(const Eigen::Vector3d& q) const {
   return best;
 }
 
-
 std::pair<size_t, double> MarkerModel::active_face(const Eigen::Vector3d& q) const {
   size_t best = 0;
   double d = -std::numeric_limits<double>::infinity();
@@ -357,8 +356,10 @@ FitCheck check_fit(const MarkerModel& model, const MarkerView& view,
                               (static_cast<double>(y) + 0.5) * view.pitch_mm[0]);
       if (polygon_distance(hull, a) > -pitch) continue;
       // the depth where the beam enters the body
-      const auto hit = cross_half_spaces(model.planes(), inv * Eigen::Vector3d(a.x(), a.y(), 0), dq);
-      if (!hit || hit->t0 < 2 * view.axial_mm || hit->t0 > view.depth_mm - 2 * view.axial_mm) continue;
+      const auto hit =
+          cross_half_spaces(model.planes(), inv * Eigen::Vector3d(a.x(), a.y(), 0), dq);
+      if (!hit || hit->t0 < 2 * view.axial_mm || hit->t0 > view.depth_mm - 2 * view.axial_mm)
+        continue;
       ++c.covered;
       c.covered_empty += view.empty[static_cast<size_t>(y * view.grid[1] + x)];
     }
