@@ -11,6 +11,21 @@ endif()
 option(OCTB_BUILD_TESTS "Build the tests" ON)
 option(OCTB_BUILD_BENCH "Build the Google Benchmark binaries" ON)
 option(OCTB_USE_PCH "Precompile the LibTorch headers" ON)
+option(OCTB_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (make sanitize)" OFF)
+option(OCTB_FUZZ "Build the libFuzzer targets under fuzz/ (clang; implies OCTB_SANITIZE; make fuzz)" OFF)
+
+if(OCTB_SANITIZE OR OCTB_FUZZ)
+  # vptr is left out: LibTorch's types cross the shared-library boundary.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined -fno-sanitize=vptr)
+endif()
+if(OCTB_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "OCTB_FUZZ needs clang (libFuzzer): cmake -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 # LibTorch: Debian's libtorch-dev by default, any other (e.g. CUDA) with -DTorch_DIR=
 find_package(Torch REQUIRED)
@@ -24,6 +39,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
@@ -48,7 +64,7 @@ target_include_directories(octbench_core PUBLIC
   $<INSTALL_INTERFACE:include>)
 target_link_libraries(octbench_core
   PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen OpenMP::OpenMP_CXX fmt::fmt nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE ${HDF5_C_LIBRARIES} tomlplusplus::tomlplusplus PkgConfig::LIBZIP PNG::PNG ${CMAKE_DL_LIBS})
+  PRIVATE ${HDF5_C_LIBRARIES} tomlplusplus::tomlplusplus PkgConfig::LIBZIP PNG::PNG ZLIB::ZLIB ${CMAKE_DL_LIBS})
 target_include_directories(octbench_core PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_options(octbench_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 if(OCTB_USE_PCH)
@@ -84,4 +100,7 @@ if(OCTB_BUILD_TESTS)
 endif()
 if(OCTB_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(OCTB_FUZZ)
+  add_subdirectory(fuzz)
 endif()

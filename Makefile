@@ -3,7 +3,8 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build demo test bench clean
+.PHONY: all deps configure build demo test bench fuzz sanitize clean
+FUZZ_SECONDS ?= 60
 
 all: build
 
@@ -27,5 +28,14 @@ test: build
 bench: build
 	$(BUILD)/bench/octbench_bench
 
+# libFuzzer targets and the Catch2 tests under ASan + UBSan (clang, build-fuzz/; docs/security.md)
+fuzz: deps
+	bash scripts/fuzz.sh build
+	bash scripts/fuzz.sh run $(FUZZ_SECONDS)
+
+sanitize: deps
+	bash scripts/fuzz.sh build
+	bash scripts/fuzz.sh tests
+
 clean:
-	rm -rf $(BUILD)
+	rm -rf $(BUILD) build-fuzz

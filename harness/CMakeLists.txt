@@ -29,4 +29,7 @@ target_sources(octbench_core PRIVATE
   src/cmd_run.cpp
   src/cmd_compare.cpp
   src/atomic_file.cpp
+  src/utf8.cpp
+  src/safe_path.cpp
+  src/run_folder.cpp
 )

@@ -12,6 +12,7 @@ packages=(
   libcli11-dev libfmt-dev libspdlog-dev nlohmann-json3-dev
   libzip-dev libpng-dev libnanoflann-dev
   python3-numpy python3-torch time
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

@@ -17,6 +17,7 @@ add_executable(octbench_tests
   test_tracking.cpp
   test_saliency.cpp
   test_suites.cpp
+  test_hostile_inputs.cpp
 )
 target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)
 target_compile_definitions(octbench_tests PRIVATE
@@ -28,7 +29,8 @@ target_compile_definitions(octbench_tests PRIVATE
   OCTB_BAD_COLLISION_SO="$<TARGET_FILE:octb_bad_collision>"
   OCTB_EXAMPLE_PLUGIN_SO="${CMAKE_BINARY_DIR}/example-plugin/octbench_plain_cnn.so")
 target_include_directories(octbench_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_C_INCLUDE_DIRS})
-target_link_libraries(octbench_tests PRIVATE ${HDF5_C_LIBRARIES})
+find_package(ZLIB REQUIRED)
+target_link_libraries(octbench_tests PRIVATE ${HDF5_C_LIBRARIES} PkgConfig::LIBZIP ZLIB::ZLIB)
 if(OCTB_USE_PCH)
   target_precompile_headers(octbench_tests PRIVATE <torch/torch.h> <catch2/catch.hpp>)
 endif()

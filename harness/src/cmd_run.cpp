@@ -15,6 +15,9 @@
 #include "octbench/provenance.h"
 #include "octbench/reporter.h"
 #include "octbench/run_cell.h"
+#include "octbench/run_folder.h"
+#include "octbench/safe_path.h"
+#include "octbench/stable_hash.h"
 #include "octbench/run_results.h"
 #include "octbench/suite.h"
 #include "octbench/version.h"
@@ -82,6 +85,10 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       if (out.empty()) out = base / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
     }
+    nlohmann::json identity_cells = nlohmann::json::array();  // every cell of the suite, not only this shard's
+    for (const auto& c : s.cells) identity_cells.push_back({{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}});
+    const RunFolder folder(out.string(), {{"suite", s.name}, {"scale", a->scale},
+                                          {"suite_hash", fmt::format("{:016x}", stable_hash(identity_cells.dump()))}});
     fs::create_directories(out / "cells");
     const std::string cache = (fs::path("results") / "cache").string();
     nlohmann::json run{{"schema_version", 1}, {"kind", "octbench.run"}, {"suite", s.name},
@@ -94,7 +101,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     int failed = 0;
     for (size_t i = 0; i < cells.size(); ++i) {
       const auto& c = cells[i];
-      const fs::path dir = out / "cells" / c.name;
+      const fs::path dir = join_inside(out / "cells", c.name, "cell name");
       nlohmann::json rec{{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}};
       const auto t0 = std::chrono::steady_clock::now();
       try {

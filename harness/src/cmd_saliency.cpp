@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 #include <filesystem>
 
+#include "octbench/atomic_file.h"
 #include "octbench/cli.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
@@ -20,7 +21,8 @@ namespace {
 
 void write_h5(const std::string& path, const torch::Tensor& input, const torch::Tensor& sal,
               const nlohmann::json& attrs) {
-  const std::string tmp = path + ".partial";
+  AtomicFile out(path);
+  const std::string& tmp = out.tmp_path();
   hid_t f = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   if (f < 0) throw InputError(fmt::format("saliency: cannot create '{}'", tmp));
   auto put = [&](const char* name, const torch::Tensor& t) {
@@ -31,7 +33,10 @@ void write_h5(const std::string& path, const torch::Tensor& input, const torch::
     herr_t rc = H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, c.data_ptr<float>());
     H5Dclose(ds);
     H5Sclose(sp);
-    if (rc < 0) throw Error(fmt::format("saliency: writing '{}' in '{}' failed", name, tmp));
+    if (rc < 0) {
+      H5Fclose(f);
+      throw Error(fmt::format("saliency: writing '{}' in '{}' failed (disk full?)", name, path));
+    }
   };
   put("input", input);
   put("saliency", sal);
@@ -44,8 +49,8 @@ void write_h5(const std::string& path, const torch::Tensor& input, const torch::
   H5Aclose(at);
   H5Sclose(sp);
   H5Tclose(st);
-  H5Fclose(f);
-  fs::rename(tmp, path);
+  if (H5Fclose(f) < 0) throw Error(fmt::format("saliency: writing '{}' failed (disk full?)", path));
+  out.commit();
 }
 
 // Grey image (values mapped min..max to 0..255) with `heat` (≥ 0, max-normalised)

@@ -1,9 +1,12 @@
 #include "octbench/dataset.h"
 
 #include <hdf5.h>
+#include <sys/stat.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <mutex>
 #include <numeric>
@@ -12,8 +15,10 @@
 
 #include <fmt/format.h>
 
+#include "octbench/atomic_file.h"
 #include "octbench/error.h"
 #include "octbench/provenance.h"
+#include "octbench/utf8.h"
 
 namespace octb {
 
@@ -24,6 +29,15 @@ std::recursive_mutex& h5_mutex() {
   static std::recursive_mutex m;
   return m;
 }
+
+// HDF5 closes every open file again at exit; a file whose close failed (a
+// full disk) crashes that teardown (H5F__close_cb, HDF5 1.10.8). octbench
+// closes its files itself, so the library's exit handler is switched off
+// before the first HDF5 call of the process.
+[[maybe_unused]] const bool hdf5_no_atexit = [] {
+  H5dont_atexit();
+  return true;
+}();
 
 void quiet_hdf5() {
   static bool done = false;
@@ -66,11 +80,12 @@ std::string read_string_attr(hid_t obj, const char* name, const std::string& pat
   if (H5Tis_variable_str(t) > 0) {
     H5Handle mt(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(mt, H5T_VARIABLE);
-    H5Tset_cset(mt, H5T_CSET_UTF8);
+    H5Tset_cset(mt, H5Tget_cset(t) == H5T_CSET_UTF8 ? H5T_CSET_UTF8 : H5T_CSET_ASCII);
     char* s = nullptr;
     if (H5Aread(a, mt, &s) < 0 || !s) fail(path, fmt::format("attribute '{}' cannot be read", name));
     std::string out(s);
     H5free_memory(s);
+    if (!is_valid_utf8(out)) fail(path, fmt::format("attribute '{}' is not valid UTF-8", name));
     return out;
   }
   size_t n = H5Tget_size(t);
@@ -78,6 +93,7 @@ std::string read_string_attr(hid_t obj, const char* name, const std::string& pat
   std::string out(n, '\0');
   if (H5Aread(a, t, out.data()) < 0) fail(path, fmt::format("attribute '{}' cannot be read", name));
   out.resize(strnlen(out.c_str(), n));
+  if (!is_valid_utf8(out)) fail(path, fmt::format("attribute '{}' is not valid UTF-8", name));
   return out;
 }
 
@@ -92,26 +108,160 @@ std::vector<double> read_double_attr(hid_t obj, const char* name, size_t n, cons
   return v;
 }
 
-void write_string_attr(hid_t obj, const char* name, const std::string& value) {
+void check_write(herr_t rc, const std::string& path, const char* what) {
+  if (rc < 0) throw Error(fmt::format("dataset '{}': writing {} failed (disk full?)", path, what));
+}
+
+void write_string_attr(hid_t obj, const char* name, const std::string& value, const std::string& path) {
   H5Handle t(H5Tcopy(H5T_C_S1), H5Tclose);
   H5Tset_size(t, H5T_VARIABLE);
   H5Tset_cset(t, H5T_CSET_UTF8);
   H5Handle s(H5Screate(H5S_SCALAR), H5Sclose);
   H5Handle a(H5Acreate2(obj, name, t, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
   const char* p = value.c_str();
-  H5Awrite(a, t, &p);
+  check_write(a.ok() ? H5Awrite(a, t, &p) : -1, path, name);
 }
 
-void write_double_attr(hid_t obj, const char* name, const double* v, hsize_t n) {
+void write_double_attr(hid_t obj, const char* name, const double* v, hsize_t n, const std::string& path) {
   H5Handle s(H5Screate_simple(1, &n, nullptr), H5Sclose);
   H5Handle a(H5Acreate2(obj, name, H5T_IEEE_F64LE, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  H5Awrite(a, H5T_NATIVE_DOUBLE, v);
+  check_write(a.ok() ? H5Awrite(a, H5T_NATIVE_DOUBLE, v) : -1, path, name);
 }
 
-void write_int_attr(hid_t obj, const char* name, int64_t v) {
+void write_int_attr(hid_t obj, const char* name, int64_t v, const std::string& path) {
   H5Handle s(H5Screate(H5S_SCALAR), H5Sclose);
   H5Handle a(H5Acreate2(obj, name, H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  H5Awrite(a, H5T_NATIVE_INT64, &v);
+  check_write(a.ok() ? H5Awrite(a, H5T_NATIVE_INT64, &v) : -1, path, name);
+}
+
+// Only hard links inside this file: an external link would make the reader
+// open another file the user never named, a soft link another object.
+void require_hard_link(hid_t f, const std::string& link, const std::string& path) {
+  size_t from = 0;
+  while (from <= link.size()) {  // every component: "splits", then "splits/train"
+    const size_t slash = link.find('/', from);
+    const std::string part = link.substr(0, slash);
+    H5L_info_t info;
+    if (H5Lget_info(f, part.c_str(), &info, H5P_DEFAULT) < 0) fail(path, fmt::format("'/{}' cannot be read", part));
+    if (info.type != H5L_TYPE_HARD)
+      fail(path, fmt::format("'/{}' is {} link: octbench reads only objects stored in the dataset file itself "
+                             "(re-create the file with `octbench import` or `octbench simulate`)",
+                             part, info.type == H5L_TYPE_EXTERNAL ? "an external" : info.type == H5L_TYPE_SOFT ? "a soft" : "a user-defined"));
+    if (slash == std::string::npos) break;
+    from = slash + 1;
+  }
+}
+
+// The storage of a dataset: in this file (no external raw files, no virtual
+// mapping onto other files), with no filter but the ones the writer uses, and
+// every chunk written (a chunk never written reads as zeros).
+struct Storage {
+  H5D_layout_t layout = H5D_CONTIGUOUS;
+  std::vector<H5Z_filter_t> filters;  // in pipeline (write) order
+  std::vector<hsize_t> chunk;
+};
+
+Storage check_storage(hid_t ds, const std::string& name, const std::string& path) {
+  Storage st;
+  H5Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
+  if (!dcpl.ok()) fail(path, fmt::format("'/{}': its creation properties cannot be read (corrupted file)", name));
+  const int ext = H5Pget_external_count(dcpl);
+  if (ext != 0)
+    fail(path, fmt::format("'/{}' keeps its data in {} external file{}: refused, octbench reads only data stored in the "
+                           "dataset file itself (re-create it with `octbench import` or `octbench simulate`)",
+                           name, ext < 0 ? "unknown" : std::to_string(ext), ext == 1 ? "" : "s"));
+  st.layout = H5Pget_layout(dcpl);
+  if (st.layout == H5D_VIRTUAL)
+    fail(path, fmt::format("'/{}' is a virtual dataset (its data maps onto other files): refused, octbench reads only "
+                           "data stored in the dataset file itself", name));
+  if (st.layout != H5D_CONTIGUOUS && st.layout != H5D_CHUNKED && st.layout != H5D_COMPACT)
+    fail(path, fmt::format("'/{}' has an unknown storage layout", name));
+  const int nf = H5Pget_nfilters(dcpl);
+  if (nf < 0 || nf > 8) fail(path, fmt::format("'/{}': its filter pipeline cannot be read", name));
+  for (int i = 0; i < nf; ++i) {
+    unsigned flags = 0, cd[8];
+    size_t ncd = 8;
+    char fname[64];
+    unsigned config = 0;
+    const H5Z_filter_t id = H5Pget_filter2(dcpl, static_cast<unsigned>(i), &flags, &ncd, cd, sizeof fname, fname, &config);
+    if (id != H5Z_FILTER_DEFLATE && id != H5Z_FILTER_SHUFFLE && id != H5Z_FILTER_FLETCHER32)
+      fail(path, fmt::format("'/{}' uses HDF5 filter {} : refused (octbench reads deflate, shuffle and Fletcher-32 only)",
+                             name, static_cast<int>(id)));
+    st.filters.push_back(id);
+  }
+  if (st.layout == H5D_CHUNKED) {
+    H5Handle space(H5Dget_space(ds), H5Sclose);
+    const int rank = H5Sget_simple_extent_ndims(space);
+    st.chunk.resize(static_cast<size_t>(std::max(rank, 0)));
+    if (rank <= 0 || H5Pget_chunk(dcpl, rank, st.chunk.data()) != rank)
+      fail(path, fmt::format("'/{}': its chunk shape cannot be read", name));
+  }
+  H5Handle space(H5Dget_space(ds), H5Sclose);
+  const hssize_t points = H5Sget_simple_extent_npoints(space);
+  if (points < 0) fail(path, fmt::format("'/{}': its shape cannot be read", name));
+  if (points == 0) return st;
+  if (st.layout == H5D_CHUNKED) {
+    // every chunk allocated (H5Dget_space_status cannot tell for compressed data)
+    std::vector<hsize_t> dims(st.chunk.size());
+    H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+    hsize_t expected = 1, stored = 0;
+    for (size_t i = 0; i < dims.size(); ++i) {
+      if (st.chunk[i] == 0) fail(path, fmt::format("'/{}' has a zero chunk dimension", name));
+      expected *= (dims[i] + st.chunk[i] - 1) / st.chunk[i];
+    }
+    if (H5Dget_num_chunks(ds, space, &stored) < 0) fail(path, fmt::format("'/{}': its chunk index cannot be read", name));
+    if (stored != expected)
+      fail(path, fmt::format("'/{}' stores {} of its {} chunks: the unwritten ones would read as zeros (the file is "
+                             "incomplete; re-create it)", name, stored, expected));
+  } else {
+    H5D_space_status_t status;
+    if (H5Dget_space_status(ds, &status) < 0) fail(path, fmt::format("'/{}': its storage cannot be read", name));
+    if (status != H5D_SPACE_STATUS_ALLOCATED)
+      fail(path, fmt::format("'/{}' was never written: it would read as zeros (the file is incomplete; re-create it)", name));
+  }
+  return st;
+}
+
+// HDF5's Fletcher-32 (H5_checksum_fletcher32), to check chunks read directly.
+uint32_t fletcher32(const uint8_t* data, size_t n) {
+  size_t len = n / 2;
+  uint32_t sum1 = 0, sum2 = 0;
+  while (len) {
+    size_t t = len > 360 ? 360 : len;
+    len -= t;
+    do {
+      sum1 += static_cast<uint32_t>((static_cast<uint16_t>(data[0]) << 8) | static_cast<uint16_t>(data[1]));
+      data += 2;
+      sum2 += sum1;
+    } while (--t);
+    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
+    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+  }
+  if (n % 2) {
+    sum1 += static_cast<uint32_t>(static_cast<uint16_t>(*data) << 8);
+    sum2 += sum1;
+    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
+    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+  }
+  sum1 = (sum1 & 0xffff) + (sum1 >> 16);
+  sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+  return (sum2 << 16) | sum1;
+}
+
+// Inflates `in` into exactly `want` bytes; more output than that is refused
+// before it is allocated (a deflate bomb), less is a truncated chunk.
+bool inflate_exact(const std::vector<uint8_t>& in, std::vector<uint8_t>& out, size_t want) {
+  out.assign(want, 0);
+  z_stream z{};
+  if (inflateInit(&z) != Z_OK) return false;
+  z.next_in = const_cast<Bytef*>(in.data());
+  z.avail_in = static_cast<uInt>(in.size());
+  z.next_out = out.data();
+  z.avail_out = static_cast<uInt>(want);
+  int rc = inflate(&z, Z_FINISH);
+  const bool ok = rc == Z_STREAM_END && z.total_out == want;
+  inflateEnd(&z);
+  return ok;
 }
 
 // The file and memory dataspaces of volume `index` in /volumes.
@@ -136,6 +286,8 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
   quiet_hdf5();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) fail(path, "no such file");
+  if (!std::filesystem::is_regular_file(path, ec)) fail(path, "not a regular file");
+  const auto file_bytes = std::filesystem::file_size(path, ec);
   if (H5Fis_hdf5(path.c_str()) <= 0)
     fail(path, "not an HDF5 file (or its header is truncated or corrupted)");
   std::shared_ptr<Dataset> d(new Dataset());
@@ -154,9 +306,9 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
     H5Handle a(H5Aopen(root, "schema_version", H5P_DEFAULT), H5Aclose);
     if (H5Aread(a, H5T_NATIVE_INT64, &schema) < 0) fail(path, "attribute 'schema_version' cannot be read");
   }
-  if (schema != kDatasetSchemaVersion)
-    fail(path, fmt::format("schema version {} is not supported (this octbench reads version {})", schema,
-                           kDatasetSchemaVersion));
+  if (schema != kDatasetSchemaVersion && schema != 1)
+    fail(path, fmt::format("schema version {} is not supported (this octbench reads versions 1 and {}; a newer octbench "
+                           "wrote it?)", schema, kDatasetSchemaVersion));
 
   // volumes
   if (!has_link(f, "volumes")) fail(path, "dataset '/volumes' is missing");
@@ -167,23 +319,50 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
     if (H5Tget_class(t) != H5T_INTEGER || H5Tget_size(t) != 1 || H5Tget_sign(t) != H5T_SGN_NONE)
       fail(path, "'/volumes' must be uint8");
   }
+  require_hard_link(f, "volumes", path);
   auto vd = dims_of(d->volumes_);
   if (vd.size() != 4) fail(path, fmt::format("'/volumes' must have rank 4 [N, Z, Y, X], has rank {}", vd.size()));
   for (int i = 0; i < 4; ++i)
     if (vd[i] == 0 || vd[i] > (i == 0 ? (1u << 24) : 4096u))
       fail(path, fmt::format("'/volumes' has an implausible dimension {} = {}", i, vd[i]));
   const double bytes = static_cast<double>(vd[1]) * vd[2] * vd[3];
+  if (bytes > static_cast<double>(kMaxVolumeBytes))
+    fail(path, fmt::format("'/volumes' declares volumes of {} x {} x {} = {:.2f} GiB each, over the {} MiB a single volume "
+                           "may take (resample it smaller with `octbench import --size`)",
+                           vd[1], vd[2], vd[3], bytes / (1 << 30), kMaxVolumeBytes >> 20));
   if (bytes * vd[0] > static_cast<double>(kMaxDatasetBytes))
     fail(path, fmt::format("'/volumes' claims {:.1f} GiB, over the {} GiB limit", bytes * vd[0] / (1 << 30),
                            kMaxDatasetBytes >> 30));
+  {
+    const Storage st = check_storage(d->volumes_, "volumes", path);
+    if (st.layout == H5D_CHUNKED) {
+      if (st.chunk.size() != 4 || st.chunk[0] != 1 || st.chunk[1] != vd[1] || st.chunk[2] != vd[2] || st.chunk[3] != vd[3])
+        fail(path, "'/volumes' must be stored one volume per chunk [1, Z, Y, X] (re-create it with `octbench import`)");
+      H5Handle space(H5Dget_space(d->volumes_), H5Sclose);
+      hsize_t nchunks = 0;
+      if (H5Dget_num_chunks(d->volumes_, space, &nchunks) < 0 || nchunks != vd[0])
+        fail(path, fmt::format("'/volumes' declares {} volumes but stores {}: the missing ones would read as zeros (the "
+                               "file is incomplete; re-create it)", vd[0], nchunks));
+      d->filters_.assign(st.filters.begin(), st.filters.end());
+      d->direct_chunks_ = !st.filters.empty();
+    } else if (!st.filters.empty()) {
+      fail(path, "'/volumes' has filters without chunks");
+    }
+    const hsize_t stored = H5Dget_storage_size(d->volumes_);
+    if (!ec && stored > file_bytes)
+      fail(path, fmt::format("'/volumes' claims {} stored bytes in a file of {} bytes (truncated or corrupted)", stored,
+                             file_bytes));
+  }
   d->n_ = static_cast<int64_t>(vd[0]);
   d->meta_.shape = {static_cast<int64_t>(vd[1]), static_cast<int64_t>(vd[2]), static_cast<int64_t>(vd[3])};
 
   // poses
   if (!has_link(f, "poses")) fail(path, "dataset '/poses' is missing");
   {
+    require_hard_link(f, "poses", path);
     H5Handle p(H5Dopen2(f, "poses", H5P_DEFAULT), H5Dclose);
     if (!p.ok()) fail(path, "'/poses' cannot be opened");
+    check_storage(p, "poses", path);
     auto pd = dims_of(p);
     if (pd.size() != 2 || pd[1] != 6) fail(path, "'/poses' must be [N, 6] (t_x, t_y, t_z, θ_x, θ_y, θ_z)");
     if (static_cast<int64_t>(pd[0]) != d->n_)
@@ -206,8 +385,10 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
     std::string link = std::string("splits/") + name;
     auto& v = d->splits_[name];
     if (!has_link(f, "splits") || !has_link(f, link.c_str())) continue;
+    require_hard_link(f, link, path);
     H5Handle s(H5Dopen2(f, link.c_str(), H5P_DEFAULT), H5Dclose);
     if (!s.ok()) fail(path, fmt::format("'/{}' cannot be opened", link));
+    check_storage(s, link, path);
     auto sd = dims_of(s);
     if (sd.size() != 1 || static_cast<int64_t>(sd[0]) > d->n_)
       fail(path, fmt::format("'/{}' must be a 1-D index list of at most N entries", link));
@@ -221,11 +402,28 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
     }
   }
 
+  // per-volume CRC-32 (schema 2): catches changes Fletcher-32 misses
+  if (schema >= 2) {
+    if (!has_link(f, "volume_crc32"))
+      fail(path, "dataset '/volume_crc32' is missing (schema version 2 keeps a CRC-32 of every volume; the file is damaged)");
+    require_hard_link(f, "volume_crc32", path);
+    H5Handle c(H5Dopen2(f, "volume_crc32", H5P_DEFAULT), H5Dclose);
+    if (!c.ok()) fail(path, "'/volume_crc32' cannot be opened");
+    check_storage(c, "volume_crc32", path);
+    auto cd = dims_of(c);
+    if (cd.size() != 1 || static_cast<int64_t>(cd[0]) != d->n_)
+      fail(path, fmt::format("'/volume_crc32' must hold one value per volume ({})", d->n_));
+    d->crc_.resize(static_cast<size_t>(d->n_));
+    if (H5Dread(c, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, d->crc_.data()) < 0)
+      fail(path, "'/volume_crc32' cannot be read (corrupted file)");
+  }
+
   // attributes
   auto sp = read_double_attr(root, "spacing_mm", 3, path);
   auto fov = read_double_attr(root, "fov_mm", 3, path);
   for (int i = 0; i < 3; ++i) {
     if (!(sp[i] > 0) || !std::isfinite(sp[i])) fail(path, "attribute 'spacing_mm' must be positive");
+    if (!std::isfinite(fov[i])) fail(path, "attribute 'fov_mm' must be finite");
     d->meta_.spacing_mm[i] = sp[i];
     d->meta_.fov_mm[i] = fov[i];
   }
@@ -238,14 +436,20 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
 
   // objects (occlusion)
   if (has_link(f, "objects")) {
+    require_hard_link(f, "objects", path);
     H5Handle o(H5Dopen2(f, "objects", H5P_DEFAULT), H5Dclose);
+    if (!o.ok()) fail(path, "'/objects' cannot be opened");
+    check_storage(o, "objects", path);
     auto od = dims_of(o);
     if (od.size() != 2 || static_cast<int64_t>(od[0]) != d->n_ || od[1] > 256)
       fail(path, "'/objects' must be uint8 [N, K]");
     std::string names = read_string_attr(o, "names", path);
     auto j = nlohmann::json::parse(names, nullptr, false);
     if (!j.is_array() || j.size() != od[1]) fail(path, "'/objects' attribute 'names' must list K names (JSON)");
-    for (const auto& x : j) d->meta_.object_names.push_back(x.get<std::string>());
+    for (const auto& x : j) {
+      if (!x.is_string()) fail(path, "'/objects' attribute 'names' must list K names (JSON strings)");
+      d->meta_.object_names.push_back(x.get<std::string>());
+    }
     Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(d->n_, od[1]);
     if (od[1] && H5Dread(o, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()) < 0)
       fail(path, "'/objects' cannot be read");
@@ -272,17 +476,68 @@ torch::Tensor Dataset::volume(int64_t index) const {
   if (index < 0 || index >= n_)
     throw InputError(fmt::format("dataset '{}': volume index {} outside [0, {})", path_, index, n_));
   auto out = torch::empty({meta_.shape[0], meta_.shape[1], meta_.shape[2]}, torch::kUInt8);
+  uint8_t* dst = out.data_ptr<uint8_t>();
+  const size_t raw = static_cast<size_t>(meta_.shape[0] * meta_.shape[1] * meta_.shape[2]);
   std::lock_guard<std::recursive_mutex> lock(h5_mutex());
-  VolumeSlab slab(volumes_, index, meta_.shape);
-  if (H5Dread(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, out.data_ptr<uint8_t>()) < 0)
-    fail(path_, fmt::format("volume {} cannot be read: its chunk is truncated or fails its checksum", index));
+  if (direct_chunks_) {
+    // The chunk is read as stored and decoded here, so that its inflated size
+    // is bounded by the volume's (HDF5's own deflate filter grows its buffer
+    // without limit) and both checksums are checked.
+    const hsize_t offset[4] = {static_cast<hsize_t>(index), 0, 0, 0};
+    hsize_t stored = 0;
+    if (H5Dget_chunk_storage_size(volumes_, offset, &stored) < 0 || stored == 0)
+      fail(path_, fmt::format("volume {} is not stored (the file is incomplete)", index));
+    if (stored > raw + raw / 8 + 4096)
+      fail(path_, fmt::format("volume {} claims {} stored bytes for a {}-byte volume (corrupted file)", index, stored, raw));
+    std::vector<uint8_t> buf(static_cast<size_t>(stored)), next;
+    uint32_t mask = 0;
+    if (H5Dread_chunk(volumes_, H5P_DEFAULT, offset, &mask, buf.data()) < 0)
+      fail(path_, fmt::format("volume {} cannot be read: its chunk is truncated", index));
+    size_t expect = raw;  // the size after each filter, on the way back
+    std::vector<size_t> size_at(filters_.size() + 1, raw);
+    for (size_t i = 0; i < filters_.size(); ++i) {
+      const bool applied = !(mask & (1u << i));
+      size_at[i + 1] = size_at[i] + (applied && filters_[i] == H5Z_FILTER_FLETCHER32 ? 4 : 0);
+    }
+    for (size_t i = filters_.size(); i-- > 0;) {
+      if (mask & (1u << i)) continue;  // the writer skipped this filter for this chunk
+      expect = size_at[i];
+      if (filters_[i] == H5Z_FILTER_DEFLATE) {
+        if (!inflate_exact(buf, next, size_at[i + 1]))
+          fail(path_, fmt::format("volume {} cannot be read: its compressed data is corrupted or larger than the volume", index));
+        buf.swap(next);
+      } else if (filters_[i] == H5Z_FILTER_FLETCHER32) {
+        if (buf.size() != expect + 4) fail(path_, fmt::format("volume {} has a truncated chunk", index));
+        const uint32_t sum = fletcher32(buf.data(), expect);
+        const uint8_t* t = buf.data() + expect;
+        const uint32_t stored_sum = uint32_t(t[0]) | uint32_t(t[1]) << 8 | uint32_t(t[2]) << 16 | uint32_t(t[3]) << 24;
+        const uint32_t reversed = ((sum & 0x00ff00ffu) << 8) | ((sum >> 8) & 0x00ff00ffu);  // HDF5 < 1.6.3 byte order
+        if (stored_sum != sum && stored_sum != reversed)
+          fail(path_, fmt::format("volume {} fails its Fletcher-32 checksum (the file is damaged)", index));
+        buf.resize(expect);
+      }  // shuffle of 1-byte elements is the identity
+    }
+    if (buf.size() != raw) fail(path_, fmt::format("volume {} decodes to {} bytes, not {}", index, buf.size(), raw));
+    std::memcpy(dst, buf.data(), raw);
+  } else {
+    VolumeSlab slab(volumes_, index, meta_.shape);
+    if (H5Dread(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, dst) < 0)
+      fail(path_, fmt::format("volume {} cannot be read: its chunk is truncated or fails its checksum", index));
+  }
+  if (!crc_.empty()) {
+    const uint32_t c = static_cast<uint32_t>(crc32(crc32(0L, Z_NULL, 0), dst, static_cast<uInt>(raw)));
+    if (c != crc_[static_cast<size_t>(index)])
+      fail(path_, fmt::format("volume {} fails its CRC-32 (stored {:08x}, read {:08x}): the file is damaged; re-create or "
+                              "re-download it", index, crc_[static_cast<size_t>(index)], c));
+  }
   return out;
 }
 
 // ---- writer ------------------------------------------------------------------
 
 DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta& meta)
-    : path_(std::move(path)), n_(count), meta_(meta), written_(static_cast<size_t>(count), false) {
+    : path_(std::move(path)), n_(count), meta_(meta), written_(static_cast<size_t>(count), false),
+      crc_(static_cast<size_t>(std::max<int64_t>(count, 0)), 0) {
   if (count <= 0) throw InputError(fmt::format("dataset '{}': count must be positive", path_));
   for (auto s : meta.shape)
     if (s <= 0) throw InputError(fmt::format("dataset '{}': volume shape must be positive", path_));
@@ -290,7 +545,8 @@ DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta&
   quiet_hdf5();
   auto parent = std::filesystem::path(path_).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent);
-  tmp_ = fmt::format("{}.partial-{}", path_, getpid());
+  out_ = std::make_unique<AtomicFile>(path_);
+  tmp_ = out_->tmp_path();
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   if (file_ < 0) throw InputError(fmt::format("dataset '{}': cannot create '{}'", path_, tmp_));
   hsize_t dims[4] = {static_cast<hsize_t>(count), static_cast<hsize_t>(meta.shape[0]),
@@ -305,28 +561,27 @@ DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta&
   volumes_ = H5Dcreate2(file_, "volumes", H5T_STD_U8LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
   if (volumes_ < 0) throw InputError(fmt::format("dataset '{}': cannot create '/volumes'", path_));
   H5Handle root(H5Gopen2(file_, "/", H5P_DEFAULT), H5Gclose);
-  write_int_attr(root, "schema_version", kDatasetSchemaVersion);
-  write_double_attr(root, "spacing_mm", meta.spacing_mm.data(), 3);
-  write_double_attr(root, "fov_mm", meta.fov_mm.data(), 3);
-  write_string_attr(root, "marker", meta.marker);
-  write_string_attr(root, "source", meta.source.dump());
-  write_string_attr(root, "created", meta.created.empty() ? iso_time_now() : meta.created);
-  write_string_attr(root, "octbench_version", octbench_version());
+  write_int_attr(root, "schema_version", kDatasetSchemaVersion, path_);
+  write_double_attr(root, "spacing_mm", meta.spacing_mm.data(), 3, path_);
+  write_double_attr(root, "fov_mm", meta.fov_mm.data(), 3, path_);
+  write_string_attr(root, "marker", meta.marker, path_);
+  write_string_attr(root, "source", meta.source.dump(), path_);
+  write_string_attr(root, "created", meta.created.empty() ? iso_time_now() : meta.created, path_);
+  write_string_attr(root, "octbench_version", octbench_version(), path_);
   H5Handle g(H5Gcreate2(file_, "splits", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
 }
 
-void DatasetWriter::close() {
-  if (volumes_ >= 0) { H5Dclose(volumes_); volumes_ = -1; }
-  if (file_ >= 0) { H5Fclose(file_); file_ = -1; }
+bool DatasetWriter::close() {
+  bool ok = true;
+  if (volumes_ >= 0) { ok &= H5Dclose(volumes_) >= 0; volumes_ = -1; }
+  if (file_ >= 0) { ok &= H5Fclose(file_) >= 0; file_ = -1; }
+  return ok;
 }
 
 DatasetWriter::~DatasetWriter() {
   std::lock_guard<std::recursive_mutex> lock(h5_mutex());
   close();
-  if (!committed_) {
-    std::error_code ec;
-    std::filesystem::remove(tmp_, ec);
-  }
+  out_.reset();  // removes the partial file unless committed
 }
 
 void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
@@ -336,6 +591,8 @@ void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
   if (H5Dwrite(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, data) < 0)
     throw Error(fmt::format("dataset '{}': writing volume {} failed (disk full?)", path_, index));
   written_[static_cast<size_t>(index)] = true;
+  const uInt raw = static_cast<uInt>(meta_.shape[0] * meta_.shape[1] * meta_.shape[2]);
+  crc_[static_cast<size_t>(index)] = static_cast<uint32_t>(crc32(crc32(0L, Z_NULL, 0), data, raw));
 }
 
 void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
@@ -345,7 +602,7 @@ void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
   hsize_t dims[2] = {static_cast<hsize_t>(n_), 6};
   H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
   H5Handle d(H5Dcreate2(file_, "poses", H5T_IEEE_F64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
-  H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data());
+  check_write(d.ok() ? H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data()) : -1, path_, "'/poses'");
 }
 
 void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t>& idx) {
@@ -354,7 +611,8 @@ void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t
   H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
   std::string link = "splits/" + name;
   H5Handle d(H5Dcreate2(file_, link.c_str(), H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
-  if (!idx.empty()) H5Dwrite(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, idx.data());
+  if (!d.ok()) check_write(-1, path_, "a split");
+  if (!idx.empty()) check_write(H5Dwrite(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, idx.data()), path_, "a split");
 }
 
 void DatasetWriter::set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& present) {
@@ -363,17 +621,25 @@ void DatasetWriter::set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eig
   hsize_t dims[2] = {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())};
   H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
   H5Handle d(H5Dcreate2(file_, "objects", H5T_STD_U8LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
-  if (m.size()) H5Dwrite(d, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data());
-  write_string_attr(d, "names", nlohmann::json(meta_.object_names).dump());
+  if (!d.ok()) check_write(-1, path_, "'/objects'");
+  if (m.size()) check_write(H5Dwrite(d, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), path_, "'/objects'");
+  write_string_attr(d, "names", nlohmann::json(meta_.object_names).dump(), path_);
 }
 
 void DatasetWriter::commit() {
   for (size_t i = 0; i < written_.size(); ++i)
     if (!written_[i]) throw Error(fmt::format("dataset '{}': volume {} was never written", path_, i));
   std::lock_guard<std::recursive_mutex> lock(h5_mutex());
-  if (H5Fflush(file_, H5F_SCOPE_GLOBAL) < 0) throw Error(fmt::format("dataset '{}': flush failed", path_));
-  close();
-  std::filesystem::rename(tmp_, path_);
+  {
+    hsize_t dims[1] = {static_cast<hsize_t>(n_)};
+    H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
+    H5Handle d(H5Dcreate2(file_, "volume_crc32", H5T_STD_U32LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+    check_write(d.ok() ? H5Dwrite(d, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, crc_.data()) : -1, path_,
+                "'/volume_crc32'");
+  }
+  if (H5Fflush(file_, H5F_SCOPE_GLOBAL) < 0) throw Error(fmt::format("dataset '{}': writing failed (disk full?)", path_));
+  if (!close()) throw Error(fmt::format("dataset '{}': writing failed at close (disk full?)", path_));
+  out_->commit();
   committed_ = true;
 }
 

@@ -1,5 +1,7 @@
 #include "octbench/plot.h"
 
+#include "octbench/atomic_file.h"
+
 #include <unistd.h>
 
 #include <algorithm>
@@ -122,9 +124,7 @@ void write_svg_plot(const std::string& path, const std::string& title, const std
                        esc(s.label));
   }
   svg += "</svg>\n";
-  const std::string tmp = fmt::format("{}.partial-{}", path, getpid());
-  std::ofstream(tmp) << svg;
-  std::filesystem::rename(tmp, path);
+  write_text_atomic(path, svg);
 }
 
 }  // namespace octb

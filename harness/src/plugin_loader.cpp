@@ -1,6 +1,7 @@
 #include "octbench/plugin_loader.h"
 
 #include <dlfcn.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -136,11 +137,28 @@ void load_plugin_dirs(const std::string& dirs) {
     start = end + 1;
     if (dir.empty()) continue;
     std::error_code ec;
+    if (!fs::path(dir).is_absolute())
+      throw InputError(fmt::format("OCTBENCH_PLUGIN_PATH: '{}' is a relative entry: it would load whatever plugins the "
+                                   "current directory holds; use absolute paths only",
+                                   dir));
     if (!fs::is_directory(dir, ec))
       throw InputError(fmt::format("OCTBENCH_PLUGIN_PATH: '{}' is not a directory", dir));
+    auto world_writable = [](const fs::path& p) {
+      struct stat st;
+      return ::stat(p.c_str(), &st) == 0 && (st.st_mode & S_IWOTH);
+    };
+    if (world_writable(dir))
+      throw InputError(fmt::format("OCTBENCH_PLUGIN_PATH: '{}' is writable by every user, so anyone could place a plugin "
+                                   "there: remove it from the path, or `chmod o-w {}`",
+                                   dir, dir));
     std::vector<std::string> files;
     for (const auto& de : fs::directory_iterator(dir))
-      if (de.is_regular_file() && de.path().extension() == ".so") files.push_back(de.path().string());
+      if (de.is_regular_file() && de.path().extension() == ".so") {
+        if (world_writable(de.path()))
+          throw InputError(fmt::format("OCTBENCH_PLUGIN_PATH: plugin '{}' is writable by every user: `chmod o-w` it",
+                                       de.path().string()));
+        files.push_back(de.path().string());
+      }
     std::sort(files.begin(), files.end());
     for (const auto& f : files) load_plugin(f);
   }

@@ -12,6 +12,8 @@
 #include "octbench/import.h"
 #include "octbench/method.h"
 #include "octbench/representation.h"
+#include "octbench/safe_path.h"
+#include "octbench/stable_hash.h"
 #include "octbench/simulator.h"
 
 namespace fs = std::filesystem;
@@ -93,7 +95,10 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
     if (auto i = x->as_integer()) v = static_cast<double>(i->get());
     else if (auto f = x->as_floating_point()) v = f->get();
     if (!v) { c.error(x, fmt::format("'training.{}' must be a number", k)); return; }
-    if (*v < lo || *v > hi) { c.error(x, fmt::format("'training.{}' = {} is out of range [{}, {}]", k, *v, lo, hi)); return; }
+    if (!(*v >= lo && *v <= hi)) {  // NaN fails both comparisons
+      c.error(x, fmt::format("'training.{}' = {} is out of range [{}, {}]", k, *v, lo, hi));
+      return;
+    }
     set(*v);
   };
   num("epochs", 1, 1e6, [&](double v) { o.max_epochs = static_cast<int64_t>(v); });
@@ -276,7 +281,21 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
   Suite s;
   s.path = path;
   c.keys(root, {"name", "description", "seeds", "training", "datasets", "cells", "scales", "tables", "references"}, "the suite");
-  s.name = root["name"].value_or(fs::path(path).stem().string());
+  if (const toml::node* n = root.get("name")) {
+    if (auto v = n->value<std::string>()) {
+      s.name = *v;
+      if (!is_identifier(s.name))
+        c.error(n, fmt::format("suite name '{}' is not a plain name: it names the folder results/<name> ({})", s.name,
+                               identifier_rule()));
+    } else {
+      c.error(n, "'name' must be a string");
+    }
+  } else {
+    s.name = fs::path(path).stem().string();
+    if (!is_identifier(s.name))
+      c.errors.push_back(fmt::format("{}: the file name '{}' is not a plain name: set 'name' ({})", path, s.name,
+                                     identifier_rule()));
+  }
   s.description = root["description"].value_or(std::string());
 
   // scale
@@ -290,11 +309,28 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
       auto t = v.as_table();
       if (!t) { c.error(&v, fmt::format("'scales.{}' must be a table", k.str())); continue; }
       c.keys(*t, {"count", "size", "epochs", "width"}, "a scale");
-      if (k.str() != scale_name) continue;
-      if (auto x = (*t)["count"].value<int64_t>()) sc.count = *x;
-      if (auto x = (*t)["size"].value<int64_t>()) sc.size = *x;
-      if (auto x = (*t)["epochs"].value<int64_t>()) sc.epochs = *x;
-      if (auto x = (*t)["width"].value<double>()) sc.width = *x;
+      const std::string scale_key(k.str());
+      auto integer = [&](const char* key, int64_t lo, int64_t hi, std::optional<int64_t>& out) {
+        const toml::node* x = t->get(key);
+        if (!x) return;
+        auto i = x->as_integer();
+        if (!i || !(i->get() >= lo && i->get() <= hi)) {
+          c.error(x, fmt::format("'scales.{}.{}' must be an integer in [{}, {}]", scale_key, key, lo, hi));
+          return;
+        }
+        if (scale_key == scale_name) out = i->get();
+      };
+      integer("count", 1, int64_t{1} << 24, sc.count);
+      integer("size", 1, 512, sc.size);
+      integer("epochs", 1, 1000000, sc.epochs);
+      if (const toml::node* x = t->get("width")) {
+        std::optional<double> w;
+        if (auto f = x->as_floating_point()) w = f->get();
+        else if (auto i = x->as_integer()) w = static_cast<double>(i->get());
+        if (!w || !(*w > 0 && *w <= 8))
+          c.error(x, fmt::format("'scales.{}.width' must be a number in (0, 8]", k.str()));
+        else if (k.str() == scale_name) sc.width = *w;
+      }
     }
   }
 
@@ -306,6 +342,11 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
     for (const auto& [k, v] : *dt) {
       SuiteDataset d;
       d.name = std::string(k.str());
+      if (!is_identifier(d.name)) {
+        c.errors.push_back(fmt::format("{}:{}:{}: dataset key '{}' is not a plain name: it names files in the cache ({})",
+                                       path, k.source().begin.line, k.source().begin.column, d.name, identifier_rule()));
+        continue;
+      }
       auto t = v.as_table();
       if (!t) { c.error(&v, fmt::format("'datasets.{}' must be a table", d.name)); continue; }
       c.keys(*t, {"file", "simulate", "import", "label_max"}, "a dataset");
@@ -349,6 +390,11 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         if (sc.count && count > 0) {
           const int64_t total = *sc.count;
           const int64_t tr = split[0] * total / count, va = split[1] * total / count;
+          if (split[0] > 0 && split[2] > 0 && (tr <= 0 || total - tr - va <= 0))
+            c.error(sim->get("split") ? sim->get("split") : &v,
+                    fmt::format("at scale '{}' ({} volumes) 'split' {} / {} / {} leaves {} training and {} test volumes: "
+                                "both must be > 0 (raise the train and test shares, or the scale's count)",
+                                scale_name, total, split[0], split[1], split[2], tr, total - tr - va));
           split = {tr, va, total - tr - va};
           count = total;
         }
@@ -512,10 +558,10 @@ std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_
     std::sort(names.begin(), names.end());
     for (const auto& n : names) text += n;
   }
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char ch : text) h = (h ^ ch) * 1099511628211ull;
+  const uint64_t h = stable_hash(text);
   fs::create_directories(cache_dir);
-  const std::string path = (fs::path(cache_dir) / fmt::format("{}-{:012x}.h5", d.name, h & 0xFFFFFFFFFFFFull)).string();
+  const std::string path =
+      join_inside(cache_dir, fmt::format("{}-{:012x}.h5", d.name, h & 0xFFFFFFFFFFFFull), "dataset key").string();
   if (fs::exists(path)) return path;
   if (!d.import.is_null()) {
     ImportOptions o(d.import.at("dir").get<std::string>(), path);

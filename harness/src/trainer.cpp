@@ -1,4 +1,6 @@
 #include "octbench/trainer.h"
+
+#include "octbench/atomic_file.h"
 #include "octbench/memory.h"
 
 #include <ATen/autocast_mode.h>
@@ -220,9 +222,9 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     nlohmann::json meta{{"config_hash", config_hash}, {"network", network_index}, {"schedule", sch.to_json()},
                         {"rng", rs.str()}};
     a.write("meta", string_tensor(meta.dump()));
-    const std::string tmp = fmt::format("{}.partial-{}", ckpt, getpid());
-    a.save_to(tmp);
-    std::filesystem::rename(tmp, ckpt);
+    std::ostringstream bytes;  // serialised in memory: LibTorch's file writer throws from its destructor on a full disk
+    a.save_to(bytes);
+    write_file_atomic(ckpt, bytes.str());
   };
 
   const int64_t n = data.x_train.size(0);

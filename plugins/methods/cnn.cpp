@@ -1,18 +1,23 @@
 // Method "cnn": a representation, an architecture and a label split
 // (6d: one network; 3d: position and orientation networks; 1d: six networks),
 // trained as published (docs/training.md) and used as one 6D pose predictor.
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "octbench/architecture.h"
+#include "octbench/atomic_file.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/evaluation.h"
 #include "octbench/layers.h"
 #include "octbench/method.h"
 #include "octbench/representation.h"
+#include "octbench/stable_hash.h"
 #include "octbench/trainer.h"
 
 namespace octb {
@@ -69,6 +74,10 @@ class CnnMethod : public Method {
 
   void fit(const FitContext& ctx) override {
     const Dataset& d = *ctx.data;
+    if (d.split("train").empty())
+      throw InputError(fmt::format("dataset '{}' has an empty training split: the cnn method needs training volumes "
+                                   "(make the dataset with a train share > 0, e.g. `octbench simulate --split 120,40,40`)",
+                                   d.path()));
     shape_ = representation_->output_shape(d.meta().shape);
     auto x_train = inputs(d, d.split("train"));
     auto x_val = inputs(d, d.split("val"));
@@ -156,35 +165,91 @@ class CnnMethod : public Method {
     j["target_min"] = std::vector<double>(lo_.data(), lo_.data() + 6);
     j["target_max"] = std::vector<double>(hi_.data(), hi_.data() + 6);
     j["networks"] = nets_.size();
-    torch::save(mean_, (std::filesystem::path(dir) / "mean.pt").string());
+    // Serialised in memory and written atomically: LibTorch's own file writer
+    // throws from its destructor (abort) when the disk is full.
+    std::ostringstream mean_bytes;
+    torch::save(mean_, mean_bytes);
+    write_file_atomic((std::filesystem::path(dir) / "mean.pt").string(), mean_bytes.str());
     for (size_t k = 0; k < nets_.size(); ++k) {
       torch::serialize::OutputArchive a;
       nets_[k]->save(a);
-      a.save_to((std::filesystem::path(dir) / fmt::format("network-{}.pt", k)).string());
+      std::ostringstream bytes;
+      a.save_to(bytes);
+      write_file_atomic((std::filesystem::path(dir) / fmt::format("network-{}.pt", k)).string(), bytes.str());
     }
-    const auto tmp = std::filesystem::path(dir) / "method.json.partial";
-    std::ofstream(tmp) << j.dump(2) << "\n";
-    std::filesystem::rename(tmp, std::filesystem::path(dir) / "method.json");
+    write_text_atomic((std::filesystem::path(dir) / "method.json").string(), j.dump(2) + "\n");  // last: it marks the model whole
   }
 
   void load(const std::string& dir) override {
-    std::ifstream f(std::filesystem::path(dir) / "method.json");
+    const auto file = (std::filesystem::path(dir) / "method.json").string();
+    std::ifstream f(file);
     if (!f) throw InputError(fmt::format("model '{}': method.json is missing", dir));
     auto j = nlohmann::json::parse(f, nullptr, false);
     if (j.is_discarded()) throw InputError(fmt::format("model '{}': method.json is not valid JSON", dir));
-    auto sizes = j.at("input_shape").get<std::vector<int64_t>>();
-    shape_ = representation_->output_shape({0, 0, 0});
-    if (shape_.sizes() != sizes)
-      throw InputError(fmt::format("model '{}': saved input shape does not match its representation", dir));
-    for (int k = 0; k < 6; ++k) { lo_(k) = j.at("target_min")[k]; hi_(k) = j.at("target_max")[k]; }
-    torch::load(mean_, (std::filesystem::path(dir) / "mean.pt").string());
+    auto bad = [&](const std::string& what) {
+      return InputError(fmt::format("model '{}': {} (the folder was changed or damaged; retrain, or restore it)", dir, what));
+    };
+    try {
+      auto sizes = j.at("input_shape").get<std::vector<int64_t>>();
+      shape_ = representation_->output_shape({0, 0, 0});
+      if (shape_.sizes() != sizes) throw bad("method.json 'input_shape' does not match its representation");
+      for (int k = 0; k < 6; ++k) {
+        lo_(k) = j.at("target_min").at(k).get<double>();
+        hi_(k) = j.at("target_max").at(k).get<double>();
+        if (!std::isfinite(lo_(k)) || !std::isfinite(hi_(k)) || hi_(k) < lo_(k))
+          throw bad(fmt::format("method.json target range {} is not finite or not ordered", k));
+      }
+      if (j.contains("networks") && j.at("networks").get<int64_t>() != static_cast<int64_t>(label_groups(split_).size()))
+        throw bad(fmt::format("method.json says {} networks, but split '{}' has {}", j.at("networks").get<int64_t>(),
+                              split_, label_groups(split_).size()));
+    } catch (const nlohmann::json::exception& e) {
+      throw bad(fmt::format("method.json is malformed ({})", e.what()));
+    }
+    const auto load_archive = [&](torch::serialize::InputArchive& a, const std::string& name) {
+      const auto path = (std::filesystem::path(dir) / name).string();
+      if (!std::filesystem::is_regular_file(path)) throw bad(fmt::format("'{}' is missing", name));
+      try {
+        a.load_from(path);
+      } catch (const std::exception& e) {
+        throw bad(fmt::format("'{}' cannot be read ({})", name, std::string(e.what()).substr(0, 160)));
+      }
+    };
+    {
+      torch::serialize::InputArchive a;
+      load_archive(a, "mean.pt");
+      try {
+        a.read("0", mean_);
+      } catch (const std::exception& e) {
+        throw bad("'mean.pt' holds no tensor");
+      }
+    }
+    if (!mean_.defined() || mean_.sizes().vec() != shape_.sizes() || mean_.scalar_type() != torch::kFloat32)
+      throw bad(fmt::format("'mean.pt' has shape {} {}, the input shape is {}", mean_.defined() ? mean_.sizes().vec() : std::vector<int64_t>{},
+                            mean_.defined() ? std::string(c10::toString(mean_.scalar_type())) : "", shape_.sizes()));
     nets_.clear();
     const auto groups = label_groups(split_);
     for (size_t k = 0; k < groups.size(); ++k) {
       auto net = make_net(static_cast<int64_t>(groups[k].size()));
+      std::map<std::string, std::pair<std::vector<int64_t>, c10::ScalarType>> expected;
+      for (const auto& p : net->named_parameters(true)) expected[p.key()] = {p.value().sizes().vec(), p.value().scalar_type()};
+      for (const auto& b : net->named_buffers(true)) expected[b.key()] = {b.value().sizes().vec(), b.value().scalar_type()};
+      const std::string name = fmt::format("network-{}.pt", k);
       torch::serialize::InputArchive a;
-      a.load_from((std::filesystem::path(dir) / fmt::format("network-{}.pt", k)).string());
-      net->load(a);
+      load_archive(a, name);
+      try {
+        net->load(a);
+      } catch (const std::exception& e) {
+        throw bad(fmt::format("'{}' does not fit the configured network ({})", name, std::string(e.what()).substr(0, 160)));
+      }
+      // LibTorch's load replaces each tensor with the stored one whatever its shape: check every one.
+      auto check = [&](const std::string& key, const torch::Tensor& t) {
+        const auto& [sizes, type] = expected.at(key);
+        if (t.sizes().vec() != sizes || t.scalar_type() != type)
+          throw bad(fmt::format("'{}': tensor '{}' has shape {}, the configuration ({}, split {}) needs {}", name, key,
+                                t.sizes().vec(), arch_, split_, sizes));
+      };
+      for (const auto& p : net->named_parameters(true)) check(p.key(), p.value());
+      for (const auto& b : net->named_buffers(true)) check(b.key(), b.value());
       nets_.push_back(net);
     }
   }
@@ -226,9 +291,7 @@ class CnnMethod : public Method {
                      {"train_split", ctx.data->split("train").size()}, {"val_split", ctx.data->split("val").size()},
                      {"stored_shape", ctx.data->meta().shape}};
     const std::string text = h.dump();
-    uint64_t x = 1469598103934665603ull;  // FNV-1a: stable across runs and builds
-    for (unsigned char c : text) x = (x ^ c) * 1099511628211ull;
-    return fmt::format("{:016x}", x);
+    return fmt::format("{:016x}", stable_hash(text));
   }
 
   std::string arch_, repr_, split_;

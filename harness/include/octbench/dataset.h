@@ -20,7 +20,13 @@
 
 namespace octb {
 
-constexpr int kDatasetSchemaVersion = 1;
+class AtomicFile;
+
+/// Version 2 adds /volume_crc32 (uint32 [N], zlib's CRC-32 of each volume's
+/// bytes). Version 1 files (no CRC) are still read.
+constexpr int kDatasetSchemaVersion = 2;
+/// Largest single volume the reader allocates.
+constexpr int64_t kMaxVolumeBytes = int64_t{1} << 30;
 /// Largest size a single dataset array may claim before the reader refuses it.
 constexpr int64_t kMaxDatasetBytes = int64_t{64} << 30;
 
@@ -65,6 +71,9 @@ class Dataset {
   std::map<std::string, std::vector<int64_t>> splits_;
   Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic> objects_;
   int64_t file_ = -1, volumes_ = -1;
+  std::vector<int> filters_;      // /volumes' filter pipeline, in write order
+  bool direct_chunks_ = false;    // decode chunks here (bounded, both checksums)
+  std::vector<uint32_t> crc_;     // per-volume CRC-32 (schema 2)
 };
 
 /// Writes a dataset to `<path>.partial-<pid>` and renames it to `path` on
@@ -90,9 +99,11 @@ class DatasetWriter {
   int64_t n_;
   DatasetMeta meta_;
   std::vector<bool> written_;
+  std::vector<uint32_t> crc_;
   int64_t file_ = -1, volumes_ = -1;
   bool committed_ = false;
-  void close();
+  std::unique_ptr<class AtomicFile> out_;
+  bool close();
 };
 
 /// Seeded random split of 0..n-1 into fractions (train, val, test) summing to 1.
