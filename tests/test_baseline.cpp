@@ -28,7 +28,7 @@ double angle_deg(const Eigen::Isometry3d& t) {
 }
 
 std::string noise_free_dataset() {
-  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / "test-data";
+  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / ("test-data-schema" + std::to_string(octb::kDatasetSchemaVersion));
   std::filesystem::create_directories(dir);
   auto path = dir / "noise-free-b64.h5";
   if (!std::filesystem::exists(path))

@@ -31,13 +31,13 @@ namespace {
 
 enum class VolumeStorage { plain, external, virtual_map, external_link, never_written, nbit_filter, huge_volume };
 
-void put_attr_string(hid_t obj, const char* name, const std::string& v) {
+void put_attr_string(hid_t obj, const char* name, const std::string& v, bool variable = false) {
   hid_t t = H5Tcopy(H5T_C_S1);
-  H5Tset_size(t, H5T_VARIABLE);
+  H5Tset_size(t, variable ? H5T_VARIABLE : v.size());
   hid_t s = H5Screate(H5S_SCALAR);
   hid_t a = H5Acreate2(obj, name, t, s, H5P_DEFAULT, H5P_DEFAULT);
   const char* p = v.c_str();
-  H5Awrite(a, t, &p);
+  H5Awrite(a, t, variable ? static_cast<const void*>(&p) : static_cast<const void*>(v.data()));
   H5Aclose(a);
   H5Sclose(s);
   H5Tclose(t);
@@ -52,13 +52,13 @@ void put_attr_doubles(hid_t obj, const char* name, std::vector<double> v) {
   H5Sclose(s);
 }
 
-// An octbench-shaped file (schema 1, 4 volumes of 8x4x4 unless `huge_volume`)
+// An octbench-shaped file (schema 2, 4 volumes of 8x4x4 unless `huge_volume`)
 // whose /volumes is stored as `how` says.
 std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& marker = "test",
-                       hsize_t n = 4) {
+                       hsize_t n = 4, bool variable_strings = false) {
   hid_t f = H5Fcreate(p.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   hid_t root = H5Gopen2(f, "/", H5P_DEFAULT);
-  int64_t schema = 1;
+  int64_t schema = 2;
   hid_t ss = H5Screate(H5S_SCALAR);
   hid_t sa = H5Acreate2(root, "schema_version", H5T_STD_I64LE, ss, H5P_DEFAULT, H5P_DEFAULT);
   H5Awrite(sa, H5T_NATIVE_INT64, &schema);
@@ -66,8 +66,8 @@ std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& 
   H5Sclose(ss);
   put_attr_doubles(root, "spacing_mm", {0.1, 0.1, 0.1});
   put_attr_doubles(root, "fov_mm", {0.8, 0.4, 0.4});
-  put_attr_string(root, "marker", marker);
-  put_attr_string(root, "source", "{}");
+  put_attr_string(root, "marker", marker, variable_strings);
+  put_attr_string(root, "source", "{}", variable_strings);
   hsize_t dims[4] = {n, 8, 4, 4};
   if (how == VolumeStorage::huge_volume) { dims[0] = 3; dims[1] = 1024; dims[2] = 2048; dims[3] = 2048; }
   hid_t space = H5Screate_simple(4, dims, nullptr);
@@ -126,6 +126,16 @@ std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& 
     hid_t s = H5Screate_simple(1, &k, nullptr);
     hid_t d = H5Dcreate2(f, name, H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
     H5Dwrite(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, idx.data());
+    H5Dclose(d);
+    H5Sclose(s);
+  }
+  {
+    std::vector<uint32_t> crc(static_cast<size_t>(dims[0]),
+                              static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(data.data()), 8 * 4 * 4)));
+    hsize_t k = crc.size();
+    hid_t s = H5Screate_simple(1, &k, nullptr);
+    hid_t d = H5Dcreate2(f, "volume_crc32", H5T_STD_U32LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    if (how != VolumeStorage::never_written) H5Dwrite(d, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, crc.data());
     H5Dclose(d);
     H5Sclose(s);
   }
@@ -240,6 +250,13 @@ TEST_CASE("hostile HDF5: a volume too large to allocate is refused at open", "[s
   auto d = octb_test::scratch_dir("hostile-h5-huge");
   const auto f = hostile_h5(d / "h.h5", VolumeStorage::huge_volume);
   CHECK_THAT(open_error(f), Catch::Contains("1024 MiB a single volume may take"));
+}
+
+TEST_CASE("hostile HDF5: variable-length strings (HDF5's global heap) are refused", "[security]") {
+  auto d = octb_test::scratch_dir("hostile-h5-vlen");
+  CHECK(open_error(hostile_h5(d / "ok.h5", VolumeStorage::plain)).empty());
+  CHECK_THAT(open_error(hostile_h5(d / "v.h5", VolumeStorage::plain, "test", 4, true)),
+             Catch::Contains("attribute 'marker' is a variable-length string"));
 }
 
 TEST_CASE("hostile HDF5: invalid UTF-8 in an attribute is refused on read", "[security]") {

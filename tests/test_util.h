@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "octbench/dataset.h"
 #include "octbench/subprocess.h"
 
 namespace octb_test {
@@ -45,7 +46,7 @@ inline std::filesystem::path scratch_dir(const std::string& name) {
 /// A small simulated marker-B dataset (32^3 stored), made once and reused by
 /// every test process that asks for the same name.
 inline std::string small_dataset(const std::string& name, int count, const std::string& split, int seed = 1) {
-  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / "test-data";
+  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / ("test-data-schema" + std::to_string(octb::kDatasetSchemaVersion));
   std::filesystem::create_directories(dir);
   auto path = dir / (name + ".h5");
   if (!std::filesystem::exists(path))

@@ -77,17 +77,9 @@ std::string read_string_attr(hid_t obj, const char* name, const std::string& pat
   H5Handle a(H5Aopen(obj, name, H5P_DEFAULT), H5Aclose);
   H5Handle t(H5Aget_type(a), H5Tclose);
   if (H5Tget_class(t) != H5T_STRING) fail(path, fmt::format("attribute '{}' must be a string", name));
-  if (H5Tis_variable_str(t) > 0) {
-    H5Handle mt(H5Tcopy(H5T_C_S1), H5Tclose);
-    H5Tset_size(mt, H5T_VARIABLE);
-    H5Tset_cset(mt, H5Tget_cset(t) == H5T_CSET_UTF8 ? H5T_CSET_UTF8 : H5T_CSET_ASCII);
-    char* s = nullptr;
-    if (H5Aread(a, mt, &s) < 0 || !s) fail(path, fmt::format("attribute '{}' cannot be read", name));
-    std::string out(s);
-    H5free_memory(s);
-    if (!is_valid_utf8(out)) fail(path, fmt::format("attribute '{}' is not valid UTF-8", name));
-    return out;
-  }
+  if (H5Tis_variable_str(t) != 0)  // read through HDF5's global heap, where a damaged index hangs libhdf5 1.10.8
+    fail(path, fmt::format("attribute '{}' is a variable-length string: refused (octbench writes fixed-length strings; "
+                           "re-create the file with `octbench simulate` or `octbench import`)", name));
   size_t n = H5Tget_size(t);
   if (n > (1u << 24)) fail(path, fmt::format("attribute '{}' is implausibly large", name));
   std::string out(n, '\0');
@@ -112,14 +104,17 @@ void check_write(herr_t rc, const std::string& path, const char* what) {
   if (rc < 0) throw Error(fmt::format("dataset '{}': writing {} failed (disk full?)", path, what));
 }
 
+// Fixed-length (no global heap), NUL-padded, UTF-8.
 void write_string_attr(hid_t obj, const char* name, const std::string& value, const std::string& path) {
   H5Handle t(H5Tcopy(H5T_C_S1), H5Tclose);
-  H5Tset_size(t, H5T_VARIABLE);
+  H5Tset_size(t, std::max<size_t>(1, value.size()));
+  H5Tset_strpad(t, H5T_STR_NULLPAD);
   H5Tset_cset(t, H5T_CSET_UTF8);
   H5Handle s(H5Screate(H5S_SCALAR), H5Sclose);
   H5Handle a(H5Acreate2(obj, name, t, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  const char* p = value.c_str();
-  check_write(a.ok() ? H5Awrite(a, t, &p) : -1, path, name);
+  std::string padded = value;
+  padded.resize(std::max<size_t>(1, value.size()), '\0');
+  check_write(a.ok() ? H5Awrite(a, t, padded.data()) : -1, path, name);
 }
 
 void write_double_attr(hid_t obj, const char* name, const double* v, hsize_t n, const std::string& path) {
@@ -306,9 +301,9 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
     H5Handle a(H5Aopen(root, "schema_version", H5P_DEFAULT), H5Aclose);
     if (H5Aread(a, H5T_NATIVE_INT64, &schema) < 0) fail(path, "attribute 'schema_version' cannot be read");
   }
-  if (schema != kDatasetSchemaVersion && schema != 1)
-    fail(path, fmt::format("schema version {} is not supported (this octbench reads versions 1 and {}; a newer octbench "
-                           "wrote it?)", schema, kDatasetSchemaVersion));
+  if (schema != kDatasetSchemaVersion)
+    fail(path, fmt::format("schema version {} is not supported (this octbench reads version {}: re-create the file with "
+                           "`octbench simulate` or `octbench import`)", schema, kDatasetSchemaVersion));
 
   // volumes
   if (!has_link(f, "volumes")) fail(path, "dataset '/volumes' is missing");
@@ -403,7 +398,7 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
   }
 
   // per-volume CRC-32 (schema 2): catches changes Fletcher-32 misses
-  if (schema >= 2) {
+  {
     if (!has_link(f, "volume_crc32"))
       fail(path, "dataset '/volume_crc32' is missing (schema version 2 keeps a CRC-32 of every volume; the file is damaged)");
     require_hard_link(f, "volume_crc32", path);

@@ -550,7 +550,8 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
 
 std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_dir) {
   if (!d.file.empty()) return d.file;
-  std::string text = d.simulate.is_null() ? d.import.dump() : d.simulate.dump();
+  // the dataset schema is part of the key: a new schema, new cache entries
+  std::string text = fmt::format("schema{}", kDatasetSchemaVersion) + (d.simulate.is_null() ? d.import.dump() : d.simulate.dump());
   if (!d.import.is_null()) {  // the directory's listing is part of the key: new files, new cache entry
     std::vector<std::string> names;
     for (const auto& e : fs::directory_iterator(d.import.at("dir").get<std::string>()))

@@ -23,7 +23,8 @@ namespace octb {
 class AtomicFile;
 
 /// Version 2 adds /volume_crc32 (uint32 [N], zlib's CRC-32 of each volume's
-/// bytes). Version 1 files (no CRC) are still read.
+/// bytes) and stores string attributes as fixed-length strings. Version 1 files
+/// are refused with the fix (re-create them).
 constexpr int kDatasetSchemaVersion = 2;
 /// Largest single volume the reader allocates.
 constexpr int64_t kMaxVolumeBytes = int64_t{1} << 30;
