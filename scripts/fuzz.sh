@@ -19,7 +19,10 @@ export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppr
 
 build() {
   if [ ! -f "$B/CMakeCache.txt" ]; then
-    cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
+    # -O1 with line tables only: enough for the sanitizers' reports, and far
+    # quicker to compile against LibTorch's headers than -O2 -g.
+    cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=Fuzz -DCMAKE_CXX_FLAGS_FUZZ="-O1 -gline-tables-only" \
+      -DCMAKE_C_FLAGS_FUZZ="-O1 -gline-tables-only" -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
       -DOCTB_FUZZ=ON -DOCTB_SANITIZE=ON -DOCTB_BUILD_BENCH=OFF
   fi
   cmake --build "$B" -j "$JOBS" --target npz_fuzzer h5_fuzzer suite_fuzzer model_fuzzer octbench octbench_tests
