@@ -30,13 +30,13 @@ void make_base() {
   fs::remove_all(root);
   fs::create_directories(work + "/model");
   octb::DatasetMeta m;
-  m.shape = {16, 16, 16};
+  m.shape = {32, 32, 32};
   m.spacing_mm = {0.1, 0.1, 0.1};
-  m.fov_mm = {1.6, 1.6, 1.6};
+  m.fov_mm = {3.2, 3.2, 3.2};
   m.marker = "fuzz";
   {
     octb::DatasetWriter w(data, 6, m);
-    std::vector<uint8_t> v(16 * 16 * 16);
+    std::vector<uint8_t> v(32 * 32 * 32);
     for (int i = 0; i < 6; ++i) {
       for (size_t k = 0; k < v.size(); ++k) v[k] = static_cast<uint8_t>((k * 7 + i * 13) % 256);
       w.write_volume(i, v.data());
@@ -51,7 +51,7 @@ void make_base() {
                                           {"representation", std::string("vol")},
                                           {"split", std::string("3d")},
                                           {"architecture_params", std::string("width=0.25")},
-                                          {"representation_params", std::string("size=16")}});
+                                          {"representation_params", std::string("size=32")}});
   octb::FitContext ctx;
   ctx.data = ds;
   ctx.train.max_epochs = 1;

@@ -6,14 +6,18 @@
 #   scripts/fuzz.sh build             configure and build it
 #   scripts/fuzz.sh run [SECONDS] [TARGET...]
 #                                     run each target (npz h5 suite model) for
-#                                     SECONDS (default 60) from its seed corpus;
+#                                     SECONDS (default 60; FUZZ_RUNS=N stops
+#                                     after N executions) from its seed corpus;
 #                                     prints "fuzz TARGET: N executions in S s"
 #   scripts/fuzz.sh tests [SPEC]      the fast Catch2 tests under the sanitizers
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${FUZZ_BUILD:-build-fuzz}
 JOBS=${JOBS:-$(nproc)}
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:detect_odr_violation=0:abort_on_error=1}
+# allocator_may_return_null: an absurd malloc returns NULL, as glibc's does, so that
+# a library's own failure path runs (libhdf5 asks its allocator for sizes read
+# from the file); an allocation that succeeds above -malloc_limit_mb is reported.
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:detect_odr_violation=0:abort_on_error=1:allocator_may_return_null=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0}
 
@@ -52,7 +56,7 @@ run() {
   for t in "${targets[@]}"; do
     local dir log; dir=$(corpus "$t"); log="$B/fuzz/$t.log"
     local t0=$SECONDS rc=0
-    "$B/fuzz/${t}_fuzzer" -max_total_time="$secs" -rss_limit_mb=3072 -malloc_limit_mb=1536 -timeout=30 \
+    "$B/fuzz/${t}_fuzzer" -max_total_time="$secs" -runs="${FUZZ_RUNS:--1}" -rss_limit_mb=3072 -malloc_limit_mb=1536 -timeout=30 \
       -print_final_stats=1 -artifact_prefix="$B/fuzz/$t-" "$dir" >"$log" 2>&1 || rc=$?
     local execs; execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
     if [ $rc -ne 0 ]; then

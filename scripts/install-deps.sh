@@ -13,6 +13,7 @@ packages=(
   libzip-dev libpng-dev libnanoflann-dev
   python3-numpy python3-torch time
   clang-14 libclang-rt-14-dev
+  chromium
 )
 
 missing=()

@@ -18,6 +18,7 @@ add_executable(octbench_tests
   test_saliency.cpp
   test_suites.cpp
   test_hostile_inputs.cpp
+  test_user_facing.cpp
 )
 target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)
 target_compile_definitions(octbench_tests PRIVATE

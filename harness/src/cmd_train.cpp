@@ -13,6 +13,7 @@
 #include "octbench/method.h"
 #include "octbench/plot.h"
 #include "octbench/provenance.h"
+#include "octbench/representation.h"
 #include "octbench/run_cell.h"
 
 namespace fs = std::filesystem;
@@ -91,8 +92,14 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
         for (const auto& x : v) s += (s.empty() ? "" : ",") + x;
         return s;
       };
+      // The rule suites follow: a representation's 'size' not given is the dataset's lateral size.
+      auto repr_params = a->repr_params;
+      bool has_size = false, given = false;
+      for (const auto& p : representations().at(a->representation).params) has_size |= p.name == "size";
+      for (const auto& kv : repr_params) given |= kv.rfind("size=", 0) == 0;
+      if (has_size && !given) repr_params.push_back(fmt::format("size={}", Dataset::open(a->dataset)->meta().shape[2]));
       mp = {{"architecture", a->architecture}, {"representation", a->representation}, {"split", a->split},
-            {"architecture_params", join(a->arch_params)}, {"representation_params", join(a->repr_params)}};
+            {"architecture_params", join(a->arch_params)}, {"representation_params", join(repr_params)}};
     } else {
       mp = parse_param_assignments(methods().at(a->method).params, a->method_params);
     }
@@ -111,12 +118,19 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     if (a->ema) req.train.ema = true;
     req.train.precision = a->precision;
     req.resume = a->resume;
+    req.require_test = false;
     if (!a->label_max.empty()) req.label_max = parse_label_max(a->label_max, *Dataset::open(a->dataset));
     auto out = run_cell(req);
     if (out.at("status") != "ok") {
       std::cerr << "octbench: training failed: " << out.at("error").get<std::string>() << " (recorded in "
                 << (fs::path(a->out) / "metrics.json").string() << ")\n";
       return 3;
+    }
+    if (!out.value("evaluated", true)) {
+      fmt::print("trained; dataset '{}' has no test split, so nothing was evaluated: evaluate the model on another "
+                 "file with `octbench evaluate --model {} --dataset FILE`\n",
+                 a->dataset, a->out);
+      return 0;
     }
     const double sps = out["summary"].value("samples_per_s", 0.0);
     fmt::print("{} on {} ({} test volumes){}:\n",

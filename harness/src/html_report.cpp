@@ -125,6 +125,32 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
   }
   h += "</div>\n<h2>Provenance</h2>\n<pre>" +
        esc(run.value("provenance", nlohmann::json::object()).dump(2)) + "</pre>\n";
+  // Opened as report.html#layout-check, the page checks its own layout (every
+  // chart inside its card and its content inside its viewBox) and writes the
+  // verdict into <pre id="layout-check">: the browser test reads it.
+  h += R"(<script>
+if (location.hash === '#layout-check') {
+  const problems = [];
+  let charts = 0;
+  document.querySelectorAll('.cell svg, .figure svg').forEach((svg, i) => {
+    charts++;
+    const box = svg.getBoundingClientRect(), card = svg.parentElement.getBoundingClientRect();
+    if (box.left < card.left - 0.5 || box.right > card.right + 0.5 || box.top < card.top - 0.5 || box.bottom > card.bottom + 0.5)
+      problems.push('chart ' + i + ' lies outside its container');
+    const vb = svg.viewBox.baseVal;
+    if (!vb || vb.width === 0) { problems.push('chart ' + i + ' has no viewBox'); return; }
+    const c = svg.getBBox();
+    if (c.x < vb.x - 1 || c.y < vb.y - 1 || c.x + c.width > vb.x + vb.width + 1 || c.y + c.height > vb.y + vb.height + 1)
+      problems.push('chart ' + i + ' draws outside its viewBox');
+  });
+  const pre = document.createElement('pre');
+  pre.id = 'layout-check';
+  pre.textContent = 'layout-check: ' + (problems.length ? problems.join('; ') : 'ok') + ', ' + charts + ' charts, ' +
+                    document.querySelectorAll('table').length + ' tables';
+  document.body.appendChild(pre);
+}
+</script>
+)";
   h += "</body></html>\n";
   return h;
 }

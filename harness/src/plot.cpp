@@ -95,19 +95,28 @@ void write_svg_plot(const std::string& path, const std::string& title, const std
   static const char* colours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
                                   "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#393b79", "#637939"};
   std::string svg = fmt::format(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" font-size=\"12\">\n"
-      "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{}\" y=\"22\" font-size=\"15\">{}</text>\n",
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"curves\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
+      "font-family=\"sans-serif\" font-size=\"12\">\n"
+      "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{2}\" y=\"22\" font-size=\"15\">{3}</text>\n",
       W, H, L, esc(title));
   svg += fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n", L, H - B, W - R, H - B);
   svg += fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n", L, T, L, H - B);
   for (int i = 0; i <= 4; ++i) {
-    const double yv = y0 + (y1 - y0) * i / 4, xv = x0 + (x1 - x0) * i / 4;
+    const double yv = y0 + (y1 - y0) * i / 4;
     const double yy = H - B - (H - T - B) * i / 4.0;
     svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>\n", L - 6, yy + 4,
                        log_y ? fmt::format("{:.2g}", std::pow(10, yv)) : fmt::format("{:.3g}", yv));
     svg += fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#ddd\"/>\n", L, yy, W - R, yy);
-    svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{:.3g}</text>\n", px(xv), H - B + 18, xv);
   }
+  // x ticks at round values (1, 2 or 5 times a power of ten); whole numbers when every x is one (epochs)
+  bool whole = true;
+  for (const auto& s : series)
+    for (double x : s.x) whole &= std::isfinite(x) && x == std::round(x);
+  const double raw = (x1 - x0) / 5, mag = std::pow(10.0, std::floor(std::log10(raw)));
+  double step = raw / mag < 1.5 ? mag : raw / mag < 3.5 ? 2 * mag : raw / mag < 7.5 ? 5 * mag : 10 * mag;
+  if (whole) step = std::max(1.0, std::round(step));
+  for (double xv = std::ceil(x0 / step - 1e-9) * step; xv <= x1 + step * 1e-9; xv += step)
+    svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{:g}</text>\n", px(xv), H - B + 18, xv);
   svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", (L + W - R) / 2, H - 12, esc(x_label));
   svg += fmt::format("<text x=\"16\" y=\"{}\" transform=\"rotate(-90 16 {})\" text-anchor=\"middle\">{}</text>\n",
                      (T + H - B) / 2, (T + H - B) / 2, esc(y_label + (log_y ? " (log)" : "")));

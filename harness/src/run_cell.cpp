@@ -22,15 +22,17 @@ namespace fs = std::filesystem;
 namespace octb {
 namespace {
 
-void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve) {
+void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve, const std::vector<std::string>& names) {
   std::string csv = "network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n";
   std::map<int64_t, std::pair<Series, Series>> by_net;
   for (const auto& r : curve) {
     csv += fmt::format("{},{},{:.8g},{:.8g},{:.6g},{:.3f},{:.1f}\n", r.network, r.epoch, r.train_loss, r.val_loss, r.lr,
                        r.seconds, r.rss_mib);
     auto& [tr, va] = by_net[r.network];
-    tr.label = fmt::format("net {} train", r.network);
-    va.label = fmt::format("net {} val", r.network);
+    const std::string net = r.network < static_cast<int64_t>(names.size()) ? names[static_cast<size_t>(r.network)]
+                                                                           : fmt::format("network {}", r.network);
+    tr.label = net + " train";
+    va.label = net + " val";
     tr.x.push_back(static_cast<double>(r.epoch)); tr.y.push_back(r.train_loss);
     va.x.push_back(static_cast<double>(r.epoch)); va.y.push_back(r.val_loss);
   }
@@ -96,7 +98,11 @@ nlohmann::json run_cell(const CellRequest& r) {
   if (!r.resume && (fs::exists(fs::path(r.out_dir) / "checkpoint-0.pt") || fs::exists(fs::path(r.out_dir) / "metrics.json")))
     throw InputError(fmt::format("'{}' already holds a run: add --resume to continue it, or choose another --out", r.out_dir));
   auto data = Dataset::open(r.dataset);
+  if (r.require_test && data->split("test").empty())
+    throw InputError(fmt::format("dataset '{}' has an empty test split: nothing to evaluate a cell on (give the dataset "
+                                 "test volumes)", r.dataset));
   auto method = make_method(r.method, r.method_params);
+  const auto names = method->network_names();
   FitContext ctx;
   ctx.data = data;
   ctx.train = r.train;
@@ -111,7 +117,11 @@ nlohmann::json run_cell(const CellRequest& r) {
                  e.rss_mib > 0 ? fmt::format(", RSS {:.0f} MiB", e.rss_mib) : std::string());
       std::fflush(stdout);
     }
-    write_curves(r.out_dir, curve);
+    write_curves(r.out_dir, curve, names);
+  };
+  ctx.log = [&](const std::string& line) {
+    fmt::print("{}{}\n", r.print_epochs ? "" : "    ", line);
+    std::fflush(stdout);
   };
   nlohmann::json out{{"schema_version", 1},
                      {"kind", "octbench.metrics"},
@@ -131,7 +141,13 @@ nlohmann::json run_cell(const CellRequest& r) {
   }
   method->save((fs::path(r.out_dir) / "model").string());
   const auto& test = data->split("test");
-  if (test.empty()) throw InputError(fmt::format("dataset '{}' has an empty test split", r.dataset));
+  if (test.empty()) {  // only when !require_test: the model is the result
+    out["status"] = "ok";
+    out["evaluated"] = false;
+    out["summary"] = method->training_summary();
+    write_text_atomic(metrics_path, out.dump(2) + "\n");
+    return out;
+  }
   auto pred = method->predict(*data, test);
   out["status"] = "ok";
   out["split"] = "test";

@@ -243,8 +243,14 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     throw InputError("precision bf16 needs a CPU with AVX-512 (avx512bw, avx512vl, avx512dq) for oneDNN's "
                      "bf16 convolutions; this CPU lacks them: use fp32");
 
+  // Progress inside long epochs: a line every 30 s in a log (stdout not a
+  // terminal), a status line every second on a terminal.
+  const bool tty = ::isatty(STDOUT_FILENO);
+  const double progress_every_s = tty ? 1.0 : 30.0;
+  bool status_shown = false;
   while (!sch.done && sch.epoch < o.max_epochs) {
     const auto t0 = std::chrono::steady_clock::now();
+    auto last_progress = t0;
     net.train();
     std::iota(order.begin(), order.end(), 0);  // the epoch's order depends on the RNG state alone (resumable)
     std::shuffle(order.begin(), order.end(), rng);
@@ -279,6 +285,24 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
       }
       loss_sum += l * static_cast<double>(m);
       seen += m;
+      const auto now = std::chrono::steady_clock::now();
+      if (std::chrono::duration<double>(now - last_progress).count() >= progress_every_s) {
+        last_progress = now;
+        const double el = std::chrono::duration<double>(now - t0).count(), rate = static_cast<double>(seen) / el;
+        const double eta = rate > 0 ? static_cast<double>(n - i - m) / rate : 0;
+        const std::string line = fmt::format("network {} epoch {}: batch {}/{}, {:.1f} samples/s, epoch ETA {:.0f} s",
+                                             network_index, sch.epoch + 1, i / o.batch + 1, (n + o.batch - 1) / o.batch,
+                                             rate, eta);
+        if (tty) fmt::print("\r\033[K{}", line);
+        else fmt::print("{}\n", line);
+        status_shown = tty;
+        std::fflush(stdout);
+      }
+    }
+    if (status_shown) {
+      fmt::print("\r\033[K");
+      std::fflush(stdout);
+      status_shown = false;
     }
     sch.samples += seen;
     // Validation (with EMA weights when enabled).

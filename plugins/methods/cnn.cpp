@@ -71,6 +71,11 @@ class CnnMethod : public Method {
             {"representation", repr_}, {"representation_params", repr_params_.to_json()}, {"split", split_}};
   }
   nlohmann::json training_summary() const override { return summary_; }
+  std::vector<std::string> network_names() const override {
+    if (split_ == "6d") return {"pose"};
+    if (split_ == "3d") return {"position", "orientation"};
+    return {"t_x", "t_y", "t_z", "theta_x", "theta_y", "theta_z"};
+  }
 
   void fit(const FitContext& ctx) override {
     const Dataset& d = *ctx.data;
@@ -98,6 +103,14 @@ class CnnMethod : public Method {
     for (size_t k = 0; k < groups.size(); ++k) {
       torch::manual_seed(ctx.train.seed * 7919 + k);
       auto net = make_net(static_cast<int64_t>(groups[k].size()));
+      if (ctx.log) {
+        auto in = shape_.sizes();
+        std::string dims;
+        for (auto v : in) dims += (dims.empty() ? "" : " x ") + std::to_string(v);
+        ctx.log(fmt::format("network {} ({}): {} on {} input {} ({}), {} parameters, {} training / {} validation volumes",
+                            k, network_names()[k], arch_, repr_, dims, to_string(shape_.layout),
+                            count_parameters(*net), x_train.size(0), x_val.size(0)));
+      }
       auto cols = torch::tensor(groups[k]);
       TrainData td{x_train, y_train.index_select(1, cols), x_val, y_val.index_select(1, cols)};
       auto r = train_network(*net, td, ctx.train, static_cast<int64_t>(k),

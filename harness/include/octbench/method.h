@@ -25,6 +25,9 @@ struct FitContext {
   std::string work_dir;
   bool resume = false;
   std::function<void(const EpochRecord&)> on_epoch;
+  /// One line for the user (what is being trained: input shape, parameter
+  /// count, training-set size); may be empty.
+  std::function<void(const std::string&)> log;
 };
 
 /// Contract: fit() is called once, on the dataset's training split (the
@@ -45,6 +48,9 @@ class Method {
   /// About the last predict() call: volumes the method could not handle
   /// ({"failures": n, "failed": [{"index", "reason"}...]}); empty if none can fail.
   virtual nlohmann::json prediction_report() const { return nlohmann::json::object(); }
+  /// Names of the networks fit() trains, in EpochRecord::network order
+  /// ("position", "orientation", ...), for curves and logs; empty if none.
+  virtual std::vector<std::string> network_names() const { return {}; }
   /// Saliency of volume `index`: the gradient of the summed outputs of
   /// network `network` (-1: all networks) with respect to the method's input
   /// (the representation, mean-subtracted), with guided backpropagation when

@@ -21,9 +21,13 @@ struct CellRequest {
   bool resume = false;
   Eigen::VectorXd label_max;  // empty: max |label| of the dataset
   bool print_epochs = true;
+  /// A suite cell needs a test split (checked before training); `train`
+  /// trains without one and reports that nothing was evaluated.
+  bool require_test = true;
 };
 
-/// Trains and evaluates on the test split; writes out_dir/metrics.json
+/// Trains and evaluates on the test split (a dataset without one: trains,
+/// saves the model, and metrics.json says "evaluated": false); writes out_dir/metrics.json
 /// (status ok, or failed with the error for a non-finite loss), curves.csv,
 /// curves.svg, model/ and checkpoints. Returns the metrics.json content.
 /// Bad input throws InputError; an existing run without `resume` is refused.
