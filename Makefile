@@ -19,7 +19,9 @@ configure: deps $(BUILD)/CMakeCache.txt
 build: configure
 	cmake --build $(BUILD) -j $(JOBS)
 
-demo: build
+# The demo needs only the octbench binary: tests and benchmarks are built by `make test`.
+demo: configure
+	cmake --build $(BUILD) -j $(JOBS) --target octbench
 	bash scripts/demo.sh $(BUILD)
 
 test: build

@@ -70,3 +70,20 @@ TEST_CASE("report.html in a real browser: every chart inside its card, tables pr
   CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 3 charts, 2 tables"));
   CHECK(fs::file_size(d / "report.png") > 10000);
 }
+
+TEST_CASE("provenance names the kernels' instruction sets: CPU flags and oneDNN's ISA", "[cli]") {
+  auto d = octb_test::scratch_dir("user-provenance");
+  auto r = octb_test::octbench("list --json");
+  REQUIRE(r.rc == 0);
+  const auto data = octb_test::small_dataset("b32-user", 24, "16,4,4");
+  r = octb_test::octbench("--threads 2 train --dataset " + data + " --out " + (d / "t").string() +
+                          " --method zhang_woern --method-param reference=scan");
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto m = nlohmann::json::parse(octb_test::read_file(d / "t" / "metrics.json"));
+  const auto& p = m["provenance"];
+  REQUIRE(p["cpu_flags"].is_array());
+  CHECK(p["cpu_flags"].size() > 0);  // every x86-64 CPU that runs LibTorch has sse4_2 at least
+  CHECK(p["onednn_isa"].is_string());
+  CHECK(p["onednn_isa"] != "");
+}

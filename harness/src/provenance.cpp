@@ -1,10 +1,13 @@
 #include "octbench/provenance.h"
 
+#include <dlfcn.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include <Eigen/Core>
@@ -44,6 +47,46 @@ static std::string cpu_model() {
   return "unknown";
 }
 
+// The instruction-set extensions that decide which kernels LibTorch and
+// oneDNN run (and so the last digits of every result).
+static std::vector<std::string> cpu_flags() {
+  static const char* wanted[] = {"sse4_2",      "avx",         "avx2",        "fma",      "f16c",
+                                 "avx512f",     "avx512bw",    "avx512vl",    "avx512dq", "avx512_vnni",
+                                 "avx512_bf16", "avx_vnni",    "amx_tile",    "amx_bf16", "amx_int8"};
+  std::ifstream f("/proc/cpuinfo");
+  std::string line;
+  std::vector<std::string> out;
+  while (std::getline(f, line))
+    if (line.rfind("flags", 0) == 0) {
+      std::istringstream words(line.substr(line.find(':') + 1));
+      std::vector<std::string> have;
+      for (std::string w; words >> w;) have.push_back(w);
+      for (const char* x : wanted)
+        if (std::find(have.begin(), have.end(), x) != have.end()) out.emplace_back(x);
+      break;
+    }
+  return out;
+}
+
+// oneDNN's choice of kernels (dnnl_get_effective_cpu_isa), looked up at run
+// time: a LibTorch without a shared oneDNN reports "unknown".
+static std::string onednn_isa() {
+  using Fn = int (*)();
+  auto fn = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "dnnl_get_effective_cpu_isa"));
+  if (!fn) return "unknown";
+  switch (fn()) {
+    case 0x1: return "sse41";
+    case 0x3: return "avx";
+    case 0x7: return "avx2";
+    case 0x407: return "avx2_vnni";
+    case 0x27: return "avx512_core";
+    case 0x67: return "avx512_core_vnni";
+    case 0xe7: return "avx512_core_bf16";
+    case 0x3e7: return "avx512_core_amx";
+    default: return fmt::format("0x{:x}", fn());
+  }
+}
+
 nlohmann::json provenance(int threads, uint64_t seed, const std::string& device) {
   char host[256] = {0};
   gethostname(host, sizeof host - 1);
@@ -63,6 +106,8 @@ nlohmann::json provenance(int threads, uint64_t seed, const std::string& device)
           {"build_type", OCTB_BUILD_TYPE},
           {"host", host},
           {"cpu", cpu_model()},
+          {"cpu_flags", cpu_flags()},
+          {"onednn_isa", onednn_isa()},
           {"cpu_count", std::thread::hardware_concurrency()},
           {"threads", threads},
           {"seed", seed},
