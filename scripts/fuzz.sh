@@ -56,9 +56,17 @@ run() {
   for t in "${targets[@]}"; do
     local dir log; dir=$(corpus "$t"); log="$B/fuzz/$t.log"
     local t0=$SECONDS rc=0
-    "$B/fuzz/${t}_fuzzer" -max_total_time="$secs" -runs="${FUZZ_RUNS:--1}" -rss_limit_mb=3072 -malloc_limit_mb=1536 -timeout=30 \
-      -print_final_stats=1 -artifact_prefix="$B/fuzz/$t-" "$dir" >"$log" 2>&1 || rc=$?
-    local execs; execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
+    # FUZZ_FORK=1: keep going past crashes (each is saved as an artifact), to
+    # survey a library's own defects over a long run; counted below.
+    local fork=(); [ -n "${FUZZ_FORK:-}" ] && fork=(-fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1)
+    "$B/fuzz/${t}_fuzzer" "${fork[@]}" -max_total_time="$secs" -runs="${FUZZ_RUNS:--1}" -rss_limit_mb=3072 \
+      -malloc_limit_mb=1536 -timeout=30 -print_final_stats=1 -artifact_prefix="$B/fuzz/$t-" "$dir" >"$log" 2>&1 || rc=$?
+    local execs; execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' ||
+                         grep -o '^#[0-9]*' "$log" | tail -1 | tr -d '#' || echo 0)
+    if [ -n "${FUZZ_FORK:-}" ]; then
+      echo "fuzz $t: $execs executions in $((SECONDS - t0)) s (fork mode), $(ls "$B/fuzz/" | grep -c "^$t-crash-") crashing, $(ls "$B/fuzz/" | grep -c "^$t-timeout-") hanging inputs saved"
+      continue
+    fi
     if [ $rc -ne 0 ]; then
       failed=1
       echo "fuzz $t: FAILED (rc $rc) after $((SECONDS - t0)) s; see $log and $B/fuzz/$t-*"

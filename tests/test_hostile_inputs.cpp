@@ -577,3 +577,17 @@ TEST_CASE("OCTBENCH_PLUGIN_PATH refuses relative entries and world-writable fold
   r = octb_test::run("OCTBENCH_PLUGIN_PATH=" + (d / "open").string() + " " + OCTB_BINARY + " list");
   CHECK(r.rc == 0);
 }
+
+TEST_CASE("a file that crashes libhdf5 is refused: the check runs in a child process", "[security]") {
+  auto d = octb_test::scratch_dir("hostile-h5-crash");
+  const auto good = hostile_h5(d / "x.h5", VolumeStorage::plain);
+  REQUIRE(open_error(good).empty());
+  auto r = octb_test::run("OCTB_FAULT_INJECT=hdf5-crash " + std::string(OCTB_BINARY) + " show " + good + " --out " +
+                          (d / "x.png").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("x.h5': the file crashed the HDF5 library while its structure was checked") &&
+                           Catch::Contains("Segmentation fault"));
+  CHECK_FALSE(fs::exists(d / "x.png"));
+  r = octbench("show " + good + " --out " + (d / "x.png").string());
+  CHECK(r.rc == 0);
+}

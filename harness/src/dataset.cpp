@@ -2,9 +2,12 @@
 
 #include <hdf5.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 #include <zlib.h>
 
+#include <cerrno>
+#include <csignal>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -29,6 +32,21 @@ std::recursive_mutex& h5_mutex() {
   static std::recursive_mutex m;
   return m;
 }
+
+// In the preflight child (one thread, forked while the parent held the
+// mutex) the mutex is never taken: its owner does not exist there.
+bool in_preflight_child = false;
+
+struct H5Lock {
+  H5Lock() {
+    if (!in_preflight_child) h5_mutex().lock();
+  }
+  ~H5Lock() {
+    if (!in_preflight_child) h5_mutex().unlock();
+  }
+  H5Lock(const H5Lock&) = delete;
+  H5Lock& operator=(const H5Lock&) = delete;
+};
 
 // HDF5 closes every open file again at exit; a file whose close failed (a
 // full disk) crashes that teardown (H5F__close_cb, HDF5 1.10.8). octbench
@@ -276,8 +294,64 @@ struct VolumeSlab {
 
 // ---- reader ------------------------------------------------------------------
 
+namespace {
+// (see Dataset::preflight_in_child)
+// libhdf5 parses a file's superblock, object headers and heaps before octbench
+// can check anything, and on malformed files it can crash there (the h5
+// fuzzer found a heap-use-after-free under H5Aexists). So a file is first
+// opened and checked in a forked child: when the child dies of a signal or
+// hangs, the file is refused and this process never hands it to the library.
+// (Crash isolation, not memory safety: damage that does not crash the child
+// is not seen.)
+}  // namespace
+
+void Dataset::preflight_in_child(const std::string& path) {
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) return;  // no process to spare: check in this one, as before
+  if (pid == 0) {
+    in_preflight_child = true;
+    ::alarm(60);
+    // fault injection for the tests: the library crashing on this file
+    if (const char* f = std::getenv("OCTB_FAULT_INJECT"); f && std::string(f) == "hdf5-crash") ::raise(SIGSEGV);
+    int rc = 0;
+    try {
+      Dataset::open_impl(path);
+    } catch (const InputError&) {
+      rc = 3;  // the parent reports it, with the same message
+    } catch (...) {
+      rc = 4;
+    }
+    ::_exit(rc);
+  }
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFSIGNALED(status))
+    fail(path, fmt::format("the file crashed the HDF5 library while its structure was checked ({}{}): it is malformed; "
+                           "refused (re-create it with `octbench import` or `octbench simulate`)",
+                           WTERMSIG(status) == SIGALRM ? "no answer in 60 s" : strsignal(WTERMSIG(status)),
+                           WTERMSIG(status) == SIGALRM ? "" : ", in a separate process"));
+}
+
 std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  {
+    // no other thread is inside HDF5 while the child is forked
+    H5Lock lock;
+    std::error_code ec;
+    if (!std::filesystem::exists(path, ec)) fail(path, "no such file");
+    if (!std::filesystem::is_regular_file(path, ec)) fail(path, "not a regular file");
+    preflight_in_child(path);
+    return open_impl(path);
+  }
+}
+
+std::shared_ptr<Dataset> Dataset::open_unchecked(const std::string& path) {
+  H5Lock lock;
+  return open_impl(path);
+}
+
+std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
   quiet_hdf5();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) fail(path, "no such file");
@@ -454,7 +528,7 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
 }
 
 Dataset::~Dataset() {
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   if (volumes_ >= 0) H5Dclose(volumes_);
   if (file_ >= 0) H5Fclose(file_);
 }
@@ -473,7 +547,7 @@ torch::Tensor Dataset::volume(int64_t index) const {
   auto out = torch::empty({meta_.shape[0], meta_.shape[1], meta_.shape[2]}, torch::kUInt8);
   uint8_t* dst = out.data_ptr<uint8_t>();
   const size_t raw = static_cast<size_t>(meta_.shape[0] * meta_.shape[1] * meta_.shape[2]);
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   if (direct_chunks_) {
     // The chunk is read as stored and decoded here, so that its inflated size
     // is bounded by the volume's (HDF5's own deflate filter grows its buffer
@@ -536,7 +610,7 @@ DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta&
   if (count <= 0) throw InputError(fmt::format("dataset '{}': count must be positive", path_));
   for (auto s : meta.shape)
     if (s <= 0) throw InputError(fmt::format("dataset '{}': volume shape must be positive", path_));
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   quiet_hdf5();
   auto parent = std::filesystem::path(path_).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent);
@@ -574,14 +648,14 @@ bool DatasetWriter::close() {
 }
 
 DatasetWriter::~DatasetWriter() {
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   close();
   out_.reset();  // removes the partial file unless committed
 }
 
 void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
   if (index < 0 || index >= n_) throw Error(fmt::format("dataset writer: index {} out of range", index));
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   VolumeSlab slab(volumes_, index, meta_.shape);
   if (H5Dwrite(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, data) < 0)
     throw Error(fmt::format("dataset '{}': writing volume {} failed (disk full?)", path_, index));
@@ -593,7 +667,7 @@ void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
 void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
   if (poses.rows() != n_ || poses.cols() != 6) throw Error("dataset writer: poses must be [N, 6]");
   Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> rows = poses;
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   hsize_t dims[2] = {static_cast<hsize_t>(n_), 6};
   H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
   H5Handle d(H5Dcreate2(file_, "poses", H5T_IEEE_F64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
@@ -601,7 +675,7 @@ void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
 }
 
 void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t>& idx) {
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   hsize_t dims[1] = {idx.size()};
   H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
   std::string link = "splits/" + name;
@@ -612,7 +686,7 @@ void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t
 
 void DatasetWriter::set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& present) {
   Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m = present;
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   hsize_t dims[2] = {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())};
   H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
   H5Handle d(H5Dcreate2(file_, "objects", H5T_STD_U8LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
@@ -624,7 +698,7 @@ void DatasetWriter::set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eig
 void DatasetWriter::commit() {
   for (size_t i = 0; i < written_.size(); ++i)
     if (!written_[i]) throw Error(fmt::format("dataset '{}': volume {} was never written", path_, i));
-  std::lock_guard<std::recursive_mutex> lock(h5_mutex());
+  H5Lock lock;
   {
     hsize_t dims[1] = {static_cast<hsize_t>(n_)};
     H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);

@@ -49,6 +49,9 @@ struct DatasetMeta {
 class Dataset {
  public:
   static std::shared_ptr<Dataset> open(const std::string& path);
+  /// open() without the crash-isolating check in a child process (see
+  /// docs/security.md); for callers that already checked the file.
+  static std::shared_ptr<Dataset> open_unchecked(const std::string& path);
   ~Dataset();
 
   const std::string& path() const { return path_; }
@@ -65,6 +68,8 @@ class Dataset {
 
  private:
   Dataset() = default;
+  static std::shared_ptr<Dataset> open_impl(const std::string& path);
+  static void preflight_in_child(const std::string& path);
   std::string path_;
   int64_t n_ = 0;
   DatasetMeta meta_;
