@@ -29,7 +29,7 @@ namespace {
 
 // ---- hand-made HDF5 datasets -------------------------------------------------
 
-enum class VolumeStorage { plain, external, virtual_map, external_link, never_written, nbit_filter, huge_volume };
+enum class VolumeStorage { plain, external, virtual_map, external_link, never_written, nbit_filter, huge_volume, compact };
 
 void put_attr_string(hid_t obj, const char* name, const std::string& v, bool variable = false) {
   hid_t t = H5Tcopy(H5T_C_S1);
@@ -78,6 +78,7 @@ std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& 
     std::ofstream(outside, std::ios::binary) << std::string(data.size(), 'S');  // "someone else's file"
   }
   if (how == VolumeStorage::external) H5Pset_external(dcpl, outside.c_str(), 0, H5F_UNLIMITED);
+  if (how == VolumeStorage::compact) H5Pset_layout(dcpl, H5D_COMPACT);
   if (how == VolumeStorage::never_written || how == VolumeStorage::nbit_filter || how == VolumeStorage::huge_volume) {
     hsize_t chunk[4] = {1, dims[1], dims[2], dims[3]};
     H5Pset_chunk(dcpl, 4, chunk);
@@ -232,6 +233,11 @@ TEST_CASE("hostile HDF5: a virtual dataset and an external link are refused", "[
   auto d = octb_test::scratch_dir("hostile-h5-virtual");
   CHECK_THAT(open_error(hostile_h5(d / "v.h5", VolumeStorage::virtual_map)), Catch::Contains("virtual dataset"));
   CHECK_THAT(open_error(hostile_h5(d / "l.h5", VolumeStorage::external_link)), Catch::Contains("external link"));
+}
+
+TEST_CASE("hostile HDF5: the compact layout is refused (libhdf5 overflows on a damaged one)", "[security]") {
+  auto d = octb_test::scratch_dir("hostile-h5-compact");
+  CHECK_THAT(open_error(hostile_h5(d / "c.h5", VolumeStorage::compact)), Catch::Contains("'/volumes' uses the compact storage layout"));
 }
 
 TEST_CASE("hostile HDF5: filters other than the writer's are refused", "[security]") {
@@ -590,4 +596,21 @@ TEST_CASE("a file that crashes libhdf5 is refused: the check runs in a child pro
   CHECK_FALSE(fs::exists(d / "x.png"));
   r = octbench("show " + good + " --out " + (d / "x.png").string());
   CHECK(r.rc == 0);
+}
+
+// Under ASan each of these crashed libhdf5 1.10.8; here (no ASan) a memory error
+// may pass unseen, so the property is: no crash, and a refusal is exit 2.
+TEST_CASE("the inputs that crashed libhdf5 under the fuzzer do not crash octbench", "[security]") {
+  const fs::path dir = fs::path(OCTB_TEST_SOURCE_DIR) / "fuzz" / "corpus" / "h5-libhdf5-crashes";
+  auto d = octb_test::scratch_dir("hostile-h5-fuzz-crashes");
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    auto r = octbench("show " + e.path().string() + " --out " + (d / "x.png").string());
+    INFO(e.path().filename().string() << ": " << r.output);
+    CHECK((r.rc == 2 || r.rc == 0));
+    if (r.rc == 2) CHECK_THAT(r.output, Catch::Contains(e.path().filename().string()));
+    fs::remove(d / "x.png");
+    ++n;
+  }
+  CHECK(n >= 4);
 }

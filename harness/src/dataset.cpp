@@ -1,6 +1,7 @@
 #include "octbench/dataset.h"
 
 #include <hdf5.h>
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -187,7 +188,10 @@ Storage check_storage(hid_t ds, const std::string& name, const std::string& path
   if (st.layout == H5D_VIRTUAL)
     fail(path, fmt::format("'/{}' is a virtual dataset (its data maps onto other files): refused, octbench reads only "
                            "data stored in the dataset file itself", name));
-  if (st.layout != H5D_CONTIGUOUS && st.layout != H5D_CHUNKED && st.layout != H5D_COMPACT)
+  if (st.layout == H5D_COMPACT)  // data inside the object header: libhdf5 1.10.8 overflows its buffer on a damaged one
+    fail(path, fmt::format("'/{}' uses the compact storage layout: refused (octbench writes contiguous and chunked "
+                           "datasets only; re-create the file)", name));
+  if (st.layout != H5D_CONTIGUOUS && st.layout != H5D_CHUNKED)
     fail(path, fmt::format("'/{}' has an unknown storage layout", name));
   const int nf = H5Pget_nfilters(dcpl);
   if (nf < 0 || nf > 8) fail(path, fmt::format("'/{}': its filter pipeline cannot be read", name));
@@ -311,6 +315,9 @@ void Dataset::preflight_in_child(const std::string& path) {
   if (pid < 0) return;  // no process to spare: check in this one, as before
   if (pid == 0) {
     in_preflight_child = true;
+    // a crash must end the child by its signal, whatever handlers the process
+    // installed (a fuzzer's or a sanitizer's would turn it into an exit code)
+    for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT, SIGALRM}) ::signal(sig, SIG_DFL);
     ::alarm(60);
     // fault injection for the tests: the library crashing on this file
     if (const char* f = std::getenv("OCTB_FAULT_INJECT"); f && std::string(f) == "hdf5-crash") ::raise(SIGSEGV);
@@ -327,7 +334,12 @@ void Dataset::preflight_in_child(const std::string& path) {
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
-  if (WIFSIGNALED(status))
+  const bool crashed = WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) != 0 &&
+                                               WEXITSTATUS(status) != 3 && WEXITSTATUS(status) != 4);
+  if (crashed && !WIFSIGNALED(status))
+    fail(path, fmt::format("the file crashed the HDF5 library while its structure was checked (exit status {}, in a "
+                           "separate process): it is malformed; refused", WEXITSTATUS(status)));
+  if (crashed)
     fail(path, fmt::format("the file crashed the HDF5 library while its structure was checked ({}{}): it is malformed; "
                            "refused (re-create it with `octbench import` or `octbench simulate`)",
                            WTERMSIG(status) == SIGALRM ? "no answer in 60 s" : strsignal(WTERMSIG(status)),
@@ -413,9 +425,18 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
         fail(path, fmt::format("'/volumes' declares {} volumes but stores {}: the missing ones would read as zeros (the "
                                "file is incomplete; re-create it)", vd[0], nchunks));
       d->filters_.assign(st.filters.begin(), st.filters.end());
-      d->direct_chunks_ = !st.filters.empty();
+      d->direct_chunks_ = true;
     } else if (!st.filters.empty()) {
       fail(path, "'/volumes' has filters without chunks");
+    } else {
+      // contiguous: read by octbench from the offset libhdf5 reports, bounded by the
+      // file's size (libhdf5 1.10.8 overflowed a heap buffer reading a damaged one)
+      const haddr_t off = H5Dget_offset(d->volumes_);
+      const double need = bytes * static_cast<double>(vd[0]);
+      if (off == HADDR_UNDEF || ec || static_cast<double>(off) + need > static_cast<double>(file_bytes))
+        fail(path, fmt::format("'/volumes' is stored contiguously at offset {} with {:.0f} bytes, beyond the file's {} "
+                               "bytes (truncated or corrupted)",
+                               off == HADDR_UNDEF ? std::string("none") : std::to_string(off), need, file_bytes));
     }
     const hsize_t stored = H5Dget_storage_size(d->volumes_);
     if (!ec && stored > file_bytes)
@@ -589,9 +610,20 @@ torch::Tensor Dataset::volume(int64_t index) const {
     if (buf.size() != raw) fail(path_, fmt::format("volume {} decodes to {} bytes, not {}", index, buf.size(), raw));
     std::memcpy(dst, buf.data(), raw);
   } else {
-    VolumeSlab slab(volumes_, index, meta_.shape);
-    if (H5Dread(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, dst) < 0)
-      fail(path_, fmt::format("volume {} cannot be read: its chunk is truncated or fails its checksum", index));
+    // contiguous (checked against the file's size at open): read here with pread
+    const haddr_t base = H5Dget_offset(volumes_);
+    if (base == HADDR_UNDEF) fail(path_, fmt::format("volume {} has no storage", index));
+    const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) fail(path_, fmt::format("cannot be read again ({})", std::strerror(errno)));
+    size_t got = 0;
+    const off_t at = static_cast<off_t>(base + static_cast<haddr_t>(index) * raw);
+    while (got < raw) {
+      const ssize_t r = ::pread(fd, dst + got, raw - got, at + static_cast<off_t>(got));
+      if (r <= 0) break;
+      got += static_cast<size_t>(r);
+    }
+    ::close(fd);
+    if (got != raw) fail(path_, fmt::format("volume {} is truncated", index));
   }
   if (!crc_.empty()) {
     const uint32_t c = static_cast<uint32_t>(crc32(crc32(0L, Z_NULL, 0), dst, static_cast<uInt>(raw)));
