@@ -70,7 +70,8 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
     for (int k = 0; k < 4; ++k) {
       std::ifstream in(base + "/" + kFiles[k], std::ios::binary);
       std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-      std::ofstream(std::string(seeds) + "/" + kFiles[k], std::ios::binary) << static_cast<char>(k) << bytes;
+      std::ofstream(std::string(seeds) + "/" + kFiles[k], std::ios::binary)
+          << static_cast<char>(k) << bytes;
     }
   }
   return 0;
@@ -79,7 +80,9 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* input, size_t size) {
   if (size < 1) return 0;
   const int which = input[0] % 4;
-  for (int k = 0; k < 4; ++k) fs::copy_file(base + "/" + kFiles[k], work + "/model/" + kFiles[k], fs::copy_options::overwrite_existing);
+  for (int k = 0; k < 4; ++k)
+    fs::copy_file(base + "/" + kFiles[k], work + "/model/" + kFiles[k],
+                  fs::copy_options::overwrite_existing);
   {
     std::ofstream out(work + "/model/" + kFiles[which], std::ios::binary | std::ios::trunc);
     out.write(reinterpret_cast<const char*>(input + 1), static_cast<std::streamsize>(size - 1));

@@ -16,7 +16,9 @@ namespace octb {
 void write_file_atomic(const std::string& path, std::string_view bytes);
 
 /// The same for text.
-inline void write_text_atomic(const std::string& path, const std::string& text) { write_file_atomic(path, text); }
+inline void write_text_atomic(const std::string& path, const std::string& text) {
+  write_file_atomic(path, text);
+}
 
 /// For writers that need a file name of their own (HDF5, libpng): write to
 /// tmp_path(), then commit(). Destroyed without commit(), the partial file is

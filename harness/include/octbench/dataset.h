@@ -7,16 +7,16 @@
 // Root attributes: schema_version, spacing_mm [3] (z, y, x), fov_mm [3],
 // marker, source (JSON), created, octbench_version.
 #pragma once
+#include <torch/torch.h>
+
+#include <Eigen/Dense>
 #include <array>
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <Eigen/Dense>
-#include <nlohmann/json.hpp>
-#include <torch/torch.h>
 
 namespace octb {
 
@@ -35,11 +35,11 @@ struct DatasetMeta {
   std::array<int64_t, 3> shape{0, 0, 0};      // Z, Y, X
   std::array<double, 3> spacing_mm{0, 0, 0};  // z, y, x
   std::array<double, 3> fov_mm{0, 0, 0};
-  std::string marker;                         // "A", "B", "needle", ...
+  std::string marker;                                // "A", "B", "needle", ...
   nlohmann::json source = nlohmann::json::object();  // simulator parameters or import provenance
   std::string created;
   std::string octbench_version;
-  std::vector<std::string> object_names;      // occlusion sets
+  std::vector<std::string> object_names;  // occlusion sets
 };
 
 /// A validated, read-only dataset. Opening checks everything that can be
@@ -77,9 +77,9 @@ class Dataset {
   std::map<std::string, std::vector<int64_t>> splits_;
   Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic> objects_;
   int64_t file_ = -1, volumes_ = -1;
-  std::vector<int> filters_;      // /volumes' filter pipeline, in write order
-  bool direct_chunks_ = false;    // decode chunks here (bounded, both checksums)
-  std::vector<uint32_t> crc_;     // per-volume CRC-32 (schema 2)
+  std::vector<int> filters_;    // /volumes' filter pipeline, in write order
+  bool direct_chunks_ = false;  // decode chunks here (bounded, both checksums)
+  std::vector<uint32_t> crc_;   // per-volume CRC-32 (schema 2)
 };
 
 /// Writes a dataset to `<path>.partial-<pid>` and renames it to `path` on

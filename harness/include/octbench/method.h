@@ -1,14 +1,14 @@
 // Method plugins: a trainable pose predictor (a CNN built from an
 // architecture and a representation, or a classical baseline).
 #pragma once
-#include <functional>
-#include <memory>
-#include <string>
-#include <vector>
+#include <torch/torch.h>
 
 #include <Eigen/Dense>
-#include <torch/torch.h>
+#include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
 
 #include "octbench/registry.h"
 #include "octbench/trainer.h"
@@ -56,11 +56,13 @@ class Method {
   /// (the representation, mean-subtracted), with guided backpropagation when
   /// `guided`. Returns {input, saliency}, both shaped like the input. Methods
   /// without a differentiable input throw InputError.
-  virtual std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& data, int64_t index, int64_t network, bool guided);
+  virtual std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& data, int64_t index,
+                                                           int64_t network, bool guided);
 };
 
 /// Creates a registered method from user-given parameters (validated).
-std::unique_ptr<Method> make_method(const std::string& name, const std::map<std::string, ParamValue>& given = {});
+std::unique_ptr<Method> make_method(const std::string& name,
+                                    const std::map<std::string, ParamValue>& given = {});
 
 /// Loads the fitted method of a run folder (RUN/model/method.json and what it
 /// names), as written by `octbench train` or a suite cell. Bad input: InputError.
@@ -74,13 +76,15 @@ Registry<MethodEntry>& methods();
 
 }  // namespace octb
 
-#define OCTB_REGISTER_METHOD(Type, key)                                              \
+#define OCTB_REGISTER_METHOD(Type, key)                                                      \
   static const bool OCTB_UNIQUE(octb_method_registered_) = ::octb::methods().add_static([] { \
-    ::octb::MethodEntry e;                                                           \
-    e.name = key;                                                                    \
-    e.help = Type::help();                                                           \
-    e.params = Type::params();                                                       \
-    e.create = [](const ::octb::Params& p) { return std::unique_ptr<::octb::Method>(new Type(p)); }; \
-    e.origin = OCTB_BUILTIN_ORIGIN;                                                  \
-    return e;                                                                        \
+    ::octb::MethodEntry e;                                                                   \
+    e.name = key;                                                                            \
+    e.help = Type::help();                                                                   \
+    e.params = Type::params();                                                               \
+    e.create = [](const ::octb::Params& p) {                                                 \
+      return std::unique_ptr<::octb::Method>(new Type(p));                                   \
+    };                                                                                       \
+    e.origin = OCTB_BUILTIN_ORIGIN;                                                          \
+    return e;                                                                                \
   }())

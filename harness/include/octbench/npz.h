@@ -18,10 +18,10 @@ constexpr size_t kMaxNpyHeaderBytes = 64 * 1024;
 constexpr int64_t kMaxNpyArrayBytes = int64_t{512} << 20;
 
 struct NpyArray {
-  std::string descr;            // e.g. "|u1", "<f8"
+  std::string descr;  // e.g. "|u1", "<f8"
   std::vector<int64_t> shape;
-  bool fortran_order = false;   // column-major (the needle data set is stored so)
-  std::vector<uint8_t> bytes;   // in the file's order
+  bool fortran_order = false;  // column-major (the needle data set is stored so)
+  std::vector<uint8_t> bytes;  // in the file's order
   int64_t count() const;
 };
 
@@ -34,10 +34,12 @@ size_t parse_npy_header(const uint8_t* data, size_t avail, NpyArray& out, const 
 NpyArray parse_npy(const std::vector<uint8_t>& buf, const std::string& what);
 
 /// Reads the named arrays ("data" reads "data.npy") from an .npz file.
-std::map<std::string, NpyArray> read_npz(const std::string& path, const std::vector<std::string>& names);
+std::map<std::string, NpyArray> read_npz(const std::string& path,
+                                         const std::vector<std::string>& names);
 
 /// The same for an archive in memory (`name` is used in messages).
-std::map<std::string, NpyArray> read_npz_buffer(const void* data, size_t size, const std::string& name,
+std::map<std::string, NpyArray> read_npz_buffer(const void* data, size_t size,
+                                                const std::string& name,
                                                 const std::vector<std::string>& names);
 
 }  // namespace octb

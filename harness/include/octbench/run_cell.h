@@ -1,11 +1,10 @@
 // One train-and-evaluate job: what `octbench train` runs, and what the suite
 // runner runs for each cell.
 #pragma once
-#include <map>
-#include <string>
-
 #include <Eigen/Dense>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "octbench/param.h"
 #include "octbench/trainer.h"
@@ -13,7 +12,8 @@
 namespace octb {
 
 struct CellRequest {
-  CellRequest(std::string dataset, std::string out_dir) : dataset(std::move(dataset)), out_dir(std::move(out_dir)) {}
+  CellRequest(std::string dataset, std::string out_dir)
+      : dataset(std::move(dataset)), out_dir(std::move(out_dir)) {}
   std::string dataset, out_dir;
   std::string method = "cnn";
   std::map<std::string, ParamValue> method_params;

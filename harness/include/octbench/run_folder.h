@@ -7,9 +7,8 @@
 // another suite or scale, throws InputError naming both and the fix; nothing
 // in the folder is touched then.
 #pragma once
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace octb {
 

@@ -17,6 +17,7 @@ const char* identifier_rule();
 
 /// base / rel, lexically normalised; throws InputError("<what> '<rel>' ...")
 /// when rel is absolute, empty, or the result is not inside base.
-std::filesystem::path join_inside(const std::filesystem::path& base, const std::string& rel, const std::string& what);
+std::filesystem::path join_inside(const std::filesystem::path& base, const std::string& rel,
+                                  const std::string& what);
 
 }  // namespace octb
