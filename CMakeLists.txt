@@ -51,13 +51,25 @@ add_custom_target(octb_git_sha ALL
   BYPRODUCTS ${OCTB_GENERATED}/octbench/git_sha.h)
 configure_file(cmake/version.h.in ${OCTB_GENERATED}/octbench/version.h @ONLY)
 
-# The core: one shared library holding the harness and every built-in plugin.
-# Built-in sources are compiled straight into it (no static archive), so no
-# static registrar can be dropped by the linker; tests/test_registry.cpp
-# checks that every built-in is listed.
+# Three layers, each a target (docs/architecture.md); the direction is checked
+# by the build (scripts/check-layering.sh, run below and in CI):
+#   core     octbench_core (liboctbench.so): registries, parameters, datasets,
+#            poses, training, evaluation, suites, runs, reporting. It knows no
+#            plugin. harness/include/octbench is its public, installed API.
+#   plugins  one OBJECT library per folder under plugins/ (octb_add_plugin in
+#            plugins/CMakeLists.txt), each linking octbench::core only; together
+#            they are liboctbench_builtins.so. An external plugin links core only.
+#   cli      the octbench executable (harness/cli): one file per command.
+set(OCTB_WARNINGS -Wall -Wextra -Wno-unused-parameter)
+option(OCTB_WERROR "Treat warnings in octbench's own code as errors (CI)" OFF)
+if(OCTB_WERROR)
+  list(APPEND OCTB_WARNINGS -Werror)
+endif()
+
 add_library(octbench_core SHARED)
+add_library(octbench::core ALIAS octbench_core)
 add_dependencies(octbench_core octb_git_sha)
-set_target_properties(octbench_core PROPERTIES OUTPUT_NAME octbench)
+set_target_properties(octbench_core PROPERTIES OUTPUT_NAME octbench EXPORT_NAME core)
 target_include_directories(octbench_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/harness/include>
   $<BUILD_INTERFACE:${OCTB_GENERATED}>
@@ -66,18 +78,33 @@ target_link_libraries(octbench_core
   PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen OpenMP::OpenMP_CXX fmt::fmt nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE ${HDF5_C_LIBRARIES} tomlplusplus::tomlplusplus PkgConfig::LIBZIP PNG::PNG ZLIB::ZLIB ${CMAKE_DL_LIBS})
 target_include_directories(octbench_core PRIVATE ${HDF5_C_INCLUDE_DIRS})
-target_compile_options(octbench_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
+target_compile_options(octbench_core PRIVATE ${OCTB_WARNINGS})
 if(OCTB_USE_PCH)
   target_precompile_headers(octbench_core PRIVATE <torch/torch.h>)
 endif()
+add_subdirectory(harness/core)
 
-add_subdirectory(harness)
+# The built-in plugins.
+add_library(octbench_builtins SHARED)
+set_target_properties(octbench_builtins PROPERTIES OUTPUT_NAME octbench_builtins)
+target_link_libraries(octbench_builtins PRIVATE octbench::core)
 add_subdirectory(plugins)
-add_subdirectory(representations)
-add_subdirectory(metrics)
 
-add_executable(octbench harness/cli/main.cpp)
-target_link_libraries(octbench PRIVATE octbench_core CLI11::CLI11)
+# The layering check: core and cli include no plugin header, a plugin includes
+# only the core's headers and its own. Part of every build.
+add_custom_target(check_layering ALL
+  COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR}
+  COMMENT "Checking the core / plugins / cli layering"
+  VERBATIM)
+add_dependencies(octbench_core check_layering)
+
+# The command line. --no-as-needed: nothing in main() names a built-in, yet
+# their registrars must run.
+add_executable(octbench)
+add_subdirectory(harness/cli)
+target_link_libraries(octbench PRIVATE octbench::core octbench_builtins CLI11::CLI11)
+target_link_options(octbench PRIVATE LINKER:--no-as-needed)
+target_compile_options(octbench PRIVATE ${OCTB_WARNINGS})
 set_target_properties(octbench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 # `octbench bench` finds the PyTorch reference next to its executable.
 configure_file(bench/reference_inception3d.py ${CMAKE_BINARY_DIR}/reference_inception3d.py COPYONLY)
@@ -86,7 +113,9 @@ install(FILES bench/reference_inception3d.py DESTINATION bin)
 # Export for out-of-tree plugins: find_package(octbench) against this build
 # tree (octbench_DIR=build) or an install prefix.
 install(TARGETS octbench_core EXPORT octbenchTargets LIBRARY DESTINATION lib)
+install(TARGETS octbench_builtins LIBRARY DESTINATION lib)
 install(TARGETS octbench RUNTIME DESTINATION bin)
+# Only the core's headers: a plugin's own headers stay beside its sources.
 install(DIRECTORY harness/include/octbench DESTINATION include)
 install(DIRECTORY ${OCTB_GENERATED}/octbench DESTINATION include)
 install(EXPORT octbenchTargets NAMESPACE octbench:: DESTINATION lib/cmake/octbench)

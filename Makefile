@@ -3,7 +3,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build demo test bench fuzz sanitize clean
+.PHONY: all deps configure build demo test bench fuzz sanitize format-check tidy clean
 FUZZ_SECONDS ?= 60
 
 all: build
@@ -38,6 +38,16 @@ fuzz: deps
 sanitize: deps
 	bash scripts/fuzz.sh build
 	bash scripts/fuzz.sh tests
+
+# Every C++ file clang-format clean, and the core / plugins / cli layering (docs/architecture.md).
+format-check:
+	bash scripts/check-format.sh
+	bash scripts/check-layering.sh .
+
+# clang-tidy with the repo's .clang-tidy over the project's own sources (slow).
+tidy: configure
+	cmake -S . -B $(BUILD) -DCMAKE_EXPORT_COMPILE_COMMANDS=ON >/dev/null
+	git ls-files 'harness/*.cpp' 'plugins/*.cpp' | grep -v examples | xargs -P $(JOBS) -n 4 clang-tidy -p $(BUILD) --quiet
 
 clean:
 	rm -rf $(BUILD) build-fuzz

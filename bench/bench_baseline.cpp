@@ -11,7 +11,7 @@
 
 #include "octbench/dataset.h"
 #include "octbench/method.h"
-#include "octbench/simulator.h"
+#include "plugins/datasets/simulator/simulator.h"
 
 using namespace octb;
 

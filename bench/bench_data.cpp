@@ -8,7 +8,7 @@
 
 #include "octbench/dataset.h"
 #include "octbench/representation.h"
-#include "octbench/simulator.h"
+#include "plugins/datasets/simulator/simulator.h"
 
 using namespace octb;
 
@@ -28,7 +28,10 @@ static void BM_Simulate(benchmark::State& state) {
   state.SetLabel(std::string(o.marker) + (o.occlusion ? "+occlusion" : "") + ", threads " +
                  std::to_string(state.range(1)));
 }
-BENCHMARK(BM_Simulate)->ArgsProduct({{0, 1, 2}, {1, 2}})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Simulate)
+    ->ArgsProduct({{0, 1, 2}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 static void BM_Representation(benchmark::State& state, const char* name) {
   auto r = make_representation(name);
@@ -44,7 +47,8 @@ BENCHMARK_CAPTURE(BM_Representation, md, "md")->Unit(benchmark::kMicrosecond);
 
 // Reading one 64^3 volume (chunk decompression and checksum) from a dataset file.
 static void BM_DatasetRead(benchmark::State& state) {
-  const std::string path = (std::filesystem::temp_directory_path() / "octbench_bench_read.h5").string();
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "octbench_bench_read.h5").string();
   if (!std::filesystem::exists(path)) {
     SimulatorOptions o("B");
     simulate_dataset(o, 16, {16, 0, 0}, path);

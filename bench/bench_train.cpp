@@ -2,14 +2,14 @@
 // (batch 15, 1x16x64x64) and at a CPU-sized preset (size 32, width 0.5).
 // items/s = training samples/s.
 #include <benchmark/benchmark.h>
+#include <fmt/format.h>
 
 #include <cstdlib>
 #include <thread>
 
-#include <fmt/format.h>
-
 #include "octbench/architecture.h"
 #include "octbench/frozen_network.h"
+#include "octbench/trainer.h"
 
 using namespace octb;
 
@@ -31,16 +31,18 @@ static void BM_TrainStep(benchmark::State& state) {
   torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-4));
   auto x = torch::rand({batch, 1, size / 4, size, size}), y = torch::rand({batch, 3});
   for (auto _ : state) {
-    opt.zero_grad();
-    auto loss = torch::mse_loss(net->forward(x), y);
-    loss.backward();
-    opt.step();
+    training_step(*net, opt, x, y, /*bf16=*/false);
   }
   state.SetItemsProcessed(state.iterations() * batch);
-  state.SetLabel(fmt::format("inception width {} at {}x{}x{}, batch 15, {} threads", width, size, size, size / 4,
-                             at::get_num_threads()));
+  state.SetLabel(fmt::format("inception width {} at {}x{}x{}, batch 15, {} threads", width, size,
+                             size, size / 4, at::get_num_threads()));
 }
-BENCHMARK(BM_TrainStep)->Args({64, 100})->Args({32, 50})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(5);
+BENCHMARK(BM_TrainStep)
+    ->Args({64, 100})
+    ->Args({32, 50})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(5);
 
 static void BM_InferOne(benchmark::State& state) {
   set_threads();
@@ -65,6 +67,7 @@ static void BM_InferOneFrozen(benchmark::State& state) {
   auto x = torch::rand({1, 1, 16, 64, 64});
   for (auto _ : state) benchmark::DoNotOptimize(frozen.forward(x));
   state.SetItemsProcessed(state.iterations());
-  state.SetLabel(fmt::format("inception frozen, 1x16x64x64, batch 1, {} threads", at::get_num_threads()));
+  state.SetLabel(
+      fmt::format("inception frozen, 1x16x64x64, batch 1, {} threads", at::get_num_threads()));
 }
 BENCHMARK(BM_InferOneFrozen)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3);

@@ -3,7 +3,8 @@
 # -fsanitize=fuzzer-no-link plus ASan and UBSan) and -fsanitize=fuzzer.
 foreach(target npz h5 suite model)
   add_executable(${target}_fuzzer ${target}_fuzzer.cpp)
-  target_link_libraries(${target}_fuzzer PRIVATE octbench_core)
+  target_link_libraries(${target}_fuzzer PRIVATE octbench::core octbench_builtins)
+  target_link_options(${target}_fuzzer PRIVATE LINKER:--no-as-needed)
   target_link_options(${target}_fuzzer PRIVATE -fsanitize=fuzzer)
   set_target_properties(${target}_fuzzer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz)
 endforeach()

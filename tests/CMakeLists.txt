@@ -20,7 +20,9 @@ add_executable(octbench_tests
   test_hostile_inputs.cpp
   test_user_facing.cpp
 )
-target_link_libraries(octbench_tests PRIVATE octbench_core Catch2::Catch2)
+# The tests see the core, the built-ins and the built-ins' own headers.
+target_link_libraries(octbench_tests PRIVATE octbench::core octbench_builtins octb_plugin_headers Catch2::Catch2)
+target_link_options(octbench_tests PRIVATE LINKER:--no-as-needed)
 target_compile_definitions(octbench_tests PRIVATE
   OCTB_BINARY="$<TARGET_FILE:octbench>"
   OCTB_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
@@ -61,6 +63,9 @@ add_test(NAME example_plugin_build
 set_tests_properties(example_plugin_build PROPERTIES FIXTURES_SETUP example_plugin TIMEOUT 900)
 add_test(NAME example_plugin_loads COMMAND octbench_tests "[example]")
 set_tests_properties(example_plugin_loads PROPERTIES FIXTURES_REQUIRED example_plugin TIMEOUT 900)
+
+# The layering check (also part of every build).
+add_test(NAME layering COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR})
 
 # The benchmark binary runs (a smoke run; the figures come from `make bench`).
 if(OCTB_BUILD_BENCH)

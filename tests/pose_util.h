@@ -1,8 +1,7 @@
 // Random hexapod poses for tests (t in mm, θ in degrees, the paper's ranges).
 #pragma once
-#include <random>
-
 #include <Eigen/Dense>
+#include <random>
 
 namespace octb_test {
 

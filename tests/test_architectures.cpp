@@ -13,9 +13,12 @@ TEST_CASE("published parameter counts (3D input, 3 outputs)", "[architectures]")
   CHECK(count_parameters(*make_network("resnet_a", kVol, 3)) == 8161907);
   CHECK(count_parameters(*make_network("resnet_b", kVol, 3)) == 3451507);
   CHECK(count_parameters(*make_network("resnext", kVol, 3)) == 3042931);
-  CHECK(count_parameters(*make_network("inception", kVol, 3, {{"link", std::string("residual")}})) == 3566851);
-  CHECK(count_parameters(*make_network("inception", kVol, 3, {{"link", std::string("concat")}})) == 3663059);
-  CHECK(count_parameters(*make_network("inception", kVol, 3, {{"link", std::string("none")}})) == 3522503);
+  CHECK(count_parameters(
+            *make_network("inception", kVol, 3, {{"link", std::string("residual")}})) == 3566851);
+  CHECK(count_parameters(*make_network("inception", kVol, 3, {{"link", std::string("concat")}})) ==
+        3663059);
+  CHECK(count_parameters(*make_network("inception", kVol, 3, {{"link", std::string("none")}})) ==
+        3522503);
 }
 
 TEST_CASE("parameter count does not depend on the input size", "[architectures]") {
@@ -72,11 +75,14 @@ TEST_CASE("every architecture trains forward and backward in every layout", "[ar
 
 TEST_CASE("an input size not divisible by 8 is refused with the shape", "[architectures]") {
   InputShape bad{Layout::Volume, 1, {12, 64, 64}};
-  CHECK_THROWS_WITH(make_network("inception", bad, 3),
-                    "architecture 'inception': input 1x12x64x64 (volume) must have spatial sizes divisible by 8");
-  CHECK_THROWS_WITH(make_network("inceptoin", kVol, 3), Catch::StartsWith("unknown architecture 'inceptoin' (registered: inception,"));
-  CHECK_THROWS_WITH(make_network("inception", kVol, 3, {{"link", std::string("resid")}}),
-                    "architecture 'inception': parameter 'link' = 'resid' is not one of: residual, concat, none");
+  CHECK_THROWS_WITH(
+      make_network("inception", bad, 3),
+      "architecture 'inception': input 1x12x64x64 (volume) must have spatial sizes divisible by 8");
+  CHECK_THROWS_WITH(make_network("inceptoin", kVol, 3),
+                    Catch::StartsWith("unknown architecture 'inceptoin' (registered: inception,"));
+  CHECK_THROWS_WITH(
+      make_network("inception", kVol, 3, {{"link", std::string("resid")}}),
+      "architecture 'inception': parameter 'link' = 'resid' is not one of: residual, concat, none");
 }
 
 TEST_CASE("FLOPs are counted from the convolutions actually run", "[architectures]") {

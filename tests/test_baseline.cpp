@@ -9,26 +9,26 @@
 
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
-#include "octbench/feature_registration.h"
-#include "octbench/marker_model.h"
 #include "octbench/method.h"
-#include "octbench/simulator.h"
+#include "plugins/datasets/simulator/simulator.h"
+#include "plugins/methods/zhang_woern/feature_registration.h"
+#include "plugins/methods/zhang_woern/marker_model.h"
 #include "pose_util.h"
 #include "test_util.h"
 
 using namespace octb;
-using octb_test::random_pose;
 using octb_test::octbench;
+using octb_test::random_pose;
 
 namespace {
-
 
 double angle_deg(const Eigen::Isometry3d& t) {
   return Eigen::AngleAxisd(t.linear()).angle() * 180 / M_PI;
 }
 
 std::string noise_free_dataset() {
-  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / ("test-data-schema" + std::to_string(octb::kDatasetSchemaVersion));
+  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) /
+             ("test-data-schema" + std::to_string(octb::kDatasetSchemaVersion));
   std::filesystem::create_directories(dir);
   auto path = dir / "noise-free-b64.h5";
   if (!std::filesystem::exists(path))
@@ -68,8 +68,7 @@ TEST_CASE("AX = XB recovers a known hexapod-to-OCT transform", "[baseline]") {
   REQUIRE_THROWS(solve_ax_xb({a[0], a[1]}, {b[0], b[1]}));
 }
 
-TEST_CASE("T = X H Y recovers the hexapod-to-OCT and marker-to-platform transforms",
-          "[baseline]") {
+TEST_CASE("T = X H Y recovers the hexapod-to-OCT and marker-to-platform transforms", "[baseline]") {
   std::mt19937 g(4);
   Eigen::Matrix<double, 6, 1> px, py;
   px << 5, 4.5, 2.3, 178, 3, -2;
@@ -158,7 +157,8 @@ TEST_CASE("the marker model fit recovers simulated poses from a rough start", "[
     REQUIRE(view.coverage.size() > view.outline.size());
     Eigen::Matrix<double, 6, 1> off;
     off << 0.25, -0.2, 0.05, 1.5, -1, 3;  // about 1.5 voxels and 3° off, as ICP leaves it
-    const ModelFitResult f = fit_marker_model(model, view, truth * pose_to_isometry(off), ModelFitOptions());
+    const ModelFitResult f =
+        fit_marker_model(model, view, truth * pose_to_isometry(off), ModelFitOptions());
     const Eigen::Vector3d c(0, 0, 1);
     pos.push_back((f.model_to_oct * c - truth * c).norm());
     ang.push_back(angle_deg(truth.inverse() * f.model_to_oct));
@@ -251,7 +251,8 @@ TEST_CASE("ICP recovers a rigid motion of a volume's feature cloud", "[baseline]
     REQUIRE(e.translation().norm() < 0.002);
   }
   // normals of a surface cloud are unit length
-  for (size_t i = 0; i < fc.normals().size(); i += 97) REQUIRE(fc.normals()[i].norm() == Approx(1).epsilon(1e-9));
+  for (size_t i = 0; i < fc.normals().size(); i += 97)
+    REQUIRE(fc.normals()[i].norm() == Approx(1).epsilon(1e-9));
 }
 
 namespace {
@@ -359,7 +360,8 @@ TEST_CASE("zhang_woern with a reference scan instead of the marker model", "[bas
   const std::string path = noise_free_dataset();
   auto dir = octb_test::scratch_dir("zw-noise-free-scan");
   auto r = octbench("--threads 2 train --dataset " + path +
-                    " --method zhang_woern --method-param reference=scan --out " + (dir / "run").string());
+                    " --method zhang_woern --method-param reference=scan --out " +
+                    (dir / "run").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "run" / "metrics.json"));
@@ -394,9 +396,10 @@ TEST_CASE("zhang_woern runs end to end on real needle volumes", "[baseline][real
   REQUIRE(j["prediction"]["volumes"].get<int64_t>() == j["metrics"]["n"].get<int64_t>());
   REQUIRE(j["summary"]["reference"] == "scan");  // auto: no model of a needle
   // asking for the model on a marker without one names the marker and the fix
-  r = octbench("--threads 2 train --dataset " + (dir / "needle.h5").string() +
-               " --method zhang_woern --method-param reference=model --label-max 1,1,0.6,6,6,8 --out " +
-               (dir / "run-model").string());
+  r = octbench(
+      "--threads 2 train --dataset " + (dir / "needle.h5").string() +
+      " --method zhang_woern --method-param reference=model --label-max 1,1,0.6,6,6,8 --out " +
+      (dir / "run-model").string());
   REQUIRE(r.rc != 0);
   INFO(r.output);
   REQUIRE(r.output.find("needs a marker with a built-in model (A, B)") != std::string::npos);

@@ -1,13 +1,12 @@
-#include <catch2/catch.hpp>
-
 #include <omp.h>
 
+#include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
 
 #include "octbench/dataset.h"
 #include "octbench/error.h"
-#include "octbench/simulator.h"
+#include "plugins/datasets/simulator/simulator.h"
 #include "test_util.h"
 
 using namespace octb;
@@ -25,7 +24,10 @@ static DatasetMeta small_meta() {
 static std::string write_small(const fs::path& p, bool overlap = false) {
   DatasetWriter w(p.string(), 4, small_meta());
   std::vector<uint8_t> v(8 * 4 * 4);
-  for (int i = 0; i < 4; ++i) { std::fill(v.begin(), v.end(), static_cast<uint8_t>(10 * i)); w.write_volume(i, v.data()); }
+  for (int i = 0; i < 4; ++i) {
+    std::fill(v.begin(), v.end(), static_cast<uint8_t>(10 * i));
+    w.write_volume(i, v.data());
+  }
   Eigen::MatrixXd poses = Eigen::MatrixXd::Random(4, 6);
   w.set_poses(poses);
   w.set_split("train", {0, 1});
@@ -62,10 +64,14 @@ TEST_CASE("an unfinished writer leaves nothing under the target name", "[dataset
 TEST_CASE("bad dataset files give clear errors naming the file", "[datasets]") {
   auto d = octb_test::scratch_dir("ds-bad");
   auto good = write_small(d / "good.h5");
-  SECTION("missing") { CHECK_THROWS_WITH(Dataset::open((d / "nope.h5").string()), Catch::Contains("nope.h5': no such file")); }
+  SECTION("missing") {
+    CHECK_THROWS_WITH(Dataset::open((d / "nope.h5").string()),
+                      Catch::Contains("nope.h5': no such file"));
+  }
   SECTION("not HDF5") {
     std::ofstream(d / "text.h5") << "hello";
-    CHECK_THROWS_WITH(Dataset::open((d / "text.h5").string()), Catch::Contains("text.h5': not an HDF5 file"));
+    CHECK_THROWS_WITH(Dataset::open((d / "text.h5").string()),
+                      Catch::Contains("text.h5': not an HDF5 file"));
   }
   SECTION("truncated") {
     fs::copy_file(good, d / "trunc.h5");
@@ -140,7 +146,8 @@ TEST_CASE("the marker's surface sits where the pose puts it (within one voxel)",
       int64_t best = 0;
       while (best < 63 && v[(best * 64 + iy) * 64 + ix] < peak / 2) ++best;
       INFO("marker " << marker << " volume " << i << " expected depth voxel " << p.z() / dz);
-      CHECK(std::abs(best - static_cast<int64_t>(std::floor(p.z() / dz))) <= 1);  // voxel index within one
+      CHECK(std::abs(best - static_cast<int64_t>(std::floor(p.z() / dz))) <=
+            1);  // voxel index within one
     }
   }
 }
@@ -149,14 +156,18 @@ TEST_CASE("marker A shows only its surface, marker B its inner structure", "[sim
   // Mean intensity from 0.2 mm to 0.8 mm below the top surface, through the marker centre.
   auto inside = [](const char* marker) {
     auto o = quiet(marker);
-    o.t_xy_mm = 0.5; o.t_z_mm = 0.2; o.theta_deg = 3;
+    o.t_xy_mm = 0.5;
+    o.t_z_mm = 0.2;
+    o.theta_deg = 3;
     Simulator s(o);
-    double sum = 0; int n = 0;
+    double sum = 0;
+    int n = 0;
     for (int64_t i = 0; i < 4; ++i) {
       std::vector<uint8_t> v;
       auto info = s.render(i, v);
       Eigen::Vector3d p = s.marker_to_oct(info.rendered, {0.0, 0.8, 1.55});
-      const int64_t ix = static_cast<int64_t>((p.x() + 5) / (10.0 / 64)), iy = static_cast<int64_t>((p.y() + 5) / (10.0 / 64));
+      const int64_t ix = static_cast<int64_t>((p.x() + 5) / (10.0 / 64)),
+                    iy = static_cast<int64_t>((p.y() + 5) / (10.0 / 64));
       for (double z = p.z() + 0.2; z < p.z() + 0.8 && z < 2.6; z += 2.66 / 64) {
         sum += v[(static_cast<int64_t>(z / (2.66 / 64)) * 64 + iy) * 64 + ix];
         ++n;
@@ -166,11 +177,12 @@ TEST_CASE("marker A shows only its surface, marker B its inner structure", "[sim
   };
   const double a = inside("A"), b = inside("B");
   INFO("A inside " << a << ", B inside " << b);
-  CHECK(a < 20);       // at the noise floor: POM attenuates within tens of µm
-  CHECK(b > a + 40);   // resin: bulk scattering and cavity interfaces below the surface
+  CHECK(a < 20);      // at the noise floor: POM attenuates within tens of µm
+  CHECK(b > a + 40);  // resin: bulk scattering and cavity interfaces below the surface
 }
 
-TEST_CASE("label noise: rendered poses differ from labels by the hexapod's repeatability", "[simulator]") {
+TEST_CASE("label noise: rendered poses differ from labels by the hexapod's repeatability",
+          "[simulator]") {
   SimulatorOptions o("A");
   Simulator s(o);
   std::vector<uint8_t> v;
@@ -205,7 +217,8 @@ TEST_CASE("occlusion sets: test objects appear nowhere in training", "[simulator
   const auto& obj = ds->objects();
   REQUIRE(obj.rows() == 24);
   auto is_test_type = [&](size_t k) {
-    for (const auto& t : Simulator::test_object_types()) if (t == names[k]) return true;
+    for (const auto& t : Simulator::test_object_types())
+      if (t == names[k]) return true;
     return false;
   };
   int train_objects = 0, test_objects = 0;
@@ -222,15 +235,20 @@ TEST_CASE("occlusion sets: test objects appear nowhere in training", "[simulator
 
 TEST_CASE("simulate CLI writes a dataset and show writes a PNG", "[simulator][cli]") {
   auto d = octb_test::scratch_dir("cli-simulate");
-  auto r = octb_test::octbench("--threads 2 simulate --marker A --count 6 --split 4,1,1 --size 32x32x32 --out " + (d / "a.h5").string());
+  auto r = octb_test::octbench(
+      "--threads 2 simulate --marker A --count 6 --split 4,1,1 --size 32x32x32 --out " +
+      (d / "a.h5").string());
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.output, Catch::Contains("acquisitions/s"));
-  r = octb_test::octbench("show " + (d / "a.h5").string() + " --index 1 --out " + (d / "a.png").string());
+  r = octb_test::octbench("show " + (d / "a.h5").string() + " --index 1 --out " +
+                          (d / "a.png").string());
   REQUIRE(r.rc == 0);
   CHECK(fs::file_size(d / "a.png") > 100);
-  r = octb_test::octbench("show " + (d / "a.h5").string() + " --representation m3 --param size=32 --out " + (d / "m3.png").string());
+  r = octb_test::octbench("show " + (d / "a.h5").string() +
+                          " --representation m3 --param size=32 --out " + (d / "m3.png").string());
   CHECK(r.rc == 0);
-  r = octb_test::octbench("simulate --marker A --count 6 --split 4,1,2 --out " + (d / "b.h5").string());
+  r = octb_test::octbench("simulate --marker A --count 6 --split 4,1,2 --out " +
+                          (d / "b.h5").string());
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("must be whole numbers summing to --count 6"));
   CHECK_FALSE(fs::exists(d / "b.h5"));
@@ -238,7 +256,9 @@ TEST_CASE("simulate CLI writes a dataset and show writes a PNG", "[simulator][cl
 
 TEST_CASE("marker B's inner cavity shows as dark air between bright interfaces", "[simulator]") {
   auto o = quiet("B");
-  o.t_xy_mm = 0.3; o.t_z_mm = 0.1; o.theta_deg = 2;
+  o.t_xy_mm = 0.3;
+  o.t_z_mm = 0.1;
+  o.theta_deg = 2;
   Simulator s(o);
   const double dz = o.fov_mm[0] / 64;
   for (int64_t i = 0; i < 3; ++i) {
@@ -247,8 +267,11 @@ TEST_CASE("marker B's inner cavity shows as dark air between bright interfaces",
     // the spherical cavity (centre (-0.6, 0.3, 1.15) mm, radius 0.35) along its vertical axis
     Eigen::Vector3d top = s.marker_to_oct(info.rendered, {-0.6, 0.3, 1.5});
     Eigen::Vector3d bottom = s.marker_to_oct(info.rendered, {-0.6, 0.3, 0.8});
-    const int64_t ix = static_cast<int64_t>((top.x() + 5) / (10.0 / 64)), iy = static_cast<int64_t>((top.y() + 5) / (10.0 / 64));
-    auto at = [&](double z) { return static_cast<double>(v[(static_cast<int64_t>(z / dz) * 64 + iy) * 64 + ix]); };
+    const int64_t ix = static_cast<int64_t>((top.x() + 5) / (10.0 / 64)),
+                  iy = static_cast<int64_t>((top.y() + 5) / (10.0 / 64));
+    auto at = [&](double z) {
+      return static_cast<double>(v[(static_cast<int64_t>(z / dz) * 64 + iy) * 64 + ix]);
+    };
     const double resin_above = (at(top.z() - 0.12) + at(top.z() - 0.08)) / 2;
     const double air_inside = (at(top.z() + 0.2) + at(top.z() + 0.3) + at(bottom.z() - 0.2)) / 3;
     INFO("volume " << i << ": resin above " << resin_above << ", cavity " << air_inside);

@@ -1,7 +1,6 @@
 // Files from other people (docs/security.md): each case here was accepted,
 // crashed or read outside the named file before the readers were hardened.
-#include <catch2/catch.hpp>
-
+#include <fmt/format.h>
 #include <hdf5.h>
 #include <sys/file.h>
 #include <sys/stat.h>
@@ -9,10 +8,9 @@
 #include <zip.h>
 #include <zlib.h>
 
+#include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
-
-#include <fmt/format.h>
 
 #include "octbench/dataset.h"
 #include "octbench/error.h"
@@ -29,7 +27,29 @@ namespace {
 
 // ---- hand-made HDF5 datasets -------------------------------------------------
 
-enum class VolumeStorage { plain, external, virtual_map, external_link, never_written, nbit_filter, huge_volume, compact };
+enum class VolumeStorage {
+  plain,
+  external,
+  virtual_map,
+  external_link,
+  never_written,
+  nbit_filter,
+  huge_volume,
+  compact
+};
+
+// other.h5 beside `p`, holding one uint8 dataset `name` of `space`: the far
+// end of a virtual dataset or an external link.
+fs::path write_other_file(const fs::path& p, const char* name, hid_t space,
+                          const std::vector<uint8_t>& data) {
+  const fs::path other = p.parent_path() / "other.h5";
+  hid_t of = H5Fcreate(other.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  hid_t od = H5Dcreate2(of, name, H5T_STD_U8LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  H5Dwrite(od, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
+  H5Dclose(od);
+  H5Fclose(of);
+  return other;
+}
 
 void put_attr_string(hid_t obj, const char* name, const std::string& v, bool variable = false) {
   hid_t t = H5Tcopy(H5T_C_S1);
@@ -69,44 +89,43 @@ std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& 
   put_attr_string(root, "marker", marker, variable_strings);
   put_attr_string(root, "source", "{}", variable_strings);
   hsize_t dims[4] = {n, 8, 4, 4};
-  if (how == VolumeStorage::huge_volume) { dims[0] = 3; dims[1] = 1024; dims[2] = 2048; dims[3] = 2048; }
+  if (how == VolumeStorage::huge_volume) {
+    dims[0] = 3;
+    dims[1] = 1024;
+    dims[2] = 2048;
+    dims[3] = 2048;
+  }
   hid_t space = H5Screate_simple(4, dims, nullptr);
   hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
   std::vector<uint8_t> data(static_cast<size_t>(n * 8 * 4 * 4), 7);
   const fs::path outside = p.parent_path() / "outside.bin";
-  if (how == VolumeStorage::external || how == VolumeStorage::virtual_map || how == VolumeStorage::external_link) {
-    std::ofstream(outside, std::ios::binary) << std::string(data.size(), 'S');  // "someone else's file"
+  if (how == VolumeStorage::external || how == VolumeStorage::virtual_map ||
+      how == VolumeStorage::external_link) {
+    std::ofstream(outside, std::ios::binary)
+        << std::string(data.size(), 'S');  // "someone else's file"
   }
   if (how == VolumeStorage::external) H5Pset_external(dcpl, outside.c_str(), 0, H5F_UNLIMITED);
   if (how == VolumeStorage::compact) H5Pset_layout(dcpl, H5D_COMPACT);
-  if (how == VolumeStorage::never_written || how == VolumeStorage::nbit_filter || how == VolumeStorage::huge_volume) {
+  if (how == VolumeStorage::never_written || how == VolumeStorage::nbit_filter ||
+      how == VolumeStorage::huge_volume) {
     hsize_t chunk[4] = {1, dims[1], dims[2], dims[3]};
     H5Pset_chunk(dcpl, 4, chunk);
     if (how == VolumeStorage::nbit_filter) H5Pset_nbit(dcpl);
   }
   if (how == VolumeStorage::virtual_map) {
     // /volumes maps onto dataset /src of another file
-    const fs::path other = p.parent_path() / "other.h5";
-    hid_t of = H5Fcreate(other.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-    hid_t od = H5Dcreate2(of, "src", H5T_STD_U8LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    H5Dwrite(od, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
-    H5Dclose(od);
-    H5Fclose(of);
+    const fs::path other = write_other_file(p, "src", space, data);
     hid_t src = H5Screate_simple(4, dims, nullptr);
     H5Pset_virtual(dcpl, space, other.c_str(), "src", src);
     H5Sclose(src);
   }
   if (how == VolumeStorage::external_link) {
-    const fs::path other = p.parent_path() / "other.h5";
-    hid_t of = H5Fcreate(other.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-    hid_t od = H5Dcreate2(of, "volumes", H5T_STD_U8LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    H5Dwrite(od, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
-    H5Dclose(od);
-    H5Fclose(of);
+    const fs::path other = write_other_file(p, "volumes", space, data);
     H5Lcreate_external(other.c_str(), "volumes", f, "volumes", H5P_DEFAULT, H5P_DEFAULT);
   } else {
     hid_t d = H5Dcreate2(f, "volumes", H5T_STD_U8LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-    if (how != VolumeStorage::never_written && how != VolumeStorage::virtual_map && how != VolumeStorage::huge_volume)
+    if (how != VolumeStorage::never_written && how != VolumeStorage::virtual_map &&
+        how != VolumeStorage::huge_volume)
       H5Dwrite(d, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
     H5Dclose(d);
   }
@@ -116,13 +135,15 @@ std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& 
   hid_t ps = H5Screate_simple(2, pd, nullptr);
   hid_t pds = H5Dcreate2(f, "poses", H5T_IEEE_F64LE, ps, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   std::vector<double> poses(static_cast<size_t>(dims[0] * 6), 0.5);
-  if (how != VolumeStorage::never_written) H5Dwrite(pds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, poses.data());
+  if (how != VolumeStorage::never_written)
+    H5Dwrite(pds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, poses.data());
   H5Dclose(pds);
   H5Sclose(ps);
   hid_t g = H5Gcreate2(f, "splits", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   H5Gclose(g);
   for (const char* name : {"splits/train", "splits/test"}) {
-    std::vector<int64_t> idx = std::string(name) == "splits/train" ? std::vector<int64_t>{0, 1} : std::vector<int64_t>{2};
+    std::vector<int64_t> idx =
+        std::string(name) == "splits/train" ? std::vector<int64_t>{0, 1} : std::vector<int64_t>{2};
     hsize_t k = idx.size();
     hid_t s = H5Screate_simple(1, &k, nullptr);
     hid_t d = H5Dcreate2(f, name, H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
@@ -131,12 +152,15 @@ std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& 
     H5Sclose(s);
   }
   {
-    std::vector<uint32_t> crc(static_cast<size_t>(dims[0]),
-                              static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(data.data()), 8 * 4 * 4)));
+    std::vector<uint32_t> crc(
+        static_cast<size_t>(dims[0]),
+        static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(data.data()), 8 * 4 * 4)));
     hsize_t k = crc.size();
     hid_t s = H5Screate_simple(1, &k, nullptr);
-    hid_t d = H5Dcreate2(f, "volume_crc32", H5T_STD_U32LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    if (how != VolumeStorage::never_written) H5Dwrite(d, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, crc.data());
+    hid_t d =
+        H5Dcreate2(f, "volume_crc32", H5T_STD_U32LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    if (how != VolumeStorage::never_written)
+      H5Dwrite(d, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, crc.data());
     H5Dclose(d);
     H5Sclose(s);
   }
@@ -157,8 +181,10 @@ std::string open_error(const std::string& path) {
 
 // ---- hand-made .npz archives --------------------------------------------------
 
-std::string npy(const std::string& descr, const std::string& shape, const std::string& data, size_t pad = 0) {
-  std::string h = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + shape + ", }" + std::string(pad, ' ');
+std::string npy(const std::string& descr, const std::string& shape, const std::string& data,
+                size_t pad = 0) {
+  std::string h = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + shape + ", }" +
+                  std::string(pad, ' ');
   while ((10 + h.size() + 1) % 64) h += ' ';
   h += '\n';
   std::string out("\x93NUMPY\x01\x00", 8);
@@ -180,7 +206,8 @@ void write_npz(const fs::path& p, const std::string& data_npy, bool store = fals
   static std::vector<std::string> keep;  // libzip reads the buffers at close
   keep.push_back(data_npy);
   keep.push_back(npy("<f8", "(6,)", pos));
-  zip_source_t* s1 = zip_source_buffer(z, keep[keep.size() - 2].data(), keep[keep.size() - 2].size(), 0);
+  zip_source_t* s1 =
+      zip_source_buffer(z, keep[keep.size() - 2].data(), keep[keep.size() - 2].size(), 0);
   const zip_int64_t i1 = zip_file_add(z, "data.npy", s1, ZIP_FL_OVERWRITE);
   if (store) zip_set_file_compression(z, static_cast<zip_uint64_t>(i1), ZIP_CM_STORE, 0);
   zip_source_t* s2 = zip_source_buffer(z, keep.back().data(), keep.back().size(), 0);
@@ -199,13 +226,15 @@ fs::path npz_folder(const std::string& name, int files = 6) {
   auto d = octb_test::scratch_dir(name);
   fs::create_directories(d / "in");
   for (int i = 0; i < files; ++i)
-    write_npz(d / "in" / fmt::format("{:03d}.npz", i), npy("|u1", "(16, 8, 8)", volume_bytes(16 * 8 * 8, static_cast<uint8_t>(i))));
+    write_npz(d / "in" / fmt::format("{:03d}.npz", i),
+              npy("|u1", "(16, 8, 8)", volume_bytes(16 * 8 * 8, static_cast<uint8_t>(i))));
   return d;
 }
 
 std::vector<std::string> files_under(const fs::path& d) {
   std::vector<std::string> out;
-  for (const auto& e : fs::recursive_directory_iterator(d)) out.push_back(e.path().lexically_relative(d).string());
+  for (const auto& e : fs::recursive_directory_iterator(d))
+    out.push_back(e.path().lexically_relative(d).string());
   std::sort(out.begin(), out.end());
   return out;
 }
@@ -223,7 +252,8 @@ bool has_partial(const fs::path& d) {
 TEST_CASE("hostile HDF5: external raw storage is refused, not read", "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-external");
   auto f = hostile_h5(d / "x.h5", VolumeStorage::external);
-  CHECK_THAT(open_error(f), Catch::Contains("external file") && Catch::Contains("'/volumes'") && Catch::Contains("x.h5"));
+  CHECK_THAT(open_error(f), Catch::Contains("external file") && Catch::Contains("'/volumes'") &&
+                                Catch::Contains("x.h5"));
   auto r = octbench("show " + f + " --out " + (d / "x.png").string());
   CHECK(r.rc == 2);
   CHECK_FALSE(fs::exists(d / "x.png"));
@@ -231,18 +261,23 @@ TEST_CASE("hostile HDF5: external raw storage is refused, not read", "[security]
 
 TEST_CASE("hostile HDF5: a virtual dataset and an external link are refused", "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-virtual");
-  CHECK_THAT(open_error(hostile_h5(d / "v.h5", VolumeStorage::virtual_map)), Catch::Contains("virtual dataset"));
-  CHECK_THAT(open_error(hostile_h5(d / "l.h5", VolumeStorage::external_link)), Catch::Contains("external link"));
+  CHECK_THAT(open_error(hostile_h5(d / "v.h5", VolumeStorage::virtual_map)),
+             Catch::Contains("virtual dataset"));
+  CHECK_THAT(open_error(hostile_h5(d / "l.h5", VolumeStorage::external_link)),
+             Catch::Contains("external link"));
 }
 
-TEST_CASE("hostile HDF5: the compact layout is refused (libhdf5 overflows on a damaged one)", "[security]") {
+TEST_CASE("hostile HDF5: the compact layout is refused (libhdf5 overflows on a damaged one)",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-compact");
-  CHECK_THAT(open_error(hostile_h5(d / "c.h5", VolumeStorage::compact)), Catch::Contains("'/volumes' uses the compact storage layout"));
+  CHECK_THAT(open_error(hostile_h5(d / "c.h5", VolumeStorage::compact)),
+             Catch::Contains("'/volumes' uses the compact storage layout"));
 }
 
 TEST_CASE("hostile HDF5: filters other than the writer's are refused", "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-filter");
-  CHECK_THAT(open_error(hostile_h5(d / "n.h5", VolumeStorage::nbit_filter)), Catch::Contains("uses HDF5 filter"));
+  CHECK_THAT(open_error(hostile_h5(d / "n.h5", VolumeStorage::nbit_filter)),
+             Catch::Contains("uses HDF5 filter"));
 }
 
 TEST_CASE("hostile HDF5: chunks never written are not read as zeros", "[security]") {
@@ -270,12 +305,13 @@ TEST_CASE("hostile HDF5: invalid UTF-8 in an attribute is refused on read", "[se
   const auto f = hostile_h5(d / "b.h5", VolumeStorage::plain, std::string("needle\xff\xfe", 8));
   CHECK_THAT(open_error(f), Catch::Contains("attribute 'marker' is not valid UTF-8"));
   CHECK(is_valid_utf8("θ_x µm"));
-  CHECK_FALSE(is_valid_utf8("\xc0\xaf"));       // overlong '/'
-  CHECK_FALSE(is_valid_utf8("\xed\xa0\x80"));   // surrogate
-  CHECK_FALSE(is_valid_utf8("\xe2\x82"));       // truncated
+  CHECK_FALSE(is_valid_utf8("\xc0\xaf"));      // overlong '/'
+  CHECK_FALSE(is_valid_utf8("\xed\xa0\x80"));  // surrogate
+  CHECK_FALSE(is_valid_utf8("\xe2\x82"));      // truncated
 }
 
-TEST_CASE("a change to a stored volume that Fletcher-32 cannot see fails the volume's CRC-32", "[security]") {
+TEST_CASE("a change to a stored volume that Fletcher-32 cannot see fails the volume's CRC-32",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-fletcher");
   const auto path = (d / "x.h5").string();
   {
@@ -333,7 +369,8 @@ TEST_CASE("a change to a stored volume that Fletcher-32 cannot see fails the vol
 
 // ---- .npz --------------------------------------------------------------------------
 
-TEST_CASE("an .npy header padded with 40,000 spaces is parsed without deep recursion", "[security]") {
+TEST_CASE("an .npy header padded with 40,000 spaces is parsed without deep recursion",
+          "[security]") {
   const std::string a = npy("|u1", "(4, 2, 2)", std::string(16, '\x05'), 40000);
   NpyArray out;
   std::vector<uint8_t> buf(a.begin(), a.end());
@@ -342,7 +379,8 @@ TEST_CASE("an .npy header padded with 40,000 spaces is parsed without deep recur
   CHECK(parsed.bytes.size() == 16);
   auto d = npz_folder("hostile-npz-padded", 5);
   write_npz(d / "in" / "zz.npz", npy("|u1", "(16, 8, 8)", volume_bytes(1024, 9), 40000));
-  auto r = octbench("import npz " + (d / "in").string() + " --out " + (d / "x.h5").string() + " --size 8x8x8 --crop-depth 0");
+  auto r = octbench("import npz " + (d / "in").string() + " --out " + (d / "x.h5").string() +
+                    " --size 8x8x8 --crop-depth 0");
   CHECK(r.rc == 0);
   CHECK(r.output.find("Segmentation") == std::string::npos);
 }
@@ -362,24 +400,32 @@ TEST_CASE("malformed .npy headers are refused with the file named", "[security]"
     }
     return std::string();
   };
-  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': False, 'shape': (2,), 'x': 1}"), Catch::Contains("unexpected or repeated key 'x'"));
-  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': Maybe, 'shape': (2,), }"), Catch::Contains("expected True or False"));
-  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': False, 'shape': (2,"), Catch::Contains("f.npz array 'data'"));
-  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': False, 'shape': (99999999999,), }"), Catch::Contains("implausible"));
-  CHECK_THAT(bad("{'descr': 'O', 'fortran_order': False, 'shape': (2,), }"), Catch::Contains("unsupported dtype"));
+  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': False, 'shape': (2,), 'x': 1}"),
+             Catch::Contains("unexpected or repeated key 'x'"));
+  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': Maybe, 'shape': (2,), }"),
+             Catch::Contains("expected True or False"));
+  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': False, 'shape': (2,"),
+             Catch::Contains("f.npz array 'data'"));
+  CHECK_THAT(bad("{'descr': '|u1', 'fortran_order': False, 'shape': (99999999999,), }"),
+             Catch::Contains("implausible"));
+  CHECK_THAT(bad("{'descr': 'O', 'fortran_order': False, 'shape': (2,), }"),
+             Catch::Contains("unsupported dtype"));
 }
 
 TEST_CASE("a bit flip in an .npz member fails its CRC-32", "[security]") {
   auto d = npz_folder("hostile-npz-crc", 5);
   const auto f = d / "in" / "zz.npz";
-  write_npz(f, npy("|u1", "(16, 8, 8)", volume_bytes(1024, 11)), true);  // stored: inflate cannot notice
+  write_npz(f, npy("|u1", "(16, 8, 8)", volume_bytes(1024, 11)),
+            true);  // stored: inflate cannot notice
   std::string bytes = octb_test::read_file(f);
   const auto at = bytes.find(volume_bytes(1024, 11).substr(0, 64));
   REQUIRE(at != std::string::npos);
   bytes[at + 500] ^= 0x10;
   std::ofstream(f, std::ios::binary | std::ios::trunc) << bytes;
-  CHECK_THROWS_WITH(read_npz(f.string(), {"data", "pos"}), Catch::Contains("CRC") && Catch::Contains("zz.npz"));
-  auto r = octbench("import npz " + (d / "in").string() + " --out " + (d / "x.h5").string() + " --size 8x8x8 --crop-depth 0");
+  CHECK_THROWS_WITH(read_npz(f.string(), {"data", "pos"}),
+                    Catch::Contains("CRC") && Catch::Contains("zz.npz"));
+  auto r = octbench("import npz " + (d / "in").string() + " --out " + (d / "x.h5").string() +
+                    " --size 8x8x8 --crop-depth 0");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("zz.npz"));
   CHECK_FALSE(fs::exists(d / "x.h5"));
@@ -389,15 +435,18 @@ TEST_CASE("a bit flip in an .npz member fails its CRC-32", "[security]") {
 TEST_CASE("an .npz bomb is refused from its header, before it is inflated", "[security]") {
   auto d = npz_folder("hostile-npz-bomb", 0);
   // 640 MiB of zeros compress to under 1 MiB: the header declares them honestly.
-  write_npz(d / "in" / "bomb.npz", npy("|u1", "(640, 1024, 1024)", std::string(size_t{640} << 20, '\0')));
+  write_npz(d / "in" / "bomb.npz",
+            npy("|u1", "(640, 1024, 1024)", std::string(size_t{640} << 20, '\0')));
   CHECK(fs::file_size(d / "in" / "bomb.npz") < (size_t{4} << 20));
-  auto r = octb_test::run("/usr/bin/time -f 'peak-kib %M' env -u OCTBENCH_PLUGIN_PATH " + std::string(OCTB_BINARY) +
-                          " import npz " + (d / "in").string() + " --out " + (d / "x.h5").string() + " --size 8x8x8");
+  auto r = octb_test::run("/usr/bin/time -f 'peak-kib %M' env -u OCTBENCH_PLUGIN_PATH " +
+                          std::string(OCTB_BINARY) + " import npz " + (d / "in").string() +
+                          " --out " + (d / "x.h5").string() + " --size 8x8x8");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("larger than 512 MiB") && Catch::Contains("bomb.npz"));
   const auto k = r.output.find("peak-kib ");
   REQUIRE(k != std::string::npos);
-  CHECK(std::stol(r.output.substr(k + 9)) < 1024 * 1024);  // well under the 640 MiB it would inflate to
+  CHECK(std::stol(r.output.substr(k + 9)) <
+        1024 * 1024);  // well under the 640 MiB it would inflate to
 }
 
 // ---- suites ------------------------------------------------------------------------
@@ -405,15 +454,20 @@ TEST_CASE("an .npz bomb is refused from its header, before it is inflated", "[se
 TEST_CASE("suite names and dataset keys cannot leave results/", "[security]") {
   auto d = octb_test::scratch_dir("hostile-suite-paths");
   const auto probe = d / "escaped";
-  auto suite = [&](const std::string& name, const std::string& key) {
-    std::ofstream(d / "s.toml") << "name = \"" << name << "\"\n[datasets.\"" << key
-                                << "\"]\nsimulate = {marker = \"B\", split = [8, 2, 4], size = 32}\n"
-                                   "[[cells]]\ndataset = \"" << key << "\"\narchitecture = \"resnet_a\"\n";
-    return octbench("run " + (d / "s.toml").string() + " --scale smoke --out " + (d / "out").string());
-  };
+  auto suite =
+      [&](const std::string& name, const std::string& key) {
+        std::ofstream(d / "s.toml")
+            << "name = \"" << name << "\"\n[datasets.\"" << key
+            << "\"]\nsimulate = {marker = \"B\", split = [8, 2, 4], size = 32}\n"
+               "[[cells]]\ndataset = \""
+            << key << "\"\narchitecture = \"resnet_a\"\n";
+        return octbench("run " + (d / "s.toml").string() + " --scale smoke --out " +
+                        (d / "out").string());
+      };
   auto r = suite(probe.string(), "b");
   CHECK(r.rc == 2);
-  CHECK_THAT(r.output, Catch::Contains("s.toml:1:8: suite name") && Catch::Contains("not a plain name"));
+  CHECK_THAT(r.output,
+             Catch::Contains("s.toml:1:8: suite name") && Catch::Contains("not a plain name"));
   r = suite("ok", "../../escaped");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("s.toml:2:11: dataset key '../../escaped'"));
@@ -422,22 +476,30 @@ TEST_CASE("suite names and dataset keys cannot leave results/", "[security]") {
   CHECK(is_identifier("markerB-lite_2"));
   CHECK_FALSE(is_identifier(".."));
   CHECK_FALSE(is_identifier("a/b"));
-  CHECK_THROWS_WITH(join_inside("/r/cells", "../x", "cell name"), Catch::Contains("leaves '/r/cells'"));
+  CHECK_THROWS_WITH(join_inside("/r/cells", "../x", "cell name"),
+                    Catch::Contains("leaves '/r/cells'"));
   CHECK_THROWS_WITH(join_inside("/r/cells", "/etc", "cell name"), Catch::Contains("absolute"));
   CHECK(join_inside("/r/cells", "a-b", "cell name") == fs::path("/r/cells/a-b"));
 }
 
-TEST_CASE("NaN and out-of-range numbers in training settings and scales are refused", "[security]") {
+TEST_CASE("NaN and out-of-range numbers in training settings and scales are refused",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-suite-nan");
-  auto check = [&](const std::string& extra, const std::string& expect) {
-    std::ofstream(d / "s.toml") << extra << "\n[datasets.b]\nsimulate = {marker = \"B\", split = [8, 2, 4], size = 32}\n"
-                                            "[[cells]]\ndataset = \"b\"\n";
-    auto r = octbench("run " + (d / "s.toml").string() + " --scale tiny --out " + (d / "out").string());
-    CHECK(r.rc == 2);
-    CHECK_THAT(r.output, Catch::Contains(expect));
-  };
-  check("[training]\nepochs = nan\n[scales.tiny]\ncount = 14", "s.toml:2:10: 'training.epochs' = nan is out of range");
-  check("[training]\nbatch = nan\n[scales.tiny]\ncount = 14", "'training.batch' = nan is out of range");
+  auto check =
+      [&](const std::string& extra, const std::string& expect) {
+        std::ofstream(d / "s.toml")
+            << extra
+            << "\n[datasets.b]\nsimulate = {marker = \"B\", split = [8, 2, 4], size = 32}\n"
+               "[[cells]]\ndataset = \"b\"\n";
+        auto r = octbench("run " + (d / "s.toml").string() + " --scale tiny --out " +
+                          (d / "out").string());
+        CHECK(r.rc == 2);
+        CHECK_THAT(r.output, Catch::Contains(expect));
+      };
+  check("[training]\nepochs = nan\n[scales.tiny]\ncount = 14",
+        "s.toml:2:10: 'training.epochs' = nan is out of range");
+  check("[training]\nbatch = nan\n[scales.tiny]\ncount = 14",
+        "'training.batch' = nan is out of range");
   check("[scales.tiny]\ncount = -5", "'scales.tiny.count' must be an integer in [1");
   check("[scales.tiny]\nwidth = nan", "'scales.tiny.width' must be a number in (0, 8]");
   check("[scales.tiny]\nepochs = 2.5", "'scales.tiny.epochs' must be an integer");
@@ -445,27 +507,33 @@ TEST_CASE("NaN and out-of-range numbers in training settings and scales are refu
 
 TEST_CASE("a scale that leaves the training split empty is refused before any work", "[security]") {
   auto d = octb_test::scratch_dir("hostile-suite-empty-train");
-  std::ofstream(d / "s.toml") << "[datasets.b]\nsimulate = {marker = \"B\", split = [4, 0, 296], size = 32}\n"
-                                 "[[cells]]\ndataset = \"b\"\n";
-  auto r = octbench("run " + (d / "s.toml").string() + " --scale smoke --out " + (d / "out").string());
+  std::ofstream(d / "s.toml")
+      << "[datasets.b]\nsimulate = {marker = \"B\", split = [4, 0, 296], size = 32}\n"
+         "[[cells]]\ndataset = \"b\"\n";
+  auto r =
+      octbench("run " + (d / "s.toml").string() + " --scale smoke --out " + (d / "out").string());
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("s.toml:2:35") && Catch::Contains("leaves 0 training"));
   CHECK_FALSE(fs::exists(d / "out"));
 }
 
-TEST_CASE("an empty training split fails its cell with a clear error and keeps the other cells", "[security]") {
+TEST_CASE("an empty training split fails its cell with a clear error and keeps the other cells",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-empty-train");
-  auto r = octbench("--threads 2 simulate --marker B --size 32x32x32 --count 20 --split 0,4,16 --seed 3 --out " +
-                    (d / "empty.h5").string());
+  auto r = octbench(
+      "--threads 2 simulate --marker B --size 32x32x32 --count 20 --split 0,4,16 --seed 3 --out " +
+      (d / "empty.h5").string());
   REQUIRE(r.rc == 0);
-  r = octbench("--threads 2 train --dataset " + (d / "empty.h5").string() + " --out " + (d / "t").string() +
-               " --architecture resnet_a --epochs 1");
+  r = octbench("--threads 2 train --dataset " + (d / "empty.h5").string() + " --out " +
+               (d / "t").string() + " --architecture resnet_a --epochs 1");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("empty training split"));
   const auto good = octb_test::small_dataset("b32-hostile", 24, "16,4,4");
-  std::ofstream(d / "s.toml") << "[datasets.empty]\nfile = \"" << (d / "empty.h5").string() << "\"\n[datasets.good]\nfile = \""
-                              << good << "\"\n[[cells]]\ndataset = [\"empty\", \"good\"]\narchitecture = \"resnet_a\"\n"
-                                         "architecture_params = {width = 0.25}\ntraining = {epochs = 1}\n";
+  std::ofstream(d / "s.toml")
+      << "[datasets.empty]\nfile = \"" << (d / "empty.h5").string()
+      << "\"\n[datasets.good]\nfile = \"" << good
+      << "\"\n[[cells]]\ndataset = [\"empty\", \"good\"]\narchitecture = \"resnet_a\"\n"
+         "architecture_params = {width = 0.25}\ntraining = {epochs = 1}\n";
   r = octbench("--threads 2 run " + (d / "s.toml").string() + " --out " + (d / "run").string());
   CHECK(r.rc == 1);
   CHECK_THAT(r.output, Catch::Contains("empty training split"));
@@ -482,7 +550,8 @@ TEST_CASE("a run folder belongs to one suite and one process", "[security]") {
   const auto good = octb_test::small_dataset("b32-hostile", 24, "16,4,4");
   auto suite = [&](const std::string& file, const std::string& name) {
     std::ofstream(d / file) << "name = \"" << name << "\"\n[datasets.good]\nfile = \"" << good
-                            << "\"\n[[cells]]\ndataset = \"good\"\nmethod = \"zhang_woern\"\nmethod_params = {reference = \"scan\"}\n";
+                            << "\"\n[[cells]]\ndataset = \"good\"\nmethod = "
+                               "\"zhang_woern\"\nmethod_params = {reference = \"scan\"}\n";
     return (d / file).string();
   };
   const auto a = suite("a.toml", "alpha"), b = suite("b.toml", "beta");
@@ -491,7 +560,8 @@ TEST_CASE("a run folder belongs to one suite and one process", "[security]") {
   const std::string before = octb_test::read_file(d / "run" / "run.json");
   r = octbench("--threads 2 run " + b + " --out " + (d / "run").string() + " --resume");
   CHECK(r.rc == 2);
-  CHECK_THAT(r.output, Catch::Contains("belongs to suite 'alpha'") && Catch::Contains("this run is suite 'beta'"));
+  CHECK_THAT(r.output, Catch::Contains("belongs to suite 'alpha'") &&
+                           Catch::Contains("this run is suite 'beta'"));
   CHECK(octb_test::read_file(d / "run" / "run.json") == before);
   // another process holds the folder
   const int fd = ::open((d / "run" / ".lock").c_str(), O_RDWR);
@@ -511,7 +581,8 @@ TEST_CASE("a tampered model folder is refused, tensor by tensor", "[security]") 
   auto d = octb_test::scratch_dir("hostile-model");
   const auto data = octb_test::small_dataset("b32-hostile", 24, "16,4,4");
   auto r = octbench("--threads 2 train --dataset " + data + " --out " + (d / "m").string() +
-                    " --architecture resnet_a --arch-param width=0.25 --repr-param size=32 --epochs 1 --split 3d");
+                    " --architecture resnet_a --arch-param width=0.25 --repr-param size=32 "
+                    "--epochs 1 --split 3d");
   REQUIRE(r.rc == 0);
   const auto mj = d / "m" / "model" / "method.json";
   const std::string original = octb_test::read_file(mj);
@@ -539,20 +610,24 @@ TEST_CASE("a tampered model folder is refused, tensor by tensor", "[security]") 
 
 // RLIMIT_FSIZE turns the next write past N KiB into EFBIG, as a full disk turns it into ENOSPC.
 static octb_test::CommandResult with_file_limit(int kib, const std::string& args) {
-  return octb_test::run("bash -c 'ulimit -f " + std::to_string(kib) + "; trap \"\" XFSZ; exec env -u OCTBENCH_PLUGIN_PATH " +
-                        OCTB_BINARY + " " + args + "'");
+  return octb_test::run("bash -c 'ulimit -f " + std::to_string(kib) +
+                        "; trap \"\" XFSZ; exec env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY + " " +
+                        args + "'");
 }
 
-TEST_CASE("a full disk: every writer fails with one clear line and leaves no partial file", "[security]") {
+TEST_CASE("a full disk: every writer fails with one clear line and leaves no partial file",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-disk-full");
-  auto r = with_file_limit(16, "--threads 2 simulate --marker B --size 32x32x32 --count 40 --split 30,5,5 --out " +
-                                   (d / "s.h5").string());
+  auto r = with_file_limit(
+      16, "--threads 2 simulate --marker B --size 32x32x32 --count 40 --split 30,5,5 --out " +
+              (d / "s.h5").string());
   CHECK(r.rc == 1);
   CHECK_THAT(r.output, Catch::Contains("s.h5") && Catch::Contains("failed"));
   CHECK(r.output.find("Segmentation") == std::string::npos);
   CHECK_FALSE(fs::exists(d / "s.h5"));
   auto in = npz_folder("hostile-disk-full-npz", 30);
-  r = with_file_limit(8, "import npz " + (in / "in").string() + " --out " + (d / "i.h5").string() + " --size 16x8x8 --crop-depth 0");
+  r = with_file_limit(8, "import npz " + (in / "in").string() + " --out " + (d / "i.h5").string() +
+                             " --size 16x8x8 --crop-depth 0");
   CHECK(r.rc == 1);
   CHECK_THAT(r.output, Catch::Contains("i.h5") && Catch::Contains("failed"));
   CHECK_FALSE(fs::exists(d / "i.h5"));
@@ -569,9 +644,11 @@ TEST_CASE("a full disk: every writer fails with one clear line and leaves no par
 
 // ---- plugin search path ------------------------------------------------------------------
 
-TEST_CASE("OCTBENCH_PLUGIN_PATH refuses relative entries and world-writable folders", "[security]") {
+TEST_CASE("OCTBENCH_PLUGIN_PATH refuses relative entries and world-writable folders",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-plugin-path");
-  auto r = octb_test::run("cd " + d.string() + " && OCTBENCH_PLUGIN_PATH=. " + OCTB_BINARY + " list");
+  auto r =
+      octb_test::run("cd " + d.string() + " && OCTBENCH_PLUGIN_PATH=. " + OCTB_BINARY + " list");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("'.' is a relative entry"));
   fs::create_directories(d / "open");
@@ -584,15 +661,18 @@ TEST_CASE("OCTBENCH_PLUGIN_PATH refuses relative entries and world-writable fold
   CHECK(r.rc == 0);
 }
 
-TEST_CASE("a file that crashes libhdf5 is refused: the check runs in a child process", "[security]") {
+TEST_CASE("a file that crashes libhdf5 is refused: the check runs in a child process",
+          "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-crash");
   const auto good = hostile_h5(d / "x.h5", VolumeStorage::plain);
   REQUIRE(open_error(good).empty());
-  auto r = octb_test::run("OCTB_FAULT_INJECT=hdf5-crash " + std::string(OCTB_BINARY) + " show " + good + " --out " +
-                          (d / "x.png").string());
+  auto r = octb_test::run("OCTB_FAULT_INJECT=hdf5-crash " + std::string(OCTB_BINARY) + " show " +
+                          good + " --out " + (d / "x.png").string());
   CHECK(r.rc == 2);
-  CHECK_THAT(r.output, Catch::Contains("x.h5': the file crashed the HDF5 library while its structure was checked") &&
-                           Catch::Contains("Segmentation fault"));
+  CHECK_THAT(
+      r.output,
+      Catch::Contains("x.h5': the file crashed the HDF5 library while its structure was checked") &&
+          Catch::Contains("Segmentation fault"));
   CHECK_FALSE(fs::exists(d / "x.png"));
   r = octbench("show " + good + " --out " + (d / "x.png").string());
   CHECK(r.rc == 0);

@@ -1,5 +1,4 @@
 #include <catch2/catch.hpp>
-
 #include <filesystem>
 #include <fstream>
 
@@ -11,12 +10,18 @@
 namespace fs = std::filesystem;
 using namespace octb;
 
-static std::string needle_dir() { return octb_test::shared_dir() + "/data/oct-needle-laves2020/volumes"; }
+static std::string needle_dir() {
+  return octb_test::shared_dir() + "/data/oct-needle-laves2020/volumes";
+}
 
 TEST_CASE("import npz reads real needle volumes", "[import]") {
-  if (!fs::exists(needle_dir())) { WARN("needle data not found at " << needle_dir()); return; }
+  if (!fs::exists(needle_dir())) {
+    WARN("needle data not found at " << needle_dir());
+    return;
+  }
   auto d = octb_test::scratch_dir("import-needle");
-  auto r = octb_test::octbench("import npz " + needle_dir() + " --limit 10 --size 32x32x32 --out " + (d / "n.h5").string());
+  auto r = octb_test::octbench("import npz " + needle_dir() + " --limit 10 --size 32x32x32 --out " +
+                               (d / "n.h5").string());
   REQUIRE(r.rc == 0);
   auto ds = Dataset::open((d / "n.h5").string());
   CHECK(ds->size() == 10);
@@ -35,26 +40,31 @@ TEST_CASE("malformed npz input is refused with the file named", "[import]") {
   auto d = octb_test::scratch_dir("import-bad");
   fs::create_directories(d / "in");
   std::ofstream(d / "in" / "x.npz") << "not a zip";
-  auto r = octb_test::octbench("import npz " + (d / "in").string() + " --out " + (d / "o.h5").string());
+  auto r =
+      octb_test::octbench("import npz " + (d / "in").string() + " --out " + (d / "o.h5").string());
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("x.npz': not a readable .npz archive"));
   CHECK_FALSE(fs::exists(d / "o.h5"));
-  r = octb_test::octbench("import npz " + (d / "nothing").string() + " --out " + (d / "o.h5").string());
+  r = octb_test::octbench("import npz " + (d / "nothing").string() + " --out " +
+                          (d / "o.h5").string());
   CHECK_THAT(r.output, Catch::Contains("is not a directory"));
 }
 
 TEST_CASE("the .npy header parser is strict", "[import]") {
   auto npy = [](const std::string& header, size_t data) {
-    std::vector<uint8_t> b = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<uint8_t>(header.size()), 0};
+    std::vector<uint8_t> b = {
+        0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<uint8_t>(header.size()), 0};
     b.insert(b.end(), header.begin(), header.end());
     b.resize(b.size() + data, 7);
     return b;
   };
   auto a = parse_npy(npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 3), }", 6), "t");
   CHECK(a.shape == std::vector<int64_t>{2, 3});
-  CHECK_THROWS_WITH(parse_npy(npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 3), }", 5), "t"),
-                    "t: holds 5 data bytes, its header says 6");
-  CHECK_THROWS_WITH(parse_npy(npy("{'descr': '|u1', 'shape': (2, 3), }", 6), "t"), Catch::StartsWith("t: malformed .npy header"));
+  CHECK_THROWS_WITH(
+      parse_npy(npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 3), }", 5), "t"),
+      "t: holds 5 data bytes, its header says 6");
+  CHECK_THROWS_WITH(parse_npy(npy("{'descr': '|u1', 'shape': (2, 3), }", 6), "t"),
+                    Catch::StartsWith("t: malformed .npy header"));
   std::vector<uint8_t> junk = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11};
   CHECK_THROWS_WITH(parse_npy(junk, "t"), "t: not a .npy array (bad magic)");
 }

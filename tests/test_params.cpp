@@ -25,7 +25,9 @@ TEST_CASE("parameters take their defaults", "[params]") {
 TEST_CASE("every parameter problem is reported, not only the first", "[params]") {
   std::vector<ParamIssue> issues;
   resolve_params(specs(),
-                 {{"blocks", int64_t{40}}, {"link", std::string("cocnat")}, {"lr", std::string("x")},
+                 {{"blocks", int64_t{40}},
+                  {"link", std::string("cocnat")},
+                  {"lr", std::string("x")},
                   {"blcoks", int64_t{1}}},
                  issues);
   REQUIRE(issues.size() == 4);
@@ -33,7 +35,8 @@ TEST_CASE("every parameter problem is reported, not only the first", "[params]")
   for (auto& i : issues) all += i.message + "\n";
   CHECK_THAT(all, Catch::Contains("unknown parameter 'blcoks' (declared: blocks, lr, link, ema)"));
   CHECK_THAT(all, Catch::Contains("parameter 'blocks' = 40 is out of range [1, 16]"));
-  CHECK_THAT(all, Catch::Contains("parameter 'link' = 'cocnat' is not one of: residual, concat, none"));
+  CHECK_THAT(all,
+             Catch::Contains("parameter 'link' = 'cocnat' is not one of: residual, concat, none"));
   CHECK_THAT(all, Catch::Contains("parameter 'lr' must be real (got 'x')"));
 }
 
@@ -51,7 +54,8 @@ TEST_CASE("key=value assignments parse to typed values", "[params]") {
   CHECK(p.get_bool("ema"));
   CHECK(p.get_string("link") == "none");
   CHECK(p.get_real("lr") == 0.5);
-  CHECK_THROWS_WITH(resolve_params_or_throw(specs(), parse_param_assignments(specs(), {"blocks=x"}), "arch 'y'"),
-                    "arch 'y': parameter 'blocks' must be int (got 'x')");
+  CHECK_THROWS_WITH(
+      resolve_params_or_throw(specs(), parse_param_assignments(specs(), {"blocks=x"}), "arch 'y'"),
+      "arch 'y': parameter 'blocks' must be int (got 'x')");
   CHECK_THROWS_AS(parse_param_assignments(specs(), {"noequals"}), InputError);
 }

@@ -1,7 +1,5 @@
 #include <catch2/catch.hpp>
-
 #include <filesystem>
-
 #include <nlohmann/json.hpp>
 
 #include "test_util.h"
@@ -17,7 +15,11 @@ TEST_CASE("loader refuses a missing file", "[plugins]") {
 TEST_CASE("loader refuses a file that is not a shared library", "[plugins]") {
   auto d = octb_test::scratch_dir("plugin-not-elf");
   auto f = d / "fake.so";
-  { FILE* fp = fopen(f.c_str(), "w"); fputs("not an ELF file", fp); fclose(fp); }
+  {
+    FILE* fp = fopen(f.c_str(), "w");
+    fputs("not an ELF file", fp);
+    fclose(fp);
+  }
   auto r = octbench("--plugin " + f.string() + " list");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("cannot load plugin '" + f.string() + "'"));
@@ -39,14 +41,18 @@ TEST_CASE("loader refuses a wrong API version", "[plugins]") {
 TEST_CASE("loader refuses a name collision and names both registrants", "[plugins]") {
   auto r = octbench(std::string("--plugin ") + OCTB_BAD_COLLISION_SO + " list");
   CHECK(r.rc == 2);
-  CHECK_THAT(r.output, Catch::Contains("plugin 'collider' refused: duplicate architecture 'inception': "
-                                       "registered by built-in (plugins/architectures/inception.cpp) and again by plugin 'collider'"));
+  CHECK_THAT(r.output,
+             Catch::Contains("plugin 'collider' refused: duplicate architecture 'inception': "
+                             "registered by built-in (plugins/architectures/inception.cpp) and "
+                             "again by plugin 'collider'"));
 }
 
 TEST_CASE("OCTBENCH_PLUGIN_PATH names a missing directory", "[plugins]") {
-  auto r = octb_test::run(std::string("OCTBENCH_PLUGIN_PATH=/nonexistent/dir ") + OCTB_BINARY + " list");
+  auto r =
+      octb_test::run(std::string("OCTBENCH_PLUGIN_PATH=/nonexistent/dir ") + OCTB_BINARY + " list");
   CHECK(r.rc == 2);
-  CHECK_THAT(r.output, Catch::Contains("OCTBENCH_PLUGIN_PATH: '/nonexistent/dir' is not a directory"));
+  CHECK_THAT(r.output,
+             Catch::Contains("OCTBENCH_PLUGIN_PATH: '/nonexistent/dir' is not a directory"));
 }
 
 // Needs the example plugin built by the example_plugin_build test (fixture).
@@ -82,8 +88,10 @@ TEST_CASE("the example plugin builds out of tree, loads and is listed", "[exampl
     auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
     auto d = octb_test::scratch_dir("plugin-train");
     auto r2 = octbench("--plugin " + so + " --threads 2 train --dataset " + data +
-                       " --architecture plain_cnn --arch-param base_width=8 --representation m3 --repr-param size=32"
-                       " --split 6d --epochs 2 --out " + d.string());
+                       " --architecture plain_cnn --arch-param base_width=8 --representation m3 "
+                       "--repr-param size=32"
+                       " --split 6d --epochs 2 --out " +
+                       d.string());
     INFO(r2.output);
     CHECK(r2.rc == 0);
     CHECK(std::filesystem::exists(d / "metrics.json"));
@@ -93,7 +101,8 @@ TEST_CASE("the example plugin builds out of tree, loads and is listed", "[exampl
   SECTION("OCTBENCH_PLUGIN_PATH loads every .so in a directory") {
     auto d = octb_test::scratch_dir("plugin-dir");
     std::filesystem::copy_file(so, d / "plain_cnn.so");
-    auto r2 = octb_test::run("OCTBENCH_PLUGIN_PATH=" + d.string() + " " + OCTB_BINARY + " list architectures");
+    auto r2 = octb_test::run("OCTBENCH_PLUGIN_PATH=" + d.string() + " " + OCTB_BINARY +
+                             " list architectures");
     CHECK(r2.rc == 0);
     CHECK_THAT(r2.output, Catch::Contains("plain_cnn"));
   }

@@ -1,5 +1,4 @@
 #include <catch2/catch.hpp>
-
 #include <nlohmann/json.hpp>
 
 #include "octbench/architecture.h"
@@ -20,7 +19,8 @@ TEST_CASE("a duplicate name is an error naming both registrants", "[registry]") 
   CHECK_FALSE(reg.try_add(a).has_value());
   auto err = reg.try_add(b);
   REQUIRE(err.has_value());
-  CHECK(*err == "duplicate widget 'x': registered by built-in (a.cpp) and again by plugin 'p' (/tmp/p.so)");
+  CHECK(*err ==
+        "duplicate widget 'x': registered by built-in (a.cpp) and again by plugin 'p' (/tmp/p.so)");
   CHECK(reg.at("x").origin == "built-in (a.cpp)");
   CHECK_THROWS_WITH(reg.at("y"), "unknown widget 'y' (registered: x)");
 }
@@ -45,7 +45,8 @@ TEST_CASE("every built-in plugin is listed by octbench list --json", "[registry]
   CHECK(names("methods") == V{"cnn", "zhang_woern"});
   CHECK(names("reporters") == V{"console", "csv", "json", "latex", "markdown"});
   CHECK(names("representations") == V{"d1", "d3", "m1", "m3", "md", "vol", "vol2d"});
-  for (const auto& kind : {"architectures", "representations", "methods", "metrics", "reporters", "datasets"})
+  for (const auto& kind :
+       {"architectures", "representations", "methods", "metrics", "reporters", "datasets"})
     CHECK(j.contains(kind));
   CHECK(j.at("schema_version") == 1);
 }
@@ -59,6 +60,7 @@ TEST_CASE("list rejects an unknown kind with the list of kinds", "[cli]") {
 TEST_CASE("list --params prints parameters with defaults and ranges", "[cli]") {
   auto r = octb_test::octbench("list architectures --params");
   REQUIRE(r.rc == 0);
-  CHECK_THAT(r.output, Catch::Contains("link           choice = residual   {residual|concat|none}"));
+  CHECK_THAT(r.output,
+             Catch::Contains("link           choice = residual   {residual|concat|none}"));
   CHECK_THAT(r.output, Catch::Contains("[3566851 parameters]"));
 }

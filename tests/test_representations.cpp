@@ -65,7 +65,8 @@ TEST_CASE("vol2d stacks neighbouring slices, replicated at the edges", "[represe
   CHECK(out[2][0][0][0].item<float>() == out[1][1][0][0].item<float>());
 }
 
-TEST_CASE("every representation x architecture pair runs forward and backward", "[representations][architectures]") {
+TEST_CASE("every representation x architecture pair runs forward and backward",
+          "[representations][architectures]") {
   auto v = torch::randint(0, 256, {64, 32, 32}, torch::kUInt8);
   for (const auto& rname : representations().names()) {
     auto r = make_representation(rname, {{"size", int64_t{32}}});
@@ -79,7 +80,8 @@ TEST_CASE("every representation x architecture pair runs forward and backward", 
         auto y = net->forward(torch::stack({x, x}, 0));
         REQUIRE(y.sizes() == torch::IntArrayRef({2, 3}));
         y.sum().backward();
-        for (const auto& p : net->parameters()) REQUIRE(torch::isfinite(p.grad()).all().item<bool>());
+        for (const auto& p : net->parameters())
+          REQUIRE(torch::isfinite(p.grad()).all().item<bool>());
       }
     }
   }

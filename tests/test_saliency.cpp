@@ -110,7 +110,8 @@ TEST_CASE("the inference fast path (folded BatchNorm, oneDNN) matches the plain 
   }
 }
 
-TEST_CASE("a frozen network computes what the network computes, at its traced shape only", "[bench]") {
+TEST_CASE("a frozen network computes what the network computes, at its traced shape only",
+          "[bench]") {
   for (const char* arch : {"inception", "resnet_b"})
     for (auto layout : {octb::Layout::Volume, octb::Layout::Image, octb::Layout::Slices}) {
       torch::manual_seed(4);
@@ -132,7 +133,8 @@ TEST_CASE("a frozen network computes what the network computes, at its traced sh
       sizes.insert(sizes.begin(), 1);
       octb::FrozenNetwork frozen(*net, sizes);
       INFO(arch << " on " << octb::to_string(layout));
-      CHECK(frozen.prepacked_convolutions() > 10);  // oneDNN with prepacked weights, not a plain copy
+      CHECK(frozen.prepacked_convolutions() >
+            10);  // oneDNN with prepacked weights, not a plain copy
       auto x = torch::rand(sizes);
       torch::NoGradGuard ng;
       octb::set_fast_inference(false);
@@ -150,8 +152,10 @@ TEST_CASE("a frozen network computes what the network computes, at its traced sh
 
 TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]") {
   auto dir = octb_test::scratch_dir("bench");
-  auto r = octb_test::octbench("--threads 1 bench --passes 3 --size 32 --width 0.25 --reference none --train-steps 1 "
-                               "--json " + (dir / "b.json").string());
+  auto r = octb_test::octbench(
+      "--threads 1 bench --passes 3 --size 32 --width 0.25 --reference none --train-steps 1 "
+      "--json " +
+      (dir / "b.json").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   REQUIRE_THAT(r.output, Catch::Contains("Inception3D (Vol.)"));
@@ -169,15 +173,18 @@ TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]"
     REQUIRE(row["prepacked_convolutions"].get<int64_t>() > 10);
   }
   REQUIRE(j["training"]["octbench_samples_per_s"].get<double>() > 0);
-  REQUIRE((j["training"].contains("octbench_bf16_samples_per_s") || j["training"].contains("bf16_error")));
+  REQUIRE((j["training"].contains("octbench_bf16_samples_per_s") ||
+           j["training"].contains("bf16_error")));
   REQUIRE_FALSE(j.contains("reference"));
 }
 
 TEST_CASE("octbench bench runs the PyTorch reference with the same weights", "[bench]") {
   // python3-torch comes from scripts/install-deps.sh; the bench must not hide its absence
   auto dir = octb_test::scratch_dir("bench_reference");
-  auto r = octb_test::octbench("--threads 1 bench --passes 2 --size 32 --width 0.25 --reference require "
-                               "--train-steps 1 --json " + (dir / "b.json").string());
+  auto r = octb_test::octbench(
+      "--threads 1 bench --passes 2 --size 32 --width 0.25 --reference require "
+      "--train-steps 1 --json " +
+      (dir / "b.json").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   REQUIRE_THAT(r.output, Catch::Contains("PyTorch eager"));
@@ -192,8 +199,9 @@ TEST_CASE("octbench bench runs the PyTorch reference with the same weights", "[b
   CHECK(j["training"]["ratio"].get<double>() > 0);
 
   SECTION("a Python without torch is refused with the fix") {
-    auto bad = octb_test::octbench("bench --passes 2 --size 32 --width 0.25 --reference require --train-steps 0 "
-                                   "--python /bin/false");
+    auto bad = octb_test::octbench(
+        "bench --passes 2 --size 32 --width 0.25 --reference require --train-steps 0 "
+        "--python /bin/false");
     CHECK(bad.rc != 0);
     CHECK_THAT(bad.output, Catch::Contains("install python3-torch"));
   }

@@ -1,8 +1,6 @@
 #include <catch2/catch.hpp>
-
 #include <filesystem>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
 
 #include "octbench/error.h"
@@ -19,11 +17,13 @@ static fs::path write_suite(const fs::path& dir, const std::string& text) {
 }
 
 // A small suite: Inception (width 0.25) on two representations of 40 simulated marker-B volumes.
-static std::string two_cell_suite(const std::string& name, int epochs, int seed, const std::string& representations) {
+static std::string two_cell_suite(const std::string& name, int epochs, int seed,
+                                  const std::string& representations) {
   return "name = \"" + name + "\"\n[training]\nepochs = " + std::to_string(epochs) +
-         "\n[datasets.b]\nsimulate = { marker = \"B\", count = 40, split = [30, 5, 5], size = 32, seed = " +
-         std::to_string(seed) + " }\n[[cells]]\ndataset = \"b\"\nrepresentation = [" + representations +
-         "]\narchitecture_params = { width = 0.25 }\n";
+         "\n[datasets.b]\nsimulate = { marker = \"B\", count = 40, split = [30, 5, 5], size = 32, "
+         "seed = " +
+         std::to_string(seed) + " }\n[[cells]]\ndataset = \"b\"\nrepresentation = [" +
+         representations + "]\narchitecture_params = { width = 0.25 }\n";
 }
 
 TEST_CASE("suite validation reports every problem with line and column", "[suites]") {
@@ -52,9 +52,13 @@ dataset = "nope"
     const std::string f = p.string();
     CHECK_THAT(m, Catch::Contains(f + ":2:1: unknown key 'colour' in the suite"));
     CHECK_THAT(m, Catch::Contains(f + ":5:23: unknown marker 'C' (markers: A, B)"));
-    CHECK_THAT(m, Catch::Contains(f + ":9:17: unknown architecture 'inceptoin' (registered: inception, resnet_a, resnet_b, resnext)"));
+    CHECK_THAT(m, Catch::Contains(f + ":9:17: unknown architecture 'inceptoin' (registered: "
+                                      "inception, resnet_a, resnet_b, resnext)"));
     CHECK_THAT(m, Catch::Contains(f + ":11:9: unknown label split '4d' (splits: 6d, 3d, 1d)"));
-    CHECK_THAT(m, Catch::Contains(f + ":12:33: architecture 'resnet_a': parameter 'width' = 9 is out of range [0.05, 4]"));
+    CHECK_THAT(
+        m, Catch::Contains(
+               f +
+               ":12:33: architecture 'resnet_a': parameter 'width' = 9 is out of range [0.05, 4]"));
     CHECK_THAT(m, Catch::Contains(f + ":15:11: unknown dataset 'nope' (defined: b)"));
     CHECK_THAT(m, Catch::StartsWith("6 problems in suite:"));
   }
@@ -71,8 +75,9 @@ dataset = "b"
 )");
   };
   const auto bad = with("fp16");
-  CHECK_THROWS_WITH(octb::load_suite(bad.string(), "paper"),
-                    Catch::Contains(bad.string() + ":2:26: 'training.precision' must be \"fp32\" or \"bf16\""));
+  CHECK_THROWS_WITH(
+      octb::load_suite(bad.string(), "paper"),
+      Catch::Contains(bad.string() + ":2:26: 'training.precision' must be \"fp32\" or \"bf16\""));
   auto suite = octb::load_suite(with("bf16").string(), "paper");
   REQUIRE_FALSE(suite.cells.empty());
   CHECK(suite.cells.front().train.precision == "bf16");
@@ -101,11 +106,12 @@ architecture_params = { width = 0.25 }
   CHECK(s.cells.front().name == "b-inception-vol-3d-s1");
   auto smoke = octb::load_suite(p.string(), "smoke");
   CHECK(smoke.cells.front().train.max_epochs == 2);
-  CHECK(smoke.datasets.at("b").simulate.at("count") == 60);
+  CHECK(smoke.datasets.at("b").settings.at("count") == 60);
   CHECK_THROWS_WITH(octb::load_suite(p.string(), "huge"), Catch::Contains("unknown scale 'huge'"));
 }
 
-TEST_CASE("a failing cell is recorded and the others go on; --resume keeps finished cells", "[suites]") {
+TEST_CASE("a failing cell is recorded and the others go on; --resume keeps finished cells",
+          "[suites]") {
   auto d = octb_test::scratch_dir("suite-run");
   auto p = write_suite(d, R"(name = "t"
 [training]
@@ -137,28 +143,33 @@ training = { lr = 1000.0 }
   CHECK(fs::exists(out / "table.tex"));
   CHECK_THAT(r.output, Catch::Contains("b-inception-md-3d-s1"));
 
-  auto again = octbench("--threads 2 run " + p.string() + " --out " + out.string() + " --resume --cells 'b-inception-[vm][od]*'");
+  auto again = octbench("--threads 2 run " + p.string() + " --out " + out.string() +
+                        " --resume --cells 'b-inception-[vm][od]*'");
   CHECK(again.rc == 0);
   CHECK_THAT(again.output, Catch::Contains("b-inception-vol-3d-s1: finished earlier, kept"));
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
 }
 
-TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupted run", "[suites]") {
+TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupted run",
+          "[suites]") {
   auto d = octb_test::scratch_dir("suite-kill");
   auto p = write_suite(d, two_cell_suite("k", 4, 5, "\"md\", \"vol\""));
   auto straight = octbench("--threads 1 run " + p.string() + " --out " + (d / "straight").string());
   REQUIRE(straight.rc == 0);
   // kill -9 once the second cell has written its first checkpoint
   const fs::path killed = d / "killed";
-  const std::string second = (killed / "cells" / "b-inception-vol-3d-s1" / "checkpoint-0.pt").string();
-  auto r = octb_test::run("env -u OCTBENCH_PLUGIN_PATH " + std::string(OCTB_BINARY) + " --threads 1 run " + p.string() +
-                          " --out " + killed.string() + " > /dev/null & pid=$!; for i in $(seq 1 600); do [ -f " + second +
+  const std::string second =
+      (killed / "cells" / "b-inception-vol-3d-s1" / "checkpoint-0.pt").string();
+  auto r = octb_test::run("env -u OCTBENCH_PLUGIN_PATH " + std::string(OCTB_BINARY) +
+                          " --threads 1 run " + p.string() + " --out " + killed.string() +
+                          " > /dev/null & pid=$!; for i in $(seq 1 600); do [ -f " + second +
                           " ] && break; sleep 0.1; done; kill -9 $pid; wait $pid; echo killed");
   REQUIRE_THAT(r.output, Catch::Contains("killed"));
   REQUIRE(fs::exists(second));
   auto partial = nlohmann::json::parse(octb_test::read_file(killed / "run.json"));
   REQUIRE(partial["cells"].size() == 1);  // the first cell's results survived the kill
-  auto resumed = octbench("--threads 1 run " + p.string() + " --out " + killed.string() + " --resume");
+  auto resumed =
+      octbench("--threads 1 run " + p.string() + " --out " + killed.string() + " --resume");
   INFO(resumed.output);
   REQUIRE(resumed.rc == 0);
   CHECK_THAT(resumed.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
@@ -176,19 +187,29 @@ TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupt
 }
 
 // A hand-made run.json: one configuration with three seeds of position MAE.
-static void write_run(const fs::path& dir, const std::vector<double>& pos_mae, const std::string& suite = "t",
-                      int first_seed = 1) {
-  nlohmann::json run{{"schema_version", 1}, {"suite", suite}, {"scale", "smoke"}, {"cells", nlohmann::json::array()}};
+static void write_run(const fs::path& dir, const std::vector<double>& pos_mae,
+                      const std::string& suite = "t", int first_seed = 1) {
+  nlohmann::json run{{"schema_version", 1},
+                     {"suite", suite},
+                     {"scale", "smoke"},
+                     {"cells", nlohmann::json::array()}};
   int seed = first_seed;
   for (double m : pos_mae) {
     nlohmann::json metrics;
     for (const char* part : {"position", "orientation"})
       for (const char* k : {"mae", "rmae", "acc"})
-        metrics[part][k] = {{"mean", std::string(part) == "position" && std::string(k) == "mae" ? m : 0.5}, {"std", 1.0}};
+        metrics[part][k] = {
+            {"mean", std::string(part) == "position" && std::string(k) == "mae" ? m : 0.5},
+            {"std", 1.0}};
     metrics["nmse"] = 0.01;
     run["cells"].push_back({{"name", "b-inception-vol-3d-s" + std::to_string(seed++)},
-                            {"key", {{"dataset", "b"}, {"architecture", "inception"}, {"representation", "vol"}, {"split", "3d"}}},
-                            {"status", "ok"}, {"metrics", metrics}});
+                            {"key",
+                             {{"dataset", "b"},
+                              {"architecture", "inception"},
+                              {"representation", "vol"},
+                              {"split", "3d"}}},
+                            {"status", "ok"},
+                            {"metrics", metrics}});
   }
   fs::create_directories(dir);
   std::ofstream(dir / "run.json") << run.dump();
@@ -212,13 +233,15 @@ TEST_CASE("merge combines shards and refuses overlapping ones", "[suites]") {
   auto d = octb_test::scratch_dir("merge");
   write_run(d / "s1", {100}, "t", 1);
   write_run(d / "s2", {104, 96}, "t", 2);
-  auto r = octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " + (d / "m").string());
+  auto r = octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " +
+                    (d / "m").string());
   REQUIRE(r.rc == 0);
   auto m = nlohmann::json::parse(octb_test::read_file(d / "m" / "run.json"));
   CHECK(m["cells"].size() == 3);
   CHECK(m["groups"][0]["position"]["mae"]["mean"].get<double>() == Approx(100.0));
   CHECK(m["groups"][0]["position"]["mae"]["n"] == 3);
-  auto twice = octbench("merge " + (d / "s1").string() + " " + (d / "s1").string() + " --out " + (d / "m2").string());
+  auto twice = octbench("merge " + (d / "s1").string() + " " + (d / "s1").string() + " --out " +
+                        (d / "m2").string());
   CHECK(twice.rc == 2);
   CHECK_THAT(twice.output, Catch::Contains("is in both"));
 }
@@ -230,7 +253,9 @@ TEST_CASE("shards merged equal a single run", "[suites]") {
   REQUIRE(octbench(run + (d / "all").string()).rc == 0);
   REQUIRE(octbench(run + (d / "s1").string() + " --shard 1/2").rc == 0);
   REQUIRE(octbench(run + (d / "s2").string() + " --shard 2/2").rc == 0);
-  REQUIRE(octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " + (d / "m").string()).rc == 0);
+  REQUIRE(octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " +
+                   (d / "m").string())
+              .rc == 0);
   auto all = nlohmann::json::parse(octb_test::read_file(d / "all" / "run.json"));
   auto merged = nlohmann::json::parse(octb_test::read_file(d / "m" / "run.json"));
   REQUIRE(merged["cells"].size() == 2);
@@ -240,7 +265,8 @@ TEST_CASE("shards merged equal a single run", "[suites]") {
   CHECK(a == m);
 }
 
-TEST_CASE("the real needle suite runs at smoke scale with its literature reference row", "[suites][real]") {
+TEST_CASE("the real needle suite runs at smoke scale with its literature reference row",
+          "[suites][real]") {
   const std::string src = octb_test::shared_dir() + "/data/oct-needle-laves2020/volumes";
   if (!fs::is_directory(src)) {
     WARN("the needle data is not at " + src);
@@ -249,7 +275,8 @@ TEST_CASE("the real needle suite runs at smoke scale with its literature referen
   auto d = octb_test::scratch_dir("suite-needle");
   const std::string suite = std::string(OCTB_TEST_SOURCE_DIR) + "/suites/real/needle.toml";
   auto r = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY +
-                          " --threads 2 run " + suite + " --scale smoke --dataset-dir needle=" + src + " --out run");
+                          " --threads 2 run " + suite +
+                          " --scale smoke --dataset-dir needle=" + src + " --out run");
   INFO(r.output);
   REQUIRE(r.rc == 0);
   auto run = nlohmann::json::parse(octb_test::read_file(d / "run" / "run.json"));
@@ -263,8 +290,9 @@ TEST_CASE("the real needle suite runs at smoke scale with its literature referen
   CHECK_THAT(table, Catch::Contains("0.00212"));
   CHECK_THAT(table, Catch::Contains("Needle tip, 6D pose: 3D CNNs vs feature registration"));
   // the import was cached under the working directory and is reused
-  auto again = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY + " --threads 2 run " +
-                              suite + " --scale smoke --dataset-dir needle=" + src + " --out run2 --cells 'needle-zhang*'");
+  auto again = octb_test::run(
+      "cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY + " --threads 2 run " +
+      suite + " --scale smoke --dataset-dir needle=" + src + " --out run2 --cells 'needle-zhang*'");
   REQUIRE(again.rc == 0);
   CHECK_THAT(again.output, !Catch::Contains("importing dataset"));
 }

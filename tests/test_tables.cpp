@@ -167,12 +167,14 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
   REQUIRE(html.find("3 volumes failed to register") != std::string::npos);
   REQUIRE(html.find("class=\"best\"") != std::string::npos);
   // the paper's comparison figure: position and orientation MAE bars with their spread
-  REQUIRE(html.find("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"bars\"") != std::string::npos);
+  REQUIRE(html.find("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"bars\"") !=
+          std::string::npos);
   const std::string fig = octb_test::read_file(d / "figure-1.svg");
   REQUIRE(fig.find("Position MAE (µm)") != std::string::npos);
   REQUIRE(fig.find("Orientation MAE (°)") != std::string::npos);
   REQUIRE(fig.find("Zhang &amp; Wörn") != std::string::npos);
   size_t bars = 0;
-  for (size_t at = fig.find("<rect x="); at != std::string::npos; at = fig.find("<rect x=", at + 1)) ++bars;
+  for (size_t at = fig.find("<rect x="); at != std::string::npos; at = fig.find("<rect x=", at + 1))
+    ++bars;
   REQUIRE(bars == 4);  // two methods × two parts
 }

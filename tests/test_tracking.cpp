@@ -3,7 +3,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
-#include "octbench/feature_registration.h"
+#include "octbench/pose.h"
 #include "octbench/tracking.h"
 #include "pose_util.h"
 #include "test_util.h"

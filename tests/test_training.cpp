@@ -40,7 +40,8 @@ TEST_CASE("the default thread count (--threads 0) is every core the machine repo
   }
 }
 
-TEST_CASE("a small training run learns: test MAE well below predicting the training mean", "[training]") {
+TEST_CASE("a small training run learns: test MAE well below predicting the training mean",
+          "[training]") {
   auto data = octb_test::small_dataset("learn", 160, "128,16,16");
   auto d = octb_test::scratch_dir("train-learns");
   auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
@@ -52,17 +53,21 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
   // Baseline: predict the training mean for every test volume.
   auto ds = octb::Dataset::open(data);
   Eigen::MatrixXd train(ds->split("train").size(), 6), test(ds->split("test").size(), 6);
-  for (size_t i = 0; i < ds->split("train").size(); ++i) train.row(i) = ds->poses().row(ds->split("train")[i]);
-  for (size_t i = 0; i < ds->split("test").size(); ++i) test.row(i) = ds->poses().row(ds->split("test")[i]);
+  for (size_t i = 0; i < ds->split("train").size(); ++i)
+    train.row(i) = ds->poses().row(ds->split("train")[i]);
+  for (size_t i = 0; i < ds->split("test").size(); ++i)
+    test.row(i) = ds->poses().row(ds->split("test")[i]);
   Eigen::MatrixXd mean_pred = test;
   mean_pred.rowwise() = train.colwise().mean();
   auto base = octb::evaluate_poses(mean_pred, test, octb::label_maxima(ds->poses()));
-  const double mae = m["metrics"]["position"]["mae"]["mean"], base_mae = base["position"]["mae"]["mean"];
+  const double mae = m["metrics"]["position"]["mae"]["mean"],
+               base_mae = base["position"]["mae"]["mean"];
   INFO("position MAE " << mae << " µm vs training-mean baseline " << base_mae << " µm");
   CHECK(mae < 0.6 * base_mae);
   // Curves and model were written.
   CHECK(fs::exists(d / "curves.svg"));
-  CHECK(octb_test::read_file(d / "curves.csv").rfind("network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n", 0) == 0);
+  CHECK(octb_test::read_file(d / "curves.csv")
+            .rfind("network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n", 0) == 0);
   CHECK(fs::exists(d / "model" / "method.json"));
   CHECK(m["provenance"].contains("git_sha"));
   // Resident memory is reported per epoch and does not grow across epochs.
@@ -73,25 +78,29 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
       if (f.size() == 7 && f[0] == "0" && f[1] != "1") rss.push_back(std::stod(f[6]));
     REQUIRE(rss.size() >= 5);
     const double growth = *std::max_element(rss.begin(), rss.end()) - rss.front();
-    INFO("resident memory at epoch 2: " << rss.front() << " MiB, growth after it " << growth << " MiB");
+    INFO("resident memory at epoch 2: " << rss.front() << " MiB, growth after it " << growth
+                                        << " MiB");
     CHECK(rss.front() > 10);
     CHECK(growth < 16 + 0.05 * rss.front());
   }
 
   SECTION("evaluate re-computes the same test metrics from the saved model") {
-    auto e = octbench("evaluate --model " + d.string() + " --dataset " + data + " --out " + (d / "eval.json").string());
+    auto e = octbench("evaluate --model " + d.string() + " --dataset " + data + " --out " +
+                      (d / "eval.json").string());
     REQUIRE(e.rc == 0);
     auto ej = nlohmann::json::parse(octb_test::read_file(d / "eval.json"));
     CHECK(ej["metrics"]["position"]["mae"]["mean"].get<double>() == Approx(mae).epsilon(1e-6));
   }
   SECTION("an existing run is not overwritten without --resume") {
-    auto again = octbench(std::string("train --dataset ") + data + kSmallNet + " --epochs 1 --out " + d.string());
+    auto again = octbench(std::string("train --dataset ") + data + kSmallNet +
+                          " --epochs 1 --out " + d.string());
     CHECK(again.rc == 2);
     CHECK_THAT(again.output, Catch::Contains("already holds a run: add --resume"));
   }
 }
 
-TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterrupted run", "[training]") {
+TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterrupted run",
+          "[training]") {
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   const std::string args = std::string("--threads 1 train --dataset ") + data + kSmallNet +
                            " --split 3d --epochs 4 --lr 1e-3 --seed 3 --out ";
@@ -103,7 +112,9 @@ TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterru
   pid_t pid = fork();
   if (pid == 0) {
     setpgid(0, 0);
-    execl("/bin/sh", "sh", "-c", ("exec " + std::string(OCTB_BINARY) + " " + args + killed.string() + " > /dev/null 2>&1").c_str(),
+    execl("/bin/sh", "sh", "-c",
+          ("exec " + std::string(OCTB_BINARY) + " " + args + killed.string() + " > /dev/null 2>&1")
+              .c_str(),
           nullptr);
     _exit(127);
   }
@@ -151,11 +162,12 @@ TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training]")
   CHECK(std::isfinite(m["metrics"]["position"]["mae"]["mean"].get<double>()));
   // the default leaves the recorded settings (and config hashes) as before
   auto d32 = octb_test::scratch_dir("train-fp32");
-  REQUIRE(octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet + " --epochs 1 --out " +
-                   d32.string()).rc == 0);
+  REQUIRE(octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
+                   " --epochs 1 --out " + d32.string())
+              .rc == 0);
   CHECK_FALSE(metrics_of(d32)["training"].contains("precision"));
-  auto bad = octbench(std::string("train --dataset ") + data + kSmallNet + " --precision fp8 --out " +
-                      (d / "x").string());
+  auto bad = octbench(std::string("train --dataset ") + data + kSmallNet +
+                      " --precision fp8 --out " + (d / "x").string());
   CHECK(bad.rc != 0);
   CHECK_THAT(bad.output, Catch::Contains("fp8"));
 }
@@ -163,7 +175,8 @@ TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training]")
 TEST_CASE("a non-finite loss stops the run with the error recorded", "[training]") {
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("train-diverges");
-  auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet + " --epochs 3 --lr 1e30 --out " + d.string());
+  auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
+                    " --epochs 3 --lr 1e30 --out " + d.string());
   CHECK(r.rc == 3);
   CHECK_THAT(r.output, Catch::Contains("non-finite"));
   auto m = metrics_of(d);

@@ -2,10 +2,8 @@
 // trained is said at the start, a dataset without a test split trains, and
 // the training curves name their networks (issue: what a user sees).
 #include <catch2/catch.hpp>
-
 #include <filesystem>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
 
 #include "test_util.h"
@@ -15,27 +13,38 @@ namespace fs = std::filesystem;
 TEST_CASE("train follows the dataset's size, as suites do, and says what it trains", "[cli]") {
   const auto data = octb_test::small_dataset("b32-user", 24, "16,4,4");
   auto d = octb_test::scratch_dir("user-train-size");
-  auto r = octb_test::octbench("--threads 2 train --dataset " + data + " --out " + (d / "t").string() +
-                               " --architecture resnet_a --arch-param width=0.25 --epochs 1");
+  auto r =
+      octb_test::octbench("--threads 2 train --dataset " + data + " --out " + (d / "t").string() +
+                          " --architecture resnet_a --arch-param width=0.25 --epochs 1");
   INFO(r.output);
   REQUIRE(r.rc == 0);
   auto m = nlohmann::json::parse(octb_test::read_file(d / "t" / "model" / "method.json"));
-  CHECK(m["input_shape"] == nlohmann::json::array({1, 8, 32, 32}));  // the dataset's 32, not the Vol default 64 x 64 x 16
-  CHECK_THAT(r.output, Catch::Contains("network 0 (position): resnet_a on vol input 1 x 8 x 32 x 32 (volume)") &&
-                           Catch::Contains("parameters, 16 training / 4 validation volumes") &&
-                           Catch::Contains("network 1 (orientation)"));
+  CHECK(
+      m["input_shape"] ==
+      nlohmann::json::array({1, 8, 32, 32}));  // the dataset's 32, not the Vol default 64 x 64 x 16
+  CHECK_THAT(
+      r.output,
+      Catch::Contains("network 0 (position): resnet_a on vol input 1 x 8 x 32 x 32 (volume)") &&
+          Catch::Contains("parameters, 16 training / 4 validation volumes") &&
+          Catch::Contains("network 1 (orientation)"));
   const auto curves = octb_test::read_file(d / "t" / "curves.svg");
-  CHECK_THAT(curves, Catch::Contains("viewBox=\"0 0 720 420\"") && Catch::Contains(">position train<") &&
+  CHECK_THAT(curves, Catch::Contains("viewBox=\"0 0 720 420\"") &&
+                         Catch::Contains(">position train<") &&
                          Catch::Contains(">orientation val<"));
   CHECK(curves.find("net 0") == std::string::npos);
 }
 
-TEST_CASE("train on a dataset without a test split trains, saves the model and says nothing was evaluated", "[cli]") {
+TEST_CASE(
+    "train on a dataset without a test split trains, saves the model and says nothing was "
+    "evaluated",
+    "[cli]") {
   auto d = octb_test::scratch_dir("user-no-test");
-  auto r = octb_test::octbench("--threads 2 simulate --marker B --size 32x32x32 --count 20 --split 16,4,0 --seed 5 --out " +
-                               (d / "notest.h5").string());
+  auto r = octb_test::octbench(
+      "--threads 2 simulate --marker B --size 32x32x32 --count 20 --split 16,4,0 --seed 5 --out " +
+      (d / "notest.h5").string());
   REQUIRE(r.rc == 0);
-  r = octb_test::octbench("--threads 2 train --dataset " + (d / "notest.h5").string() + " --out " + (d / "t").string() +
+  r = octb_test::octbench("--threads 2 train --dataset " + (d / "notest.h5").string() + " --out " +
+                          (d / "t").string() +
                           " --architecture resnet_a --arch-param width=0.25 --epochs 1");
   INFO(r.output);
   CHECK(r.rc == 0);
@@ -44,27 +53,33 @@ TEST_CASE("train on a dataset without a test split trains, saves the model and s
   auto m = nlohmann::json::parse(octb_test::read_file(d / "t" / "metrics.json"));
   CHECK(m["evaluated"] == false);
   // a suite cell needs a test split: refused before training
-  std::ofstream(d / "s.toml") << "[datasets.n]\nfile = \"" << (d / "notest.h5").string()
-                              << "\"\n[[cells]]\ndataset = \"n\"\narchitecture = \"resnet_a\"\ntraining = {epochs = 1}\n";
-  r = octb_test::octbench("--threads 2 run " + (d / "s.toml").string() + " --out " + (d / "run").string());
+  std::ofstream(d / "s.toml")
+      << "[datasets.n]\nfile = \"" << (d / "notest.h5").string()
+      << "\"\n[[cells]]\ndataset = \"n\"\narchitecture = \"resnet_a\"\ntraining = {epochs = 1}\n";
+  r = octb_test::octbench("--threads 2 run " + (d / "s.toml").string() + " --out " +
+                          (d / "run").string());
   CHECK(r.rc == 1);
   CHECK_THAT(r.output, Catch::Contains("has an empty test split"));
   CHECK_FALSE(fs::exists(d / "run" / "cells" / "n-resnet_a-vol-3d-s1" / "checkpoint-0.pt"));
 }
 
-TEST_CASE("report.html in a real browser: every chart inside its card, tables present; a screenshot", "[browser]") {
+TEST_CASE(
+    "report.html in a real browser: every chart inside its card, tables present; a screenshot",
+    "[browser]") {
   const auto data = octb_test::small_dataset("b32-user", 24, "16,4,4");
   auto d = octb_test::scratch_dir("user-browser");
   std::ofstream(d / "s.toml") << "name = \"browser\"\n[datasets.b]\nfile = \"" << data
                               << "\"\n[[cells]]\ndataset = \"b\"\narchitecture = \"resnet_a\"\n"
                                  "architecture_params = {width = 0.25}\ntraining = {epochs = 3}\n"
-                                 "[[cells]]\ndataset = \"b\"\nmethod = \"zhang_woern\"\nmethod_params = {reference = \"scan\"}\n"
+                                 "[[cells]]\ndataset = \"b\"\nmethod = "
+                                 "\"zhang_woern\"\nmethod_params = {reference = \"scan\"}\n"
                                  "[[tables]]\ntitle = \"CNN vs baseline\"\ncolumns = \"method\"\n";
-  auto r = octb_test::octbench("--threads 2 run " + (d / "s.toml").string() + " --out " + (d / "run").string());
+  auto r = octb_test::octbench("--threads 2 run " + (d / "s.toml").string() + " --out " +
+                               (d / "run").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
-  r = octb_test::run("bash " + std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/browser-check.sh " + (d / "run").string() +
-                     " " + (d / "report.png").string());
+  r = octb_test::run("bash " + std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/browser-check.sh " +
+                     (d / "run").string() + " " + (d / "report.png").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 3 charts, 2 tables"));

@@ -45,13 +45,16 @@ inline std::filesystem::path scratch_dir(const std::string& name) {
 
 /// A small simulated marker-B dataset (32^3 stored), made once and reused by
 /// every test process that asks for the same name.
-inline std::string small_dataset(const std::string& name, int count, const std::string& split, int seed = 1) {
-  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) / ("test-data-schema" + std::to_string(octb::kDatasetSchemaVersion));
+inline std::string small_dataset(const std::string& name, int count, const std::string& split,
+                                 int seed = 1) {
+  auto dir = std::filesystem::path(OCTB_TEST_BUILD_DIR) /
+             ("test-data-schema" + std::to_string(octb::kDatasetSchemaVersion));
   std::filesystem::create_directories(dir);
   auto path = dir / (name + ".h5");
   if (!std::filesystem::exists(path))
-    run(std::string(OCTB_BINARY) + " --threads 2 simulate --marker B --size 32x32x32 --count " + std::to_string(count) +
-        " --split " + split + " --seed " + std::to_string(seed) + " --out " + path.string());
+    run(std::string(OCTB_BINARY) + " --threads 2 simulate --marker B --size 32x32x32 --count " +
+        std::to_string(count) + " --split " + split + " --seed " + std::to_string(seed) +
+        " --out " + path.string());
   return path.string();
 }
 

@@ -1,3 +1,76 @@
+// The octbench command line: global options, plugin loading, and dispatch to
+// the registered commands (octbench/cli.h). Each command lives in its own file
+// here, named after it; plugins may add more.
+#include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <iostream>
+
+#include "list.h"
 #include "octbench/cli.h"
+#include "octbench/error.h"
+#include "octbench/plugin_loader.h"
+#include "octbench/provenance.h"
+#include "octbench/registry.h"
+
+namespace octb {
+
+int run_cli(int argc, char** argv) {
+  if (!startup_errors().empty()) {
+    for (const auto& e : startup_errors()) std::cerr << "octbench: " << e << "\n";
+    return 2;
+  }
+  CLI::App app{"octbench: benchmark harness for deep-learning pose estimation from volumetric OCT"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", octbench_version() + " (" + git_sha() + ")");
+  GlobalOptions g;
+  app.add_option("--plugin", g.plugins, "load an external plugin .so (repeatable)")
+      ->type_name("PATH");
+  app.add_option("--threads", g.threads, "compute threads (0 = all cores)")
+      ->check(CLI::Range(0, 1024));
+  app.add_option("--device", g.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+
+  std::function<int()> runner;
+  {
+    auto* sub = app.add_subcommand("list", "list registered plugins with help and parameters");
+    static std::string kind;
+    static bool params = false, json = false, counts = false, flops = false;
+    sub->add_option(
+        "kind", kind,
+        "architectures | representations | methods | metrics | reporters | datasets | commands");
+    sub->add_flag("--params", params, "show declared parameters");
+    sub->add_flag("--json", json, "machine-readable output");
+    sub->add_flag("--counts,!--no-counts", counts,
+                  "build each architecture to report parameter_count (default on with --params)");
+    sub->add_flag("--flops", flops,
+                  "architectures: FLOPs per forward pass at the paper's input sizes");
+    sub->callback(
+        [&] { runner = [&] { return run_list(kind, params, json, counts || params, flops); }; });
+  }
+  std::vector<std::pair<CLI::App*, std::function<int()>>> subs;
+  for (const auto& c : cli_commands()) {
+    auto* sub = app.add_subcommand(c.name, c.help);
+    auto fn = c.setup(*sub, g);
+    sub->callback([&runner, fn] { runner = fn; });
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    apply_threads(g.threads);
+    if (const char* env = std::getenv("OCTBENCH_PLUGIN_PATH"); env && *env) load_plugin_dirs(env);
+    for (const auto& p : g.plugins) load_plugin(p);
+    return runner ? runner() : 0;
+  } catch (const InputError& e) {
+    std::cerr << "octbench: error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "octbench: error: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace octb
 
 int main(int argc, char** argv) { return octb::run_cli(argc, argv); }

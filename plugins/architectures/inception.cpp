@@ -44,7 +44,8 @@ class NormalBlockImpl : public torch::nn::Module {
  public:
   NormalBlockImpl(Layout l, int64_t in, const Widths& d) {
     paths_ = register_module("paths", InceptionPaths(l, in, d, 1));
-    proj_ = register_module("project", ConvBn(ConvBnOptions(l, paths_->out(), in, 1).with_relu(false)));
+    proj_ =
+        register_module("project", ConvBn(ConvBnOptions(l, paths_->out(), in, 1).with_relu(false)));
   }
   torch::Tensor forward(torch::Tensor x) {
     return octb::relu(0.8 * proj_->forward(paths_->forward(x)) + x);
@@ -78,7 +79,8 @@ enum class Link { Residual, Concat, None };
 
 class InceptionModuleImpl : public torch::nn::Module {
  public:
-  InceptionModuleImpl(Layout l, int64_t in, const Widths& red, const Widths& normal, int blocks, Link link)
+  InceptionModuleImpl(Layout l, int64_t in, const Widths& red, const Widths& normal, int blocks,
+                      Link link)
       : layout_(l), link_(link) {
     auto r = ReductionBlock(l, in, red);
     out_ = r->out();
@@ -93,9 +95,12 @@ class InceptionModuleImpl : public torch::nn::Module {
   torch::Tensor forward(torch::Tensor x) {
     auto y = body_->forward(x);
     switch (link_) {
-      case Link::Residual: return 0.5 * y + link_conv_->forward(x);
-      case Link::Concat: return link_conv_->forward(torch::cat({y, shortcut(x, layout_, 2, out_)}, 1));
-      case Link::None: break;
+      case Link::Residual:
+        return 0.5 * y + link_conv_->forward(x);
+      case Link::Concat:
+        return link_conv_->forward(torch::cat({y, shortcut(x, layout_, 2, out_)}, 1));
+      case Link::None:
+        break;
     }
     return y;
   }
@@ -115,7 +120,9 @@ class InceptionImpl : public Network {
   explicit InceptionImpl(const ArchitectureConfig& c) {
     const double w = c.params.get_real("width");
     const std::string& ls = c.params.get_string("link");
-    const Link link = ls == "residual" ? Link::Residual : ls == "concat" ? Link::Concat : Link::None;
+    const Link link = ls == "residual" ? Link::Residual
+                      : ls == "concat" ? Link::Concat
+                                       : Link::None;
     const Layout l = c.input.layout;
     stem_ = register_module("initial", Stem(l, c.input.channels, w));
     const std::array<Widths, 2> red{{{30, 64, 64, 64, 64}, {40, 86, 86, 86, 86}}};
@@ -142,7 +149,8 @@ class InceptionImpl : public Network {
 
 struct Inception {
   static std::string help() {
-    return "Inception3D (Inception2D on images, 1x3x3 on slices): modules [3, 4], channels 64/158/212";
+    return "Inception3D (Inception2D on images, 1x3x3 on slices): modules [3, 4], channels "
+           "64/158/212";
   }
   static std::vector<ParamSpec> params() {
     return {ParamSpec::choice("link", "residual", {"residual", "concat", "none"},

@@ -39,10 +39,10 @@ TORCH_MODULE(ResBlock);
 
 struct ResNetSpec {
   BlockKind kind;
-  std::vector<int> blocks;       // per module
-  int64_t base_out;              // doubled at each module's first block
-  int64_t base_bottleneck;       // doubled likewise (0 for Basic)
-  int64_t cardinality;           // Grouped only
+  std::vector<int> blocks;  // per module
+  int64_t base_out;         // doubled at each module's first block
+  int64_t base_bottleneck;  // doubled likewise (0 for Basic)
+  int64_t cardinality;      // Grouped only
 };
 
 class ResNetImpl : public Network {
@@ -59,7 +59,8 @@ class ResNetImpl : public Network {
       for (int i = 0; i < spec.blocks[m]; ++i) {
         const int64_t o = scaled(out, w);
         const int64_t bb = spec.kind == BlockKind::Basic ? 0 : scaled(b, w);
-        modules_->push_back(ResBlock(layout, spec.kind, in, o, bb, spec.cardinality, i == 0 ? 2 : 1));
+        modules_->push_back(
+            ResBlock(layout, spec.kind, in, o, bb, spec.cardinality, i == 0 ? 2 : 1));
         in = o;
       }
     }
@@ -112,9 +113,11 @@ struct ResNeXt {
   static std::vector<Layout> layouts() { return all_layouts(); }
   static std::shared_ptr<Network> create(const ArchitectureConfig& c) {
     check_divisible_by_8(c.input, "resnext");
-    return std::make_shared<ResNetImpl>(
-        c, ResNetSpec{BlockKind::Grouped, {4, 5}, 64, c.params.get_int("bottleneck"),
-                      c.params.get_int("cardinality")});
+    return std::make_shared<ResNetImpl>(c, ResNetSpec{BlockKind::Grouped,
+                                                      {4, 5},
+                                                      64,
+                                                      c.params.get_int("bottleneck"),
+                                                      c.params.get_int("cardinality")});
   }
 };
 

@@ -3,9 +3,9 @@
 // marked as in the paper: bold (Markdown, LaTeX) or '*' (console, CSV column).
 // Besides the one-row-per-configuration table, a suite's [[tables]] come out
 // in the paper's layouts (metric rows, one column per configuration value).
-#include <algorithm>
-
 #include <fmt/format.h>
+
+#include <algorithm>
 
 #include "octbench/reporter.h"
 #include "octbench/run_results.h"
@@ -28,7 +28,8 @@ std::vector<std::string> flat_header(const ResultTable& t) {
 struct Console : Reporter {
   static std::string help() { return "aligned text tables for a terminal"; }
   void report(const nlohmann::json& run, std::ostream& out) override {
-    out << fmt::format("suite {} ({} cells)\n", run.value("suite", std::string("?")), run.at("cells").size());
+    out << fmt::format("suite {} ({} cells)\n", run.value("suite", std::string("?")),
+                       run.at("cells").size());
     for (const auto& t : all_tables(run)) {
       std::vector<std::vector<std::string>> cells;
       for (size_t i = 0; i < t.rows.size(); ++i) {
@@ -44,10 +45,12 @@ struct Console : Reporter {
         return n;
       };
       for (size_t i = 0; i < w.size(); ++i) w[i] = len(t.header[i]);
-      for (const auto& r : cells) for (size_t i = 0; i < r.size() && i < w.size(); ++i) w[i] = std::max(w[i], len(r[i]));
+      for (const auto& r : cells)
+        for (size_t i = 0; i < r.size() && i < w.size(); ++i) w[i] = std::max(w[i], len(r[i]));
       auto line = [&](const std::vector<std::string>& r) {
         std::string s = " ";
-        for (size_t i = 0; i < r.size(); ++i) s += " " + r[i] + std::string(w[i] - std::min(w[i], len(r[i])) + 1, ' ');
+        for (size_t i = 0; i < r.size(); ++i)
+          s += " " + r[i] + std::string(w[i] - std::min(w[i], len(r[i])) + 1, ' ');
         while (!s.empty() && s.back() == ' ') s.pop_back();
         out << s << "\n";
       };
@@ -66,7 +69,8 @@ struct Console : Reporter {
       }
       line(t.header);
       for (const auto& r : cells) line(r);
-      for (const auto& n : t.notes) out << "  " << (n.rfind("bold:", 0) == 0 ? "*" + n.substr(5) : n) << "\n";
+      for (const auto& n : t.notes)
+        out << "  " << (n.rfind("bold:", 0) == 0 ? "*" + n.substr(5) : n) << "\n";
     }
   }
 };
@@ -86,7 +90,9 @@ struct Markdown : Reporter {
       for (size_t i = 0; i < t.rows.size(); ++i) {
         out << "|";
         for (size_t j = 0; j < t.rows[i].size(); ++j)
-          out << " " << (t.bold[i][j] && !t.rows[i][j].empty() ? "**" + t.rows[i][j] + "**" : t.rows[i][j]) << " |";
+          out << " "
+              << (t.bold[i][j] && !t.rows[i][j].empty() ? "**" + t.rows[i][j] + "**" : t.rows[i][j])
+              << " |";
         out << "\n";
       }
       out << "\n";
@@ -96,10 +102,15 @@ struct Markdown : Reporter {
 };
 
 struct Csv : Reporter {
-  static std::string help() { return "comma-separated values, one row per configuration (the paper layouts are in the other formats)"; }
+  static std::string help() {
+    return "comma-separated values, one row per configuration (the paper layouts are in the other "
+           "formats)";
+  }
   void report(const nlohmann::json& run, std::ostream& out) override {
     auto t = result_table(run);
-    auto q = [](const std::string& s) { return s.find(',') == std::string::npos ? s : "\"" + s + "\""; };
+    auto q = [](const std::string& s) {
+      return s.find(',') == std::string::npos ? s : "\"" + s + "\"";
+    };
     std::vector<std::string> h = t.header;
     h.push_back("best");
     const size_t pos_mae = static_cast<size_t>(
@@ -116,7 +127,9 @@ struct Csv : Reporter {
 };
 
 struct Latex : Reporter {
-  static std::string help() { return "LaTeX tabulars (booktabs), spanning Position / Orientation headers"; }
+  static std::string help() {
+    return "LaTeX tabulars (booktabs), spanning Position / Orientation headers";
+  }
   void report(const nlohmann::json& run, std::ostream& out) override {
     auto esc = [](std::string s) {
       std::string o;
@@ -125,9 +138,12 @@ struct Latex : Reporter {
         o += c;
       }
       size_t p;
-      while ((p = o.find("±")) != std::string::npos) o.replace(p, std::string("±").size(), "$\\pm$");
-      while ((p = o.find("µ")) != std::string::npos) o.replace(p, std::string("µ").size(), "$\\mu$");
-      while ((p = o.find("°")) != std::string::npos) o.replace(p, std::string("°").size(), "$^\\circ$");
+      while ((p = o.find("±")) != std::string::npos)
+        o.replace(p, std::string("±").size(), "$\\pm$");
+      while ((p = o.find("µ")) != std::string::npos)
+        o.replace(p, std::string("µ").size(), "$\\mu$");
+      while ((p = o.find("°")) != std::string::npos)
+        o.replace(p, std::string("°").size(), "$^\\circ$");
       while ((p = o.find("–")) != std::string::npos) o.replace(p, std::string("–").size(), "--");
       return o;
     };
@@ -140,8 +156,9 @@ struct Latex : Reporter {
       if (!t.spans.empty()) {
         bool f = true;
         for (const auto& [label, n] : t.spans) {
-          out << (f ? "" : " & ") << (label.empty() ? std::string(n > 1 ? std::string(n - 1, '&') : "")
-                                                   : fmt::format("\\multicolumn{{{}}}{{c}}{{{}}}", n, esc(label)));
+          out << (f ? "" : " & ")
+              << (label.empty() ? std::string(n > 1 ? std::string(n - 1, '&') : "")
+                                : fmt::format("\\multicolumn{{{}}}{{c}}{{{}}}", n, esc(label)));
           f = false;
         }
         out << " \\\\\n";

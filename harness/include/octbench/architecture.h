@@ -1,9 +1,9 @@
 // Architecture plugins: build a pose-regression network for an input shape.
 #pragma once
+#include <torch/torch.h>
+
 #include <functional>
 #include <memory>
-
-#include <torch/torch.h>
 
 #include "octbench/registry.h"
 #include "octbench/shape.h"
@@ -19,7 +19,8 @@ class Network : public torch::nn::Module {
 /// What an architecture is built for. Required fields in the constructor.
 /// Example: ArchitectureConfig(shape, 3).width(0.5)
 struct ArchitectureConfig {
-  ArchitectureConfig(InputShape input, int64_t outputs) : input(std::move(input)), outputs(outputs) {}
+  ArchitectureConfig(InputShape input, int64_t outputs)
+      : input(std::move(input)), outputs(outputs) {}
   InputShape input;
   int64_t outputs;
   Params params;  // resolved against the entry's declared params (includes "width")
@@ -61,7 +62,6 @@ ArchitectureEntry make_architecture_entry(const char* name, std::string origin) 
 }  // namespace octb
 
 /// OCTB_REGISTER_ARCHITECTURE(Inception, "inception")
-#define OCTB_REGISTER_ARCHITECTURE(Type, key)                       \
-  static const bool OCTB_UNIQUE(octb_arch_registered_) =            \
-      ::octb::architectures().add_static(                           \
-          ::octb::make_architecture_entry<Type>(key, OCTB_BUILTIN_ORIGIN))
+#define OCTB_REGISTER_ARCHITECTURE(Type, key)                                                \
+  static const bool OCTB_UNIQUE(octb_arch_registered_) = ::octb::architectures().add_static( \
+      ::octb::make_architecture_entry<Type>(key, OCTB_BUILTIN_ORIGIN))

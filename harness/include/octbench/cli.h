@@ -1,5 +1,6 @@
-// The octbench command line. Each subcommand lives in its own harness/src/cmd_*.cpp
-// and registers itself with OCTB_CLI_COMMAND.
+// The command registry. The octbench executable (harness/cli) builds its
+// command line from it: each of its commands lives in harness/cli/NAME.cpp and
+// registers itself with OCTB_CLI_COMMAND; a plugin may register more the same way.
 #pragma once
 #include <array>
 #include <cstdint>
@@ -33,9 +34,6 @@ struct CliCommand {
 std::vector<CliCommand>& cli_commands();
 bool add_cli_command(CliCommand c) noexcept;
 
-/// Entry point used by main().
-int run_cli(int argc, char** argv);
-
 /// Parses a CLI size 'XxYxZ' into {Z, Y, X}; throws InputError naming `flag`.
 std::array<int64_t, 3> parse_size(const std::string& s, const char* flag);
 
@@ -44,8 +42,9 @@ void apply_threads(int threads);
 
 }  // namespace octb
 
-#define OCTB_CLI_COMMAND(key, help_text)                                                      \
-  static std::function<int()> OCTB_CONCAT(octb_cli_setup_, key)(CLI::App&, const ::octb::GlobalOptions&); \
-  static const bool OCTB_CONCAT(octb_cli_registered_, key) =                                  \
-      ::octb::add_cli_command({#key, help_text, &OCTB_CONCAT(octb_cli_setup_, key)});         \
+#define OCTB_CLI_COMMAND(key, help_text)                                                       \
+  static std::function<int()> OCTB_CONCAT(octb_cli_setup_, key)(CLI::App&,                     \
+                                                                const ::octb::GlobalOptions&); \
+  static const bool OCTB_CONCAT(octb_cli_registered_, key) =                                   \
+      ::octb::add_cli_command({#key, help_text, &OCTB_CONCAT(octb_cli_setup_, key)});          \
   static std::function<int()> OCTB_CONCAT(octb_cli_setup_, key)

@@ -1,31 +1,62 @@
-// Dataset-source plugins: produce an HDF5 dataset file (docs/dataset-format.md)
-// from parameters: simulate one, import one, or name an existing file.
+// Dataset-source plugins: what a suite's [datasets.NAME.SOURCE] table turns
+// into an HDF5 dataset file (docs/dataset-format.md). The simulator plugin
+// registers "simulate", the core registers "import" (.npz volumes); a suite
+// may name any registered source. An existing file is named with `file`
+// instead, which is not a source.
 #pragma once
+#include <cstdint>
 #include <functional>
+#include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "octbench/registry.h"
 
 namespace octb {
 
-/// Contract: materialize(params, cache_dir) returns the path of a complete
-/// dataset file. A source that writes writes atomically (temporary file,
-/// then rename) and reuses a cached file made from identical parameters.
+/// What a suite knows that a source may use while resolving its table.
+struct DatasetSourceContext {
+  std::string dataset;                 // the dataset's name in the suite
+  std::string suite_dir;               // relative paths are resolved against it
+  std::string scale;                   // the scale's name (for messages)
+  std::optional<int64_t> scale_count;  // the scale's volume count, when it sets one
+  std::optional<int64_t> scale_size;   // the scale's stored edge length, when it sets one
+  std::optional<std::string> dir;      // --dataset-dir NAME=DIR for this dataset
+};
+
+/// Contract:
+///  - `params` lists the keys the table may hold (the suite refuses any other,
+///    naming them), with help text and defaults for `octbench list datasets`.
+///  - resolve(table, ctx, volume_size, issues) validates the table (TOML
+///    values as JSON), appends every problem to `issues` (key: the table key
+///    it concerns, "" for the table itself) and returns the resolved
+///    settings, complete with defaults. The settings, with
+///    cache_key_extra(settings) when set, are the dataset's cache key: equal
+///    settings must mean an equal dataset. `volume_size` gets the stored edge
+///    length.
+///  - write(dataset, settings, path) writes the dataset file at `path`
+///    atomically (temporary file, then rename); it may print one line.
 struct DatasetSourceEntry : EntryBase {
-  std::function<std::string(const Params&, const std::string& cache_dir)> materialize;
+  std::string what;  // "a simulated dataset", for messages
+  std::function<nlohmann::json(const nlohmann::json& table, const DatasetSourceContext& ctx,
+                               int64_t& volume_size, std::vector<ParamIssue>& issues)>
+      resolve;
+  std::function<std::string(const nlohmann::json& settings)> cache_key_extra;
+  std::function<void(const std::string& dataset, const nlohmann::json& settings,
+                     const std::string& path)>
+      write;
 };
 
 Registry<DatasetSourceEntry>& dataset_sources();
 
 }  // namespace octb
 
-#define OCTB_REGISTER_DATASET_SOURCE(key, help_text, params_list, fn)                     \
-  static const bool OCTB_UNIQUE(octb_source_registered_) = ::octb::dataset_sources().add_static([] { \
-    ::octb::DatasetSourceEntry e;                                                         \
-    e.name = key;                                                                         \
-    e.help = help_text;                                                                   \
-    e.params = params_list;                                                               \
-    e.materialize = fn;                                                                   \
-    e.origin = OCTB_BUILTIN_ORIGIN;                                                       \
-    return e;                                                                             \
-  }())
+/// Registers a DatasetSourceEntry built by `make_entry` (a function returning one).
+#define OCTB_REGISTER_DATASET_SOURCE(make_entry)           \
+  static const bool OCTB_UNIQUE(octb_source_registered_) = \
+      ::octb::dataset_sources().add_static([] {            \
+        ::octb::DatasetSourceEntry e = make_entry();       \
+        e.origin = OCTB_BUILTIN_ORIGIN;                    \
+        return e;                                          \
+      }())

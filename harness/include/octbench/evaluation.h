@@ -1,10 +1,9 @@
 // Turning predictions into the reported figures (docs/metrics.md).
 #pragma once
-#include <cstdint>
-#include <vector>
-
 #include <Eigen/Dense>
+#include <cstdint>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 namespace octb {
 

@@ -56,9 +56,18 @@ struct ConvBnOptions {
   int64_t stride = 1;
   int64_t groups = 1;
   bool relu = true;
-  ConvBnOptions& with_stride(int64_t s) { stride = s; return *this; }
-  ConvBnOptions& with_groups(int64_t g) { groups = g; return *this; }
-  ConvBnOptions& with_relu(bool r) { relu = r; return *this; }
+  ConvBnOptions& with_stride(int64_t s) {
+    stride = s;
+    return *this;
+  }
+  ConvBnOptions& with_groups(int64_t g) {
+    groups = g;
+    return *this;
+  }
+  ConvBnOptions& with_relu(bool r) {
+    relu = r;
+    return *this;
+  }
 };
 
 class ConvBnImpl : public torch::nn::Module {

@@ -1,8 +1,7 @@
 // Metric plugins: compare predicted and true poses of one label group.
 #pragma once
-#include <functional>
-
 #include <Eigen/Dense>
+#include <functional>
 
 #include "octbench/registry.h"
 
@@ -25,7 +24,7 @@ Registry<MetricEntry>& metrics();
 
 }  // namespace octb
 
-#define OCTB_REGISTER_METRIC(key, help_text, unit_text, fn)                                   \
+#define OCTB_REGISTER_METRIC(key, help_text, unit_text, fn)                                  \
   static const bool OCTB_UNIQUE(octb_metric_registered_) = ::octb::metrics().add_static([] { \
     ::octb::MetricEntry e;                                                                   \
     e.name = key;                                                                            \

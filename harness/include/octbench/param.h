@@ -4,12 +4,11 @@
 #pragma once
 #include <cstdint>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <variant>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 namespace octb {
 
@@ -26,8 +25,8 @@ struct ParamSpec {
   std::string name;
   ParamType type = ParamType::Int;
   ParamValue default_value;
-  std::optional<double> min, max;     // inclusive range for Int/Real
-  std::vector<std::string> choices;   // for Choice
+  std::optional<double> min, max;    // inclusive range for Int/Real
+  std::vector<std::string> choices;  // for Choice
   std::string help;
 
   static ParamSpec boolean(std::string name, bool def, std::string help);
@@ -47,7 +46,7 @@ class Params {
   bool has(const std::string& k) const { return values_.count(k) != 0; }
   bool get_bool(const std::string& k) const;
   int64_t get_int(const std::string& k) const;
-  double get_real(const std::string& k) const;   // accepts Int values too
+  double get_real(const std::string& k) const;                // accepts Int values too
   const std::string& get_string(const std::string& k) const;  // String or Choice
   void set(const std::string& k, ParamValue v) { values_[k] = std::move(v); }
   const std::map<std::string, ParamValue>& values() const { return values_; }

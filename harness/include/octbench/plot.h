@@ -12,7 +12,7 @@ struct Series {
 
 /// One panel of a bar chart: a bar per label with a ± error whisker.
 struct BarPanel {
-  std::string title, unit;           // e.g. "Position MAE", "µm"
+  std::string title, unit;  // e.g. "Position MAE", "µm"
   std::vector<std::string> labels;
   std::vector<double> value, error;  // value NaN: no bar (the cell is missing)
 };

@@ -19,18 +19,40 @@ class PluginRegistrar {
  public:
   explicit PluginRegistrar(std::string origin) : origin_(std::move(origin)) {}
 
-  void add(ArchitectureEntry e) { e.origin = origin_; architectures_.push_back(std::move(e)); }
-  void add(RepresentationEntry e) { e.origin = origin_; representations_.push_back(std::move(e)); }
-  void add(MethodEntry e) { e.origin = origin_; methods_.push_back(std::move(e)); }
-  void add(MetricEntry e) { e.origin = origin_; metrics_.push_back(std::move(e)); }
-  void add(ReporterEntry e) { e.origin = origin_; reporters_.push_back(std::move(e)); }
-  void add(DatasetSourceEntry e) { e.origin = origin_; sources_.push_back(std::move(e)); }
+  void add(ArchitectureEntry e) {
+    e.origin = origin_;
+    architectures_.push_back(std::move(e));
+  }
+  void add(RepresentationEntry e) {
+    e.origin = origin_;
+    representations_.push_back(std::move(e));
+  }
+  void add(MethodEntry e) {
+    e.origin = origin_;
+    methods_.push_back(std::move(e));
+  }
+  void add(MetricEntry e) {
+    e.origin = origin_;
+    metrics_.push_back(std::move(e));
+  }
+  void add(ReporterEntry e) {
+    e.origin = origin_;
+    reporters_.push_back(std::move(e));
+  }
+  void add(DatasetSourceEntry e) {
+    e.origin = origin_;
+    sources_.push_back(std::move(e));
+  }
 
   /// registrar.architecture<MyNet>("my_net")
   template <class T>
-  void architecture(const char* name) { add(make_architecture_entry<T>(name, origin_)); }
+  void architecture(const char* name) {
+    add(make_architecture_entry<T>(name, origin_));
+  }
   template <class T>
-  void representation(const char* name) { add(make_representation_entry<T>(name, origin_)); }
+  void representation(const char* name) {
+    add(make_representation_entry<T>(name, origin_));
+  }
 
   /// Checks every collected entry against the registries (and each other);
   /// returns the problems. Empty means commit() will succeed.

@@ -1,9 +1,8 @@
 // Where a result came from: recorded in every metrics.json and run.json.
 #pragma once
 #include <cstdint>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace octb {
 

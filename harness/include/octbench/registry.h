@@ -9,13 +9,13 @@
 //  - A duplicate name is an error naming both registrants; the first entry stays.
 //  - Lookup of an unknown name throws InputError listing the registered names.
 #pragma once
+#include <fmt/format.h>
+
 #include <map>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "octbench/error.h"
 #include "octbench/param.h"
@@ -25,9 +25,9 @@ namespace octb {
 /// Fields every registry entry has.
 struct EntryBase {
   std::string name;
-  std::string help;                 // one line
-  std::vector<ParamSpec> params;    // declared parameters
-  std::string origin;               // "built-in (file.cpp)" or "plugin 'x' (path)"
+  std::string help;               // one line
+  std::vector<ParamSpec> params;  // declared parameters
+  std::string origin;             // "built-in (file.cpp)" or "plugin 'x' (path)"
 };
 
 /// Problems found while static registrars ran (reported by main()).
@@ -58,7 +58,10 @@ class Registry {
   bool add_static(Entry e) noexcept {
     auto err = try_add(std::move(e));
     if (err) {
-      try { startup_errors().push_back(*err); } catch (...) {}
+      try {
+        startup_errors().push_back(*err);
+      } catch (...) {
+      }
       return false;
     }
     return true;
@@ -97,7 +100,10 @@ class Registry {
 
   std::string registered_list() const {
     std::string s;
-    for (const auto& n : names()) { if (!s.empty()) s += ", "; s += n; }
+    for (const auto& n : names()) {
+      if (!s.empty()) s += ", ";
+      s += n;
+    }
     return s.empty() ? "none" : s;
   }
 

@@ -2,9 +2,8 @@
 #pragma once
 #include <functional>
 #include <memory>
-#include <ostream>
-
 #include <nlohmann/json.hpp>
+#include <ostream>
 
 #include "octbench/registry.h"
 
@@ -27,13 +26,13 @@ Registry<ReporterEntry>& reporters();
 
 }  // namespace octb
 
-#define OCTB_REGISTER_REPORTER(Type, key, ext)                                           \
+#define OCTB_REGISTER_REPORTER(Type, key, ext)                                                   \
   static const bool OCTB_UNIQUE(octb_reporter_registered_) = ::octb::reporters().add_static([] { \
-    ::octb::ReporterEntry e;                                                             \
-    e.name = key;                                                                        \
-    e.help = Type::help();                                                               \
-    e.extension = ext;                                                                   \
-    e.create = [] { return std::unique_ptr<::octb::Reporter>(new Type()); };             \
-    e.origin = OCTB_BUILTIN_ORIGIN;                                                      \
-    return e;                                                                            \
+    ::octb::ReporterEntry e;                                                                     \
+    e.name = key;                                                                                \
+    e.help = Type::help();                                                                       \
+    e.extension = ext;                                                                           \
+    e.create = [] { return std::unique_ptr<::octb::Reporter>(new Type()); };                     \
+    e.origin = OCTB_BUILTIN_ORIGIN;                                                              \
+    return e;                                                                                    \
   }())

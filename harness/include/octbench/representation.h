@@ -1,10 +1,10 @@
 // Representation plugins: turn a stored volume into a network input.
 #pragma once
+#include <torch/torch.h>
+
 #include <array>
 #include <functional>
 #include <memory>
-
-#include <torch/torch.h>
 
 #include "octbench/registry.h"
 #include "octbench/shape.h"
@@ -49,7 +49,6 @@ RepresentationEntry make_representation_entry(const char* name, std::string orig
 
 }  // namespace octb
 
-#define OCTB_REGISTER_REPRESENTATION(Type, key)                     \
-  static const bool OCTB_UNIQUE(octb_repr_registered_) =            \
-      ::octb::representations().add_static(                         \
-          ::octb::make_representation_entry<Type>(key, OCTB_BUILTIN_ORIGIN))
+#define OCTB_REGISTER_REPRESENTATION(Type, key)                                                \
+  static const bool OCTB_UNIQUE(octb_repr_registered_) = ::octb::representations().add_static( \
+      ::octb::make_representation_entry<Type>(key, OCTB_BUILTIN_ORIGIN))

@@ -1,11 +1,11 @@
 // The canonical run JSON (run.json, schema_version 1) and its aggregation.
 #pragma once
-#include "octbench/plot.h"
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
 
-#include <nlohmann/json.hpp>
+#include "octbench/plot.h"
 
 namespace octb {
 

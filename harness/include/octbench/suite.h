@@ -1,10 +1,9 @@
 // Suites: TOML experiment matrices (docs/suites.md).
 #pragma once
 #include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "octbench/param.h"
 #include "octbench/trainer.h"
@@ -13,27 +12,30 @@ namespace octb {
 
 struct SuiteDataset {
   std::string name;
-  std::string file;            // existing dataset, or
-  nlohmann::json simulate;     // simulator settings: marker, count, split [3], size, seed, occlusion, or
-  nlohmann::json import;       // real volumes: dir, crop, size, split [3 fractions], seed, limit, fov_mm
-  std::vector<double> label_max;  // per-component maxima for the normalised MSE (empty: max |label|)
+  std::string file;         // an existing dataset file, or
+  std::string source;       // a registered dataset source ("simulate", "import", ...)
+  nlohmann::json settings;  // with its resolved settings (octbench/dataset_source.h)
+  std::vector<double>
+      label_max;  // per-component maxima for the normalised MSE (empty: max |label|)
 };
 
 struct SuiteCell {
-  std::string name;            // unique, stable: dataset-architecture-representation-split-sSEED[-params]
+  std::string name;  // unique, stable: dataset-architecture-representation-split-sSEED[-params]
   std::string dataset;
   std::string method = "cnn";
   std::map<std::string, ParamValue> method_params;
   TrainOptions train;
-  nlohmann::json key;          // configuration without the seed (groups seeds of one cell)
+  nlohmann::json key;  // configuration without the seed (groups seeds of one cell)
 };
 
 struct Suite {
   std::string name, description, path;
   std::map<std::string, SuiteDataset> datasets;
   std::vector<SuiteCell> cells;
-  nlohmann::json tables = nlohmann::json::array();      // [[tables]]: paper-layout tables (docs/suites.md)
-  nlohmann::json references = nlohmann::json::array();  // [[references]]: literature rows for the tables
+  nlohmann::json tables =
+      nlohmann::json::array();  // [[tables]]: paper-layout tables (docs/suites.md)
+  nlohmann::json references =
+      nlohmann::json::array();  // [[references]]: literature rows for the tables
 };
 
 /// Parses and validates `path` for scale `scale`. Every problem is reported
@@ -42,7 +44,8 @@ struct Suite {
 Suite load_suite(const std::string& path, const std::string& scale,
                  const std::map<std::string, std::string>& dataset_dirs = {});
 
-/// Simulates or imports (or finds in `cache_dir`) the dataset; returns its path.
+/// The dataset's file: `file`, or the source's dataset for these settings,
+/// written into `cache_dir` unless already there. Returns its path.
 std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_dir);
 
 }  // namespace octb

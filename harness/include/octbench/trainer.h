@@ -1,12 +1,12 @@
 // Training settings and the per-network training loop (docs/training.md).
 #pragma once
+#include <torch/torch.h>
+
 #include <cstdint>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
-#include <torch/torch.h>
 
 #include "octbench/architecture.h"
 
@@ -33,21 +33,22 @@ bool cpu_has_bf16_convolutions();
 
 /// Published defaults; `variant("code")` switches to the authors' code settings.
 struct TrainOptions {
-  int64_t max_epochs = 1000;        // budget in epochs (the schedule usually ends first)
-  double time_budget_s = 0;         // wall-clock budget, 0 = none (not deterministic)
+  int64_t max_epochs = 1000;  // budget in epochs (the schedule usually ends first)
+  double time_budget_s = 0;   // wall-clock budget, 0 = none (not deterministic)
   int64_t batch = 15;
   double lr = 1e-4, beta1 = 0.9, beta2 = 0.999, adam_eps = 1e-8;
-  double lr_factor = 0.2;           // lr divided by 5 when validation error stalls
-  int64_t patience = 10;            // epochs without improvement before a drop
-  int64_t max_drops = 3;            // stop after this many drops without improvement
-  bool ema = false;                 // exponential moving average of weights
+  double lr_factor = 0.2;  // lr divided by 5 when validation error stalls
+  int64_t patience = 10;   // epochs without improvement before a drop
+  int64_t max_drops = 3;   // stop after this many drops without improvement
+  bool ema = false;        // exponential moving average of weights
   double ema_decay = 0.99;
   uint64_t seed = 1;
   std::string device = "cpu";
   /// "fp32", or "bf16": training forward passes under CPU autocast to bfloat16
   /// (weights, gradients, optimiser and validation stay fp32). CPU only.
   std::string precision = "fp32";
-  /// "paper" (defaults above) or "code": lr 5e-4, eps 1e-6, halving after 150 stale epochs, EMA 0.99.
+  /// "paper" (defaults above) or "code": lr 5e-4, eps 1e-6, halving after 150 stale epochs, EMA
+  /// 0.99.
   void variant(const std::string& v);
   nlohmann::json to_json() const;
 };
@@ -83,11 +84,21 @@ struct TrainResult {
   double peak_rss_mib = 0;  // the process's peak resident memory when training ended
   bool resumed = false;
 };
-TrainResult train_network(Network& net, const TrainData& data, const TrainOptions& o, int64_t network_index,
-                          const std::string& checkpoint_path, const std::string& config_hash, bool resume,
+TrainResult train_network(Network& net, const TrainData& data, const TrainOptions& o,
+                          int64_t network_index, const std::string& checkpoint_path,
+                          const std::string& config_hash, bool resume,
                           const std::function<void(const EpochRecord&)>& on_epoch = {});
 
+/// One optimisation step on a batch, the one the trainer, `octbench bench` and
+/// the benchmarks take: zero the gradients, forward (under LowPrecisionScope
+/// when `bf16`), MSE loss in fp32, `check(loss)` (it may throw, before any
+/// weight changes), backward, optimiser step. Returns the loss.
+double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Tensor& x,
+                     const torch::Tensor& y, bool bf16,
+                     const std::function<void(double)>& check = {});
+
 /// Predicts [N, K] for inputs [N, C, ...] in batches, in eval mode.
-torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batch, const std::string& device);
+torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batch,
+                              const std::string& device);
 
 }  // namespace octb

@@ -14,4 +14,4 @@ find_package(octbench REQUIRED)
 
 add_library(octbench_plain_cnn MODULE plain_cnn.cpp)
 set_target_properties(octbench_plain_cnn PROPERTIES PREFIX "" CXX_VISIBILITY_PRESET hidden)
-target_link_libraries(octbench_plain_cnn PRIVATE octbench::octbench_core)
+target_link_libraries(octbench_plain_cnn PRIVATE octbench::core)

@@ -34,7 +34,9 @@ class PlainCnnImpl : public octb::Network {
 };
 
 struct PlainCnn {
-  static std::string help() { return "example plugin: plain CNN, 3 stages of conv3 + strided conv3"; }
+  static std::string help() {
+    return "example plugin: plain CNN, 3 stages of conv3 + strided conv3";
+  }
   static std::vector<octb::ParamSpec> params() {
     return {octb::ParamSpec::integer("base_width", 16, 1, 512, "channels of the first stage")};
   }

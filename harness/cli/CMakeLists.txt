@@ -1,0 +1,24 @@
+# The command line: main.cpp builds it from the command registry; one file per
+# command, named after it. Compiled as an OBJECT library so that it shares the
+# plugins' precompiled LibTorch header.
+add_library(octb_cli OBJECT
+  main.cpp
+  list.cpp
+  bench.cpp
+  compare.cpp
+  import.cpp
+  run.cpp
+  saliency.cpp
+  show.cpp
+  track.cpp
+  train.cpp
+)
+target_link_libraries(octb_cli PRIVATE octbench::core CLI11::CLI11)
+# `saliency` writes its maps as HDF5
+target_include_directories(octb_cli PRIVATE ${HDF5_C_INCLUDE_DIRS})
+target_compile_options(octb_cli PRIVATE ${OCTB_WARNINGS})
+if(OCTB_USE_PCH)
+  target_precompile_headers(octb_cli REUSE_FROM octb_plugin_pch)
+endif()
+target_sources(octbench PRIVATE $<TARGET_OBJECTS:octb_cli>)
+target_link_libraries(octbench PRIVATE ${HDF5_C_LIBRARIES})

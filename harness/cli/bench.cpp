@@ -1,0 +1,356 @@
+// `octbench bench`: the paper's inference table (mean ± std over single-volume
+// passes) for Inception3D on Vol, Inception2D on MD and Inception2D on slices,
+// with the octbench fast path and plain LibTorch eager measured in the same run;
+// then the PyTorch reference (bench/reference_inception3d.py) with the same
+// weights and threads, and a training-throughput comparison at batch 15.
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+
+#include "octbench/architecture.h"
+#include "octbench/atomic_file.h"
+#include "octbench/cli.h"
+#include "octbench/frozen_network.h"
+#include "octbench/layers.h"
+#include "octbench/provenance.h"
+#include "octbench/subprocess.h"
+#include "octbench/trainer.h"
+
+namespace octb {
+namespace {
+
+struct Timing {
+  double mean_ms = 0, std_ms = 0;
+};
+
+Timing time_passes(const std::function<torch::Tensor(const torch::Tensor&)>& forward,
+                   const torch::Tensor& x, int64_t passes) {
+  torch::NoGradGuard ng;
+  for (int i = 0; i < 3; ++i) forward(x);  // warm-up: allocations, oneDNN primitive cache
+  std::vector<double> ms;
+  for (int64_t i = 0; i < passes; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto y = forward(x);
+    (void)y.sum().item<float>();
+    ms.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  Timing t;
+  for (double v : ms) t.mean_ms += v / static_cast<double>(ms.size());
+  for (double v : ms) t.std_ms += (v - t.mean_ms) * (v - t.mean_ms);
+  t.std_ms = ms.size() > 1 ? std::sqrt(t.std_ms / static_cast<double>(ms.size() - 1)) : 0;
+  return t;
+}
+
+namespace fs = std::filesystem;
+
+// BatchNorm statistics and affine parameters away from their initial values,
+// so that output comparisons between paths mean something.
+void trained_like_batchnorm(torch::nn::Module& net) {
+  torch::NoGradGuard ng;
+  for (const auto& p : net.named_buffers(true)) {
+    if (p.key().find("running_mean") != std::string::npos) p.value().uniform_(-0.1, 0.1);
+    if (p.key().find("running_var") != std::string::npos) p.value().uniform_(0.5, 2.0);
+  }
+  for (const auto& p : net.named_parameters(true)) {
+    if (p.key().find(".bn.weight") != std::string::npos) p.value().uniform_(0.5, 1.5);
+    if (p.key().find(".bn.bias") != std::string::npos) p.value().uniform_(-0.1, 0.1);
+  }
+}
+
+void write_floats(const fs::path& file, const std::vector<torch::Tensor>& ts) {
+  std::ofstream f(file, std::ios::binary);
+  for (const auto& t : ts) {
+    const auto c = t.detach().to(torch::kFloat32).contiguous();
+    f.write(reinterpret_cast<const char*>(c.data_ptr<float>()),
+            static_cast<std::streamsize>(c.numel() * sizeof(float)));
+  }
+  if (!f) throw std::runtime_error("bench: cannot write " + file.string());
+}
+
+// The network's floating-point parameters and buffers, input and output, in the
+// raw float32 form bench/reference_inception3d.py --weights reads.
+void export_for_reference(torch::nn::Module& net, const torch::Tensor& x, const torch::Tensor& y,
+                          const fs::path& dir) {
+  fs::create_directories(dir);
+  nlohmann::json manifest{{"input_shape", x.sizes().vec()}, {"tensors", nlohmann::json::array()}};
+  std::vector<torch::Tensor> blob;
+  int64_t offset = 0;
+  auto add = [&](const std::string& name, const torch::Tensor& t) {
+    if (!t.is_floating_point()) return;  // num_batches_tracked
+    manifest["tensors"].push_back({{"name", name}, {"shape", t.sizes().vec()}, {"offset", offset}});
+    offset += t.numel();
+    blob.push_back(t);
+  };
+  for (const auto& p : net.named_parameters(true)) add(p.key(), p.value());
+  for (const auto& b : net.named_buffers(true)) add(b.key(), b.value());
+  write_floats(dir / "weights.bin", blob);
+  write_floats(dir / "input.bin", {x});
+  write_floats(dir / "output.bin", {y});
+  write_text_atomic((dir / "manifest.json").string(), manifest.dump() + "\n");
+}
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+// Adam training steps at the given batch: samples per second after one warm-up step.
+double train_samples_per_s(Network& net, const torch::Tensor& x, const torch::Tensor& y,
+                           int64_t steps, bool bf16) {
+  net.train();
+  torch::optim::Adam opt(net.parameters(), torch::optim::AdamOptions(1e-4));
+  auto step = [&] { training_step(net, opt, x, y, bf16); };  // as the trainer takes it
+  step();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int64_t i = 0; i < steps; ++i) step();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  net.eval();
+  return static_cast<double>(steps * x.size(0)) / s;
+}
+
+}  // namespace
+
+OCTB_CLI_COMMAND(bench,
+                 "the paper's inference table: single-volume passes of octbench's frozen path, its "
+                 "folded-BN path, "
+                 "LibTorch eager and the PyTorch reference; training throughput")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    int64_t passes = 100, size = 64, train_steps = 5, batch = 15;
+    double width = 1.0;
+    std::string json, reference = "auto", python = "/usr/bin/python3", script;
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("--passes", a->passes,
+                 "single-sample passes per network and path (the paper: 100)")
+      ->check(CLI::Range(int64_t{2}, int64_t{100000}));
+  sub.add_option("--size", a->size, "lateral input size (the paper: 64; depth is size/4)")
+      ->check(CLI::Range(int64_t{32}, int64_t{512}));
+  sub.add_option("--width", a->width, "width multiplier (1 = published widths)")
+      ->check(CLI::Range(0.05, 4.0));
+  sub.add_option("--json", a->json, "also write the figures as JSON here");
+  sub.add_option("--reference", a->reference,
+                 "PyTorch reference: auto (run it when the Python has torch), require (fail "
+                 "without it), none")
+      ->check(CLI::IsMember({"auto", "require", "none"}));
+  sub.add_option("--python", a->python,
+                 "the Python with torch (Debian's python3-torch lives in /usr/bin/python3)");
+  sub.add_option("--reference-script", a->script,
+                 "reference_inception3d.py (default: next to the octbench executable)");
+  sub.add_option("--train-steps", a->train_steps,
+                 "timed Adam training steps of Inception3D, octbench and reference (0: none)")
+      ->check(CLI::Range(int64_t{0}, int64_t{100000}));
+  sub.add_option("--batch", a->batch, "training batch (the paper: 15)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1024}));
+  return [a] {
+    struct Row {
+      const char* label;
+      InputShape in;
+      double paper_ms, paper_std;
+    };
+    const int64_t s = a->size, d = std::max<int64_t>(1, a->size / 4);
+    const std::vector<Row> rows{
+        {"Inception3D (Vol.)", {Layout::Volume, 1, {d, s, s}}, 20.95, 1.05},
+        {"Inception2D (MD)", {Layout::Image, 2, {s, s}}, 18.89, 1.67},
+        {"Inception2D (Vol. slices)", {Layout::Slices, 1, {d, s, s}}, 19.12, 1.59}};
+    nlohmann::json out{{"schema_version", 1},
+                       {"kind", "octbench.bench"},
+                       {"provenance", provenance(at::get_num_threads(), 0, "cpu")},
+                       {"passes", a->passes},
+                       {"width", a->width},
+                       {"rows", nlohmann::json::array()}};
+    const bool before = fast_inference();
+    std::shared_ptr<Network> vol_net;
+    torch::Tensor vol_x, vol_y;
+    double vol_ours_ms = 0;
+    fmt::print(
+        "single-sample inference, {} passes each, {} threads, width {}, batch 1 (paper: GTX 1080 "
+        "Ti, TensorFlow)\n",
+        a->passes, at::get_num_threads(), a->width);
+    fmt::print("  {:<27} {:<11} {:>17} {:>17} {:>20} {:>9} {:>16}\n", "network", "input",
+               "octbench (ms)", "folded BN (ms)", "LibTorch eager (ms)", "speed-up",
+               "paper GPU (ms)");
+    double worst_rel = 0;
+    for (const auto& r : rows) {
+      torch::manual_seed(1);
+      auto net = make_network("inception", r.in, 3, {{"width", a->width}});
+      trained_like_batchnorm(*net);
+      net->eval();
+      auto sizes = r.in.sizes();
+      sizes.insert(sizes.begin(), 1);
+      auto x = torch::rand(sizes);
+      FrozenNetwork frozen(*net, sizes);
+      // every path gives the same outputs
+      set_fast_inference(false);
+      torch::Tensor ref, fast, fro;
+      {
+        torch::NoGradGuard ng;
+        ref = net->forward(x);
+        set_fast_inference(true);
+        fast = net->forward(x);
+        fro = frozen.forward(x);
+      }
+      const double scale = std::max(1e-30, ref.abs().max().item<double>());
+      const double rel = std::max((ref - fast).abs().max().item<double>(),
+                                  (ref - fro).abs().max().item<double>()) /
+                         scale;
+      worst_rel = std::max(worst_rel, rel);
+      auto eager_fn = [&](const torch::Tensor& v) { return net->forward(v); };
+      auto frozen_fn = [&](const torch::Tensor& v) { return frozen.forward(v); };
+      set_fast_inference(false);
+      const Timing eager = time_passes(eager_fn, x, a->passes);
+      set_fast_inference(true);
+      const Timing folded = time_passes(eager_fn, x, a->passes);
+      const Timing ours = time_passes(frozen_fn, x, a->passes);
+      if (r.in.layout == Layout::Volume)
+        vol_net = net, vol_x = x, vol_y = ref, vol_ours_ms = ours.mean_ms;
+      fmt::print(
+          "  {:<27} {:<11} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>11.2f} ± {:<6.2f} {:>8.2f}x "
+          "{:>8.2f} ± {:.2f}\n",
+          r.label, r.in.str().substr(0, r.in.str().find(' ')), ours.mean_ms, ours.std_ms,
+          folded.mean_ms, folded.std_ms, eager.mean_ms, eager.std_ms, eager.mean_ms / ours.mean_ms,
+          r.paper_ms, r.paper_std);
+      out["rows"].push_back({{"network", r.label},
+                             {"input", r.in.str()},
+                             {"octbench_ms", {ours.mean_ms, ours.std_ms}},
+                             {"folded_batchnorm_ms", {folded.mean_ms, folded.std_ms}},
+                             {"libtorch_eager_ms", {eager.mean_ms, eager.std_ms}},
+                             {"speedup", eager.mean_ms / ours.mean_ms},
+                             {"frozen_prepare_s", frozen.prepare_seconds()},
+                             {"prepacked_convolutions", frozen.prepacked_convolutions()},
+                             {"max_relative_output_difference", rel},
+                             {"paper_gpu_ms", {r.paper_ms, r.paper_std}}});
+    }
+    set_fast_inference(before);
+    fmt::print(
+        "  octbench: traced and frozen (TorchScript), oneDNN with prepacked weights; folded BN: "
+        "BatchNorm folded, oneDNN per call.\n  Outputs of all three agree to {:.1e} of their "
+        "largest value (BatchNorm statistics set trained-like).\n",
+        worst_rel);
+
+    // The PyTorch reference: the same Inception3D, weights and threads.
+    nlohmann::json ref_json;
+    std::string ref_why;
+    if (a->reference != "none") {
+      const fs::path script = a->script.empty() ? fs::read_symlink("/proc/self/exe").parent_path() /
+                                                      "reference_inception3d.py"
+                                                : fs::path(a->script);
+      const fs::path dir =
+          fs::temp_directory_path() / fmt::format("octbench-bench-{}", static_cast<long>(getpid()));
+      if (!fs::exists(script)) {
+        ref_why = "reference script " + script.string() + " not found (pass --reference-script)";
+      } else if (run_command(quote(a->python) + " -c 'import torch'").rc != 0) {
+        ref_why = a->python +
+                  " cannot import torch: install python3-torch (scripts/install-deps.sh) or pass "
+                  "--python";
+      } else {
+        export_for_reference(*vol_net, vol_x, vol_y, dir);
+        const auto c = run_command(fmt::format(
+            "{} {} --threads {} --size {} --width {} --passes {} --train-steps {} --batch {} "
+            "--weights {}",
+            quote(a->python), quote(script.string()), at::get_num_threads(), a->size, a->width,
+            a->passes, a->train_steps, a->batch, quote(dir.string())));
+        const auto brace = c.output.rfind("\n{");
+        const std::string last = brace == std::string::npos ? c.output : c.output.substr(brace + 1);
+        if (c.rc == 0) ref_json = nlohmann::json::parse(last, nullptr, false);
+        if (c.rc != 0 || ref_json.is_discarded() || !ref_json.is_object()) {
+          ref_why = fmt::format("reference exited with {}: {}", c.rc, c.output.substr(0, 2000));
+          ref_json = nullptr;
+        }
+        std::error_code ec;
+        fs::remove_all(dir, ec);
+      }
+      if (a->reference == "require" && !ref_why.empty())
+        throw std::runtime_error("bench --reference require: " + ref_why);
+    }
+    if (ref_json.is_object()) {
+      const double eager_ms = ref_json["eager_ms"][0].get<double>();
+      ref_json["octbench_speedup_vs_eager"] = eager_ms / vol_ours_ms;
+      ref_json["octbench_parameters"] = count_parameters(*vol_net);
+      fmt::print(
+          "PyTorch reference (bench/reference_inception3d.py, torch {}, {} threads, same weights: "
+          "{} parameters, outputs agree to {:.1e} of their largest value), Inception3D (Vol.):\n",
+          ref_json["torch_version"].get<std::string>(), ref_json["threads"].get<int>(),
+          ref_json["parameters"].get<int64_t>(),
+          ref_json["max_abs_output_difference"].get<double>() /
+              std::max(1e-30, vol_y.abs().max().item<double>()));
+      fmt::print("  PyTorch eager              {:>10.2f} ± {:<6.2f} ms   octbench {:.2f}x faster\n",
+                 eager_ms, ref_json["eager_ms"][1].get<double>(), eager_ms / vol_ours_ms);
+      if (ref_json["frozen_ms"].is_array()) {
+        const double frozen_ms = ref_json["frozen_ms"][0].get<double>();
+        ref_json["octbench_speedup_vs_frozen"] = frozen_ms / vol_ours_ms;
+        fmt::print(
+            "  TorchScript frozen         {:>10.2f} ± {:<6.2f} ms   octbench {:.2f}x faster\n",
+            frozen_ms, ref_json["frozen_ms"][1].get<double>(), frozen_ms / vol_ours_ms);
+      } else {
+        fmt::print("  TorchScript frozen         not measured: {}\n",
+                   ref_json.value("frozen_error", std::string("unknown")));
+      }
+      out["reference"] = ref_json;
+    } else if (a->reference != "none") {
+      fmt::print("PyTorch reference: not run: {}\n", ref_why);
+      out["reference"] = {{"error", ref_why}};
+    }
+
+    if (a->train_steps > 0) {
+      const int64_t d = std::max<int64_t>(1, a->size / 4);
+      torch::manual_seed(2);
+      auto xb = torch::rand({a->batch, 1, d, a->size, a->size}), yb = torch::rand({a->batch, 3});
+      const double ours = train_samples_per_s(*vol_net, xb, yb, a->train_steps, false);
+      double ours_bf16 = 0;
+      std::string bf16_error;
+      if (!cpu_has_bf16_convolutions()) {
+        bf16_error = "this CPU lacks AVX-512 BW/VL/DQ for oneDNN's bf16 convolutions";
+      } else {
+        try {
+          ours_bf16 = train_samples_per_s(*vol_net, xb, yb, a->train_steps, true);
+        } catch (const std::exception& e) {
+          bf16_error = std::string(e.what()).substr(0, 300);
+        }
+      }
+      nlohmann::json tr{{"network", "Inception3D (Vol.)"},
+                        {"batch", a->batch},
+                        {"steps", a->train_steps},
+                        {"octbench_samples_per_s", ours}};
+      if (bf16_error.empty())
+        tr["octbench_bf16_samples_per_s"] = ours_bf16;
+      else
+        tr["bf16_error"] = bf16_error;
+      const bool have_ref = ref_json.is_object() && ref_json.contains("train_samples_per_s");
+      const double theirs = have_ref ? ref_json["train_samples_per_s"].get<double>() : 0;
+      auto vs = [&](double v) {
+        return have_ref ? fmt::format(" ({:.2f}x the reference)", v / theirs) : std::string();
+      };
+      if (have_ref) {
+        tr["reference_samples_per_s"] = theirs;
+        tr["ratio"] = ours / theirs;
+        if (bf16_error.empty()) tr["bf16_ratio"] = ours_bf16 / theirs;
+      }
+      fmt::print(
+          "training, Inception3D (Vol.), Adam, batch {}, {} steps:{}\n", a->batch, a->train_steps,
+          have_ref ? fmt::format(" PyTorch eager fp32 {:.3f} samples/s", theirs) : std::string());
+      fmt::print("  octbench fp32 {:.3f} samples/s{}\n", ours, vs(ours));
+      if (bf16_error.empty())
+        fmt::print(
+            "  octbench bf16 {:.3f} samples/s{} (train --precision bf16; see README for "
+            "accuracy)\n",
+            ours_bf16, vs(ours_bf16));
+      else
+        fmt::print("  octbench bf16 not measured: {}\n", bf16_error);
+      out["training"] = tr;
+    }
+    if (!a->json.empty()) write_text_atomic(a->json, out.dump(2) + "\n");
+    return 0;
+  };
+}
+
+}  // namespace octb

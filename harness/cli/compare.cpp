@@ -1,0 +1,156 @@
+// `octbench compare BASELINE NEW` (nightly regression check) and
+// `octbench merge DIR... --out DIR` (combine shards of one suite).
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <set>
+#include <sstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/cli.h"
+#include "octbench/error.h"
+#include "octbench/reporter.h"
+#include "octbench/run_results.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+nlohmann::json load_run(const std::string& dir) {
+  const fs::path p = fs::is_directory(dir) ? fs::path(dir) / "run.json" : fs::path(dir);
+  std::ifstream f(p);
+  if (!f)
+    throw InputError(
+        fmt::format("'{}' is missing: give a run folder written by `octbench run`", p.string()));
+  auto j = nlohmann::json::parse(f, nullptr, false);
+  if (j.is_discarded() || !j.contains("cells"))
+    throw InputError(fmt::format("'{}' is not a run.json", p.string()));
+  aggregate_run(j);
+  return j;
+}
+
+std::string describe(const nlohmann::json& key) {
+  return fmt::format("{} {} {} {}", key.value("dataset", "?"), key.value("architecture", "?"),
+                     key.value("representation", "?"), key.value("split", "?"));
+}
+
+}  // namespace
+
+OCTB_CLI_COMMAND(
+    compare,
+    "compare two runs cell by cell; exit 1 on a regression beyond the seed spread or tolerance")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    std::string baseline, candidate;
+    double tolerance = 0.10, sigmas = 2.0;
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("baseline", a->baseline, "baseline run folder (or run.json)")->required();
+  sub.add_option("new", a->candidate, "new run folder (or run.json)")->required();
+  sub.add_option("--tolerance", a->tolerance,
+                 "relative worsening always allowed (default 0.10 = 10 %)")
+      ->check(CLI::Range(0.0, 100.0));
+  sub.add_option("--sigmas", a->sigmas,
+                 "allowed worsening in units of the combined seed-to-seed std (default 2)")
+      ->check(CLI::Range(0.0, 100.0));
+  return [a] {
+    auto base = load_run(a->baseline), cand = load_run(a->candidate);
+    std::map<std::string, nlohmann::json> bg;
+    for (const auto& g : base["groups"]) bg[g["key"].dump()] = g;
+    int regressions = 0, matched = 0;
+    fmt::print("{:<44} {:<12} {:>12} {:>12} {:>9}  {}\n", "configuration", "figure", "baseline",
+               "new", "change", "verdict");
+    std::set<std::string> seen;
+    for (const auto& g : cand["groups"]) {
+      const std::string k = g["key"].dump();
+      seen.insert(k);
+      auto it = bg.find(k);
+      if (it == bg.end()) {
+        fmt::print("{:<44} new configuration, not in the baseline\n", describe(g["key"]));
+        continue;
+      }
+      ++matched;
+      for (const char* part : {"position", "orientation"}) {
+        const auto& b = it->second;
+        if (!b.contains(part) || !g.contains(part)) {
+          fmt::print("{:<44} {:<12} failed in {}\n", describe(g["key"]), part,
+                     g.contains(part) ? "the baseline" : "the new run");
+          if (!g.contains(part)) ++regressions;
+          continue;
+        }
+        const double bm = b[part]["mae"]["mean"], nm = g[part]["mae"]["mean"];
+        const double bs = b[part]["mae"]["std"], ns = g[part]["mae"]["std"];
+        const double allowed =
+            std::max(a->tolerance * bm, a->sigmas * std::sqrt(bs * bs + ns * ns));
+        const bool worse = nm - bm > allowed;
+        const bool better = bm - nm > allowed;
+        regressions += worse;
+        fmt::print("{:<44} {:<12} {:>12.4g} {:>12.4g} {:>+8.1f}%  {}\n", describe(g["key"]),
+                   std::string(part) + " MAE", bm, nm, bm != 0 ? 100 * (nm - bm) / bm : 0.0,
+                   worse    ? fmt::format("REGRESSION (allowed +{:.3g})", allowed)
+                   : better ? "better"
+                            : "same within noise");
+      }
+    }
+    for (const auto& [k, g] : bg)
+      if (!seen.count(k)) fmt::print("{:<44} missing from the new run\n", describe(g["key"]));
+    fmt::print("{} configurations compared, {} regression{}\n", matched, regressions,
+               regressions == 1 ? "" : "s");
+    return regressions ? 1 : 0;
+  };
+}
+
+OCTB_CLI_COMMAND(merge, "merge shards of one suite (run folders) into one run")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    std::vector<std::string> dirs;
+    std::string out;
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("runs", a->dirs, "run folders to merge")->required();
+  sub.add_option("--out", a->out, "merged run folder")->required();
+  return [a] {
+    nlohmann::json merged;
+    std::map<std::string, std::string> from;
+    for (const auto& d : a->dirs) {
+      auto r = load_run(d);
+      if (merged.is_null()) {
+        merged = r;
+        merged["cells"] = nlohmann::json::array();
+        merged["merged_from"] = nlohmann::json::array();
+      } else if (r.value("suite", "") != merged.value("suite", "") ||
+                 r.value("scale", "") != merged.value("scale", "")) {
+        throw InputError(fmt::format("'{}' is a run of suite '{}' at scale '{}', not '{}' at '{}'",
+                                     d, r.value("suite", ""), r.value("scale", ""),
+                                     merged.value("suite", ""), merged.value("scale", "")));
+      }
+      merged["merged_from"].push_back(fs::absolute(d).string());
+      for (auto c : r["cells"]) {
+        const std::string name = c["name"];
+        if (from.count(name))
+          throw InputError(fmt::format("cell '{}' is in both '{}' and '{}'", name, from[name], d));
+        from[name] = d;
+        c["run_dir"] = fs::absolute(d).string();
+        merged["cells"].push_back(c);
+      }
+    }
+    std::sort(
+        merged["cells"].begin(), merged["cells"].end(),
+        [](const nlohmann::json& x, const nlohmann::json& y) { return x["name"] < y["name"]; });
+    merged["shard"] = "merged";
+    merged.erase("groups");
+    fs::create_directories(a->out);
+    auto with_groups = write_run_reports(a->out, merged);
+    reporters().at("console").create()->report(with_groups, std::cout);
+    fmt::print("merged {} cells from {} runs into {}\n", merged["cells"].size(), a->dirs.size(),
+               a->out);
+    return 0;
+  };
+}
+
+}  // namespace octb

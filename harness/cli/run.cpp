@@ -1,0 +1,196 @@
+// `octbench run SUITE.toml` and `octbench report RUN_DIR`.
+#include <fmt/format.h>
+#include <fnmatch.h>
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/cli.h"
+#include "octbench/error.h"
+#include "octbench/provenance.h"
+#include "octbench/reporter.h"
+#include "octbench/run_cell.h"
+#include "octbench/run_folder.h"
+#include "octbench/run_results.h"
+#include "octbench/safe_path.h"
+#include "octbench/stable_hash.h"
+#include "octbench/suite.h"
+#include "octbench/version.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+nlohmann::json load_json(const fs::path& p) {
+  std::ifstream f(p);
+  if (!f) throw InputError(fmt::format("'{}' is missing", p.string()));
+  auto j = nlohmann::json::parse(f, nullptr, false);
+  if (j.is_discarded()) throw InputError(fmt::format("'{}' is not valid JSON", p.string()));
+  return j;
+}
+
+}  // namespace
+
+OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.json and tables")
+(CLI::App& sub, const GlobalOptions& g) {
+  struct Args {
+    std::string suite, scale = "paper", out, cells, shard, reporter = "console";
+    std::vector<std::string> dataset_dirs;
+    bool resume = false;
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("suite", a->suite, "suite .toml")->required();
+  sub.add_option("--scale", a->scale, "paper | lite | smoke, or a scale the suite defines");
+  sub.add_option("--out", a->out, "run folder (default results/<suite>/<timestamp>-<gitsha>)");
+  sub.add_option("--cells", a->cells, "run only cells whose name matches this glob");
+  sub.add_option("--shard", a->shard, "I/N: run the I-th of N deterministic shares of the cells");
+  sub.add_option("--reporter", a->reporter,
+                 "table printed at the end (console, markdown, csv, latex, json)");
+  sub.add_option("--dataset-dir", a->dataset_dirs,
+                 "NAME=DIR: the directory an import dataset reads (repeatable)");
+  sub.add_flag("--resume", a->resume,
+               "skip finished cells, resume unfinished ones from their checkpoints");
+  return [a, &g] {
+    const auto& rep = reporters().at(a->reporter);
+    std::map<std::string, std::string> dirs;
+    for (const auto& kv : a->dataset_dirs) {
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw InputError(
+            fmt::format("--dataset-dir '{}' must be NAME=DIR (NAME: a dataset of the suite)", kv));
+      dirs[kv.substr(0, eq)] = kv.substr(eq + 1);
+    }
+    Suite s = load_suite(a->suite, a->scale, dirs);
+    std::vector<SuiteCell> cells;
+    int64_t shard_i = 1, shard_n = 1;
+    if (!a->shard.empty() && (std::sscanf(a->shard.c_str(), "%ld/%ld", &shard_i, &shard_n) != 2 ||
+                              shard_n < 1 || shard_i < 1 || shard_i > shard_n))
+      throw InputError(fmt::format("--shard '{}' must be I/N with 1 <= I <= N", a->shard));
+    for (size_t i = 0; i < s.cells.size(); ++i) {
+      if (!a->cells.empty() && fnmatch(a->cells.c_str(), s.cells[i].name.c_str(), 0) != 0) continue;
+      if (static_cast<int64_t>(i % static_cast<size_t>(shard_n)) != shard_i - 1) continue;
+      cells.push_back(s.cells[i]);
+    }
+    if (cells.empty())
+      throw InputError(fmt::format("no cell of '{}' matches --cells '{}'", a->suite, a->cells));
+    fs::path out = a->out;
+    if (out.empty()) {
+      const fs::path base = fs::path("results") / s.name;
+      if (a->resume && fs::is_directory(base)) {  // the newest run of this suite
+        std::vector<fs::path> runs;
+        for (const auto& e : fs::directory_iterator(base))
+          if (e.is_directory()) runs.push_back(e.path());
+        std::sort(runs.begin(), runs.end());
+        if (!runs.empty()) out = runs.back();
+      }
+      if (out.empty()) out = base / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
+    }
+    nlohmann::json identity_cells =
+        nlohmann::json::array();  // every cell of the suite, not only this shard's
+    for (const auto& c : s.cells)
+      identity_cells.push_back({{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}});
+    const RunFolder folder(
+        out.string(), {{"suite", s.name},
+                       {"scale", a->scale},
+                       {"suite_hash", fmt::format("{:016x}", stable_hash(identity_cells.dump()))}});
+    fs::create_directories(out / "cells");
+    const std::string cache = (fs::path("results") / "cache").string();
+    nlohmann::json run{{"schema_version", 1},
+                       {"kind", "octbench.run"},
+                       {"suite", s.name},
+                       {"suite_file", fs::absolute(a->suite).string()},
+                       {"description", s.description},
+                       {"scale", a->scale},
+                       {"shard", a->shard.empty() ? "1/1" : a->shard},
+                       {"provenance", provenance(at::get_num_threads(), 0, g.device)},
+                       {"tables", s.tables},
+                       {"references", s.references},
+                       {"cells", nlohmann::json::array()}};
+    fmt::print("suite {} at scale {}: {} cells -> {}\n", s.name, a->scale, cells.size(),
+               out.string());
+    std::map<std::string, std::string> dataset_paths;
+    int failed = 0;
+    for (size_t i = 0; i < cells.size(); ++i) {
+      const auto& c = cells[i];
+      const fs::path dir = join_inside(out / "cells", c.name, "cell name");
+      nlohmann::json rec{{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}};
+      const auto t0 = std::chrono::steady_clock::now();
+      try {
+        if (a->resume && fs::exists(dir / "metrics.json") &&
+            load_json(dir / "metrics.json").value("status", "") == "ok") {
+          auto m = load_json(dir / "metrics.json");
+          rec["status"] = "ok";
+          rec["metrics"] = m["metrics"];
+          rec["summary"] = m["summary"];
+          rec["skipped"] = true;
+          fmt::print("[{}/{}] {}: finished earlier, kept\n", i + 1, cells.size(), c.name);
+        } else {
+          if (!dataset_paths.count(c.dataset))
+            dataset_paths[c.dataset] = materialize_dataset(s.datasets.at(c.dataset), cache);
+          fmt::print("[{}/{}] {}\n", i + 1, cells.size(), c.name);
+          std::fflush(stdout);
+          CellRequest req(dataset_paths[c.dataset], dir.string());
+          req.method = c.method;
+          req.method_params = c.method_params;
+          req.train = c.train;
+          req.train.device = g.device;
+          req.resume = a->resume;
+          req.print_epochs = false;
+          const auto& lm = s.datasets.at(c.dataset).label_max;
+          if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
+          auto m = run_cell(req);
+          rec["status"] = m["status"];
+          if (m["status"] == "ok") {
+            rec["metrics"] = m["metrics"];
+            rec["summary"] = m["summary"];
+            fmt::print("    position MAE {:.2f} µm, orientation MAE {:.3f}°\n",
+                       m["metrics"]["position"]["mae"]["mean"].get<double>(),
+                       m["metrics"]["orientation"]["mae"]["mean"].get<double>());
+          } else {
+            rec["error"] = m["error"];
+          }
+        }
+      } catch (const std::exception& e) {  // one cell's failure never loses the others
+        rec["status"] = "failed";
+        rec["error"] = e.what();
+      }
+      if (rec["status"] != "ok") {
+        ++failed;
+        fmt::print("    FAILED: {}\n", rec["error"].get<std::string>());
+      }
+      rec["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      run["cells"].push_back(rec);
+      write_run_reports(out.string(), run);  // after every cell: a crash keeps what is done
+    }
+    aggregate_run(run);
+    std::ostringstream table;
+    rep.create()->report(run, table);
+    std::cout << "\n" << table.str();
+    fmt::print("\nwrote {} ({} cells, {} failed)\n", (out / "run.json").string(), cells.size(),
+               failed);
+    return failed ? 1 : 0;
+  };
+}
+
+OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    std::string dir, reporter = "console";
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("run_dir", a->dir, "run folder written by `octbench run`")->required();
+  sub.add_option("--reporter", a->reporter, "table printed (console, markdown, csv, latex, json)");
+  return [a] {
+    auto run = load_json(fs::path(a->dir) / "run.json");
+    run = write_run_reports(a->dir, run);
+    reporters().at(a->reporter).create()->report(run, std::cout);
+    return 0;
+  };
+}
+
+}  // namespace octb

@@ -1,0 +1,225 @@
+// `octbench train` and `octbench evaluate`.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <fstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/cli.h"
+#include "octbench/dataset.h"
+#include "octbench/error.h"
+#include "octbench/evaluation.h"
+#include "octbench/method.h"
+#include "octbench/plot.h"
+#include "octbench/provenance.h"
+#include "octbench/representation.h"
+#include "octbench/run_cell.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+double parse_duration(const std::string& s) {
+  if (s.empty()) return 0;
+  char unit = 's';
+  double v = 0;
+  char extra;
+  int n = std::sscanf(s.c_str(), "%lf%c%c", &v, &unit, &extra);
+  if (n < 1 || n > 2 || v < 0)
+    throw InputError(fmt::format("--time-budget '{}' must look like 90s, 30m or 2h", s));
+  switch (n == 1 ? 's' : unit) {
+    case 's':
+      return v;
+    case 'm':
+      return v * 60;
+    case 'h':
+      return v * 3600;
+    default:
+      throw InputError(fmt::format("--time-budget '{}': unit must be s, m or h", s));
+  }
+}
+
+Eigen::VectorXd parse_label_max(const std::string& s, const Dataset& d) {
+  if (s.empty()) return label_maxima(d.poses());
+  Eigen::VectorXd v(6);
+  if (std::sscanf(s.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf", &v(0), &v(1), &v(2), &v(3), &v(4), &v(5)) !=
+          6 ||
+      (v.array() <= 0).any())
+    throw InputError(fmt::format("--label-max '{}' must be six positive numbers", s));
+  return v;
+}
+
+}  // namespace
+
+OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the test split")
+(CLI::App& sub, const GlobalOptions& g) {
+  struct Args {
+    std::string dataset, out, method = "cnn", representation = "vol", architecture = "inception",
+                              split = "3d";
+    std::vector<std::string> arch_params, repr_params, method_params;
+    std::string time_budget, variant = "paper", label_max;
+    int64_t epochs = 0, batch = 15, patience = -1, max_drops = -1;
+    double lr = 0;
+    uint64_t seed = 1;
+    bool resume = false, ema = false;
+    std::string precision = "fp32";
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
+  sub.add_option("--out", a->out, "run folder (metrics.json, curves, checkpoints, model)")
+      ->required();
+  sub.add_option("--method", a->method, "registered method");
+  sub.add_option("--representation", a->representation, "representation (cnn)");
+  sub.add_option("--architecture", a->architecture, "architecture (cnn)");
+  sub.add_option("--split", a->split, "label split 6d | 3d | 1d (cnn)");
+  sub.add_option("--arch-param", a->arch_params, "architecture parameter k=v (repeatable)");
+  sub.add_option("--repr-param", a->repr_params, "representation parameter k=v (repeatable)");
+  sub.add_option("--method-param", a->method_params,
+                 "method parameter k=v (repeatable; methods other than cnn)");
+  sub.add_option("--seed", a->seed, "seed (initialisation and shuffling)");
+  sub.add_option("--epochs", a->epochs, "epoch budget (default: until the schedule ends)")
+      ->check(CLI::NonNegativeNumber);
+  sub.add_option("--time-budget", a->time_budget,
+                 "wall-clock budget, e.g. 30m (not deterministic)");
+  sub.add_option("--batch", a->batch, "batch size")->check(CLI::Range(int64_t{1}, int64_t{4096}));
+  sub.add_option("--lr", a->lr, "learning rate (default 1e-4; code variant 5e-4)");
+  sub.add_option("--patience", a->patience,
+                 "epochs without improvement before the learning rate drops");
+  sub.add_option("--max-drops", a->max_drops, "learning-rate drops before stopping");
+  sub.add_option("--variant", a->variant,
+                 "paper | code (the authors' code: lr 5e-4, eps 1e-6, halving after 150, EMA)")
+      ->check(CLI::IsMember({"paper", "code"}));
+  sub.add_flag("--ema", a->ema, "evaluate an exponential moving average of weights (decay 0.99)");
+  sub.add_option("--precision", a->precision,
+                 "fp32, or bf16: training forward passes under CPU autocast (validation and test "
+                 "stay fp32)")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
+  sub.add_option("--label-max", a->label_max,
+                 "per-component maxima for the normalised MSE (default: max |label|)");
+  sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
+  return [a, &g] {
+    std::map<std::string, ParamValue> mp;
+    if (a->method == "cnn") {
+      auto join = [](const std::vector<std::string>& v) {
+        std::string s;
+        for (const auto& x : v) s += (s.empty() ? "" : ",") + x;
+        return s;
+      };
+      // The rule suites follow: a representation's 'size' not given is the dataset's lateral size.
+      auto repr_params = a->repr_params;
+      bool has_size = false, given = false;
+      for (const auto& p : representations().at(a->representation).params)
+        has_size |= p.name == "size";
+      for (const auto& kv : repr_params) given |= kv.rfind("size=", 0) == 0;
+      if (has_size && !given)
+        repr_params.push_back(fmt::format("size={}", Dataset::open(a->dataset)->meta().shape[2]));
+      mp = {{"architecture", a->architecture},
+            {"representation", a->representation},
+            {"split", a->split},
+            {"architecture_params", join(a->arch_params)},
+            {"representation_params", join(repr_params)}};
+    } else {
+      mp = parse_param_assignments(methods().at(a->method).params, a->method_params);
+    }
+    CellRequest req(a->dataset, a->out);
+    req.method = a->method;
+    req.method_params = mp;
+    req.train.variant(a->variant);
+    req.train.seed = a->seed;
+    req.train.batch = a->batch;
+    req.train.device = g.device;
+    if (a->epochs > 0) req.train.max_epochs = a->epochs;
+    req.train.time_budget_s = parse_duration(a->time_budget);
+    if (a->lr > 0) req.train.lr = a->lr;
+    if (a->patience >= 0) req.train.patience = a->patience;
+    if (a->max_drops >= 0) req.train.max_drops = a->max_drops;
+    if (a->ema) req.train.ema = true;
+    req.train.precision = a->precision;
+    req.resume = a->resume;
+    req.require_test = false;
+    if (!a->label_max.empty())
+      req.label_max = parse_label_max(a->label_max, *Dataset::open(a->dataset));
+    auto out = run_cell(req);
+    if (out.at("status") != "ok") {
+      std::cerr << "octbench: training failed: " << out.at("error").get<std::string>()
+                << " (recorded in " << (fs::path(a->out) / "metrics.json").string() << ")\n";
+      return 3;
+    }
+    if (!out.value("evaluated", true)) {
+      fmt::print(
+          "trained; dataset '{}' has no test split, so nothing was evaluated: evaluate the model "
+          "on another "
+          "file with `octbench evaluate --model {} --dataset FILE`\n",
+          a->dataset, a->out);
+      return 0;
+    }
+    const double sps = out["summary"].value("samples_per_s", 0.0);
+    fmt::print(
+        "{} on {} ({} test volumes){}:\n",
+        a->method == "cnn" ? a->architecture + "/" + a->representation + "/" + a->split : a->method,
+        a->dataset, out["metrics"]["n"].get<int64_t>(),
+        sps > 0 ? fmt::format(", {:.1f} training samples/s", sps) : "");
+    print_metrics(out["metrics"]);
+    if (out.contains("per_volume")) {
+      const auto& v = out["per_volume"];
+      fmt::print(
+          "  per volume   median position error {:.1f} µm (90 %: {:.1f}), median largest angle "
+          "error "
+          "{:.3f}° (90 %: {:.3f}); predictions.csv\n",
+          v["median_position_error_um"].get<double>(), v["p90_position_error_um"].get<double>(),
+          v["median_largest_angle_error_deg"].get<double>(),
+          v["p90_largest_angle_error_deg"].get<double>());
+    }
+    if (out["summary"].contains("peak_rss_mib")) {
+      std::string per_net;
+      for (const auto& n : out["summary"]["networks"])
+        per_net +=
+            fmt::format("{}{:.0f} -> {:.0f}", per_net.empty() ? "" : ", ",
+                        n.value("rss_first_epoch_mib", 0.0), n.value("rss_last_epoch_mib", 0.0));
+      fmt::print(
+          "memory: peak resident {:.0f} MiB; resident at the first -> last epoch, per network: {} "
+          "MiB\n",
+          out["summary"]["peak_rss_mib"].get<double>(), per_net);
+    }
+    fmt::print("wrote {}\n", (fs::path(a->out) / "metrics.json").string());
+    return 0;
+  };
+}
+
+OCTB_CLI_COMMAND(evaluate, "re-evaluate a trained run's model on a dataset split")
+(CLI::App& sub, const GlobalOptions& g) {
+  struct Args {
+    std::string model, dataset, split = "test", label_max, out;
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("--model", a->model, "run folder written by `octbench train`")->required();
+  sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
+  sub.add_option("--split", a->split, "train | val | test")
+      ->check(CLI::IsMember({"train", "val", "test"}));
+  sub.add_option("--label-max", a->label_max, "per-component maxima for the normalised MSE");
+  sub.add_option("--out", a->out, "write the metrics JSON here (default: print only)");
+  return [a, &g] {
+    auto method = load_trained_method(a->model);
+    auto data = Dataset::open(a->dataset);
+    const auto& idx = data->split(a->split);
+    if (idx.empty())
+      throw InputError(fmt::format("dataset '{}': split '{}' is empty", a->dataset, a->split));
+    auto m = evaluate_poses(method->predict(*data, idx), select_rows(data->poses(), idx),
+                            parse_label_max(a->label_max, *data));
+    nlohmann::json out{{"schema_version", 1},
+                       {"kind", "octbench.metrics"},
+                       {"status", "ok"},
+                       {"provenance", provenance(at::get_num_threads(), 0, g.device)},
+                       {"method", method->config()},
+                       {"split", a->split},
+                       {"metrics", m}};
+    fmt::print("{} on {} split '{}' ({} volumes):\n", a->model, a->dataset, a->split, idx.size());
+    print_metrics(m);
+    if (!a->out.empty()) write_text_atomic(a->out, out.dump(2) + "\n");
+    return 0;
+  };
+}
+
+}  // namespace octb

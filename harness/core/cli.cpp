@@ -1,0 +1,53 @@
+// The command registry (octbench/cli.h): the command line's own commands and
+// any a plugin adds register here; harness/cli builds the command line from it.
+#include "octbench/cli.h"
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <thread>
+
+#include "octbench/error.h"
+
+namespace octb {
+
+std::vector<CliCommand>& cli_commands() {
+  static std::vector<CliCommand> c;
+  return c;
+}
+bool add_cli_command(CliCommand c) noexcept {
+  try {
+    for (const auto& x : cli_commands())
+      if (x.name == c.name) {
+        startup_errors().push_back("duplicate command '" + c.name + "'");
+        return false;
+      }
+    cli_commands().push_back(std::move(c));
+    return true;
+  } catch (...) {
+    return false;
+  }
+}
+
+void apply_threads(int threads) {
+  static bool done = false;
+  if (done) return;
+  done = true;
+  // 0: every core the machine reports. LibTorch's own default can be lower (it
+  // counts physical cores through cpuinfo, and gave 1 on a 2-core VM).
+  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  torch::set_num_threads(threads);
+  torch::set_num_interop_threads(1);
+}
+
+std::array<int64_t, 3> parse_size(const std::string& s, const char* flag) {
+  std::array<int64_t, 3> v{0, 0, 0};
+  if (std::sscanf(s.c_str(), "%ldx%ldx%ld", &v[0], &v[1], &v[2]) != 3 || v[0] <= 0 || v[1] <= 0 ||
+      v[2] <= 0)
+    throw InputError(fmt::format("{} '{}' must be written XxYxZ, e.g. 64x64x64", flag, s));
+  return {v[2], v[1], v[0]};  // X x Y x Z on the command line, stored as Z, Y, X
+}
+
+}  // namespace octb

@@ -1,0 +1,72 @@
+#include "octbench/frozen_network.h"
+
+#include <fmt/format.h>
+#include <torch/csrc/jit/frontend/tracer.h>
+
+#include <chrono>
+
+#include "octbench/error.h"
+#include "octbench/layers.h"
+
+namespace octb {
+
+namespace {
+std::string sizes_str(c10::IntArrayRef s) { return fmt::format("[{}]", fmt::join(s, ", ")); }
+}  // namespace
+
+FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes)
+    : sizes_(std::move(input_sizes)) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool was_training = net.is_training(), was_fast = fast_inference();
+  net.eval();
+  set_fast_inference(false);  // trace aten::conv + batch_norm, which freezing folds
+  // The tracer records tensors it did not see created as constants; it refuses
+  // ones that require gradients, so parameters are detached for the trace.
+  std::vector<std::pair<torch::Tensor, bool>> params;
+  for (auto& p : net.parameters())
+    params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
+  auto restore = [&] {
+    for (auto& [p, rg] : params) p.requires_grad_(rg);
+    set_fast_inference(was_fast);
+    if (was_training) net.train();
+  };
+  try {
+    torch::NoGradGuard ng;
+    auto traced = torch::jit::tracer::trace(
+        {torch::zeros(sizes_)},
+        [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
+        [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
+        /*force_outplace=*/false);
+    auto graph = traced.first->graph;
+    torch::jit::Module m("octbench_frozen");
+    m.register_attribute("training", c10::BoolType::get(), false);
+    graph->insertInput(0, "self")->setType(m._ivalue()->type());
+    m.type()->addMethod(m._ivalue()->compilation_unit()->create_function(
+        c10::QualifiedName(*m.type()->name(), "forward"), graph));
+    m.eval();
+    auto frozen = torch::jit::freeze(m);
+    module_ = torch::jit::optimize_for_inference(frozen);
+  } catch (const std::exception& e) {
+    restore();
+    throw Error(fmt::format("cannot freeze the network for inference at input {}: {}",
+                            sizes_str(sizes_), std::string(e.what()).substr(0, 400)));
+  }
+  restore();
+  const std::string g = module_.get_method("forward").graph()->toString();
+  for (size_t p = g.find("prim::mkldnn_convolution"); p != std::string::npos;
+       p = g.find("prim::mkldnn_convolution", p + 1))
+    ++prepacked_;
+  prepare_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+torch::Tensor FrozenNetwork::forward(const torch::Tensor& x) {
+  if (x.sizes() != c10::IntArrayRef(sizes_) || !x.device().is_cpu() ||
+      x.scalar_type() != torch::kFloat32)
+    throw InputError(fmt::format(
+        "frozen network traced for a CPU float input of {}, given {} {} on {}", sizes_str(sizes_),
+        c10::toString(x.scalar_type()), sizes_str(x.sizes()), x.device().str()));
+  torch::NoGradGuard ng;
+  return module_.forward({x}).toTensor();
+}
+
+}  // namespace octb

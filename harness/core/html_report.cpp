@@ -1,0 +1,159 @@
+#include "octbench/html_report.h"
+
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "octbench/plot.h"
+#include "octbench/run_results.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+std::string esc(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    switch (c) {
+      case '&':
+        o += "&amp;";
+        break;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      default:
+        o += c;
+    }
+  }
+  return o;
+}
+
+std::string table_html(const ResultTable& t) {
+  std::string h = "<h2>" + esc(t.title) + "</h2>\n<table>\n";
+  if (!t.spans.empty()) {
+    h += "<tr>";
+    for (const auto& [label, n] : t.spans)
+      h += fmt::format("<th colspan=\"{}\" class=\"span\">{}</th>", n, esc(label));
+    h += "</tr>\n";
+  }
+  h += "<tr>";
+  for (const auto& c : t.header) h += "<th>" + esc(c) + "</th>";
+  h += "</tr>\n";
+  for (size_t i = 0; i < t.rows.size(); ++i) {
+    h += "<tr>";
+    for (size_t j = 0; j < t.rows[i].size(); ++j)
+      h += (t.bold[i][j] ? "<td class=\"best\">" : "<td>") + esc(t.rows[i][j]) + "</td>";
+    h += "</tr>\n";
+  }
+  h += "</table>\n";
+  for (const auto& n : t.notes) h += "<p class=\"note\">" + esc(n) + "</p>\n";
+  return h;
+}
+
+std::string read_text(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::ostringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+std::string html_report(const std::string& run_dir, const nlohmann::json& run) {
+  std::string h = R"(<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>)" + esc(run.value("suite", std::string("octbench run"))) +
+                  R"( - octbench report</title>
+<style>
+body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
+table { border-collapse: collapse; margin: 0.5em 0 0.3em; font-size: 14px; }
+th, td { border-bottom: 1px solid #ccc; padding: 3px 9px; text-align: left; white-space: nowrap; }
+th.span { text-align: center; border-bottom: 2px solid #888; }
+td.best { font-weight: bold; }
+td.failed { color: #b00; }
+p.note { color: #555; font-size: 13px; margin: 0.2em 0; }
+.cells { display: flex; flex-wrap: wrap; gap: 1.2em; }
+.cell { border: 1px solid #ddd; padding: 0.6em; width: 440px; }
+.cell svg { width: 100%; height: auto; }
+.figure svg { max-width: 100%; height: auto; }
+pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
+</style></head><body>
+)";
+  h += "<h1>" + esc(run.value("suite", std::string("run"))) + "</h1>\n";
+  h += "<p>" + esc(run.value("description", std::string())) + "</p>\n";
+  h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n",
+                   esc(run.value("scale", std::string("?"))),
+                   esc(run.value("shard", std::string("1/1"))), run.at("cells").size());
+  for (const auto& t : all_tables(run)) {
+    h += table_html(t);
+    if (!t.figure.empty())
+      h += "<div class=\"figure\">" + svg_bar_chart(t.title, t.figure) + "</div>\n";
+  }
+  h += "<h2>Cells</h2>\n<div class=\"cells\">\n";
+  for (const auto& c : run.at("cells")) {
+    const std::string name = c.at("name");
+    h += "<div class=\"cell\"><h3>" + esc(name) + "</h3>\n";
+    if (c.at("status") == "ok") {
+      const auto& m = c.at("metrics");
+      h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {:.0f} s{}</p>\n",
+                       m["position"]["mae"]["mean"].get<double>(),
+                       m["orientation"]["mae"]["mean"].get<double>(), c.value("seconds", 0.0),
+                       m.contains("failures") ? fmt::format(", {} volumes failed to register",
+                                                            m["failures"].get<int64_t>())
+                                              : "");
+    } else {
+      h += "<p class=\"failed\">failed: " + esc(c.value("error", std::string("?"))) + "</p>\n";
+    }
+    const fs::path svg = fs::path(run_dir) / "cells" / name / "curves.svg";
+    std::error_code ec;
+    if (fs::exists(svg, ec)) {
+      std::string s = read_text(svg);
+      const auto start = s.find("<svg");
+      if (start != std::string::npos) h += s.substr(start) + "\n";
+    } else {
+      h += "<p class=\"note\">no training curves (not a trained network, or not started)</p>\n";
+    }
+    h += "</div>\n";
+  }
+  h += "</div>\n<h2>Provenance</h2>\n<pre>" +
+       esc(run.value("provenance", nlohmann::json::object()).dump(2)) + "</pre>\n";
+  // Opened as report.html#layout-check, the page checks its own layout (every
+  // chart inside its card and its content inside its viewBox) and writes the
+  // verdict into <pre id="layout-check">: the browser test reads it.
+  h += R"(<script>
+if (location.hash === '#layout-check') {
+  const problems = [];
+  let charts = 0;
+  document.querySelectorAll('.cell svg, .figure svg').forEach((svg, i) => {
+    charts++;
+    const box = svg.getBoundingClientRect(), card = svg.parentElement.getBoundingClientRect();
+    if (box.left < card.left - 0.5 || box.right > card.right + 0.5 || box.top < card.top - 0.5 || box.bottom > card.bottom + 0.5)
+      problems.push('chart ' + i + ' lies outside its container');
+    const vb = svg.viewBox.baseVal;
+    if (!vb || vb.width === 0) { problems.push('chart ' + i + ' has no viewBox'); return; }
+    const c = svg.getBBox();
+    if (c.x < vb.x - 1 || c.y < vb.y - 1 || c.x + c.width > vb.x + vb.width + 1 || c.y + c.height > vb.y + vb.height + 1)
+      problems.push('chart ' + i + ' draws outside its viewBox');
+  });
+  const pre = document.createElement('pre');
+  pre.id = 'layout-check';
+  pre.textContent = 'layout-check: ' + (problems.length ? problems.join('; ') : 'ok') + ', ' + charts + ' charts, ' +
+                    document.querySelectorAll('table').length + ' tables';
+  document.body.appendChild(pre);
+}
+</script>
+)";
+  h += "</body></html>\n";
+  return h;
+}
+
+}  // namespace octb

@@ -1,0 +1,296 @@
+#include "octbench/param.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "octbench/error.h"
+
+namespace octb {
+
+const char* to_string(ParamType t) {
+  switch (t) {
+    case ParamType::Bool:
+      return "bool";
+    case ParamType::Int:
+      return "int";
+    case ParamType::Real:
+      return "real";
+    case ParamType::String:
+      return "string";
+    case ParamType::Choice:
+      return "choice";
+  }
+  return "?";
+}
+
+std::string format_value(const ParamValue& v) {
+  if (auto b = std::get_if<bool>(&v)) return *b ? "true" : "false";
+  if (auto i = std::get_if<int64_t>(&v)) return std::to_string(*i);
+  if (auto d = std::get_if<double>(&v)) return fmt::format("{:g}", *d);
+  return std::get<std::string>(v);
+}
+
+nlohmann::json to_json(const ParamValue& v) {
+  return std::visit([](const auto& x) { return nlohmann::json(x); }, v);
+}
+
+ParamSpec ParamSpec::boolean(std::string name, bool def, std::string help) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = ParamType::Bool;
+  p.default_value = def;
+  p.help = std::move(help);
+  return p;
+}
+ParamSpec ParamSpec::integer(std::string name, int64_t def, int64_t min, int64_t max,
+                             std::string help) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = ParamType::Int;
+  p.default_value = def;
+  p.min = static_cast<double>(min);
+  p.max = static_cast<double>(max);
+  p.help = std::move(help);
+  return p;
+}
+ParamSpec ParamSpec::real(std::string name, double def, double min, double max, std::string help) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = ParamType::Real;
+  p.default_value = def;
+  p.min = min;
+  p.max = max;
+  p.help = std::move(help);
+  return p;
+}
+ParamSpec ParamSpec::string(std::string name, std::string def, std::string help) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = ParamType::String;
+  p.default_value = std::move(def);
+  p.help = std::move(help);
+  return p;
+}
+ParamSpec ParamSpec::choice(std::string name, std::string def, std::vector<std::string> choices,
+                            std::string help) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = ParamType::Choice;
+  p.default_value = std::move(def);
+  p.choices = std::move(choices);
+  p.help = std::move(help);
+  return p;
+}
+
+nlohmann::json to_json(const ParamSpec& p) {
+  nlohmann::json j{{"name", p.name},
+                   {"type", to_string(p.type)},
+                   {"default", to_json(p.default_value)},
+                   {"help", p.help}};
+  if (p.min) j["min"] = *p.min;
+  if (p.max) j["max"] = *p.max;
+  if (!p.choices.empty()) j["choices"] = p.choices;
+  return j;
+}
+
+bool Params::get_bool(const std::string& k) const {
+  auto it = values_.find(k);
+  if (it == values_.end() || !std::holds_alternative<bool>(it->second))
+    throw Error(fmt::format("internal: parameter '{}' is not a declared bool", k));
+  return std::get<bool>(it->second);
+}
+int64_t Params::get_int(const std::string& k) const {
+  auto it = values_.find(k);
+  if (it == values_.end() || !std::holds_alternative<int64_t>(it->second))
+    throw Error(fmt::format("internal: parameter '{}' is not a declared int", k));
+  return std::get<int64_t>(it->second);
+}
+double Params::get_real(const std::string& k) const {
+  auto it = values_.find(k);
+  if (it != values_.end()) {
+    if (auto d = std::get_if<double>(&it->second)) return *d;
+    if (auto i = std::get_if<int64_t>(&it->second)) return static_cast<double>(*i);
+  }
+  throw Error(fmt::format("internal: parameter '{}' is not a declared real", k));
+}
+const std::string& Params::get_string(const std::string& k) const {
+  auto it = values_.find(k);
+  if (it == values_.end() || !std::holds_alternative<std::string>(it->second))
+    throw Error(fmt::format("internal: parameter '{}' is not a declared string", k));
+  return std::get<std::string>(it->second);
+}
+nlohmann::json Params::to_json() const {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [k, v] : values_) j[k] = octb::to_json(v);
+  return j;
+}
+std::string Params::canonical() const {
+  std::string s;
+  for (const auto& [k, v] : values_) {
+    if (!s.empty()) s += ",";
+    s += k + "=" + format_value(v);
+  }
+  return s;
+}
+
+static std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
+  std::string s;
+  for (const auto& x : v) {
+    if (!s.empty()) s += sep;
+    s += x;
+  }
+  return s;
+}
+
+Params resolve_params(const std::vector<ParamSpec>& specs,
+                      const std::map<std::string, ParamValue>& given,
+                      std::vector<ParamIssue>& issues) {
+  Params out;
+  std::vector<std::string> declared;
+  for (const auto& s : specs) declared.push_back(s.name);
+  for (const auto& [k, v] : given) {
+    bool known = false;
+    for (const auto& s : specs) known |= (s.name == k);
+    if (!known)
+      issues.push_back({k, fmt::format("unknown parameter '{}' (declared: {})", k,
+                                       declared.empty() ? "none" : join(declared))});
+  }
+  for (const auto& s : specs) {
+    auto it = given.find(s.name);
+    if (it == given.end()) {
+      out.set(s.name, s.default_value);
+      continue;
+    }
+    const ParamValue& v = it->second;
+    auto type_issue = [&] {
+      issues.push_back({s.name, fmt::format("parameter '{}' must be {} (got '{}')", s.name,
+                                            to_string(s.type), format_value(v))});
+    };
+    switch (s.type) {
+      case ParamType::Bool:
+        if (!std::holds_alternative<bool>(v)) {
+          type_issue();
+          continue;
+        }
+        out.set(s.name, v);
+        break;
+      case ParamType::Int: {
+        if (!std::holds_alternative<int64_t>(v)) {
+          type_issue();
+          continue;
+        }
+        double x = static_cast<double>(std::get<int64_t>(v));
+        if ((s.min && x < *s.min) || (s.max && x > *s.max)) {
+          issues.push_back({s.name, fmt::format("parameter '{}' = {} is out of range [{:g}, {:g}]",
+                                                s.name, format_value(v), *s.min, *s.max)});
+          continue;
+        }
+        out.set(s.name, v);
+        break;
+      }
+      case ParamType::Real: {
+        double x;
+        if (auto d = std::get_if<double>(&v))
+          x = *d;
+        else if (auto i = std::get_if<int64_t>(&v))
+          x = static_cast<double>(*i);
+        else {
+          type_issue();
+          continue;
+        }
+        if (!std::isfinite(x) || (s.min && x < *s.min) || (s.max && x > *s.max)) {
+          issues.push_back({s.name, fmt::format("parameter '{}' = {} is out of range [{:g}, {:g}]",
+                                                s.name, format_value(v), *s.min, *s.max)});
+          continue;
+        }
+        out.set(s.name, x);
+        break;
+      }
+      case ParamType::String:
+        if (!std::holds_alternative<std::string>(v)) {
+          type_issue();
+          continue;
+        }
+        out.set(s.name, v);
+        break;
+      case ParamType::Choice: {
+        auto str = std::get_if<std::string>(&v);
+        bool ok = false;
+        if (str)
+          for (const auto& c : s.choices) ok |= (c == *str);
+        if (!ok) {
+          issues.push_back({s.name, fmt::format("parameter '{}' = '{}' is not one of: {}", s.name,
+                                                format_value(v), join(s.choices))});
+          continue;
+        }
+        out.set(s.name, v);
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+Params resolve_params_or_throw(const std::vector<ParamSpec>& specs,
+                               const std::map<std::string, ParamValue>& given,
+                               const std::string& context) {
+  std::vector<ParamIssue> issues;
+  Params p = resolve_params(specs, given, issues);
+  if (!issues.empty()) {
+    std::vector<std::string> msgs;
+    for (const auto& i : issues) msgs.push_back(i.message);
+    throw InputError(fmt::format("{}: {}", context, join(msgs, "; ")));
+  }
+  return p;
+}
+
+std::map<std::string, ParamValue> parse_param_assignments(const std::vector<ParamSpec>& specs,
+                                                          const std::vector<std::string>& kvs) {
+  std::map<std::string, ParamValue> out;
+  for (const auto& kv : kvs) {
+    auto eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw InputError(fmt::format("parameter '{}' must be written key=value", kv));
+    std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
+    const ParamSpec* spec = nullptr;
+    for (const auto& s : specs)
+      if (s.name == k) spec = &s;
+    if (!spec) {
+      out[k] = v;
+      continue;
+    }
+    try {
+      switch (spec->type) {
+        case ParamType::Bool:
+          if (v == "true" || v == "1")
+            out[k] = true;
+          else if (v == "false" || v == "0")
+            out[k] = false;
+          else
+            out[k] = v;
+          break;
+        case ParamType::Int: {
+          size_t pos = 0;
+          long long x = std::stoll(v, &pos);
+          out[k] = pos == v.size() ? ParamValue(static_cast<int64_t>(x)) : ParamValue(v);
+          break;
+        }
+        case ParamType::Real: {
+          size_t pos = 0;
+          double x = std::stod(v, &pos);
+          out[k] = pos == v.size() ? ParamValue(x) : ParamValue(v);
+          break;
+        }
+        default:
+          out[k] = v;
+      }
+    } catch (const std::exception&) {
+      out[k] = v;  // resolve_params reports the type error
+    }
+  }
+  return out;
+}
+
+}  // namespace octb

@@ -1,0 +1,193 @@
+// One train-and-evaluate job (docs/training.md).
+#include "octbench/run_cell.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <set>
+
+#include "octbench/atomic_file.h"
+#include "octbench/dataset.h"
+#include "octbench/error.h"
+#include "octbench/evaluation.h"
+#include "octbench/method.h"
+#include "octbench/plot.h"
+#include "octbench/provenance.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve,
+                  const std::vector<std::string>& names) {
+  std::string csv = "network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n";
+  std::map<int64_t, std::pair<Series, Series>> by_net;
+  for (const auto& r : curve) {
+    csv += fmt::format("{},{},{:.8g},{:.8g},{:.6g},{:.3f},{:.1f}\n", r.network, r.epoch,
+                       r.train_loss, r.val_loss, r.lr, r.seconds, r.rss_mib);
+    auto& [tr, va] = by_net[r.network];
+    const std::string net = r.network < static_cast<int64_t>(names.size())
+                                ? names[static_cast<size_t>(r.network)]
+                                : fmt::format("network {}", r.network);
+    tr.label = net + " train";
+    va.label = net + " val";
+    tr.x.push_back(static_cast<double>(r.epoch));
+    tr.y.push_back(r.train_loss);
+    va.x.push_back(static_cast<double>(r.epoch));
+    va.y.push_back(r.val_loss);
+  }
+  write_text_atomic((fs::path(dir) / "curves.csv").string(), csv);
+  std::vector<Series> series;
+  for (auto& [k, p] : by_net) {
+    series.push_back(p.first);
+    series.push_back(p.second);
+  }
+  write_svg_plot((fs::path(dir) / "curves.svg").string(),
+                 "training curves (MSE on targets scaled to [0, 1])", "epoch", "MSE", series, true);
+}
+
+}  // namespace
+
+void print_metrics(const nlohmann::json& m) {
+  for (const char* g : {"position", "orientation"}) {
+    const auto& x = m.at(g);
+    fmt::print("  {:<12} MAE {:.4g} ± {:.3g} {}   rMAE {:.3f} ± {:.3f}   aCC {:.4f}\n", g,
+               x["mae"]["mean"].get<double>(), x["mae"]["std"].get<double>(),
+               x["unit"].get<std::string>(), x["rmae"]["mean"].get<double>(),
+               x["rmae"]["std"].get<double>(), x["acc"]["mean"].get<double>());
+  }
+  fmt::print("  normalised MSE {:.5g}\n", m.at("nmse").get<double>());
+}
+
+namespace {
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n == 0 ? std::nan("") : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+double percentile90(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty()
+             ? std::nan("")
+             : v[std::min(v.size() - 1,
+                          static_cast<size_t>(std::ceil(0.9 * static_cast<double>(v.size()))) - 1)];
+}
+// Per-volume errors of the test split: predictions.csv (labels, predictions,
+// errors) and the summary that goes into metrics.json as "per_volume".
+nlohmann::json write_predictions(const std::string& dir, const std::vector<int64_t>& idx,
+                                 const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
+                                 const std::set<int64_t>& failed) {
+  std::string csv =
+      "index,t_x_mm,t_y_mm,t_z_mm,theta_x_deg,theta_y_deg,theta_z_deg,pred_t_x_mm,pred_t_y_mm,pred_"
+      "t_z_mm,"
+      "pred_theta_x_deg,pred_theta_y_deg,pred_theta_z_deg,position_error_um,largest_angle_error_"
+      "deg,failed\n";
+  std::vector<double> pos, ang;
+  for (Eigen::Index i = 0; i < pred.rows(); ++i) {
+    pos.push_back((pred.row(i).head<3>() - truth.row(i).head<3>()).norm() * 1000);
+    ang.push_back((pred.row(i).tail<3>() - truth.row(i).tail<3>()).cwiseAbs().maxCoeff());
+    csv += fmt::format("{}", idx[static_cast<size_t>(i)]);
+    for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", truth(i, k));
+    for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", pred(i, k));
+    csv += fmt::format(",{:.3f},{:.5f},{}\n", pos.back(), ang.back(),
+                       failed.count(idx[static_cast<size_t>(i)]) ? 1 : 0);
+  }
+  write_text_atomic((fs::path(dir) / "predictions.csv").string(), csv);
+  return {{"volumes", pos.size()},
+          {"median_position_error_um", median(pos)},
+          {"p90_position_error_um", percentile90(pos)},
+          {"median_largest_angle_error_deg", median(ang)},
+          {"p90_largest_angle_error_deg", percentile90(ang)},
+          {"file", "predictions.csv"}};
+}
+}  // namespace
+
+nlohmann::json run_cell(const CellRequest& r) {
+  fs::create_directories(r.out_dir);
+  if (!r.resume && (fs::exists(fs::path(r.out_dir) / "checkpoint-0.pt") ||
+                    fs::exists(fs::path(r.out_dir) / "metrics.json")))
+    throw InputError(fmt::format(
+        "'{}' already holds a run: add --resume to continue it, or choose another --out",
+        r.out_dir));
+  auto data = Dataset::open(r.dataset);
+  if (r.require_test && data->split("test").empty())
+    throw InputError(fmt::format(
+        "dataset '{}' has an empty test split: nothing to evaluate a cell on (give the dataset "
+        "test volumes)",
+        r.dataset));
+  auto method = make_method(r.method, r.method_params);
+  const auto names = method->network_names();
+  FitContext ctx;
+  ctx.data = data;
+  ctx.train = r.train;
+  ctx.work_dir = r.out_dir;
+  ctx.resume = r.resume;
+  std::vector<EpochRecord> curve;
+  ctx.on_epoch = [&](const EpochRecord& e) {
+    curve.push_back(e);
+    if (r.print_epochs) {
+      fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s{})\n",
+                 e.network, e.epoch, e.train_loss, e.val_loss, e.lr, e.seconds,
+                 e.rss_mib > 0 ? fmt::format(", RSS {:.0f} MiB", e.rss_mib) : std::string());
+      std::fflush(stdout);
+    }
+    write_curves(r.out_dir, curve, names);
+  };
+  ctx.log = [&](const std::string& line) {
+    fmt::print("{}{}\n", r.print_epochs ? "" : "    ", line);
+    std::fflush(stdout);
+  };
+  nlohmann::json out{
+      {"schema_version", 1},
+      {"kind", "octbench.metrics"},
+      {"provenance", provenance(at::get_num_threads(), r.train.seed, r.train.device)},
+      {"dataset",
+       {{"path", fs::absolute(r.dataset).string()},
+        {"marker", data->meta().marker},
+        {"volumes", data->size()}}},
+      {"method", method->config()},
+      {"training", r.train.to_json()}};
+  const std::string metrics_path = (fs::path(r.out_dir) / "metrics.json").string();
+  try {
+    method->fit(ctx);
+  } catch (const TrainingDiverged& e) {
+    out["status"] = "failed";
+    out["error"] = e.what();
+    write_text_atomic(metrics_path, out.dump(2) + "\n");
+    return out;
+  }
+  method->save((fs::path(r.out_dir) / "model").string());
+  const auto& test = data->split("test");
+  if (test.empty()) {  // only when !require_test: the model is the result
+    out["status"] = "ok";
+    out["evaluated"] = false;
+    out["summary"] = method->training_summary();
+    write_text_atomic(metrics_path, out.dump(2) + "\n");
+    return out;
+  }
+  auto pred = method->predict(*data, test);
+  out["status"] = "ok";
+  out["split"] = "test";
+  out["summary"] = method->training_summary();
+  const Eigen::MatrixXd truth = select_rows(data->poses(), test);
+  out["metrics"] = evaluate_poses(
+      pred, truth, r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
+  auto report = method->prediction_report();
+  std::set<int64_t>
+      failed;  // volumes the method could not predict (it reports them; predicted as a fallback)
+  for (const auto& f : report.value("failed", nlohmann::json::array()))
+    failed.insert(f.at("index").get<int64_t>());
+  out["per_volume"] = write_predictions(r.out_dir, test, pred, truth, failed);
+  if (!report.empty()) {
+    out["metrics"]["failures"] = report.value("failures", 0);
+    out["prediction"] = report;
+  }
+  write_text_atomic(metrics_path, out.dump(2) + "\n");
+  return out;
+}
+
+}  // namespace octb

@@ -1,0 +1,364 @@
+#include "octbench/run_results.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <sstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/html_report.h"
+#include "octbench/metric.h"
+#include "octbench/reporter.h"
+
+namespace octb {
+namespace {
+
+double t95(int64_t dof) {  // two-sided 95 % Student t quantile
+  static const double t[] = {0,     12.706, 4.303, 3.182, 2.776, 2.571, 2.447,
+                             2.365, 2.306,  2.262, 2.228, 2.201, 2.179, 2.160,
+                             2.145, 2.131,  2.120, 2.110, 2.101, 2.093, 2.086};
+  return dof <= 0 ? 0 : dof <= 20 ? t[dof] : 1.96;
+}
+
+nlohmann::json stats(const std::vector<double>& v) {
+  const double n = static_cast<double>(v.size());
+  double mean = 0;
+  for (double x : v) mean += x / n;
+  double var = 0;
+  for (double x : v) var += (x - mean) * (x - mean);
+  const double sd = v.size() > 1 ? std::sqrt(var / (n - 1)) : 0;
+  return {
+      {"mean", mean},
+      {"std", sd},
+      {"ci95", v.size() > 1 ? t95(static_cast<int64_t>(v.size()) - 1) * sd / std::sqrt(n) : 0.0},
+      {"n", v.size()}};
+}
+
+}  // namespace
+
+void aggregate_run(nlohmann::json& run) {
+  std::map<std::string, nlohmann::json> groups;
+  std::vector<std::string> order;
+  for (const auto& c : run.at("cells")) {
+    const std::string k = c.at("key").dump();
+    if (!groups.count(k)) {
+      groups[k] = {{"key", c.at("key")}, {"cells", nlohmann::json::array()}, {"failed", 0}};
+      order.push_back(k);
+    }
+    groups[k]["cells"].push_back(c.at("name"));
+    if (c.at("status") != "ok") groups[k]["failed"] = groups[k]["failed"].get<int>() + 1;
+  }
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& k : order) {
+    auto g = groups[k];
+    for (const char* part : {"position", "orientation"}) {
+      // every registered metric that every ok cell of the group has (a run
+      // folder written before a metric was registered lacks it)
+      for (const MetricEntry* e : metrics().entries()) {
+        const std::string& m = e->name;
+        std::vector<double> v, within;
+        bool complete = true;
+        for (const auto& c : run.at("cells"))
+          if (c.at("key").dump() == k && c.at("status") == "ok") {
+            const auto& cm = c.at("metrics");
+            if (!cm.contains(part) || !cm.at(part).contains(m)) {
+              complete = false;
+              break;
+            }
+            v.push_back(cm.at(part).at(m).at("mean").get<double>());
+            within.push_back(cm.at(part).at(m).at("std").get<double>());
+          }
+        if (!complete || v.empty()) continue;
+        auto s = stats(v);
+        s["sample_std"] = stats(within)["mean"];  // std over test samples, averaged over seeds
+        g[part][m] = s;
+      }
+    }
+    std::vector<double> nm;
+    for (const auto& c : run.at("cells"))
+      if (c.at("key").dump() == k && c.at("status") == "ok")
+        nm.push_back(c["metrics"]["nmse"].get<double>());
+    if (!nm.empty()) g["nmse"] = stats(nm);
+    // methods that register volume by volume report their failures (0 included)
+    double vf = 0;
+    bool reports = false;
+    for (const auto& c : run.at("cells"))
+      if (c.at("key").dump() == k && c.at("status") == "ok" && c["metrics"].contains("failures")) {
+        vf += c["metrics"]["failures"].get<double>();
+        reports = true;
+      }
+    if (reports) g["volume_failures"] = vf / static_cast<double>(nm.size());
+    out.push_back(g);
+  }
+  // best per dataset by position MAE
+  std::map<std::string, std::pair<double, size_t>> best;
+  for (size_t i = 0; i < out.size(); ++i) {
+    out[i]["best"] = false;
+    if (!out[i].contains("position")) continue;
+    const std::string d = out[i]["key"]["dataset"];
+    const double m = out[i]["position"]["mae"]["mean"];
+    if (!best.count(d) || m < best[d].first) best[d] = {m, i};
+  }
+  for (const auto& [d, b] : best) out[b.second]["best"] = true;
+  run["groups"] = out;
+}
+
+namespace {
+
+// "mean ± std": one seed: std over test samples (the paper's form); several:
+// std across seeds with the 95 % CI in brackets.
+// The spread a statistic is shown with: the std across seeds, or over test samples for one seed.
+double spread_of(const nlohmann::json& s) {
+  return s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>();
+}
+
+std::string fmt_stat(const nlohmann::json& s, const char* f) {
+  if (s["n"].get<int64_t>() > 1)
+    return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"),
+                       s["mean"].get<double>(), spread_of(s), s["ci95"].get<double>());
+  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(),
+                     spread_of(s));
+}
+
+// A configuration value of a group: a key ("split", "dataset", ...) or one
+// parameter of a parameter list ("architecture_params.link").
+std::string key_value(const nlohmann::json& key, const std::string& name) {
+  const auto dot = name.find('.');
+  if (dot == std::string::npos)
+    return key.contains(name)
+               ? (key[name].is_string() ? key[name].get<std::string>() : key[name].dump())
+               : "";
+  const std::string list = key.value(name.substr(0, dot), std::string()),
+                    want = name.substr(dot + 1) + "=";
+  size_t start = 0;
+  while (start <= list.size()) {
+    size_t end = list.find(',', start);
+    if (end == std::string::npos) end = list.size();
+    const std::string kv = list.substr(start, end - start);
+    if (kv.rfind(want, 0) == 0) return kv.substr(want.size());
+    start = end + 1;
+  }
+  return "";
+}
+
+}  // namespace
+
+ResultTable result_table(const nlohmann::json& run) {
+  ResultTable t;
+  t.title = fmt::format("{}: one row per configuration", run.value("suite", std::string("run")));
+  // a "vol. failed" column when a method of the run reports per-volume failures
+  bool vol_col = false;
+  for (const auto& g : run.at("groups")) vol_col = vol_col || g.contains("volume_failures");
+  t.header = {"dataset", "architecture", "representation", "split", "seeds"};
+  if (vol_col) t.header.push_back("vol. failed");
+  const size_t pos_mae = t.header.size();
+  t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)",
+                                   "orient. rMAE", "orient. aCC", "nMSE"});
+  for (const auto& g : run.at("groups")) {
+    const auto& k = g.at("key");
+    std::vector<std::string> r{k.at("dataset"), k.at("architecture"), k.at("representation"),
+                               k.at("split")};
+    const int64_t n = g.contains("position") ? g["position"]["mae"]["n"].get<int64_t>() : 0;
+    std::string seeds = g.at("failed").get<int>()
+                            ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>())
+                            : std::to_string(n);
+    r.push_back(seeds);
+    if (vol_col)
+      r.push_back(g.contains("volume_failures")
+                      ? fmt::format("{:g}", g["volume_failures"].get<double>())
+                      : "");
+    for (const char* part : {"position", "orientation"}) {
+      if (!g.contains(part)) {
+        r.insert(r.end(), {"failed", "", ""});
+        continue;
+      }
+      const auto& p = g[part];
+      const bool pos = std::string(part) == "position";
+      r.push_back(fmt_stat(p["mae"], pos ? "{:.2f}" : "{:.3f}"));
+      r.push_back(fmt_stat(p["rmae"], "{:.3f}"));
+      r.push_back(fmt::format("{:.4f}", p["acc"]["mean"].get<double>()));
+    }
+    r.push_back(g.contains("nmse") ? fmt::format("{:.5f}", g["nmse"]["mean"].get<double>()) : "");
+    t.rows.push_back(r);
+    std::vector<bool> b(r.size(), false);
+    b[pos_mae] = g.at("best").get<bool>();
+    t.bold.push_back(b);
+  }
+  for (const auto& ref : run.value("references", nlohmann::json::array())) {
+    std::vector<std::string> r(t.header.size(), "");
+    r[0] = ref.value("dataset", std::string());
+    r[1] = ref.value("label", std::string("reference")) + " (literature)";
+    r[2] = ref.value("representation", std::string());
+    r[3] = ref.value("split", std::string());
+    if (ref.contains("position_mae_um"))
+      r[pos_mae] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
+    if (ref.contains("orientation_mae_deg"))
+      r[pos_mae + 3] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
+    if (ref.contains("nmse")) r[pos_mae + 6] = fmt::format("{:.5f}", ref["nmse"].get<double>());
+    t.rows.push_back(r);
+    t.bold.emplace_back(r.size(), false);
+    t.notes.push_back(fmt::format("{} (literature): {}",
+                                  ref.value("label", std::string("reference")),
+                                  ref.value("source", std::string("not measured by this run"))));
+  }
+  t.notes.push_back(
+      "bold: best position MAE per dataset; ± is the std over test samples (one seed) or across "
+      "seeds with [95 % CI]");
+  if (vol_col)
+    t.notes.push_back(
+        "vol. failed: test volumes a method could not register (mean over seeds), predicted as the "
+        "training mean and counted in every metric");
+  return t;
+}
+
+std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
+  std::vector<ResultTable> out;
+  for (const auto& spec : run.value("tables", nlohmann::json::array())) {
+    ResultTable t;
+    t.title = spec.value("title", std::string("table"));
+    const std::string col_key = spec.at("columns"), row_key = spec.value("rows", std::string());
+    const nlohmann::json where = spec.value("where", nlohmann::json::object());
+    std::vector<const nlohmann::json*> groups;
+    for (const auto& g : run.at("groups")) {
+      bool ok = true;
+      for (const auto& [k, v] : where.items()) {
+        const std::string x = key_value(g.at("key"), k);
+        bool any = false;
+        for (const auto& w : v) any |= w.get<std::string>() == x;  // any of the listed values
+        ok &= any;
+      }
+      if (ok) groups.push_back(&g);
+    }
+    auto values = [&](const std::string& key, const char* order_name) {
+      std::vector<std::string> v;
+      if (spec.contains(order_name)) {
+        for (const auto& x : spec[order_name]) v.push_back(x);
+        return v;
+      }
+      for (const auto* g : groups) {
+        const auto x = key_value(g->at("key"), key);
+        if (std::find(v.begin(), v.end(), x) == v.end()) v.push_back(x);
+      }
+      return v;
+    };
+    const auto cols = values(col_key, "order");
+    const auto rows = row_key.empty() ? std::vector<std::string>{""} : values(row_key, "row_order");
+    std::vector<std::string> col_labels = cols, row_labels = rows;
+    if (spec.contains("labels")) col_labels = spec["labels"].get<std::vector<std::string>>();
+    if (spec.contains("row_labels"))
+      row_labels = spec["row_labels"].get<std::vector<std::string>>();
+    std::vector<std::string> parts =
+        spec.value("parts", std::vector<std::string>{"position", "orientation"});
+    const size_t label_cols = row_key.empty() ? 1 : 2;
+    t.spans.emplace_back("", label_cols);
+    for (size_t c = 0; c < label_cols; ++c) t.header.push_back("");
+    for (const auto& part : parts) {
+      t.spans.emplace_back(part == "position" ? "Position" : "Orientation", cols.size());
+      for (const auto& l : col_labels) t.header.push_back(l);
+    }
+    auto find = [&](const std::string& row, const std::string& col) -> const nlohmann::json* {
+      for (const auto* g : groups)
+        if (key_value(g->at("key"), col_key) == col &&
+            (row_key.empty() || key_value(g->at("key"), row_key) == row))
+          return g;
+      return nullptr;
+    };
+    for (const auto& part : parts)
+      t.figure.push_back({part == "position" ? "Position MAE" : "Orientation MAE",
+                          part == "position" ? "µm" : "°",
+                          {},
+                          {},
+                          {}});
+    for (size_t ri = 0; ri < rows.size(); ++ri) {
+      for (size_t pi = 0; pi < parts.size(); ++pi)
+        for (size_t ci = 0; ci < cols.size(); ++ci) {
+          auto& panel = t.figure[pi];
+          panel.labels.push_back(row_key.empty() ? col_labels[ci]
+                                                 : row_labels[ri] + ", " + col_labels[ci]);
+          const auto* g = find(rows[ri], cols[ci]);
+          if (!g || !g->contains(parts[pi])) {
+            panel.value.push_back(std::nan(""));
+            panel.error.push_back(std::nan(""));
+            continue;
+          }
+          const auto& s = (*g)[parts[pi]]["mae"];
+          panel.value.push_back(s["mean"].get<double>());
+          panel.error.push_back(spread_of(s));  // the spread the table prints
+        }
+      for (const char* m : {"mae", "rmae", "acc"}) {
+        std::vector<std::string> r;
+        if (!row_key.empty()) r.push_back(std::string(m) == "mae" ? row_labels[ri] : "");
+        r.push_back(std::string(m) == "mae" ? "MAE" : std::string(m) == "rmae" ? "rMAE" : "aCC");
+        std::vector<bool> b(r.size(), false);
+        for (const auto& part : parts) {
+          const bool pos = part == "position";
+          std::vector<double> v;
+          for (const auto& col : cols) {
+            const auto* g = find(rows[ri], col);
+            if (!g || !g->contains(part)) {
+              r.push_back("–");
+              v.push_back(std::nan(""));
+              continue;
+            }
+            const auto& s = (*g)[part][m];
+            v.push_back(s["mean"].get<double>());
+            if (std::string(m) == "acc")
+              r.push_back(fmt::format("{:.4f}", s["mean"].get<double>()));
+            else if (std::string(m) == "mae")
+              r.push_back(fmt_stat(s, pos ? "{:.2f}" : "{:.3f}") + (pos ? " µm" : "°"));
+            else
+              r.push_back(fmt_stat(s, "{:.3f}"));
+          }
+          // the best of the row: lowest error, highest correlation
+          size_t best = v.size();
+          for (size_t c = 0; c < v.size(); ++c) {
+            if (std::isnan(v[c])) continue;
+            if (best == v.size() || (std::string(m) == "acc" ? v[c] > v[best] : v[c] < v[best]))
+              best = c;
+          }
+          for (size_t c = 0; c < v.size(); ++c) b.push_back(c == best && v.size() > 1);
+        }
+        t.rows.push_back(r);
+        t.bold.push_back(b);
+      }
+    }
+    t.notes.push_back(spec.value("caption", std::string()));
+    if (t.notes.back().empty()) t.notes.pop_back();
+    t.notes.push_back(
+        "bold: best of each row; MAE ± std over test samples (one seed) or across seeds [95 % CI]");
+    out.push_back(t);
+  }
+  return out;
+}
+
+std::vector<ResultTable> all_tables(const nlohmann::json& run) {
+  std::vector<ResultTable> t{result_table(run)};
+  for (auto& x : layout_tables(run)) t.push_back(std::move(x));
+  return t;
+}
+
+nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run) {
+  aggregate_run(run);
+  const std::filesystem::path d(dir);
+  write_text_atomic((d / "run.json").string(), run.dump(2) + "\n");
+  for (const auto* e : reporters().entries()) {
+    if (e->name == "json") continue;
+    std::ostringstream s;
+    e->create()->report(run, s);
+    write_text_atomic((d / ("table." + e->extension)).string(), s.str());
+  }
+  size_t k = 0;
+  for (const auto& t : layout_tables(run)) {
+    ++k;
+    if (!t.figure.empty())
+      write_text_atomic((d / fmt::format("figure-{}.svg", k)).string(),
+                        svg_bar_chart(t.title, t.figure));
+  }
+  write_text_atomic((d / "report.html").string(), html_report(dir, run));
+  return run;
+}
+
+}  // namespace octb

@@ -1,0 +1,411 @@
+#include "octbench/trainer.h"
+
+#include <ATen/autocast_mode.h>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <random>
+#include <set>
+#include <sstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/error.h"
+#include "octbench/memory.h"
+
+namespace octb {
+
+void TrainOptions::variant(const std::string& v) {
+  if (v == "paper") return;
+  if (v != "code")
+    throw InputError(fmt::format("unknown training variant '{}' (variants: paper, code)", v));
+  lr = 5e-4;
+  adam_eps = 1e-6;
+  lr_factor = 0.5;
+  patience = 150;
+  ema = true;
+  ema_decay = 0.99;
+}
+
+LowPrecisionScope::LowPrecisionScope(bool on) : on_(on) {
+  if (!on_) return;
+  was_enabled_ = at::autocast::is_cpu_enabled();
+  was_dtype_ = at::autocast::get_autocast_cpu_dtype();
+  at::autocast::set_cpu_enabled(true);
+  at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  at::autocast::increment_nesting();
+}
+
+LowPrecisionScope::~LowPrecisionScope() {
+  if (!on_) return;
+  if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
+  at::autocast::set_cpu_enabled(was_enabled_);
+  at::autocast::set_autocast_cpu_dtype(was_dtype_);
+}
+
+bool cpu_has_bf16_convolutions() {
+  static const bool has = [] {
+    std::ifstream f("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(f, line)) {
+      if (line.rfind("flags", 0) != 0) continue;
+      std::istringstream ss(line);
+      std::set<std::string> flags{std::istream_iterator<std::string>(ss),
+                                  std::istream_iterator<std::string>()};
+      return flags.count("avx512bw") && flags.count("avx512vl") && flags.count("avx512dq");
+    }
+    return false;
+  }();
+  return has;
+}
+
+nlohmann::json TrainOptions::to_json() const {
+  nlohmann::json j{{"max_epochs", max_epochs},
+                   {"time_budget_s", time_budget_s},
+                   {"batch", batch},
+                   {"lr", lr},
+                   {"beta1", beta1},
+                   {"beta2", beta2},
+                   {"adam_eps", adam_eps},
+                   {"lr_factor", lr_factor},
+                   {"patience", patience},
+                   {"max_drops", max_drops},
+                   {"ema", ema},
+                   {"ema_decay", ema_decay},
+                   {"seed", seed},
+                   {"device", device}};
+  // "precision" joins only when not the default, so earlier runs' config hashes still match
+  if (precision != "fp32") j["precision"] = precision;
+  return j;
+}
+
+namespace {
+
+using State = std::vector<std::pair<std::string, torch::Tensor>>;
+
+State copy_state(torch::nn::Module& m) {
+  State s;
+  torch::NoGradGuard ng;
+  for (const auto& p : m.named_parameters()) s.emplace_back(p.key(), p.value().detach().clone());
+  for (const auto& b : m.named_buffers()) s.emplace_back(b.key(), b.value().detach().clone());
+  return s;
+}
+
+void load_state(torch::nn::Module& m, const State& s) {
+  torch::NoGradGuard ng;
+  auto params = m.named_parameters();
+  auto buffers = m.named_buffers();
+  for (const auto& [k, v] : s) {
+    if (auto* p = params.find(k))
+      p->copy_(v);
+    else if (auto* b = buffers.find(k))
+      b->copy_(v);
+  }
+}
+
+void write_state(torch::serialize::OutputArchive& a, const std::string& prefix, const State& s) {
+  for (const auto& [k, v] : s) a.write(prefix + "/" + k, v);
+}
+
+State read_state(torch::serialize::InputArchive& a, const std::string& prefix, const State& like) {
+  State s;
+  for (const auto& [k, v] : like) {
+    torch::Tensor t;
+    a.read(prefix + "/" + k, t);
+    s.emplace_back(k, t);
+  }
+  return s;
+}
+
+torch::Tensor string_tensor(const std::string& s) {
+  auto t = torch::empty({static_cast<int64_t>(s.size())}, torch::kUInt8);
+  std::memcpy(t.data_ptr<uint8_t>(), s.data(), s.size());
+  return t;
+}
+std::string tensor_string(const torch::Tensor& t) {
+  auto c = t.contiguous();
+  return std::string(reinterpret_cast<const char*>(c.data_ptr<uint8_t>()),
+                     static_cast<size_t>(c.numel()));
+}
+
+struct Schedule {
+  int64_t epoch = 0;  // epochs completed
+  double lr = 0, best_val = INFINITY;
+  int64_t best_epoch = 0, stale = 0, drops = 0;
+  bool done = false;
+  double seconds = 0;
+  int64_t samples = 0;
+  std::vector<EpochRecord> curve;
+  nlohmann::json to_json() const {
+    nlohmann::json c = nlohmann::json::array();
+    for (const auto& r : curve)
+      c.push_back({r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds, r.rss_mib});
+    return {
+        {"epoch", epoch},     {"lr", lr},       {"best_val", best_val}, {"best_epoch", best_epoch},
+        {"stale", stale},     {"drops", drops}, {"done", done},         {"seconds", seconds},
+        {"samples", samples}, {"curve", c}};
+  }
+  void from_json(const nlohmann::json& j) {
+    epoch = j.at("epoch");
+    lr = j.at("lr");
+    best_val = j.at("best_val").is_null() ? INFINITY : j.at("best_val").get<double>();
+    best_epoch = j.at("best_epoch");
+    stale = j.at("stale");
+    drops = j.at("drops");
+    done = j.at("done");
+    seconds = j.at("seconds");
+    samples = j.at("samples");
+    curve.clear();
+    for (const auto& r : j.at("curve"))
+      curve.push_back({r[0].get<int64_t>(), r[1].get<int64_t>(), r[2].get<double>(),
+                       r[3].get<double>(), r[4].get<double>(), r[5].get<double>(),
+                       r.size() > 6 ? r[6].get<double>() : 0.0});
+  }
+};
+
+double mse_loss(Network& net, const torch::Tensor& x, const torch::Tensor& y, int64_t batch,
+                const std::string& dev) {
+  if (x.size(0) == 0) return NAN;
+  auto pred = predict_batches(net, x, batch, dev);
+  return torch::mse_loss(pred, y).item<double>();
+}
+
+}  // namespace
+
+torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batch,
+                              const std::string& device) {
+  torch::NoGradGuard ng;
+  const bool was_training = net.is_training();
+  net.eval();
+  std::vector<torch::Tensor> out;
+  for (int64_t i = 0; i < x.size(0); i += batch) {
+    auto xb = x.slice(0, i, std::min(x.size(0), i + batch)).to(device);
+    out.push_back(net.forward(xb).to(torch::kCPU));
+  }
+  if (was_training) net.train();
+  return out.empty() ? torch::empty({0}) : torch::cat(out, 0);
+}
+
+double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Tensor& x,
+                     const torch::Tensor& y, bool bf16, const std::function<void(double)>& check) {
+  opt.zero_grad();
+  torch::Tensor out;
+  {
+    LowPrecisionScope lp(bf16);
+    out = net.forward(x);
+  }
+  auto loss = torch::mse_loss(out.to(torch::kFloat32), y);
+  const double l = loss.item<double>();
+  if (check) check(l);
+  loss.backward();
+  opt.step();
+  return l;
+}
+
+TrainResult train_network(Network& net, const TrainData& data, const TrainOptions& o,
+                          int64_t network_index, const std::string& ckpt,
+                          const std::string& config_hash, bool resume,
+                          const std::function<void(const EpochRecord&)>& on_epoch) {
+  const torch::Device dev(o.device);
+  net.to(dev);
+  torch::optim::Adam opt(net.parameters(),
+                         torch::optim::AdamOptions(o.lr).betas({o.beta1, o.beta2}).eps(o.adam_eps));
+  std::mt19937_64 rng(o.seed * 1000003ull + static_cast<uint64_t>(network_index));
+  Schedule sch;
+  sch.lr = o.lr;
+  State best = copy_state(net), ema = o.ema ? copy_state(net) : State{};
+  TrainResult result;
+
+  if (resume && std::filesystem::exists(ckpt)) {
+    torch::serialize::InputArchive a;
+    try {
+      a.load_from(ckpt);
+    } catch (const std::exception& e) {
+      throw InputError(fmt::format("checkpoint '{}' cannot be read ({}); delete it to start again",
+                                   ckpt, std::string(e.what()).substr(0, 200)));
+    }
+    torch::Tensor meta_t;
+    a.read("meta", meta_t);
+    auto meta = nlohmann::json::parse(tensor_string(meta_t));
+    if (meta.at("config_hash") != config_hash)
+      throw InputError(
+          fmt::format("checkpoint '{}' was written by a different configuration (hash {}, this run "
+                      "{}): use another --out, or "
+                      "delete the checkpoint to start again",
+                      ckpt, meta.at("config_hash").get<std::string>(), config_hash));
+    torch::serialize::InputArchive ma, oa;
+    a.read("model", ma);
+    net.load(ma);
+    a.read("optimizer", oa);
+    opt.load(oa);
+    best = read_state(a, "best", best);
+    if (o.ema) ema = read_state(a, "ema", ema);
+    sch.from_json(meta.at("schedule"));
+    std::istringstream(meta.at("rng").get<std::string>()) >> rng;
+    for (auto& g : opt.param_groups())
+      static_cast<torch::optim::AdamOptions&>(g.options()).lr(sch.lr);
+    result.resumed = true;
+    if (on_epoch)
+      for (const auto& r : sch.curve) on_epoch(r);
+  }
+
+  auto save = [&] {
+    torch::serialize::OutputArchive a, ma, oa;
+    net.save(ma);
+    opt.save(oa);
+    a.write("model", ma);
+    a.write("optimizer", oa);
+    write_state(a, "best", best);
+    if (o.ema) write_state(a, "ema", ema);
+    std::ostringstream rs;
+    rs << rng;
+    nlohmann::json meta{{"config_hash", config_hash},
+                        {"network", network_index},
+                        {"schedule", sch.to_json()},
+                        {"rng", rs.str()}};
+    a.write("meta", string_tensor(meta.dump()));
+    std::ostringstream bytes;  // serialised in memory: LibTorch's file writer throws from its
+                               // destructor on a full disk
+    a.save_to(bytes);
+    write_file_atomic(ckpt, bytes.str());
+  };
+
+  const int64_t n = data.x_train.size(0);
+  if (n == 0) throw InputError("training split is empty");
+  std::vector<int64_t> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  const auto start = std::chrono::steady_clock::now();
+  const double seconds_before = sch.seconds;
+  const bool have_val = data.x_val.defined() && data.x_val.size(0) > 0;
+  if (o.precision != "fp32" && o.precision != "bf16")
+    throw InputError(fmt::format("unknown precision '{}' (fp32, bf16)", o.precision));
+  const bool bf16 = o.precision == "bf16";
+  if (bf16 && !dev.is_cpu())
+    throw InputError(
+        fmt::format("precision bf16 is CPU autocast; on device '{}' use fp32", o.device));
+  if (bf16 && !cpu_has_bf16_convolutions())
+    throw InputError(
+        "precision bf16 needs a CPU with AVX-512 (avx512bw, avx512vl, avx512dq) for oneDNN's "
+        "bf16 convolutions; this CPU lacks them: use fp32");
+
+  // Progress inside long epochs: a line every 30 s in a log (stdout not a
+  // terminal), a status line every second on a terminal.
+  const bool tty = ::isatty(STDOUT_FILENO);
+  const double progress_every_s = tty ? 1.0 : 30.0;
+  bool status_shown = false;
+  while (!sch.done && sch.epoch < o.max_epochs) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto last_progress = t0;
+    net.train();
+    std::iota(order.begin(), order.end(),
+              0);  // the epoch's order depends on the RNG state alone (resumable)
+    std::shuffle(order.begin(), order.end(), rng);
+    double loss_sum = 0;
+    int64_t seen = 0;
+    for (int64_t i = 0; i < n; i += o.batch) {
+      const int64_t m = std::min(o.batch, n - i);
+      if (m < 2 && n >= 2) break;  // BatchNorm needs two samples; the rest is reshuffled next epoch
+      auto idx = torch::from_blob(order.data() + i, {m}, torch::kInt64);
+      auto xb = data.x_train.index_select(0, idx).to(dev),
+           yb = data.y_train.index_select(0, idx).to(dev);
+      const double l = training_step(net, opt, xb, yb, bf16, [&](double loss) {
+        if (!std::isfinite(loss))
+          throw TrainingDiverged(
+              fmt::format("non-finite training loss ({}) in epoch {} of network {}", loss,
+                          sch.epoch + 1, network_index));
+      });
+      if (o.ema) {
+        torch::NoGradGuard ng;
+        auto params = net.named_parameters();
+        auto buffers = net.named_buffers();
+        for (auto& [k, v] : ema) {
+          if (auto* p = params.find(k))
+            v.mul_(o.ema_decay).add_(p->detach().to(torch::kCPU), 1 - o.ema_decay);
+          else if (auto* b = buffers.find(k))
+            v.copy_(*b);
+        }
+      }
+      loss_sum += l * static_cast<double>(m);
+      seen += m;
+      const auto now = std::chrono::steady_clock::now();
+      if (std::chrono::duration<double>(now - last_progress).count() >= progress_every_s) {
+        last_progress = now;
+        const double el = std::chrono::duration<double>(now - t0).count(),
+                     rate = static_cast<double>(seen) / el;
+        const double eta = rate > 0 ? static_cast<double>(n - i - m) / rate : 0;
+        const std::string line = fmt::format(
+            "network {} epoch {}: batch {}/{}, {:.1f} samples/s, epoch ETA {:.0f} s", network_index,
+            sch.epoch + 1, i / o.batch + 1, (n + o.batch - 1) / o.batch, rate, eta);
+        if (tty)
+          fmt::print("\r\033[K{}", line);
+        else
+          fmt::print("{}\n", line);
+        status_shown = tty;
+        std::fflush(stdout);
+      }
+    }
+    if (status_shown) {
+      fmt::print("\r\033[K");
+      std::fflush(stdout);
+      status_shown = false;
+    }
+    sch.samples += seen;
+    // Validation (with EMA weights when enabled).
+    State live;
+    if (o.ema) {
+      live = copy_state(net);
+      load_state(net, ema);
+    }
+    const double val = have_val ? mse_loss(net, data.x_val, data.y_val, 64, o.device)
+                                : loss_sum / std::max<int64_t>(1, seen);
+    if (!std::isfinite(val))
+      throw TrainingDiverged(fmt::format("non-finite validation loss in epoch {} of network {}",
+                                         sch.epoch + 1, network_index));
+    if (val < sch.best_val) {
+      sch.best_val = val;
+      sch.best_epoch = sch.epoch + 1;
+      sch.stale = 0;
+      best = copy_state(net);
+    } else if (++sch.stale >= o.patience) {
+      if (sch.drops >= o.max_drops) {
+        sch.done = true;
+      } else {
+        sch.lr *= o.lr_factor;
+        ++sch.drops;
+        sch.stale = 0;
+        for (auto& g : opt.param_groups())
+          static_cast<torch::optim::AdamOptions&>(g.options()).lr(sch.lr);
+      }
+    }
+    if (o.ema) load_state(net, live);
+    ++sch.epoch;
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    sch.seconds += secs;
+    EpochRecord rec{network_index, sch.epoch, loss_sum / std::max<int64_t>(1, seen),
+                    val,           sch.lr,    secs,
+                    resident_mib()};
+    sch.curve.push_back(rec);
+    if (o.time_budget_s > 0 &&
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() +
+                seconds_before >=
+            o.time_budget_s)
+      sch.done = true;
+    save();
+    if (on_epoch) on_epoch(rec);
+  }
+  load_state(net, best);
+  result.curve = sch.curve;
+  result.best_epoch = sch.best_epoch;
+  result.best_val = sch.best_val;
+  result.seconds = sch.seconds;
+  result.samples_per_s = sch.seconds > 0 ? static_cast<double>(sch.samples) / sch.seconds : 0;
+  result.peak_rss_mib = peak_resident_mib();
+  return result;
+}
+
+}  // namespace octb

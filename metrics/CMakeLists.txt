@@ -1,1 +1,0 @@
-target_sources(octbench_core PRIVATE pose_metrics.cpp)

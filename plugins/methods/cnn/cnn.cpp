@@ -1,0 +1,366 @@
+// Method "cnn": a representation, an architecture and a label split
+// (6d: one network; 3d: position and orientation networks; 1d: six networks),
+// trained as published (docs/training.md) and used as one 6D pose predictor.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "octbench/architecture.h"
+#include "octbench/atomic_file.h"
+#include "octbench/dataset.h"
+#include "octbench/error.h"
+#include "octbench/evaluation.h"
+#include "octbench/layers.h"
+#include "octbench/method.h"
+#include "octbench/representation.h"
+#include "octbench/stable_hash.h"
+#include "octbench/trainer.h"
+
+namespace octb {
+namespace {
+
+std::map<std::string, ParamValue> parse_kv_list(const std::vector<ParamSpec>& specs,
+                                                const std::string& text) {
+  std::vector<std::string> kv;
+  size_t start = 0;
+  while (start < text.size()) {
+    size_t end = text.find(',', start);
+    if (end == std::string::npos) end = text.size();
+    if (end > start) kv.push_back(text.substr(start, end - start));
+    start = end + 1;
+  }
+  return parse_param_assignments(specs, kv);
+}
+
+std::vector<std::vector<int64_t>> label_groups(const std::string& split) {
+  if (split == "6d") return {{0, 1, 2, 3, 4, 5}};
+  if (split == "3d") return {{0, 1, 2}, {3, 4, 5}};
+  return {{0}, {1}, {2}, {3}, {4}, {5}};
+}
+
+class CnnMethod : public Method {
+ public:
+  explicit CnnMethod(const Params& p)
+      : arch_(p.get_string("architecture")),
+        repr_(p.get_string("representation")),
+        split_(p.get_string("split")) {
+    const auto& ae = architectures().at(arch_);
+    const auto& re = representations().at(repr_);
+    arch_params_ = resolve_params_or_throw(
+        ae.params, parse_kv_list(ae.params, p.get_string("architecture_params")),
+        "architecture '" + arch_ + "'");
+    repr_params_ = resolve_params_or_throw(
+        re.params, parse_kv_list(re.params, p.get_string("representation_params")),
+        "representation '" + repr_ + "'");
+    if (!ae.accepts(re.layout))
+      throw InputError(
+          fmt::format("architecture '{}' does not accept representation '{}' ({} input)", arch_,
+                      repr_, to_string(re.layout)));
+    representation_ = re.create(repr_params_);
+  }
+
+  static std::string help() {
+    return "a CNN: representation -> architecture, one network per label group";
+  }
+  static std::vector<ParamSpec> params() {
+    return {ParamSpec::string("architecture", "inception", "registered architecture"),
+            ParamSpec::string("representation", "vol", "registered representation"),
+            ParamSpec::choice("split", "3d", {"6d", "3d", "1d"},
+                              "label split: one, two or six networks"),
+            ParamSpec::string("architecture_params", "", "architecture parameters, k=v,k=v"),
+            ParamSpec::string("representation_params", "", "representation parameters, k=v,k=v")};
+  }
+
+  nlohmann::json config() const override {
+    return {{"method", "cnn"},
+            {"architecture", arch_},
+            {"architecture_params", arch_params_.to_json()},
+            {"representation", repr_},
+            {"representation_params", repr_params_.to_json()},
+            {"split", split_}};
+  }
+  nlohmann::json training_summary() const override { return summary_; }
+  std::vector<std::string> network_names() const override {
+    if (split_ == "6d") return {"pose"};
+    if (split_ == "3d") return {"position", "orientation"};
+    return {"t_x", "t_y", "t_z", "theta_x", "theta_y", "theta_z"};
+  }
+
+  void fit(const FitContext& ctx) override {
+    const Dataset& d = *ctx.data;
+    if (d.split("train").empty())
+      throw InputError(fmt::format(
+          "dataset '{}' has an empty training split: the cnn method needs training volumes "
+          "(make the dataset with a train share > 0, e.g. `octbench simulate --split 120,40,40`)",
+          d.path()));
+    shape_ = representation_->output_shape(d.meta().shape);
+    auto x_train = inputs(d, d.split("train"));
+    auto x_val = inputs(d, d.split("val"));
+    mean_ = x_train.mean(0);  // training-set mean, saved with the model
+    x_train -= mean_;
+    if (x_val.size(0)) x_val -= mean_;
+    Eigen::MatrixXd y_tr = select_rows(d.poses(), d.split("train"));
+    lo_ = y_tr.colwise().minCoeff().transpose();
+    hi_ = y_tr.colwise().maxCoeff().transpose();
+    auto y_train = scale(y_tr), y_val = scale(select_rows(d.poses(), d.split("val")));
+    std::filesystem::create_directories(ctx.work_dir);
+    nets_.clear();
+    summary_ = {{"networks", nlohmann::json::array()}};
+    const auto groups = label_groups(split_);
+    const std::string hash = config_hash(ctx);
+    double seconds = 0, peak_rss = 0;
+    int64_t samples = 0;
+    for (size_t k = 0; k < groups.size(); ++k) {
+      torch::manual_seed(ctx.train.seed * 7919 + k);
+      auto net = make_net(static_cast<int64_t>(groups[k].size()));
+      if (ctx.log) {
+        auto in = shape_.sizes();
+        std::string dims;
+        for (auto v : in) dims += (dims.empty() ? "" : " x ") + std::to_string(v);
+        ctx.log(
+            fmt::format("network {} ({}): {} on {} input {} ({}), {} parameters, {} training / {} "
+                        "validation volumes",
+                        k, network_names()[k], arch_, repr_, dims, to_string(shape_.layout),
+                        count_parameters(*net), x_train.size(0), x_val.size(0)));
+      }
+      auto cols = torch::tensor(groups[k]);
+      TrainData td{x_train, y_train.index_select(1, cols), x_val, y_val.index_select(1, cols)};
+      auto r = train_network(
+          *net, td, ctx.train, static_cast<int64_t>(k),
+          (std::filesystem::path(ctx.work_dir) / fmt::format("checkpoint-{}.pt", k)).string(), hash,
+          ctx.resume, ctx.on_epoch);
+      net->to(torch::kCPU);
+      nets_.push_back(net);
+      seconds += r.seconds;
+      samples += static_cast<int64_t>(r.samples_per_s * r.seconds + 0.5);
+      peak_rss = std::max(peak_rss, r.peak_rss_mib);
+      summary_["networks"].push_back(
+          {{"outputs", groups[k]},
+           {"epochs", r.curve.size()},
+           {"best_epoch", r.best_epoch},
+           {"best_val_mse", r.best_val},
+           {"seconds", r.seconds},
+           {"samples_per_s", r.samples_per_s},
+           {"resumed", r.resumed},
+           {"peak_rss_mib", r.peak_rss_mib},
+           {"rss_first_epoch_mib", r.curve.empty() ? 0.0 : r.curve.front().rss_mib},
+           {"rss_last_epoch_mib", r.curve.empty() ? 0.0 : r.curve.back().rss_mib}});
+    }
+    summary_["seconds"] = seconds;
+    summary_["samples_per_s"] = seconds > 0 ? samples / seconds : 0;
+    summary_["peak_rss_mib"] = peak_rss;
+    summary_["parameters"] = count_parameters(*nets_.front());
+    summary_["config_hash"] = hash;
+  }
+
+  Eigen::MatrixXd predict(const Dataset& d, const std::vector<int64_t>& idx) override {
+    if (nets_.empty()) throw Error("cnn: predict() before fit() or load()");
+    auto x = inputs(d, idx);
+    if (x.size(0)) x -= mean_;
+    Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 6);
+    const auto groups = label_groups(split_);
+    for (size_t k = 0; k < groups.size(); ++k) {
+      auto p = predict_batches(*nets_[k], x, 32, "cpu").to(torch::kFloat64).contiguous();
+      auto a = p.accessor<double, 2>();
+      for (Eigen::Index i = 0; i < out.rows(); ++i)
+        for (size_t c = 0; c < groups[k].size(); ++c) {
+          const auto col = groups[k][c];
+          out(i, col) = lo_(col) + a[i][static_cast<int64_t>(c)] * (hi_(col) - lo_(col));
+        }
+    }
+    return out;
+  }
+
+  std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& d, int64_t index, int64_t network,
+                                                   bool guided) override {
+    if (nets_.empty()) throw Error("cnn: saliency() before fit() or load()");
+    if (network >= static_cast<int64_t>(nets_.size()))
+      throw InputError(fmt::format("--network {}: this model has {} network{} (0..{})", network,
+                                   nets_.size(), nets_.size() == 1 ? "" : "s", nets_.size() - 1));
+    auto x = (inputs(d, {index}) - mean_).detach().requires_grad_(true);
+    std::unique_ptr<GuidedBackprop> scope;
+    if (guided) scope = std::make_unique<GuidedBackprop>();
+    for (size_t k = 0; k < nets_.size(); ++k) {
+      if (network >= 0 && static_cast<int64_t>(k) != network) continue;
+      nets_[k]->eval();
+      nets_[k]->forward(x).sum().backward();
+    }
+    return {x.detach()[0], x.grad()[0].clone()};
+  }
+
+  void save(const std::string& dir) const override {
+    std::filesystem::create_directories(dir);
+    nlohmann::json j = config();
+    j["schema_version"] = 1;
+    j["input_shape"] = shape_.sizes();
+    j["layout"] = to_string(shape_.layout);
+    j["target_min"] = std::vector<double>(lo_.data(), lo_.data() + 6);
+    j["target_max"] = std::vector<double>(hi_.data(), hi_.data() + 6);
+    j["networks"] = nets_.size();
+    // Serialised in memory and written atomically: LibTorch's own file writer
+    // throws from its destructor (abort) when the disk is full.
+    std::ostringstream mean_bytes;
+    torch::save(mean_, mean_bytes);
+    write_file_atomic((std::filesystem::path(dir) / "mean.pt").string(), mean_bytes.str());
+    for (size_t k = 0; k < nets_.size(); ++k) {
+      torch::serialize::OutputArchive a;
+      nets_[k]->save(a);
+      std::ostringstream bytes;
+      a.save_to(bytes);
+      write_file_atomic((std::filesystem::path(dir) / fmt::format("network-{}.pt", k)).string(),
+                        bytes.str());
+    }
+    write_text_atomic((std::filesystem::path(dir) / "method.json").string(),
+                      j.dump(2) + "\n");  // last: it marks the model whole
+  }
+
+  void load(const std::string& dir) override {
+    const auto file = (std::filesystem::path(dir) / "method.json").string();
+    std::ifstream f(file);
+    if (!f) throw InputError(fmt::format("model '{}': method.json is missing", dir));
+    auto j = nlohmann::json::parse(f, nullptr, false);
+    if (j.is_discarded())
+      throw InputError(fmt::format("model '{}': method.json is not valid JSON", dir));
+    auto bad = [&](const std::string& what) {
+      return InputError(fmt::format(
+          "model '{}': {} (the folder was changed or damaged; retrain, or restore it)", dir, what));
+    };
+    try {
+      auto sizes = j.at("input_shape").get<std::vector<int64_t>>();
+      shape_ = representation_->output_shape({0, 0, 0});
+      if (shape_.sizes() != sizes)
+        throw bad("method.json 'input_shape' does not match its representation");
+      for (int k = 0; k < 6; ++k) {
+        lo_(k) = j.at("target_min").at(k).get<double>();
+        hi_(k) = j.at("target_max").at(k).get<double>();
+        if (!std::isfinite(lo_(k)) || !std::isfinite(hi_(k)) || hi_(k) < lo_(k))
+          throw bad(fmt::format("method.json target range {} is not finite or not ordered", k));
+      }
+      if (j.contains("networks") &&
+          j.at("networks").get<int64_t>() != static_cast<int64_t>(label_groups(split_).size()))
+        throw bad(fmt::format("method.json says {} networks, but split '{}' has {}",
+                              j.at("networks").get<int64_t>(), split_,
+                              label_groups(split_).size()));
+    } catch (const nlohmann::json::exception& e) {
+      throw bad(fmt::format("method.json is malformed ({})", e.what()));
+    }
+    const auto load_archive = [&](torch::serialize::InputArchive& a, const std::string& name) {
+      const auto path = (std::filesystem::path(dir) / name).string();
+      if (!std::filesystem::is_regular_file(path)) throw bad(fmt::format("'{}' is missing", name));
+      try {
+        a.load_from(path);
+      } catch (const std::exception& e) {
+        throw bad(
+            fmt::format("'{}' cannot be read ({})", name, std::string(e.what()).substr(0, 160)));
+      }
+    };
+    {
+      torch::serialize::InputArchive a;
+      load_archive(a, "mean.pt");
+      try {
+        a.read("0", mean_);
+      } catch (const std::exception& e) {
+        throw bad("'mean.pt' holds no tensor");
+      }
+    }
+    if (!mean_.defined() || mean_.sizes().vec() != shape_.sizes() ||
+        mean_.scalar_type() != torch::kFloat32)
+      throw bad(fmt::format("'mean.pt' has shape {} {}, the input shape is {}",
+                            mean_.defined() ? mean_.sizes().vec() : std::vector<int64_t>{},
+                            mean_.defined() ? std::string(c10::toString(mean_.scalar_type())) : "",
+                            shape_.sizes()));
+    nets_.clear();
+    const auto groups = label_groups(split_);
+    for (size_t k = 0; k < groups.size(); ++k) {
+      auto net = make_net(static_cast<int64_t>(groups[k].size()));
+      std::map<std::string, std::pair<std::vector<int64_t>, c10::ScalarType>> expected;
+      for (const auto& p : net->named_parameters(true))
+        expected[p.key()] = {p.value().sizes().vec(), p.value().scalar_type()};
+      for (const auto& b : net->named_buffers(true))
+        expected[b.key()] = {b.value().sizes().vec(), b.value().scalar_type()};
+      const std::string name = fmt::format("network-{}.pt", k);
+      torch::serialize::InputArchive a;
+      load_archive(a, name);
+      try {
+        net->load(a);
+      } catch (const std::exception& e) {
+        throw bad(fmt::format("'{}' does not fit the configured network ({})", name,
+                              std::string(e.what()).substr(0, 160)));
+      }
+      // LibTorch's load replaces each tensor with the stored one whatever its shape: check every
+      // one.
+      auto check = [&](const std::string& key, const torch::Tensor& t) {
+        const auto& [sizes, type] = expected.at(key);
+        if (t.sizes().vec() != sizes || t.scalar_type() != type)
+          throw bad(fmt::format(
+              "'{}': tensor '{}' has shape {}, the configuration ({}, split {}) needs {}", name,
+              key, t.sizes().vec(), arch_, split_, sizes));
+      };
+      for (const auto& p : net->named_parameters(true)) check(p.key(), p.value());
+      for (const auto& b : net->named_buffers(true)) check(b.key(), b.value());
+      nets_.push_back(net);
+    }
+  }
+
+ private:
+  std::shared_ptr<Network> make_net(int64_t outputs) {
+    const auto& e = architectures().at(arch_);
+    ArchitectureConfig c(shape_, outputs);
+    c.params = arch_params_;
+    return e.create(c);
+  }
+
+  torch::Tensor inputs(const Dataset& d, const std::vector<int64_t>& idx) const {
+    auto sizes = representation_->output_shape(d.meta().shape).sizes();
+    sizes.insert(sizes.begin(), static_cast<int64_t>(idx.size()));
+    auto x = torch::empty(sizes, torch::kFloat32);
+    for (size_t i = 0; i < idx.size(); ++i)
+      x[static_cast<int64_t>(i)].copy_(representation_->compute(d.volume(idx[i])));
+    return x;
+  }
+
+  torch::Tensor scale(const Eigen::MatrixXd& y) const {
+    auto t = torch::empty({y.rows(), 6}, torch::kFloat32);
+    auto a = t.accessor<float, 2>();
+    for (Eigen::Index i = 0; i < y.rows(); ++i)
+      for (int k = 0; k < 6; ++k) {
+        const double range = hi_(k) - lo_(k);
+        a[i][k] = static_cast<float>(range > 0 ? (y(i, k) - lo_(k)) / range : 0.0);
+      }
+    return t;
+  }
+
+  std::string config_hash(const FitContext& ctx) const {
+    nlohmann::json t = ctx.train.to_json();
+    t.erase("max_epochs");
+    t.erase("time_budget_s");
+    t.erase("device");
+    nlohmann::json h{{"method", config()},
+                     {"train", t},
+                     {"dataset_volumes", ctx.data->size()},
+                     {"train_split", ctx.data->split("train").size()},
+                     {"val_split", ctx.data->split("val").size()},
+                     {"stored_shape", ctx.data->meta().shape}};
+    const std::string text = h.dump();
+    return fmt::format("{:016x}", stable_hash(text));
+  }
+
+  std::string arch_, repr_, split_;
+  Params arch_params_, repr_params_;
+  std::unique_ptr<Representation> representation_;
+  InputShape shape_;
+  torch::Tensor mean_;
+  Eigen::VectorXd lo_ = Eigen::VectorXd::Zero(6), hi_ = Eigen::VectorXd::Ones(6);
+  std::vector<std::shared_ptr<Network>> nets_;
+  nlohmann::json summary_ = nlohmann::json::object();
+};
+
+}  // namespace
+
+OCTB_REGISTER_METHOD(CnnMethod, "cnn");
+
+}  // namespace octb

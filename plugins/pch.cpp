@@ -1,0 +1,1 @@
+// Compiles the plugins' shared precompiled header (plugins/CMakeLists.txt).
