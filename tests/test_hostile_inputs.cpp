@@ -694,3 +694,26 @@ TEST_CASE("the inputs that crashed libhdf5 under the fuzzer do not crash octbenc
   }
   CHECK(n >= 4);
 }
+
+TEST_CASE("files that make libhdf5 allocate gigabytes are refused with little memory",
+          "[security]") {
+  // The h5 fuzzer's out-of-memory inputs: each made libhdf5 ask for 4.3 GB under
+  // H5Dread (a type-conversion buffer sized from the file's datatype).
+  const fs::path dir = fs::path(OCTB_TEST_SOURCE_DIR) / "fuzz" / "corpus" / "h5-libhdf5-crashes";
+  auto d = octb_test::scratch_dir("hostile-h5-fuzz-oom");
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().filename().string().rfind("h5-oom-", 0) != 0) continue;
+    auto r = octb_test::run(std::string("/usr/bin/time -f 'peak-rss-kib %M' ") + OCTB_BINARY +
+                            " show " + e.path().string() + " --out " + (d / "x.png").string());
+    INFO(e.path().filename().string() << ": " << r.output);
+    CHECK(r.rc == 2);
+    CHECK_THAT(r.output, Catch::Contains(e.path().filename().string()));
+    const auto at = r.output.find("peak-rss-kib ");
+    REQUIRE(at != std::string::npos);
+    CHECK(std::stoll(r.output.substr(at + 13)) < 1024 * 1024);  // under 1 GiB
+    CHECK_FALSE(fs::exists(d / "x.png"));
+    ++n;
+  }
+  CHECK(n >= 4);
+}

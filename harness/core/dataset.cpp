@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <hdf5.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -11,6 +12,7 @@
 #include <cerrno>
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <mutex>
@@ -197,6 +199,23 @@ struct Storage {
   std::vector<hsize_t> chunk;
 };
 
+// A numeric dataset's type in the file: the class octbench reads it as, and a
+// plain size. libhdf5 sizes its conversion buffer from the file's type (the
+// h5 fuzzer found 4.3 GB allocations under H5Dread from a few-KB file).
+void require_number_type(hid_t ds, H5T_class_t cls, const std::string& name,
+                         const std::string& path) {
+  H5Handle t(H5Dget_type(ds), H5Tclose);
+  const size_t size = t.ok() ? H5Tget_size(t) : 0;
+  const bool ok = t.ok() && H5Tget_class(t) == cls &&
+                  (size == 1 || size == 2 || size == 4 || size == 8) &&
+                  (cls != H5T_FLOAT || size >= 4);
+  if (!ok)
+    fail(path, fmt::format("'/{}' must hold {} numbers of 1 to 8 bytes (the file's type: {} "
+                           "bytes{}): the file is damaged",
+                           name, cls == H5T_FLOAT ? "floating-point" : "integer", size,
+                           t.ok() && H5Tget_class(t) != cls ? ", another kind of value" : ""));
+}
+
 Storage check_storage(hid_t ds, const std::string& name, const std::string& path) {
   Storage st;
   H5Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
@@ -349,32 +368,95 @@ namespace {
 // is not seen.)
 }  // namespace
 
+namespace {
+// libhdf5 sizes some of its buffers from fields of the file (the h5 fuzzer
+// found a 4.3 GB allocation under H5Dread, made from a file of a few KB). The
+// child may grow its address space by this much; past it an allocation fails
+// there, the child reports an error, and the file is refused. (Not under
+// AddressSanitizer, which reserves terabytes of address space up front; the
+// fuzzers cap allocations themselves.)
+constexpr uint64_t kPreflightGrowthBytes = uint64_t{2} << 30;
+
+#if defined(__SANITIZE_ADDRESS__)
+#define OCTB_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define OCTB_ASAN 1
+#endif
+#endif
+
+void limit_address_space_growth(uint64_t bytes) {
+#ifndef OCTB_ASAN
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (!f) return;
+  unsigned long long pages = 0;
+  const int got = std::fscanf(f, "%llu", &pages);
+  std::fclose(f);
+  if (got != 1) return;
+  const uint64_t now = pages * static_cast<uint64_t>(::sysconf(_SC_PAGESIZE));
+  struct rlimit rl;
+  rl.rlim_cur = rl.rlim_max = now + bytes;
+  ::setrlimit(RLIMIT_AS, &rl);
+#else
+  (void)bytes;
+#endif
+}
+}  // namespace
+
 void Dataset::preflight_in_child(const std::string& path) {
   std::fflush(nullptr);
+  int msg[2];
+  if (::pipe(msg) != 0) return;  // no pipe to spare: check in this process, as before
   const pid_t pid = ::fork();
-  if (pid < 0) return;  // no process to spare: check in this one, as before
+  if (pid < 0) {  // no process to spare: check in this one, as before
+    ::close(msg[0]);
+    ::close(msg[1]);
+    return;
+  }
   if (pid == 0) {
+    ::close(msg[0]);
     in_preflight_child = true;
     // a crash must end the child by its signal, whatever handlers the process
     // installed (a fuzzer's or a sanitizer's would turn it into an exit code)
     for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT, SIGALRM}) ::signal(sig, SIG_DFL);
     ::alarm(60);
+    limit_address_space_growth(kPreflightGrowthBytes);
     // fault injection for the tests: the library crashing on this file
     if (const char* f = std::getenv("OCTB_FAULT_INJECT"); f && std::string(f) == "hdf5-crash")
       ::raise(SIGSEGV);
     int rc = 0;
     try {
       Dataset::open_impl(path);
-    } catch (const InputError&) {
-      rc = 3;  // the parent reports it, with the same message
+    } catch (const InputError& e) {
+      // the parent refuses the file with this message, without opening it itself
+      const std::string m = e.what();
+      for (size_t off = 0; off < m.size();) {
+        const ssize_t w = ::write(msg[1], m.data() + off, m.size() - off);
+        if (w <= 0) break;
+        off += static_cast<size_t>(w);
+      }
+      rc = 3;
     } catch (...) {
       rc = 4;
     }
     ::_exit(rc);
   }
+  ::close(msg[1]);
+  std::string refusal;
+  char buf[4096];
+  for (;;) {
+    const ssize_t r = ::read(msg[0], buf, sizeof buf);
+    if (r > 0) {
+      if (refusal.size() < (1u << 16)) refusal.append(buf, static_cast<size_t>(r));
+    } else if (r == 0 || errno != EINTR) {
+      break;
+    }
+  }
+  ::close(msg[0]);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 3 && !refusal.empty()) throw InputError(refusal);
   const bool crashed =
       WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) != 0 &&
                               WEXITSTATUS(status) != 3 && WEXITSTATUS(status) != 4);
@@ -517,6 +599,7 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     H5Handle p(H5Dopen2(f, "poses", H5P_DEFAULT), H5Dclose);
     if (!p.ok()) fail(path, "'/poses' cannot be opened");
     check_storage(p, "poses", path);
+    require_number_type(p, H5T_FLOAT, "poses", path);
     auto pd = dims_of(p);
     if (pd.size() != 2 || pd[1] != 6)
       fail(path, "'/poses' must be [N, 6] (t_x, t_y, t_z, θ_x, θ_y, θ_z)");
@@ -544,6 +627,7 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     H5Handle s(H5Dopen2(f, link.c_str(), H5P_DEFAULT), H5Dclose);
     if (!s.ok()) fail(path, fmt::format("'/{}' cannot be opened", link));
     check_storage(s, link, path);
+    require_number_type(s, H5T_INTEGER, link, path);
     auto sd = dims_of(s);
     if (sd.size() != 1 || static_cast<int64_t>(sd[0]) > d->n_)
       fail(path, fmt::format("'/{}' must be a 1-D index list of at most N entries", link));
@@ -569,6 +653,7 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     H5Handle c(H5Dopen2(f, "volume_crc32", H5P_DEFAULT), H5Dclose);
     if (!c.ok()) fail(path, "'/volume_crc32' cannot be opened");
     check_storage(c, "volume_crc32", path);
+    require_number_type(c, H5T_INTEGER, "volume_crc32", path);
     auto cd = dims_of(c);
     if (cd.size() != 1 || static_cast<int64_t>(cd[0]) != d->n_)
       fail(path, fmt::format("'/volume_crc32' must hold one value per volume ({})", d->n_));
