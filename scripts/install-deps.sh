@@ -10,9 +10,9 @@ packages=(
   libeigen3-dev libhdf5-dev
   libbenchmark-dev catch2 libtomlplusplus-dev
   libcli11-dev libfmt-dev libspdlog-dev nlohmann-json3-dev
-  libzip-dev libpng-dev libnanoflann-dev
+  libzip-dev libpng-dev libnanoflann-dev libboost-dev
   python3-numpy python3-torch time
-  clang-14 libclang-rt-14-dev
+  clang-14 libclang-rt-14-dev clang-format
   chromium
 )
 

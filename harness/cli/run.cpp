@@ -11,6 +11,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/cli.h"
 #include "octbench/error.h"
+#include "octbench/findings.h"
 #include "octbench/provenance.h"
 #include "octbench/reporter.h"
 #include "octbench/run_cell.h"
@@ -110,6 +111,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                        {"provenance", provenance(at::get_num_threads(), 0, g.device)},
                        {"tables", s.tables},
                        {"references", s.references},
+                       {"claims", s.claims},
                        {"cells", nlohmann::json::array()}};
     fmt::print("suite {} at scale {}: {} cells -> {}\n", s.name, a->scale, cells.size(),
                out.string());
@@ -167,10 +169,12 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       run["cells"].push_back(rec);
       write_run_reports(out.string(), run);  // after every cell: a crash keeps what is done
     }
-    aggregate_run(run);
+    run = write_run_reports(out.string(), run);
     std::ostringstream table;
     rep.create()->report(run, table);
     std::cout << "\n" << table.str();
+    if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
+      fmt::print("\nfindings: {}\n", findings_summary_line(run["findings"]["summary"]));
     fmt::print("\nwrote {} ({} cells, {} failed)\n", (out / "run.json").string(), cells.size(),
                failed);
     return failed ? 1 : 0;
@@ -189,6 +193,8 @@ OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
     auto run = load_json(fs::path(a->dir) / "run.json");
     run = write_run_reports(a->dir, run);
     reporters().at(a->reporter).create()->report(run, std::cout);
+    if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
+      std::cout << "\nfindings: " << findings_summary_line(run["findings"]["summary"]) << "\n";
     return 0;
   };
 }

@@ -5,6 +5,7 @@ target_sources(octbench_core PRIVATE
   cli.cpp
   dataset.cpp
   evaluation.cpp
+  findings.cpp
   frozen_network.cpp
   html_report.cpp
   import_npz.cpp
@@ -14,6 +15,7 @@ target_sources(octbench_core PRIVATE
   marker_geometry.cpp
   memory.cpp
   npz.cpp
+  paired_stats.cpp
   param.cpp
   plot.cpp
   plugin_loader.cpp

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "octbench/atomic_file.h"
+#include "octbench/findings.h"
 #include "octbench/html_report.h"
 #include "octbench/metric.h"
 #include "octbench/reporter.h"
@@ -337,11 +338,15 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
 std::vector<ResultTable> all_tables(const nlohmann::json& run) {
   std::vector<ResultTable> t{result_table(run)};
   for (auto& x : layout_tables(run)) t.push_back(std::move(x));
+  if (run.contains("findings") &&
+      !run["findings"].value("findings", nlohmann::json::array()).empty())
+    t.push_back(findings_table(run["findings"]));
   return t;
 }
 
 nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run) {
   aggregate_run(run);
+  if (run.contains("claims")) run["findings"] = compute_findings(run, dir);
   const std::filesystem::path d(dir);
   write_text_atomic((d / "run.json").string(), run.dump(2) + "\n");
   for (const auto* e : reporters().entries()) {

@@ -345,6 +345,72 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
       s.tables.push_back(j);
     }
   }
+  if (const toml::node* n = root.get("claims")) {
+    auto arr = n->as_array();
+    if (!arr) {
+      c.error(n, "'claims' must be an array of tables ([[claims]])");
+      return;
+    }
+    for (const auto& e : *arr) {
+      auto t = e.as_table();
+      if (!t) {
+        c.error(&e, "each [[claims]] entry must be a table");
+        continue;
+      }
+      c.keys(*t, {"text", "better", "worse", "where", "metric", "paper", "source"}, "[[claims]]");
+      nlohmann::json j;
+      if (auto v = (*t)["text"].value<std::string>())
+        j["text"] = *v;
+      else
+        c.error(&e, "[[claims]] needs 'text' (the finding, in words)");
+      for (const char* side : {"better", "worse", "where"}) {
+        const toml::node* x = t->get(side);
+        if (!x) {
+          if (std::string(side) != "where")
+            c.error(&e, fmt::format("[[claims]] needs '{}' (a table of key = value naming the "
+                                    "cells, e.g. {{ architecture = \"inception\" }})",
+                                    side));
+          continue;
+        }
+        auto xt = x->as_table();
+        if (!xt) {
+          c.error(x, fmt::format("'{}' must be a table of key = value", side));
+          continue;
+        }
+        nlohmann::json m = nlohmann::json::object();
+        for (const auto& [k, v] : *xt) {
+          if (!key_ok(std::string(k.str())))
+            c.error(&v,
+                    fmt::format("unknown key '{}' in '{}' (keys: {})", k.str(), side, key_help));
+          if (auto sv = v.value<std::string>())
+            m[std::string(k.str())] = *sv;
+          else
+            c.error(&v, fmt::format("'{}' values must be strings", side));
+        }
+        j[side] = m;
+      }
+      const std::string metric = (*t)["metric"].value_or(std::string("position.mae"));
+      if (metric != "position.mae" && metric != "orientation.mae")
+        c.error(t->get("metric"),
+                fmt::format("unknown metric '{}' (claims compare per-volume errors: position.mae, "
+                            "orientation.mae)",
+                            metric));
+      j["metric"] = metric;
+      if (const toml::node* pn = t->get("paper")) {
+        auto pa = pn->as_array();
+        std::vector<double> v;
+        if (pa)
+          for (const auto& x : *pa)
+            if (auto d = x.value<double>()) v.push_back(*d);
+        if (!pa || pa->size() != 2 || v.size() != 2)
+          c.error(pn, "'paper' must be the two published numbers [better, worse]");
+        else
+          j["paper"] = v;
+      }
+      if (auto v = (*t)["source"].value<std::string>()) j["source"] = *v;
+      s.claims.push_back(j);
+    }
+  }
   if (const toml::node* n = root.get("references")) {
     auto arr = n->as_array();
     if (!arr) {
@@ -393,7 +459,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
   s.path = path;
   c.keys(root,
          {"name", "description", "seeds", "training", "datasets", "cells", "scales", "tables",
-          "references"},
+          "references", "claims"},
          "the suite");
   if (const toml::node* n = root.get("name")) {
     if (auto v = n->value<std::string>()) {

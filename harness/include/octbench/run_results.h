@@ -38,10 +38,12 @@ ResultTable result_table(const nlohmann::json& run);
 /// optional row groups; the best entry of each row is bold.
 std::vector<ResultTable> layout_tables(const nlohmann::json& run);
 
-/// result_table() followed by layout_tables().
+/// result_table(), layout_tables(), then the findings table when the run has
+/// claims (octbench/findings.h).
 std::vector<ResultTable> all_tables(const nlohmann::json& run);
 
-/// Aggregates `run` and writes dir/run.json and dir/table.<ext> for every
+/// Aggregates `run`, computes its findings (run["findings"], from the cells'
+/// predictions.csv under `dir`), and writes dir/run.json and dir/table.<ext> for every
 /// registered reporter but json, and report.html, each atomically. Returns the aggregated run.
 nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run);
 

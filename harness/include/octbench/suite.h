@@ -36,6 +36,8 @@ struct Suite {
       nlohmann::json::array();  // [[tables]]: paper-layout tables (docs/suites.md)
   nlohmann::json references =
       nlohmann::json::array();  // [[references]]: literature rows for the tables
+  // [[claims]]: the paper's findings the suite tests (docs/findings.md)
+  nlohmann::json claims = nlohmann::json::array();
 };
 
 /// Parses and validates `path` for scale `scale`. Every problem is reported

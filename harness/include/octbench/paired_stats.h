@@ -1,0 +1,38 @@
+// Paired statistics for comparing two configurations on the same test volumes
+// and seeds (docs/findings.md): the Wilcoxon signed-rank test on per-volume
+// differences within a seed, and a Student-t interval of the mean difference
+// (over volumes with one seed, over per-seed means with several).
+#pragma once
+#include <cstdint>
+#include <vector>
+
+namespace octb {
+
+/// Two-sided Wilcoxon signed-rank test of "the differences are centred on 0".
+/// Zero differences are dropped (Wilcoxon's rule); tied |d| get average ranks.
+/// p comes from the exact null distribution for n <= 25 without ties, else from
+/// the normal approximation with tie and continuity corrections. n = 0 gives p = 1.
+struct WilcoxonResult {
+  int64_t n = 0;      // non-zero differences
+  double w_plus = 0;  // sum of the ranks of the positive differences
+  double z = 0;       // normal score (0 when the exact distribution was used)
+  double p = 1;
+};
+WilcoxonResult wilcoxon_signed_rank(const std::vector<double>& d);
+
+/// The mean of x with its two-sided Student-t interval at `level` and the
+/// one-sample t-test p-value against 0. n < 2 gives lo = hi = mean and p = 1.
+struct MeanInterval {
+  int64_t n = 0;
+  double mean = 0, lo = 0, hi = 0;
+  double p = 1;
+};
+MeanInterval t_interval(const std::vector<double>& x, double level = 0.95);
+
+/// The difference of means mean(a) − mean(b) of two independent samples with
+/// its Welch (unequal variances) t-interval at `level` and two-sided p-value.
+/// Either sample below 2 gives lo = hi = the difference and p = 1.
+MeanInterval welch_interval(const std::vector<double>& a, const std::vector<double>& b,
+                            double level = 0.95);
+
+}  // namespace octb

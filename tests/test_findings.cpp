@@ -1,0 +1,180 @@
+// Paired statistics and the findings of a suite's [[claims]] (docs/findings.md).
+#include <fmt/format.h>
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "octbench/error.h"
+#include "octbench/findings.h"
+#include "octbench/paired_stats.h"
+#include "octbench/suite.h"
+#include "test_util.h"
+
+namespace fs = std::filesystem;
+using namespace octb;
+
+TEST_CASE("Wilcoxon signed-rank: exact small-sample p-values", "[findings]") {
+  std::vector<double> all_positive;
+  for (int i = 1; i <= 10; ++i) all_positive.push_back(i);
+  auto r = wilcoxon_signed_rank(all_positive);
+  CHECK(r.n == 10);
+  CHECK(r.w_plus == 55);
+  CHECK(r.p == Approx(2.0 / 1024));  // only the all-positive and all-negative sign patterns
+  // alternating signs: W+ = 30 of 55; 2·P(W <= 25) = 866 / 1024 by enumeration
+  r = wilcoxon_signed_rank({-1, 2, -3, 4, -5, 6, -7, 8, -9, 10});
+  CHECK(r.w_plus == 30);
+  CHECK(r.p == Approx(0.845703125));
+  // zeros are dropped; nothing left means no evidence
+  CHECK(wilcoxon_signed_rank({0, 0, 0}).n == 0);
+  CHECK(wilcoxon_signed_rank({0, 0, 0}).p == 1);
+}
+
+TEST_CASE("Wilcoxon signed-rank: normal approximation with ties", "[findings]") {
+  // 40 differences: fifteen +1, fifteen −1, ten +2. Ranks: |1| ties take 15.5,
+  // |2| ties 35.5; W+ = 15·15.5 + 10·35.5 = 587.5, mean 410, variance
+  // 40·41·81/24 − ((30³−30) + (10³−10))/48 = 5535 − 582.5 = 4952.5 (the ±1 form one tie group of
+  // 30).
+  std::vector<double> d(15, 1.0);
+  d.insert(d.end(), 15, -1.0);
+  d.insert(d.end(), 10, 2.0);
+  const auto r = wilcoxon_signed_rank(d);
+  CHECK(r.w_plus == Approx(587.5));
+  CHECK(r.z == Approx((587.5 - 410 - 0.5) / std::sqrt(4952.5)));
+  CHECK(r.p == Approx(std::erfc(r.z / std::sqrt(2.0))));
+}
+
+TEST_CASE("t-interval and Welch interval", "[findings]") {
+  const auto m = t_interval({1, 2, 3, 4, 5});
+  CHECK(m.mean == Approx(3));
+  // t(4, 0.975) = 2.776445, se = sqrt(2.5 / 5)
+  CHECK(m.lo == Approx(3 - 2.776445 * std::sqrt(0.5)).epsilon(1e-6));
+  CHECK(m.hi == Approx(3 + 2.776445 * std::sqrt(0.5)).epsilon(1e-6));
+  CHECK(t_interval({7}).lo == 7);
+  CHECK(t_interval({7}).p == 1);
+  // equal sizes and variances: Welch's dof is 2n − 2 = 8, se = sqrt(2.5/5 + 2.5/5) = 1
+  const auto w = welch_interval({11, 12, 13, 14, 15}, {1, 2, 3, 4, 5});
+  CHECK(w.mean == Approx(10));
+  CHECK(w.hi - w.mean == Approx(2.306004).epsilon(1e-6));  // t(8, 0.975)
+  CHECK(w.p < 1e-4);
+}
+
+namespace {
+
+// A run folder with two cells per seed on the same test volumes: "better" with
+// position errors e and "worse" with e + shift (+ noise), as predictions.csv.
+nlohmann::json planted_run(const fs::path& dir, double shift, double noise, int seeds) {
+  nlohmann::json run{{"cells", nlohmann::json::array()}};
+  std::mt19937 rng(7);
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (int s = 1; s <= seeds; ++s) {
+    for (const char* arch : {"good", "bad"}) {
+      const std::string name = fmt::format("b-{}-s{}", arch, s);
+      fs::create_directories(dir / "cells" / name);
+      std::ofstream csv(dir / "cells" / name / "predictions.csv");
+      csv << "index,t_x_mm,t_y_mm,t_z_mm,theta_x_deg,theta_y_deg,theta_z_deg,pred_t_x_mm,pred_t_y_"
+             "mm,pred_t_z_mm,pred_theta_x_deg,pred_theta_y_deg,pred_theta_z_deg,position_error_"
+             "um,largest_angle_error_deg,failed\n";
+      double sum = 0;
+      const int n = 60;
+      for (int i = 0; i < n; ++i) {
+        // error in µm per component; the same base error per volume on both sides
+        double e = 10 + 5 * std::sin(i);
+        if (std::string(arch) == "bad") e += shift + noise * g(rng);
+        e = std::max(e, 0.0);
+        sum += e;
+        csv << fmt::format("{},0,0,0,0,0,0,{:.6f},{:.6f},{:.6f},0,0,0,0,0,0\n", 100 + i, e / 1000,
+                           -e / 1000, e / 1000);
+      }
+      nlohmann::json m{{"position", {{"mae", {{"mean", sum / n}, {"std", 1.0}}}}},
+                       {"orientation", {{"mae", {{"mean", 0.1}, {"std", 0.01}}}}}};
+      run["cells"].push_back({{"name", name},
+                              {"seed", s},
+                              {"status", "ok"},
+                              {"key", {{"dataset", "b"}, {"architecture", arch}}},
+                              {"metrics", m}});
+    }
+  }
+  run["claims"] = nlohmann::json::array({{{"text", "good beats bad"},
+                                          {"better", {{"architecture", "good"}}},
+                                          {"worse", {{"architecture", "bad"}}},
+                                          {"where", {{"dataset", "b"}}},
+                                          {"metric", "position.mae"},
+                                          {"paper", {10.0, 15.0}}}});
+  return run;
+}
+
+}  // namespace
+
+TEST_CASE("findings: a planted difference is reproduced, its opposite reversed", "[findings]") {
+  const fs::path base = octb_test::scratch_dir("findings-planted");
+  for (int seeds : {1, 3}) {
+    const fs::path d = base / fmt::format("run{}", seeds);
+    auto f = compute_findings(planted_run(d, 3.0, 1.0, seeds), d.string());
+    REQUIRE(f["findings"].size() == 1);
+    const auto& x = f["findings"][0];
+    INFO(x.dump());
+    CHECK(x["verdict"] == "reproduced");
+    CHECK(x["difference"]["mean"].get<double>() == Approx(3.0).margin(0.5));
+    CHECK(x["seeds"].size() == static_cast<size_t>(seeds));
+    CHECK(x["paired"] == true);
+    CHECK(f["summary"]["reproduced"] == 1);
+    CHECK(findings_summary_line(f["summary"]) == "1 of 1 reproduced, 0 reversed, 0 inconclusive");
+    const fs::path r = base / fmt::format("rev{}", seeds);
+    auto g = compute_findings(planted_run(r, -3.0, 1.0, seeds), r.string());
+    CHECK(g["findings"][0]["verdict"] == "reversed");
+  }
+}
+
+TEST_CASE("findings: no difference is inconclusive; missing cells are 'not run'", "[findings]") {
+  const fs::path base = octb_test::scratch_dir("findings-null");
+  // shift 0 with noise: the interval must span 0 (seed 7's draw: checked stable)
+  auto f = compute_findings(planted_run(base / "null", 0.0, 2.0, 1), (base / "null").string());
+  CHECK(f["findings"][0]["verdict"] == "inconclusive");
+  CHECK(f["findings"][0]["difference"]["ci95"][0].get<double>() < 0);
+  CHECK(f["findings"][0]["difference"]["ci95"][1].get<double>() > 0);
+  auto run = planted_run(base / "gone", 3.0, 1.0, 1);
+  run["cells"][1]["status"] = "failed";
+  auto g = compute_findings(run, (base / "gone").string());
+  CHECK(g["findings"][0]["verdict"] == "not run");
+  CHECK(g["summary"]["not run"] == 1);
+  // the findings table every reporter renders
+  const auto table = findings_table(f);
+  REQUIRE(table.rows.size() == 1);
+  CHECK(table.rows[0].back() == "inconclusive");
+  CHECK(table.notes.front().rfind("0 of 1 reproduced, 0 reversed, 1 inconclusive", 0) == 0);
+}
+
+TEST_CASE("[[claims]] are validated with file, line and column", "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-suite");
+  const fs::path f = d / "c.toml";
+  std::ofstream(f) << "name = \"c\"\n"
+                      "[datasets.b]\n"
+                      "simulate = { marker = \"B\", count = 6, split = [4, 1, 1], size = 8 }\n"
+                      "[[cells]]\n"
+                      "dataset = \"b\"\n"
+                      "architecture = \"inception\"\n"
+                      "representation = [\"vol\", \"md\"]\n"
+                      "[[claims]]\n"
+                      "text = \"vol beats md\"\n"
+                      "better = { representaton = \"vol\" }\n"
+                      "worse = { representation = \"md\" }\n"
+                      "metric = \"position.rmse\"\n"
+                      "paper = [1.0]\n";
+  try {
+    octb::load_suite(f.string(), "paper");
+    FAIL("the suite was accepted");
+  } catch (const octb::InputError& e) {
+    const std::string m = e.what();
+    CHECK_THAT(m, Catch::Contains(f.string() + ":10:28: unknown key 'representaton' in 'better'"));
+    CHECK_THAT(m, Catch::Contains(":12:10: unknown metric 'position.rmse'"));
+    CHECK_THAT(m, Catch::Contains(":13:9: 'paper' must be the two published numbers"));
+  }
+  // the paper suites' claims all parse, 29 of them
+  size_t n = 0;
+  for (const auto& e : fs::directory_iterator(fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper"))
+    n += octb::load_suite(e.path().string(), "smoke").claims.size();
+  CHECK(n == 29);
+}
