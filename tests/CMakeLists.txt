@@ -20,6 +20,7 @@ add_executable(octbench_tests
   test_hostile_inputs.cpp
   test_user_facing.cpp
   test_findings.cpp
+  test_conformance.cpp
 )
 # The tests see the core, the built-ins and the built-ins' own headers.
 target_link_libraries(octbench_tests PRIVATE octbench::core octbench_builtins octb_plugin_headers Catch2::Catch2)

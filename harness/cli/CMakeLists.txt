@@ -5,6 +5,7 @@ add_library(octb_cli OBJECT
   main.cpp
   list.cpp
   bench.cpp
+  check_plugin.cpp
   compare.cpp
   import.cpp
   run.cpp

@@ -3,6 +3,7 @@
 target_sources(octbench_core PRIVATE
   atomic_file.cpp
   cli.cpp
+  conformance.cpp
   dataset.cpp
   evaluation.cpp
   findings.cpp
