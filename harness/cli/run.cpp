@@ -116,6 +116,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     fmt::print("suite {} at scale {}: {} cells -> {}\n", s.name, a->scale, cells.size(),
                out.string());
     std::map<std::string, std::string> dataset_paths;
+    nlohmann::json reported;  // the aggregated run, with findings, as last written
     int failed = 0;
     for (size_t i = 0; i < cells.size(); ++i) {
       const auto& c = cells[i];
@@ -167,9 +168,11 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       rec["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       run["cells"].push_back(rec);
-      write_run_reports(out.string(), run);  // after every cell: a crash keeps what is done
+      reported =
+          write_run_reports(out.string(), run);  // after every cell: a crash keeps what is done
     }
-    run = write_run_reports(out.string(), run);
+    if (cells.empty()) reported = write_run_reports(out.string(), run);
+    run = reported;
     std::ostringstream table;
     rep.create()->report(run, table);
     std::cout << "\n" << table.str();

@@ -605,8 +605,6 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
       fail(path, "'/poses' must be [N, 6] (t_x, t_y, t_z, θ_x, θ_y, θ_z)");
     if (static_cast<int64_t>(pd[0]) != d->n_)
       fail(path, fmt::format("'/poses' has {} rows but '/volumes' has {} volumes", pd[0], d->n_));
-    H5Handle t(H5Dget_type(p), H5Tclose);
-    if (H5Tget_class(t) != H5T_FLOAT) fail(path, "'/poses' must be floating point");
     Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> rows(d->n_, 6);
     if (H5Dread(p, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data()) < 0)
       fail(path, "'/poses' cannot be read (corrupted file)");

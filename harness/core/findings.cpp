@@ -15,26 +15,9 @@ namespace fs = std::filesystem;
 namespace octb {
 namespace {
 
-// The value of configuration key `name` in a cell key ("architecture",
-// "architecture_params.link", ...), as text.
-std::string key_text(const nlohmann::json& key, const std::string& name) {
-  const auto dot = name.find('.');
-  if (dot == std::string::npos) {
-    if (!key.contains(name)) return "";
-    return key[name].is_string() ? key[name].get<std::string>() : key[name].dump();
-  }
-  const std::string list = key.value(name.substr(0, dot), std::string());
-  const std::string want = name.substr(dot + 1) + "=";
-  std::istringstream in(list);
-  std::string kv;
-  while (std::getline(in, kv, ','))
-    if (kv.rfind(want, 0) == 0) return kv.substr(want.size());
-  return "";
-}
-
 bool matches(const nlohmann::json& key, const nlohmann::json& want) {
   for (const auto& [k, v] : want.items())
-    if (key_text(key, k) != v.get<std::string>()) return false;
+    if (key_value(key, k) != v.get<std::string>()) return false;
   return true;
 }
 

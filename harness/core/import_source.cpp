@@ -94,8 +94,8 @@ DatasetSourceEntry import_source() {
       ParamSpec::integer("crop", 8, 0, 4096, "depth samples dropped at the top"),
       ParamSpec::integer("size", 64, 1, 512, "stored edge length (a scale may override it)"),
       ParamSpec::string("split", "[0.6, 0.2, 0.2]", "[train, val, test] fractions"),
-      ParamSpec::integer("seed", 1, 0, INT64_MAX, "split seed"),
-      ParamSpec::integer("limit", 0, 0, INT64_MAX,
+      ParamSpec::integer("seed", 1, 0, int64_t{1} << 31, "split seed"),
+      ParamSpec::integer("limit", 0, 0, int64_t{1} << 24,
                          "the first N files by name (0: all; a scale's count overrides)"),
       ParamSpec::real("fov_mm", 3.0, 0, 1000, "lateral and raw depth field of view, mm")};
   e.resolve = resolve_import;

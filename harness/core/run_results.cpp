@@ -107,23 +107,6 @@ void aggregate_run(nlohmann::json& run) {
   run["groups"] = out;
 }
 
-namespace {
-
-// "mean ± std": one seed: std over test samples (the paper's form); several:
-// std across seeds with the 95 % CI in brackets.
-// The spread a statistic is shown with: the std across seeds, or over test samples for one seed.
-double spread_of(const nlohmann::json& s) {
-  return s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>();
-}
-
-std::string fmt_stat(const nlohmann::json& s, const char* f) {
-  if (s["n"].get<int64_t>() > 1)
-    return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"),
-                       s["mean"].get<double>(), spread_of(s), s["ci95"].get<double>());
-  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(),
-                     spread_of(s));
-}
-
 // A configuration value of a group: a key ("split", "dataset", ...) or one
 // parameter of a parameter list ("architecture_params.link").
 std::string key_value(const nlohmann::json& key, const std::string& name) {
@@ -143,6 +126,23 @@ std::string key_value(const nlohmann::json& key, const std::string& name) {
     start = end + 1;
   }
   return "";
+}
+
+namespace {
+
+// "mean ± std": one seed: std over test samples (the paper's form); several:
+// std across seeds with the 95 % CI in brackets.
+// The spread a statistic is shown with: the std across seeds, or over test samples for one seed.
+double spread_of(const nlohmann::json& s) {
+  return s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>();
+}
+
+std::string fmt_stat(const nlohmann::json& s, const char* f) {
+  if (s["n"].get<int64_t>() > 1)
+    return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"),
+                       s["mean"].get<double>(), spread_of(s), s["ci95"].get<double>());
+  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(),
+                     spread_of(s));
 }
 
 }  // namespace

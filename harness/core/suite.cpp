@@ -4,6 +4,7 @@
 #include <toml++/toml.h>
 
 #include <filesystem>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -257,6 +258,28 @@ void add_method_cells(Checker& c, Suite& s, const toml::table& t, const toml::no
 }
 
 // [[tables]] and [[references]]: checked here, rendered by the reporters.
+// The entries of an array of tables [[key]] with their nodes; an entry that
+// is not a table is reported and left out. nullopt (reported) when `key` is
+// there but not an array of tables; empty when absent.
+std::optional<std::vector<std::pair<const toml::table*, const toml::node*>>> array_of_tables(
+    Checker& c, const toml::table& root, const char* key) {
+  std::vector<std::pair<const toml::table*, const toml::node*>> out;
+  const toml::node* n = root.get(key);
+  if (!n) return out;
+  const auto* arr = n->as_array();
+  if (!arr) {
+    c.error(n, fmt::format("'{}' must be an array of tables ([[{}]])", key, key));
+    return std::nullopt;
+  }
+  for (const auto& e : *arr) {
+    if (const auto* t = e.as_table())
+      out.emplace_back(t, &e);
+    else
+      c.error(&e, fmt::format("each [[{}]] entry must be a table", key));
+  }
+  return out;
+}
+
 void parse_tables(Checker& c, const toml::table& root, Suite& s) {
   static const std::set<std::string> plain{"dataset", "method", "architecture", "representation",
                                            "split"};
@@ -269,177 +292,146 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
   const char* key_help =
       "dataset, method, architecture, representation, split, or architecture_params.NAME, "
       "representation_params.NAME, method_params.NAME";
-  if (const toml::node* n = root.get("tables")) {
-    auto arr = n->as_array();
-    if (!arr) {
-      c.error(n, "'tables' must be an array of tables ([[tables]])");
-      return;
-    }
-    for (const auto& e : *arr) {
-      auto t = e.as_table();
-      if (!t) {
-        c.error(&e, "each [[tables]] entry must be a table");
-        continue;
-      }
-      c.keys(*t,
-             {"title", "caption", "columns", "order", "labels", "rows", "row_order", "row_labels",
-              "parts", "where"},
-             "[[tables]]");
-      nlohmann::json j;
-      j["title"] = (*t)["title"].value_or(std::string("table"));
-      if (auto cap = (*t)["caption"].value<std::string>()) j["caption"] = *cap;
-      auto cols = (*t)["columns"].value<std::string>();
-      if (!cols)
-        c.error(&e, fmt::format("[[tables]] needs 'columns' ({})", key_help));
-      else if (!key_ok(*cols))
-        c.error(t->get("columns"),
-                fmt::format("unknown column key '{}' (keys: {})", *cols, key_help));
+  const auto tables = array_of_tables(c, root, "tables");
+  if (!tables) return;
+  for (const auto& [t, e] : *tables) {
+    c.keys(*t,
+           {"title", "caption", "columns", "order", "labels", "rows", "row_order", "row_labels",
+            "parts", "where"},
+           "[[tables]]");
+    nlohmann::json j;
+    j["title"] = (*t)["title"].value_or(std::string("table"));
+    if (auto cap = (*t)["caption"].value<std::string>()) j["caption"] = *cap;
+    auto cols = (*t)["columns"].value<std::string>();
+    if (!cols)
+      c.error(e, fmt::format("[[tables]] needs 'columns' ({})", key_help));
+    else if (!key_ok(*cols))
+      c.error(t->get("columns"),
+              fmt::format("unknown column key '{}' (keys: {})", *cols, key_help));
+    else
+      j["columns"] = *cols;
+    if (auto r = (*t)["rows"].value<std::string>()) {
+      if (!key_ok(*r))
+        c.error(t->get("rows"), fmt::format("unknown row key '{}' (keys: {})", *r, key_help));
       else
-        j["columns"] = *cols;
-      if (auto r = (*t)["rows"].value<std::string>()) {
-        if (!key_ok(*r))
-          c.error(t->get("rows"), fmt::format("unknown row key '{}' (keys: {})", *r, key_help));
-        else
-          j["rows"] = *r;
-      }
-      for (const char* k : {"order", "labels", "row_order", "row_labels", "parts"}) {
-        auto v = c.strings(t->get(k), k);
-        if (!t->get(k)) continue;
-        std::vector<std::string> list;
-        for (const auto& [x, node] : v) list.push_back(x);
-        j[k] = list;
-      }
-      for (const auto& [x, node] : c.strings(t->get("parts"), "parts"))
-        if (x != "position" && x != "orientation")
-          c.error(node, fmt::format("unknown part '{}' (parts: position, orientation)", x));
-      auto same_size = [&](const char* a, const char* b) {
-        if (j.contains(a) && j.contains(b) && j[a].size() != j[b].size())
-          c.error(t->get(b), fmt::format("'{}' has {} entries but '{}' has {}", b, j[b].size(), a,
-                                         j[a].size()));
-        if (!j.contains(a) && j.contains(b))
-          c.error(t->get(b), fmt::format("'{}' needs '{}' (the values it labels)", b, a));
-      };
-      same_size("order", "labels");
-      same_size("row_order", "row_labels");
-      if (const toml::node* w = t->get("where")) {
-        auto wt = w->as_table();
-        if (!wt)
-          c.error(w, "'where' must be a table of key = value");
-        else {
-          nlohmann::json wj = nlohmann::json::object();
-          for (const auto& [k, v] : *wt) {
-            if (!key_ok(std::string(k.str())))
-              c.error(&v, fmt::format("unknown key '{}' in 'where' (keys: {})", k.str(), key_help));
-            if (auto sv = v.value<std::string>())
-              wj[std::string(k.str())] = nlohmann::json::array({*sv});
-            else if (v.as_array()) {
-              nlohmann::json any = nlohmann::json::array();
-              for (const auto& [x, xn] : c.strings(&v, "where")) any.push_back(x);
-              wj[std::string(k.str())] = any;
-            } else
-              c.error(&v, "'where' values must be strings or arrays of strings (any of)");
-          }
-          j["where"] = wj;
-        }
-      }
-      s.tables.push_back(j);
+        j["rows"] = *r;
     }
-  }
-  if (const toml::node* n = root.get("claims")) {
-    auto arr = n->as_array();
-    if (!arr) {
-      c.error(n, "'claims' must be an array of tables ([[claims]])");
-      return;
+    for (const char* k : {"order", "labels", "row_order", "row_labels", "parts"}) {
+      auto v = c.strings(t->get(k), k);
+      if (!t->get(k)) continue;
+      std::vector<std::string> list;
+      for (const auto& [x, node] : v) list.push_back(x);
+      j[k] = list;
     }
-    for (const auto& e : *arr) {
-      auto t = e.as_table();
-      if (!t) {
-        c.error(&e, "each [[claims]] entry must be a table");
-        continue;
-      }
-      c.keys(*t, {"text", "better", "worse", "where", "metric", "paper", "source"}, "[[claims]]");
-      nlohmann::json j;
-      if (auto v = (*t)["text"].value<std::string>())
-        j["text"] = *v;
-      else
-        c.error(&e, "[[claims]] needs 'text' (the finding, in words)");
-      for (const char* side : {"better", "worse", "where"}) {
-        const toml::node* x = t->get(side);
-        if (!x) {
-          if (std::string(side) != "where")
-            c.error(&e, fmt::format("[[claims]] needs '{}' (a table of key = value naming the "
-                                    "cells, e.g. {{ architecture = \"inception\" }})",
-                                    side));
-          continue;
-        }
-        auto xt = x->as_table();
-        if (!xt) {
-          c.error(x, fmt::format("'{}' must be a table of key = value", side));
-          continue;
-        }
-        nlohmann::json m = nlohmann::json::object();
-        for (const auto& [k, v] : *xt) {
+    for (const auto& [x, node] : c.strings(t->get("parts"), "parts"))
+      if (x != "position" && x != "orientation")
+        c.error(node, fmt::format("unknown part '{}' (parts: position, orientation)", x));
+    auto same_size = [&](const char* a, const char* b) {
+      if (j.contains(a) && j.contains(b) && j[a].size() != j[b].size())
+        c.error(t->get(b),
+                fmt::format("'{}' has {} entries but '{}' has {}", b, j[b].size(), a, j[a].size()));
+      if (!j.contains(a) && j.contains(b))
+        c.error(t->get(b), fmt::format("'{}' needs '{}' (the values it labels)", b, a));
+    };
+    same_size("order", "labels");
+    same_size("row_order", "row_labels");
+    if (const toml::node* w = t->get("where")) {
+      auto wt = w->as_table();
+      if (!wt)
+        c.error(w, "'where' must be a table of key = value");
+      else {
+        nlohmann::json wj = nlohmann::json::object();
+        for (const auto& [k, v] : *wt) {
           if (!key_ok(std::string(k.str())))
-            c.error(&v,
-                    fmt::format("unknown key '{}' in '{}' (keys: {})", k.str(), side, key_help));
+            c.error(&v, fmt::format("unknown key '{}' in 'where' (keys: {})", k.str(), key_help));
           if (auto sv = v.value<std::string>())
-            m[std::string(k.str())] = *sv;
-          else
-            c.error(&v, fmt::format("'{}' values must be strings", side));
+            wj[std::string(k.str())] = nlohmann::json::array({*sv});
+          else if (v.as_array()) {
+            nlohmann::json any = nlohmann::json::array();
+            for (const auto& [x, xn] : c.strings(&v, "where")) any.push_back(x);
+            wj[std::string(k.str())] = any;
+          } else
+            c.error(&v, "'where' values must be strings or arrays of strings (any of)");
         }
-        j[side] = m;
+        j["where"] = wj;
       }
-      const std::string metric = (*t)["metric"].value_or(std::string("position.mae"));
-      if (metric != "position.mae" && metric != "orientation.mae")
-        c.error(t->get("metric"),
-                fmt::format("unknown metric '{}' (claims compare per-volume errors: position.mae, "
-                            "orientation.mae)",
-                            metric));
-      j["metric"] = metric;
-      if (const toml::node* pn = t->get("paper")) {
-        auto pa = pn->as_array();
-        std::vector<double> v;
-        if (pa)
-          for (const auto& x : *pa)
-            if (auto d = x.value<double>()) v.push_back(*d);
-        if (!pa || pa->size() != 2 || v.size() != 2)
-          c.error(pn, "'paper' must be the two published numbers [better, worse]");
-        else
-          j["paper"] = v;
-      }
-      if (auto v = (*t)["source"].value<std::string>()) j["source"] = *v;
-      s.claims.push_back(j);
     }
+    s.tables.push_back(j);
   }
-  if (const toml::node* n = root.get("references")) {
-    auto arr = n->as_array();
-    if (!arr) {
-      c.error(n, "'references' must be an array of tables ([[references]])");
-      return;
-    }
-    for (const auto& e : *arr) {
-      auto t = e.as_table();
-      if (!t) {
-        c.error(&e, "each [[references]] entry must be a table");
+  const auto claims = array_of_tables(c, root, "claims");
+  if (!claims) return;
+  for (const auto& [t, e] : *claims) {
+    c.keys(*t, {"text", "better", "worse", "where", "metric", "paper", "source"}, "[[claims]]");
+    nlohmann::json j;
+    if (auto v = (*t)["text"].value<std::string>())
+      j["text"] = *v;
+    else
+      c.error(e, "[[claims]] needs 'text' (the finding, in words)");
+    for (const char* side : {"better", "worse", "where"}) {
+      const toml::node* x = t->get(side);
+      if (!x) {
+        if (std::string(side) != "where")
+          c.error(e, fmt::format("[[claims]] needs '{}' (a table of key = value naming the "
+                                 "cells, e.g. {{ architecture = \"inception\" }})",
+                                 side));
         continue;
       }
-      c.keys(*t,
-             {"label", "source", "dataset", "representation", "split", "nmse", "position_mae_um",
-              "orientation_mae_deg"},
-             "[[references]]");
-      nlohmann::json j;
-      for (const char* k : {"label", "source", "dataset", "representation", "split"})
-        if (auto v = (*t)[k].value<std::string>()) j[k] = *v;
-      for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg"})
-        if (const toml::node* x = t->get(k)) {
-          if (auto v = x->value<double>())
-            j[k] = *v;
-          else
-            c.error(x, fmt::format("'{}' must be a number", k));
-        }
-      if (!j.contains("label")) c.error(&e, "[[references]] needs 'label'");
-      s.references.push_back(j);
+      auto xt = x->as_table();
+      if (!xt) {
+        c.error(x, fmt::format("'{}' must be a table of key = value", side));
+        continue;
+      }
+      nlohmann::json m = nlohmann::json::object();
+      for (const auto& [k, v] : *xt) {
+        if (!key_ok(std::string(k.str())))
+          c.error(&v, fmt::format("unknown key '{}' in '{}' (keys: {})", k.str(), side, key_help));
+        if (auto sv = v.value<std::string>())
+          m[std::string(k.str())] = *sv;
+        else
+          c.error(&v, fmt::format("'{}' values must be strings", side));
+      }
+      j[side] = m;
     }
+    const std::string metric = (*t)["metric"].value_or(std::string("position.mae"));
+    if (metric != "position.mae" && metric != "orientation.mae")
+      c.error(t->get("metric"),
+              fmt::format("unknown metric '{}' (claims compare per-volume errors: position.mae, "
+                          "orientation.mae)",
+                          metric));
+    j["metric"] = metric;
+    if (const toml::node* pn = t->get("paper")) {
+      auto pa = pn->as_array();
+      std::vector<double> v;
+      if (pa)
+        for (const auto& x : *pa)
+          if (auto d = x.value<double>()) v.push_back(*d);
+      if (!pa || pa->size() != 2 || v.size() != 2)
+        c.error(pn, "'paper' must be the two published numbers [better, worse]");
+      else
+        j["paper"] = v;
+    }
+    if (auto v = (*t)["source"].value<std::string>()) j["source"] = *v;
+    s.claims.push_back(j);
+  }
+  const auto references = array_of_tables(c, root, "references");
+  if (!references) return;
+  for (const auto& [t, e] : *references) {
+    c.keys(*t,
+           {"label", "source", "dataset", "representation", "split", "nmse", "position_mae_um",
+            "orientation_mae_deg"},
+           "[[references]]");
+    nlohmann::json j;
+    for (const char* k : {"label", "source", "dataset", "representation", "split"})
+      if (auto v = (*t)[k].value<std::string>()) j[k] = *v;
+    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg"})
+      if (const toml::node* x = t->get(k)) {
+        if (auto v = x->value<double>())
+          j[k] = *v;
+        else
+          c.error(x, fmt::format("'{}' must be a number", k));
+      }
+    if (!j.contains("label")) c.error(e, "[[references]] needs 'label'");
+    s.references.push_back(j);
   }
 }
 

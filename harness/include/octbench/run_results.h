@@ -14,6 +14,11 @@ namespace octb {
 /// (Student t). Adds run["groups"] and marks the best group per dataset.
 void aggregate_run(nlohmann::json& run);
 
+/// A configuration value of a cell key as text: a key ("split", "dataset",
+/// ...) or one parameter of a parameter list ("architecture_params.link");
+/// "" when absent.
+std::string key_value(const nlohmann::json& key, const std::string& name);
+
 /// A table as reporters render it: an optional spanning header row (label,
 /// number of columns), the column header, the rows, and which cells are bold
 /// (the best entry, as the paper marks it).

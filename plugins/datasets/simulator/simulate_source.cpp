@@ -81,7 +81,7 @@ DatasetSourceEntry simulate_source() {
               ParamSpec::string("split", "", "[train, val, test] counts (required)"),
               ParamSpec::integer("size", 64, 1, 128,
                                  "stored edge length (divides 128; a scale may override it)"),
-              ParamSpec::integer("seed", 1, 0, INT64_MAX, "simulator seed"),
+              ParamSpec::integer("seed", 1, 0, int64_t{1} << 31, "simulator seed"),
               ParamSpec::boolean("occlusion", false,
                                  "occluding objects (held-out types in the test split)")};
   e.resolve = resolve_simulate;
