@@ -294,7 +294,9 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
       "representation_params.NAME, method_params.NAME";
   const auto tables = array_of_tables(c, root, "tables");
   if (!tables) return;
-  for (const auto& [t, e] : *tables) {
+  for (const auto& entry : *tables) {
+    const toml::table* t = entry.first;
+    const toml::node* e = entry.second;
     c.keys(*t,
            {"title", "caption", "columns", "order", "labels", "rows", "row_order", "row_labels",
             "parts", "where"},
