@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages octbench needs to build, test and run.
-# Idempotent: packages already present are not touched, and apt is not
+# `install-deps.sh slurm` installs only the single-node SLURM cluster the
+# `slurm` tests use (scripts/slurm-local.sh). Idempotent: packages already present are not touched, and apt is not
 # called at all when nothing is missing. Needs root (or sudo) for apt.
 set -euo pipefail
 
@@ -15,6 +16,12 @@ packages=(
   clang-14 libclang-rt-14-dev clang-format
   chromium
 )
+slurm_packages=(slurm-wlm slurmctld slurmd slurm-client munge)
+case ${1:-all} in
+  all) packages+=("${slurm_packages[@]}") ;;
+  slurm) packages=("${slurm_packages[@]}") ;;
+  *) echo "usage: install-deps.sh [all|slurm]" >&2; exit 2 ;;
+esac
 
 missing=()
 for p in "${packages[@]}"; do

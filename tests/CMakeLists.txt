@@ -66,6 +66,21 @@ set_tests_properties(example_plugin_build PROPERTIES FIXTURES_SETUP example_plug
 add_test(NAME example_plugin_loads COMMAND octbench_tests "[example]")
 set_tests_properties(example_plugin_loads PROPERTIES FIXTURES_REQUIRED example_plugin TIMEOUT 900)
 
+# The SLURM route against a real single-node cluster (docs/cluster.md): the
+# fixture starts scripts/slurm-local.sh unless a cluster answers already, and
+# stops only a cluster it started.
+set(OCTB_SLURM_TEST ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_test.sh)
+add_test(NAME slurm_up COMMAND bash ${OCTB_SLURM_TEST} up)
+add_test(NAME slurm_down COMMAND bash ${OCTB_SLURM_TEST} down)
+set_tests_properties(slurm_up PROPERTIES FIXTURES_SETUP slurm LABELS slurm TIMEOUT 600)
+set_tests_properties(slurm_down PROPERTIES FIXTURES_CLEANUP slurm LABELS slurm)
+foreach(scenario array requeue retry cache)
+  add_test(NAME slurm_${scenario}
+    COMMAND bash ${OCTB_SLURM_TEST} $<TARGET_FILE:octbench> ${scenario} ${CMAKE_BINARY_DIR}/slurm-tests/${scenario})
+  set_tests_properties(slurm_${scenario} PROPERTIES FIXTURES_REQUIRED slurm LABELS slurm
+    SKIP_RETURN_CODE 77 RESOURCE_LOCK slurm TIMEOUT 900)
+endforeach()
+
 # The layering check (also part of every build).
 add_test(NAME layering COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh ${CMAKE_SOURCE_DIR})
 

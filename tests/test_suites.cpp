@@ -150,6 +150,60 @@ training = { lr = 1000.0 }
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
 }
 
+TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains; status",
+          "[suites][cache]") {
+  auto d = octb_test::scratch_dir("suite-cache");
+  auto p = write_suite(d, two_cell_suite("cc", 1, 4, "\"md\", \"vol\""));
+  const std::string run = "--threads 1 run " + p.string() + " --cache " + (d / "cache").string();
+  auto first = octbench(run + " --out " + (d / "first").string());
+  INFO(first.output);
+  REQUIRE(first.rc == 0);
+  CHECK_THAT(first.output, !Catch::Contains("in the cell cache"));
+  auto ls = octbench("cache ls --cache " + (d / "cache").string());
+  CHECK_THAT(ls.output, Catch::Contains("2 cells") && Catch::Contains("b-inception-md-3d-s1"));
+
+  auto second = octbench(run + " --out " + (d / "second").string());
+  INFO(second.output);
+  REQUIRE(second.rc == 0);
+  CHECK_THAT(second.output,
+             Catch::Contains("b-inception-md-3d-s1: in the cell cache, not trained") &&
+                 Catch::Contains("b-inception-vol-3d-s1: in the cell cache") &&
+                 Catch::Contains("2 from the cell cache"));
+  CHECK(fs::exists(d / "second" / "cells" / "b-inception-md-3d-s1" / "cached.json"));
+  CHECK(octb_test::read_file(d / "first" / "table.txt") ==
+        octb_test::read_file(d / "second" / "table.txt"));
+  auto a = nlohmann::json::parse(octb_test::read_file(d / "first" / "run.json"));
+  auto b = nlohmann::json::parse(octb_test::read_file(d / "second" / "run.json"));
+  CHECK(a["cells"][0]["metrics"] == b["cells"][0]["metrics"]);
+  CHECK(b["cells"][0].contains("cached_from"));
+
+  // another seed of the dataset is other content: a new key, trained
+  fs::create_directories(d / "other");
+  auto p2 = write_suite(d / "other", two_cell_suite("cc", 1, 5, "\"md\""));
+  auto third = octbench("--threads 1 run " + p2.string() + " --cache " + (d / "cache").string() +
+                        " --out " + (d / "third").string());
+  CHECK(third.rc == 0);
+  CHECK_THAT(third.output, !Catch::Contains("in the cell cache"));
+  // and another thread count is another key
+  auto fourth =
+      octbench("--threads 2 run " + p.string() + " --cells b-inception-md-3d-s1 --cache " +
+               (d / "cache").string() + " --out " + (d / "fourth").string());
+  CHECK_THAT(fourth.output, !Catch::Contains("in the cell cache"));
+
+  auto st = octbench("status " + (d / "first").string());
+  CHECK(st.rc == 0);
+  CHECK_THAT(st.output, Catch::Contains("2 cells: 2 done, 0 running, 0 failed, 0 pending"));
+  auto st4 = octbench("status " + (d / "fourth").string());
+  CHECK(st4.rc == 1);  // the vol cell was not run there
+  CHECK_THAT(st4.output, Catch::Contains("1 done, 0 running, 0 failed, 1 pending"));
+
+  auto gc = octbench("cache gc --cache " + (d / "cache").string() + " --max-size 1K");
+  CHECK(gc.rc == 0);
+  CHECK_THAT(gc.output, Catch::Contains("freed 4 cells"));
+  CHECK_THAT(octbench("cache ls --cache " + (d / "cache").string()).output,
+             Catch::Contains("0 cells"));
+}
+
 TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupted run",
           "[suites]") {
   auto d = octb_test::scratch_dir("suite-kill");

@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -142,6 +144,46 @@ TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterru
     CHECK(x.rc == 2);
     CHECK_THAT(x.output, Catch::Contains("was written by a different configuration"));
   }
+}
+
+TEST_CASE(
+    "SIGTERM (SLURM's preemption) checkpoints at a step, exits 75, and resumes to the same "
+    "metrics",
+    "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  const std::string args = std::string("--threads 1 train --dataset ") + data + kSmallNet +
+                           " --split 3d --epochs 6 --lr 1e-3 --seed 3 --batch 4 --out ";
+  auto full = octb_test::scratch_dir("preempt-full");
+  REQUIRE(octbench(args + full.string()).rc == 0);
+
+  auto stopped = octb_test::scratch_dir("preempt-stopped");
+  const fs::path log = stopped.string() + ".log";
+  pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c",
+          ("exec " + std::string(OCTB_BINARY) + " " + args + stopped.string() + " > " +
+           log.string() + " 2>&1")
+              .c_str(),
+          nullptr);
+    _exit(127);
+  }
+  for (int i = 0; i < 1200 && !fs::exists(stopped / "checkpoint-0.pt"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  std::ifstream f(log);
+  const std::string out((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  INFO(out);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 75);
+  CHECK_THAT(out, Catch::Contains("resumes here") && Catch::Contains("exiting with 75"));
+  CHECK_FALSE(fs::exists(stopped / "metrics.json"));
+
+  auto resumed = octbench(args + stopped.string() + " --resume");
+  INFO(resumed.output);
+  REQUIRE(resumed.rc == 0);
+  CHECK(metrics_of(full)["metrics"].dump() == metrics_of(stopped)["metrics"].dump());
 }
 
 TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training]") {

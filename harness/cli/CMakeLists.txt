@@ -5,12 +5,15 @@ add_library(octb_cli OBJECT
   main.cpp
   list.cpp
   bench.cpp
+  cache.cpp
   check_plugin.cpp
   compare.cpp
   import.cpp
   run.cpp
   saliency.cpp
   show.cpp
+  status.cpp
+  submit.cpp
   track.cpp
   train.cpp
 )

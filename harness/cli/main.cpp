@@ -9,6 +9,7 @@
 #include "octbench/cli.h"
 #include "octbench/error.h"
 #include "octbench/plugin_loader.h"
+#include "octbench/preemption.h"
 #include "octbench/provenance.h"
 #include "octbench/registry.h"
 
@@ -62,6 +63,10 @@ int run_cli(int argc, char** argv) {
     if (const char* env = std::getenv("OCTBENCH_PLUGIN_PATH"); env && *env) load_plugin_dirs(env);
     for (const auto& p : g.plugins) load_plugin(p);
     return runner ? runner() : 0;
+  } catch (const Preempted& e) {
+    std::cerr << "octbench: " << e.what() << "; exiting with " << kRequeueExitCode
+              << " (requeue me)\n";
+    return kRequeueExitCode;
   } catch (const InputError& e) {
     std::cerr << "octbench: error: " << e.what() << "\n";
     return 2;

@@ -1,21 +1,27 @@
 // `octbench run SUITE.toml` and `octbench report RUN_DIR`.
 #include <fmt/format.h>
-#include <fnmatch.h>
 
 #include <CLI/CLI.hpp>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include "octbench/atomic_file.h"
+#include "octbench/cell_cache.h"
 #include "octbench/cli.h"
+#include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/findings.h"
+#include "octbench/method.h"
+#include "octbench/preemption.h"
 #include "octbench/provenance.h"
 #include "octbench/reporter.h"
 #include "octbench/run_cell.h"
 #include "octbench/run_folder.h"
+#include "octbench/run_plan.h"
 #include "octbench/run_results.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
@@ -41,14 +47,15 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
     std::string suite, scale = "paper", out, cells, shard, reporter = "console";
+    std::string cache = default_cell_cache();
     std::vector<std::string> dataset_dirs;
-    bool resume = false;
+    bool resume = false, cells_only = false, gather = false, no_cache = false;
   };
   auto a = std::make_shared<Args>();
   sub.add_option("suite", a->suite, "suite .toml")->required();
   sub.add_option("--scale", a->scale, "paper | lite | smoke, or a scale the suite defines");
   sub.add_option("--out", a->out, "run folder (default results/<suite>/<timestamp>-<gitsha>)");
-  sub.add_option("--cells", a->cells, "run only cells whose name matches this glob");
+  sub.add_option("--cells", a->cells, "run only these cells: comma-separated cell names or globs");
   sub.add_option("--shard", a->shard, "I/N: run the I-th of N deterministic shares of the cells");
   sub.add_option("--reporter", a->reporter,
                  "table printed at the end (console, markdown, csv, latex, json)");
@@ -56,7 +63,22 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                  "NAME=DIR: the directory an import dataset reads (repeatable)");
   sub.add_flag("--resume", a->resume,
                "skip finished cells, resume unfinished ones from their checkpoints");
+  sub.add_option("--cache", a->cache,
+                 "cell cache shared across runs and suites (default $OCTBENCH_CELL_CACHE, else "
+                 "results/cache/cells; 'off': none; docs/cluster.md)");
+  sub.add_flag("--no-cache", a->no_cache, "neither reuse nor store cached cells");
+  sub.add_flag("--cells-only", a->cells_only,
+               "write only the cell folders, sharing the run folder with other processes "
+               "(each cell locked by one); what a SLURM array task runs");
+  sub.add_flag("--gather", a->gather,
+               "train nothing: collect the finished cells into run.json, tables and "
+               "report.html, naming every cell that is missing; what the merge job runs");
   return [a, &g] {
+    if (a->cells_only && a->gather)
+      throw InputError(
+          "--cells-only and --gather exclude each other (a task runs cells; the "
+          "merge job gathers them)");
+    if (!a->gather) install_preemption_handlers();
     const auto& rep = reporters().at(a->reporter);
     std::map<std::string, std::string> dirs;
     for (const auto& kv : a->dataset_dirs) {
@@ -73,16 +95,19 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                               shard_n < 1 || shard_i < 1 || shard_i > shard_n))
       throw InputError(fmt::format("--shard '{}' must be I/N with 1 <= I <= N", a->shard));
     for (size_t i = 0; i < s.cells.size(); ++i) {
-      if (!a->cells.empty() && fnmatch(a->cells.c_str(), s.cells[i].name.c_str(), 0) != 0) continue;
+      if (!cells_match(a->cells, s.cells[i].name)) continue;
       if (static_cast<int64_t>(i % static_cast<size_t>(shard_n)) != shard_i - 1) continue;
       cells.push_back(s.cells[i]);
     }
     if (cells.empty())
-      throw InputError(fmt::format("no cell of '{}' matches --cells '{}'", a->suite, a->cells));
+      throw InputError(
+          fmt::format("no cell of '{}' matches --cells '{}' (its cells: `octbench "
+                      "show {}`, or run without --cells)",
+                      a->suite, a->cells, a->suite));
     fs::path out = a->out;
     if (out.empty()) {
       const fs::path base = fs::path("results") / s.name;
-      if (a->resume && fs::is_directory(base)) {  // the newest run of this suite
+      if ((a->resume || a->gather) && fs::is_directory(base)) {  // the newest run of this suite
         std::vector<fs::path> runs;
         for (const auto& e : fs::directory_iterator(base))
           if (e.is_directory()) runs.push_back(e.path());
@@ -96,11 +121,24 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     for (const auto& c : s.cells)
       identity_cells.push_back({{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}});
     const RunFolder folder(
-        out.string(), {{"suite", s.name},
-                       {"scale", a->scale},
-                       {"suite_hash", fmt::format("{:016x}", stable_hash(identity_cells.dump()))}});
+        out.string(),
+        {{"suite", s.name},
+         {"scale", a->scale},
+         {"suite_hash", fmt::format("{:016x}", stable_hash(identity_cells.dump()))}},
+        a->cells_only || a->gather);
     fs::create_directories(out / "cells");
+    {
+      RunPlan plan;
+      plan.suite = s.name;
+      plan.suite_file = fs::absolute(a->suite).string();
+      plan.scale = a->scale;
+      plan.dataset_dirs = dirs;
+      for (const auto& c : s.cells) plan.cells.push_back(c.name);
+      write_run_plan(out.string(), plan);
+    }
     const std::string cache = (fs::path("results") / "cache").string();
+    const bool use_cache = !a->no_cache && !a->gather && a->cache != "off";
+    const CellCache cell_cache(a->cache);
     nlohmann::json run{{"schema_version", 1},
                        {"kind", "octbench.run"},
                        {"suite", s.name},
@@ -113,54 +151,126 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                        {"references", s.references},
                        {"claims", s.claims},
                        {"cells", nlohmann::json::array()}};
-    fmt::print("suite {} at scale {}: {} cells -> {}\n", s.name, a->scale, cells.size(),
-               out.string());
-    std::map<std::string, std::string> dataset_paths;
+    fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
+               out.string(), a->gather ? " (gathering)" : "");
+    std::map<std::string, std::string> dataset_paths, dataset_hashes;
     nlohmann::json reported;  // the aggregated run, with findings, as last written
-    int failed = 0;
+    int failed = 0, trained = 0, reused = 0;
     for (size_t i = 0; i < cells.size(); ++i) {
       const auto& c = cells[i];
+      if (preemption_requested())
+        throw Preempted(
+            fmt::format("stopped by signal {} before cell '{}'", preemption_signal(), c.name));
       const fs::path dir = join_inside(out / "cells", c.name, "cell name");
+      const std::string tag = fmt::format("[{}/{}] {}", i + 1, cells.size(), c.name);
       nlohmann::json rec{{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}};
       const auto t0 = std::chrono::steady_clock::now();
-      try {
-        if (a->resume && fs::exists(dir / "metrics.json") &&
-            load_json(dir / "metrics.json").value("status", "") == "ok") {
-          auto m = load_json(dir / "metrics.json");
-          rec["status"] = "ok";
+      auto take_metrics = [&](const nlohmann::json& m) {
+        rec["status"] = m["status"];
+        if (m["status"] == "ok") {
           rec["metrics"] = m["metrics"];
           rec["summary"] = m["summary"];
+        } else {
+          rec["error"] = m.value("error", "failed");
+        }
+      };
+      CellLock lock(dir.string());
+      try {
+        if (a->gather) {
+          const CellState st = cell_state(out.string(), c.name);
+          if (st.status == CellStatus::done) {
+            take_metrics(load_json(dir / "metrics.json"));
+          } else if (st.status == CellStatus::failed) {
+            rec["status"] = "failed";
+            rec["error"] = st.reason;
+          } else {
+            rec["status"] = "missing";
+            rec["error"] =
+                st.status == CellStatus::running
+                    ? fmt::format("still running ({}): gather again when it ends", st.task.dump())
+                    : fmt::format(
+                          "not run: no metrics.json in '{}' (`octbench submit "
+                          "--retry-failed {}` runs it)",
+                          dir.string(), out.string());
+          }
+          if (rec["status"] != "ok") ++failed;
+          run["cells"].push_back(rec);
+          continue;
+        }
+        if (!lock.try_lock()) {
+          fmt::print("{}: running in another process, left to it\n", tag);
+          continue;
+        }
+        if (a->resume && fs::exists(dir / "metrics.json") &&
+            load_json(dir / "metrics.json").value("status", "") == "ok") {
+          take_metrics(load_json(dir / "metrics.json"));
           rec["skipped"] = true;
-          fmt::print("[{}/{}] {}: finished earlier, kept\n", i + 1, cells.size(), c.name);
+          fmt::print("{}: finished earlier, kept\n", tag);
         } else {
           if (!dataset_paths.count(c.dataset))
             dataset_paths[c.dataset] = materialize_dataset(s.datasets.at(c.dataset), cache);
-          fmt::print("[{}/{}] {}\n", i + 1, cells.size(), c.name);
-          std::fflush(stdout);
-          CellRequest req(dataset_paths[c.dataset], dir.string());
-          req.method = c.method;
-          req.method_params = c.method_params;
-          req.train = c.train;
-          req.train.device = g.device;
-          req.resume = a->resume;
-          req.print_epochs = false;
-          const auto& lm = s.datasets.at(c.dataset).label_max;
-          if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
-          auto m = run_cell(req);
-          rec["status"] = m["status"];
-          if (m["status"] == "ok") {
-            rec["metrics"] = m["metrics"];
-            rec["summary"] = m["summary"];
-            fmt::print("    position MAE {:.2f} µm, orientation MAE {:.3f}°\n",
-                       m["metrics"]["position"]["mae"]["mean"].get<double>(),
-                       m["metrics"]["orientation"]["mae"]["mean"].get<double>());
+          std::optional<CellKey> key;
+          if (use_cache && c.train.time_budget_s <= 0) {  // a wall-clock budget is not repeatable
+            if (!dataset_hashes.count(c.dataset))
+              dataset_hashes[c.dataset] =
+                  dataset_content_hash(*Dataset::open(dataset_paths[c.dataset]));
+            TrainOptions t = c.train;
+            t.device = g.device;
+            key = cell_cache_key(make_method(c.method, c.method_params)->config(),
+                                 dataset_hashes[c.dataset], s.datasets.at(c.dataset).label_max,
+                                 t.to_json(), at::get_num_threads());
+          }
+          if (key && cell_cache.find(key->hex)) {
+            cell_cache.restore(key->hex, dir.string());
+            take_metrics(load_json(dir / "metrics.json"));
+            rec["cached_from"] = fs::absolute(*cell_cache.find(key->hex)).string();
+            ++reused;
+            fmt::print("{}: in the cell cache, not trained ({})\n", tag,
+                       rec["cached_from"].get<std::string>());
           } else {
-            rec["error"] = m["error"];
+            fmt::print("{}\n", tag);
+            std::fflush(stdout);
+            std::error_code ec;
+            fs::remove(dir / "failed.json", ec);
+            write_text_atomic((dir / "task.json").string(), current_task().dump(2) + "\n");
+            // For trying a cluster setup's failure path (docs/cluster.md).
+            if (const char* f = std::getenv("OCTBENCH_INJECT_FAILURE");
+                f && *f && cells_match(f, c.name))
+              throw Error(fmt::format(
+                  "injected failure (OCTBENCH_INJECT_FAILURE={}): the cell was not run", f));
+            CellRequest req(dataset_paths[c.dataset], dir.string());
+            req.method = c.method;
+            req.method_params = c.method_params;
+            req.train = c.train;
+            req.train.device = g.device;
+            req.resume = a->resume;
+            req.print_epochs = false;
+            const auto& lm = s.datasets.at(c.dataset).label_max;
+            if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
+            auto m = run_cell(req);
+            take_metrics(m);
+            ++trained;
+            if (m["status"] == "ok") {
+              fmt::print("    position MAE {:.2f} µm, orientation MAE {:.3f}°\n",
+                         m["metrics"]["position"]["mae"]["mean"].get<double>(),
+                         m["metrics"]["orientation"]["mae"]["mean"].get<double>());
+              if (key) cell_cache.store(*key, dir.string(), s.name, c.name);
+            }
           }
         }
+      } catch (const Preempted&) {
+        throw;  // the checkpoint is written; the cell resumes when the task runs again
       } catch (const std::exception& e) {  // one cell's failure never loses the others
         rec["status"] = "failed";
         rec["error"] = e.what();
+        try {
+          write_text_atomic((dir / "failed.json").string(), nlohmann::json{{"error", e.what()},
+                                                                           {"task", current_task()},
+                                                                           {"time", iso_time_now()}}
+                                                                    .dump(2) +
+                                                                "\n");
+        } catch (const std::exception&) {
+        }
       }
       if (rec["status"] != "ok") {
         ++failed;
@@ -168,18 +278,24 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       rec["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       run["cells"].push_back(rec);
-      reported =
-          write_run_reports(out.string(), run);  // after every cell: a crash keeps what is done
+      // after every cell: a crash keeps what is done (the tasks of an array leave it to --gather)
+      if (!a->cells_only) reported = write_run_reports(out.string(), run);
     }
-    if (cells.empty()) reported = write_run_reports(out.string(), run);
-    run = reported;
+    if (a->cells_only) {
+      fmt::print(
+          "\n{} cells: {} trained, {} from the cell cache, {} failed; run.json is written "
+          "by `octbench run {} --gather --out {}`\n",
+          cells.size(), trained, reused, failed, a->suite, out.string());
+      return failed ? 1 : 0;
+    }
+    run = a->gather || reported.is_null() ? write_run_reports(out.string(), run) : reported;
     std::ostringstream table;
     rep.create()->report(run, table);
     std::cout << "\n" << table.str();
     if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
       fmt::print("\nfindings: {}\n", findings_summary_line(run["findings"]["summary"]));
-    fmt::print("\nwrote {} ({} cells, {} failed)\n", (out / "run.json").string(), cells.size(),
-               failed);
+    fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
+               failed, reused ? fmt::format(", {} from the cell cache", reused) : std::string());
     return failed ? 1 : 0;
   };
 }

@@ -12,6 +12,7 @@
 #include "octbench/evaluation.h"
 #include "octbench/method.h"
 #include "octbench/plot.h"
+#include "octbench/preemption.h"
 #include "octbench/provenance.h"
 #include "octbench/representation.h"
 #include "octbench/run_cell.h"
@@ -100,6 +101,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
                  "per-component maxima for the normalised MSE (default: max |label|)");
   sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
   return [a, &g] {
+    install_preemption_handlers();  // SIGTERM / SIGUSR1: checkpoint, exit 75, --resume goes on
     std::map<std::string, ParamValue> mp;
     if (a->method == "cnn") {
       auto join = [](const std::vector<std::string>& v) {

@@ -2,6 +2,7 @@
 # header: scripts/check-layering.sh fails the build if it does.
 target_sources(octbench_core PRIVATE
   atomic_file.cpp
+  cell_cache.cpp
   cli.cpp
   conformance.cpp
   dataset.cpp
@@ -21,6 +22,7 @@ target_sources(octbench_core PRIVATE
   plot.cpp
   plugin_loader.cpp
   png.cpp
+  preemption.cpp
   pose.cpp
   progress.cpp
   provenance.cpp
@@ -28,6 +30,7 @@ target_sources(octbench_core PRIVATE
   representation_ops.cpp
   run_cell.cpp
   run_folder.cpp
+  run_plan.cpp
   run_results.cpp
   safe_path.cpp
   source_table.cpp

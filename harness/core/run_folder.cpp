@@ -17,25 +17,29 @@ namespace fs = std::filesystem;
 
 namespace octb {
 
-RunFolder::RunFolder(const std::string& dir, const nlohmann::json& identity) : dir_(dir) {
+RunFolder::RunFolder(const std::string& dir, const nlohmann::json& identity, bool shared)
+    : dir_(dir) {
   fs::create_directories(dir);
   const std::string lock = (fs::path(dir) / ".lock").string();
   fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0)
     throw InputError(
         fmt::format("run folder '{}': cannot open '{}': {}", dir, lock, std::strerror(errno)));
-  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+  if (::flock(fd_, (shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
     char pid[32] = {0};
     (void)!::pread(fd_, pid, sizeof pid - 1, 0);
     ::close(fd_);
     fd_ = -1;
     throw InputError(fmt::format(
-        "run folder '{}' is in use by another octbench process (pid {}): wait for it, or "
+        "run folder '{}' is in use by another octbench process ({}): wait for it, or "
         "choose another --out",
-        dir, std::string(pid).substr(0, std::string(pid).find('\n'))));
+        dir,
+        shared ? std::string("a single-process run")
+               : fmt::format("pid {}, or the tasks of a SLURM array: `octbench status {}`",
+                             std::string(pid).substr(0, std::string(pid).find('\n')), dir)));
   }
   const std::string pid = fmt::format("{}\n", getpid());
-  if (::ftruncate(fd_, 0) == 0) (void)!::pwrite(fd_, pid.data(), pid.size(), 0);
+  if (!shared && ::ftruncate(fd_, 0) == 0) (void)!::pwrite(fd_, pid.data(), pid.size(), 0);
 
   const fs::path owner = fs::path(dir) / "owner.json";
   auto describe = [](const nlohmann::json& j) {
@@ -79,6 +83,37 @@ RunFolder::RunFolder(const std::string& dir, const nlohmann::json& identity) : d
 
 RunFolder::~RunFolder() {
   if (fd_ >= 0) ::close(fd_);  // releases the flock
+}
+
+CellLock::CellLock(const std::string& cell_dir) : dir_(cell_dir) {}
+
+CellLock::~CellLock() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+bool CellLock::try_lock() {
+  if (fd_ >= 0) return true;
+  fs::create_directories(dir_);
+  const std::string lock = (fs::path(dir_) / ".lock").string();
+  fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0)
+    throw InputError(
+        fmt::format("cell folder '{}': cannot open '{}': {}", dir_, lock, std::strerror(errno)));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd_);
+    fd_ = -1;
+    return false;
+  }
+  return true;
+}
+
+bool CellLock::held_elsewhere(const std::string& cell_dir) {
+  const std::string lock = (fs::path(cell_dir) / ".lock").string();
+  const int fd = ::open(lock.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0;
+  ::close(fd);
+  return held;
 }
 
 }  // namespace octb

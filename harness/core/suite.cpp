@@ -1,8 +1,13 @@
 #include "octbench/suite.h"
 
+#include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/file.h>
 #include <toml++/toml.h>
+#include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <optional>
 #include <set>
@@ -769,6 +774,21 @@ std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_
       join_inside(cache_dir, fmt::format("{}-{:012x}.h5", d.name, h & 0xFFFFFFFFFFFFull),
                   "dataset key")
           .string();
+  if (fs::exists(path)) return path;
+  // The tasks of a SLURM array may want the same dataset at once: one writes
+  // it, the others wait for it.
+  const std::string lock = path + ".lock";
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0)
+    throw InputError(
+        fmt::format("dataset cache: cannot open '{}': {}", lock, std::strerror(errno)));
+  struct Unlock {
+    int fd;
+    ~Unlock() { ::close(fd); }
+  } unlock{fd};
+  if (::flock(fd, LOCK_EX) != 0)
+    throw InputError(
+        fmt::format("dataset cache: cannot lock '{}': {}", lock, std::strerror(errno)));
   if (fs::exists(path)) return path;
   src.write(d.name, d.settings, path);
   return path;

@@ -16,6 +16,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
 #include "octbench/memory.h"
+#include "octbench/preemption.h"
 
 namespace octb {
 
@@ -219,6 +220,9 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   sch.lr = o.lr;
   State best = copy_state(net), ema = o.ema ? copy_state(net) : State{};
   TrainResult result;
+  // A checkpoint written inside an epoch (preemption): where the epoch stopped.
+  nlohmann::json in_epoch;
+  std::string rng_at_epoch_start;
 
   if (resume && std::filesystem::exists(ckpt)) {
     torch::serialize::InputArchive a;
@@ -248,12 +252,16 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     std::istringstream(meta.at("rng").get<std::string>()) >> rng;
     for (auto& g : opt.param_groups())
       static_cast<torch::optim::AdamOptions&>(g.options()).lr(sch.lr);
+    if (meta.contains("in_epoch")) in_epoch = meta["in_epoch"];
     result.resumed = true;
     if (on_epoch)
       for (const auto& r : sch.curve) on_epoch(r);
   }
 
-  auto save = [&] {
+  // partial: null at the end of an epoch; inside one, where it stopped (the
+  // RNG is then the one the epoch's shuffle started from, so that resuming
+  // reshuffles the same order and goes on from the next batch).
+  auto save = [&](const nlohmann::json& partial = nullptr) {
     torch::serialize::OutputArchive a, ma, oa;
     net.save(ma);
     opt.save(oa);
@@ -266,7 +274,8 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     nlohmann::json meta{{"config_hash", config_hash},
                         {"network", network_index},
                         {"schedule", sch.to_json()},
-                        {"rng", rs.str()}};
+                        {"rng", partial.is_null() ? rs.str() : rng_at_epoch_start}};
+    if (!partial.is_null()) meta["in_epoch"] = partial;
     a.write("meta", string_tensor(meta.dump()));
     std::ostringstream bytes;  // serialised in memory: LibTorch's file writer throws from its
                                // destructor on a full disk
@@ -303,10 +312,23 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     net.train();
     std::iota(order.begin(), order.end(),
               0);  // the epoch's order depends on the RNG state alone (resumable)
+    {
+      std::ostringstream rs;
+      rs << rng;
+      rng_at_epoch_start = rs.str();
+    }
     std::shuffle(order.begin(), order.end(), rng);
-    double loss_sum = 0;
-    int64_t seen = 0;
-    for (int64_t i = 0; i < n; i += o.batch) {
+    double loss_sum = 0,
+           seconds_earlier = 0;  // seconds_earlier: of this epoch, before a preemption
+    int64_t seen = 0, first = 0;
+    if (!in_epoch.is_null()) {  // resuming inside this epoch
+      first = in_epoch.at("next").get<int64_t>();
+      loss_sum = in_epoch.at("loss_sum").get<double>();
+      seen = in_epoch.at("seen").get<int64_t>();
+      seconds_earlier = in_epoch.value("seconds", 0.0);
+      in_epoch = nullptr;
+    }
+    for (int64_t i = first; i < n; i += o.batch) {
       const int64_t m = std::min(o.batch, n - i);
       if (m < 2 && n >= 2) break;  // BatchNorm needs two samples; the rest is reshuffled next epoch
       auto idx = torch::from_blob(order.data() + i, {m}, torch::kInt64);
@@ -332,6 +354,17 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
       loss_sum += l * static_cast<double>(m);
       seen += m;
       const auto now = std::chrono::steady_clock::now();
+      if (preemption_requested()) {
+        if (status_shown) fmt::print("\r\033[K");
+        save({{"next", i + m},
+              {"loss_sum", loss_sum},
+              {"seen", seen},
+              {"seconds", seconds_earlier + std::chrono::duration<double>(now - t0).count()}});
+        throw Preempted(fmt::format(
+            "stopped by signal {} in epoch {} of network {} after batch {}; checkpoint '{}' "
+            "resumes here",
+            preemption_signal(), sch.epoch + 1, network_index, i / o.batch + 1, ckpt));
+      }
       if (std::chrono::duration<double>(now - last_progress).count() >= progress_every_s) {
         last_progress = now;
         const double el = std::chrono::duration<double>(now - t0).count(),
@@ -384,6 +417,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     if (o.ema) load_state(net, live);
     ++sch.epoch;
     const double secs =
+        seconds_earlier +
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     sch.seconds += secs;
     EpochRecord rec{network_index, sch.epoch, loss_sum / std::max<int64_t>(1, seen),

@@ -65,6 +65,8 @@ class Dataset {
   const std::vector<int64_t>& split(const std::string& name) const;
   /// [N, K] presence of object types (empty matrix when not an occlusion set)
   const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& objects() const { return objects_; }
+  /// Per-volume CRC-32 of the stored bytes (/volume_crc32), checked on every read.
+  const std::vector<uint32_t>& volume_crc32() const { return crc_; }
 
  private:
   Dataset() = default;

@@ -1,0 +1,135 @@
+#include "octbench/run_plan.h"
+
+#include <fmt/format.h>
+#include <fnmatch.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "octbench/atomic_file.h"
+#include "octbench/error.h"
+#include "octbench/provenance.h"
+#include "octbench/run_folder.h"
+#include "octbench/safe_path.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+nlohmann::json read_json_or_null(const fs::path& p) {
+  std::ifstream f(p);
+  if (!f) return nullptr;
+  auto j = nlohmann::json::parse(f, nullptr, false);
+  return j.is_discarded() ? nlohmann::json() : j;
+}
+
+}  // namespace
+
+nlohmann::json RunPlan::to_json() const {
+  return {{"schema_version", 1}, {"kind", "octbench.plan"},
+          {"suite", suite},      {"suite_file", suite_file},
+          {"scale", scale},      {"dataset_dirs", dataset_dirs},
+          {"cells", cells}};
+}
+
+void write_run_plan(const std::string& dir, const RunPlan& plan) {
+  const fs::path p = fs::path(dir) / "plan.json";
+  const auto j = plan.to_json();
+  if (read_json_or_null(p) == j) return;
+  write_text_atomic(p.string(), j.dump(2) + "\n");
+}
+
+RunPlan read_run_plan(const std::string& dir) {
+  const fs::path p = fs::path(dir) / "plan.json";
+  if (!fs::exists(p))
+    throw InputError(fmt::format(
+        "'{}' is missing: '{}' is not a run folder written by `octbench run` or `octbench "
+        "submit` (give the folder that holds run.json or slurm/)",
+        p.string(), dir));
+  const auto j = read_json_or_null(p);
+  RunPlan r;
+  try {
+    if (!j.is_object() || j.value("kind", "") != "octbench.plan") throw std::runtime_error("kind");
+    r.suite = j.at("suite").get<std::string>();
+    r.suite_file = j.at("suite_file").get<std::string>();
+    r.scale = j.at("scale").get<std::string>();
+    r.dataset_dirs = j.at("dataset_dirs").get<std::map<std::string, std::string>>();
+    r.cells = j.at("cells").get<std::vector<std::string>>();
+  } catch (const std::exception&) {
+    throw InputError(
+        fmt::format("'{}' is damaged (not an octbench plan): run the suite again into a new --out",
+                    p.string()));
+  }
+  return r;
+}
+
+const char* to_string(CellStatus s) {
+  switch (s) {
+    case CellStatus::done:
+      return "done";
+    case CellStatus::failed:
+      return "failed";
+    case CellStatus::running:
+      return "running";
+    case CellStatus::pending:
+      return "pending";
+  }
+  return "?";
+}
+
+CellState cell_state(const std::string& run_dir, const std::string& cell) {
+  CellState s;
+  s.name = cell;
+  const fs::path d = join_inside(fs::path(run_dir) / "cells", cell, "cell name");
+  std::error_code ec;
+  s.checkpointed = fs::exists(d / "checkpoint-0.pt", ec);
+  s.cached = fs::exists(d / "cached.json", ec);
+  if (auto t = read_json_or_null(d / "task.json"); t.is_object()) s.task = t;
+  const auto m = read_json_or_null(d / "metrics.json");
+  if (m.is_object() && m.value("status", "") == "ok") {
+    s.status = CellStatus::done;
+    return s;
+  }
+  if (CellLock::held_elsewhere(d.string())) {
+    s.status = CellStatus::running;
+    return s;
+  }
+  if (m.is_object() && m.value("status", "") == "failed") {
+    s.status = CellStatus::failed;
+    s.reason = m.value("error", "failed");
+    return s;
+  }
+  if (auto f = read_json_or_null(d / "failed.json"); f.is_object()) {
+    s.status = CellStatus::failed;
+    s.reason = f.value("error", "failed");
+    if (f.contains("task")) s.task = f["task"];
+  }
+  return s;
+}
+
+bool cells_match(const std::string& patterns, const std::string& name) {
+  if (patterns.empty()) return true;
+  size_t at = 0;
+  while (at <= patterns.size()) {
+    const size_t comma = std::min(patterns.find(',', at), patterns.size());
+    const std::string p = patterns.substr(at, comma - at);
+    if (!p.empty() && fnmatch(p.c_str(), name.c_str(), 0) == 0) return true;
+    at = comma + 1;
+  }
+  return false;
+}
+
+nlohmann::json current_task() {
+  char host[256] = {0};
+  gethostname(host, sizeof host - 1);
+  nlohmann::json t{{"host", host}, {"pid", getpid()}, {"started", iso_time_now()}};
+  for (const char* k :
+       {"SLURM_JOB_ID", "SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID", "SLURM_RESTART_COUNT"})
+    if (const char* v = std::getenv(k)) t[k] = v;
+  return t;
+}
+
+}  // namespace octb

@@ -1,0 +1,53 @@
+// A run folder's plan and the state of its cells (docs/cluster.md).
+//
+// DIR/plan.json, written when a run or a submission first uses the folder,
+// names the suite file, the scale, the dataset directories and every cell of
+// the suite, so that `octbench status` and `submit --retry-failed` know the
+// cells that have not started. A cell's state is read from its folder alone:
+//   done     metrics.json with status "ok"
+//   failed   metrics.json with status "failed", or failed.json (the error of a
+//            task that threw)
+//   running  another process holds CELL/.lock
+//   pending  none of these (checkpointed: a checkpoint is there to resume from)
+#pragma once
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace octb {
+
+struct RunPlan {
+  std::string suite, suite_file, scale;
+  std::map<std::string, std::string> dataset_dirs;
+  std::vector<std::string> cells;
+  nlohmann::json to_json() const;
+};
+
+/// Writes DIR/plan.json (atomically) unless it holds the same plan.
+void write_run_plan(const std::string& dir, const RunPlan& plan);
+/// InputError naming the file when it is missing or damaged.
+RunPlan read_run_plan(const std::string& dir);
+
+enum class CellStatus { done, failed, running, pending };
+const char* to_string(CellStatus s);
+
+struct CellState {
+  std::string name;
+  CellStatus status = CellStatus::pending;
+  std::string reason;  // failed: the error
+  bool checkpointed = false;
+  bool cached = false;  // restored from the cell cache
+  nlohmann::json task;  // task.json: host, pid, SLURM job ids, started
+};
+CellState cell_state(const std::string& run_dir, const std::string& cell);
+
+/// Whether `name` is one of the cells a --cells value names: comma-separated
+/// cell names or globs (fnmatch); an empty value names every cell.
+bool cells_match(const std::string& patterns, const std::string& name);
+
+/// task.json: who runs the cell now (host, pid, SLURM_JOB_ID,
+/// SLURM_ARRAY_JOB_ID, SLURM_ARRAY_TASK_ID, start time).
+nlohmann::json current_task();
+
+}  // namespace octb
