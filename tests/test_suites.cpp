@@ -319,7 +319,7 @@ TEST_CASE("shards merged equal a single run", "[suites]") {
   CHECK(a == m);
 }
 
-TEST_CASE("the real needle suite runs at smoke scale with its literature reference row",
+TEST_CASE("the real needle suite runs at smoke scale with its published results table",
           "[suites][real]") {
   const std::string src = octb_test::shared_dir() + "/data/oct-needle-laves2020/volumes";
   if (!fs::is_directory(src)) {
@@ -340,8 +340,10 @@ TEST_CASE("the real needle suite runs at smoke scale with its literature referen
     REQUIRE(c["metrics"]["label_max"] == nlohmann::json({1, 1, 0.6, 6, 6, 8}));
   }
   const std::string table = octb_test::read_file(d / "run" / "table.txt");
-  CHECK_THAT(table, Catch::Contains("(literature)"));
-  CHECK_THAT(table, Catch::Contains("0.00212"));
+  CHECK_THAT(table, Catch::Contains("published results to compare with"));
+  CHECK_THAT(table, Catch::Contains("0.002120") && Catch::Contains("0.001341"));  // six rows
+  CHECK_THAT(table,
+             Catch::Contains("Laves et al., 2D DenseNet-201 (pretrained), results_levi/oct"));
   CHECK_THAT(table, Catch::Contains("Needle tip, 6D pose: 3D CNNs vs feature registration"));
   // the import was cached under the working directory and is reused
   auto again = octb_test::run(

@@ -3,9 +3,11 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "octbench/atomic_file.h"
@@ -17,11 +19,10 @@
 namespace octb {
 namespace {
 
-double t95(int64_t dof) {  // two-sided 95 % Student t quantile
-  static const double t[] = {0,     12.706, 4.303, 3.182, 2.776, 2.571, 2.447,
-                             2.365, 2.306,  2.262, 2.228, 2.201, 2.179, 2.160,
-                             2.145, 2.131,  2.120, 2.110, 2.101, 2.093, 2.086};
-  return dof <= 0 ? 0 : dof <= 20 ? t[dof] : 1.96;
+double t95(int64_t dof) {  // two-sided 95 % Student t quantile, as paired_stats uses
+  return dof <= 0 ? 0
+                  : boost::math::quantile(boost::math::complement(
+                        boost::math::students_t(static_cast<double>(dof)), 0.025));
 }
 
 nlohmann::json stats(const std::vector<double>& v) {
@@ -188,23 +189,6 @@ ResultTable result_table(const nlohmann::json& run) {
     b[pos_mae] = g.at("best").get<bool>();
     t.bold.push_back(b);
   }
-  for (const auto& ref : run.value("references", nlohmann::json::array())) {
-    std::vector<std::string> r(t.header.size(), "");
-    r[0] = ref.value("dataset", std::string());
-    r[1] = ref.value("label", std::string("reference")) + " (literature)";
-    r[2] = ref.value("representation", std::string());
-    r[3] = ref.value("split", std::string());
-    if (ref.contains("position_mae_um"))
-      r[pos_mae] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
-    if (ref.contains("orientation_mae_deg"))
-      r[pos_mae + 3] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
-    if (ref.contains("nmse")) r[pos_mae + 6] = fmt::format("{:.5f}", ref["nmse"].get<double>());
-    t.rows.push_back(r);
-    t.bold.emplace_back(r.size(), false);
-    t.notes.push_back(fmt::format("{} (literature): {}",
-                                  ref.value("label", std::string("reference")),
-                                  ref.value("source", std::string("not measured by this run"))));
-  }
   t.notes.push_back(
       "bold: best position MAE per dataset; ± is the std over test samples (one seed) or across "
       "seeds with [95 % CI]");
@@ -214,6 +198,41 @@ ResultTable result_table(const nlohmann::json& run) {
         "training mean and counted in every metric");
   return t;
 }
+
+namespace {
+
+// The suite's [[references]]: published results, in a table of their own
+// (their labels are long, and they have no architecture or seeds).
+std::optional<ResultTable> references_table(const nlohmann::json& run) {
+  const auto refs = run.value("references", nlohmann::json::array());
+  if (refs.empty()) return std::nullopt;
+  ResultTable t;
+  t.title = fmt::format("{}: published results to compare with (not measured by this run)",
+                        run.value("suite", std::string("run")));
+  t.header = {"reference",       "dataset", "representation", "split", "pos. MAE (µm)",
+              "orient. MAE (°)", "nMSE"};
+  for (const auto& ref : refs) {
+    std::vector<std::string> r{ref.value("label", std::string("reference")),
+                               ref.value("dataset", std::string()),
+                               ref.value("representation", std::string()),
+                               ref.value("split", std::string()),
+                               "",
+                               "",
+                               ""};
+    if (ref.contains("position_mae_um"))
+      r[4] = fmt::format("{:.2f}", ref["position_mae_um"].get<double>());
+    if (ref.contains("orientation_mae_deg"))
+      r[5] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
+    if (ref.contains("nmse")) r[6] = fmt::format("{:.6f}", ref["nmse"].get<double>());
+    t.rows.push_back(r);
+    t.bold.emplace_back(r.size(), false);
+    t.notes.push_back(fmt::format("{}: {}", ref.value("label", std::string("reference")),
+                                  ref.value("source", std::string("source not given"))));
+  }
+  return t;
+}
+
+}  // namespace
 
 std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
   std::vector<ResultTable> out;
@@ -337,6 +356,7 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
 
 std::vector<ResultTable> all_tables(const nlohmann::json& run) {
   std::vector<ResultTable> t{result_table(run)};
+  if (auto r = references_table(run)) t.push_back(std::move(*r));
   for (auto& x : layout_tables(run)) t.push_back(std::move(x));
   if (run.contains("findings") &&
       !run["findings"].value("findings", nlohmann::json::array()).empty())

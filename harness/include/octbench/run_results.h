@@ -34,8 +34,8 @@ struct ResultTable {
   std::vector<BarPanel> figure;
 };
 
-/// One row per configuration: every group of the run, plus the suite's
-/// literature reference rows. The best position MAE per dataset is bold.
+/// One row per configuration: every group of the run. The best position MAE
+/// per dataset is bold.
 ResultTable result_table(const nlohmann::json& run);
 
 /// The suite's [[tables]] in the paper's layouts (docs/suites.md): metric rows
@@ -43,7 +43,8 @@ ResultTable result_table(const nlohmann::json& run);
 /// optional row groups; the best entry of each row is bold.
 std::vector<ResultTable> layout_tables(const nlohmann::json& run);
 
-/// result_table(), layout_tables(), then the findings table when the run has
+/// result_table(), the suite's [[references]] (published results) in a table
+/// of their own, layout_tables(), then the findings table when the run has
 /// claims (octbench/findings.h).
 std::vector<ResultTable> all_tables(const nlohmann::json& run);
 
