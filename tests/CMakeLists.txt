@@ -54,7 +54,17 @@ foreach(kind NO_ENTRY API COLLISION)
   add_dependencies(octbench_tests octb_bad_${lower})
 endforeach()
 
-catch_discover_tests(octbench_tests TEST_SPEC "~[example]" PROPERTIES TIMEOUT 900)
+# [heavy]: tests that train with every core (--threads 0 or 2); ctest gives each
+# the whole machine (PROCESSORS), so `ctest -j 2` does not put two of them, or
+# one and another test, on 2 cores at once.
+catch_discover_tests(octbench_tests TEST_SPEC "~[example]~[heavy]" PROPERTIES TIMEOUT 900)
+include(ProcessorCount)
+ProcessorCount(OCTB_NPROC)
+if(OCTB_NPROC LESS 1)
+  set(OCTB_NPROC 2)
+endif()
+catch_discover_tests(octbench_tests TEST_SPEC "[heavy]~[example]" TEST_SUFFIX " (heavy)"
+  PROPERTIES TIMEOUT 900 PROCESSORS ${OCTB_NPROC})
 
 # The out-of-tree example plugin, built the way a user builds it: its own
 # CMake project against this build tree's exported package.

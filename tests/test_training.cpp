@@ -29,7 +29,7 @@ static nlohmann::json metrics_of(const fs::path& dir) {
 }
 
 TEST_CASE("the default thread count (--threads 0) is every core the machine reports",
-          "[training]") {
+          "[training][heavy]") {
   auto data = octb_test::small_dataset("learn", 160, "128,16,16");
   for (const char* t : {"", "--threads 1 "}) {
     auto d = octb_test::scratch_dir(std::string("train-threads") + (*t ? "-1" : "-default"));
@@ -43,7 +43,7 @@ TEST_CASE("the default thread count (--threads 0) is every core the machine repo
 }
 
 TEST_CASE("a small training run learns: test MAE well below predicting the training mean",
-          "[training]") {
+          "[training][heavy]") {
   auto data = octb_test::small_dataset("learn", 160, "128,16,16");
   auto d = octb_test::scratch_dir("train-learns");
   auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
@@ -186,7 +186,7 @@ TEST_CASE(
   CHECK(metrics_of(full)["metrics"].dump() == metrics_of(stopped)["metrics"].dump());
 }
 
-TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training]") {
+TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training][heavy]") {
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("train-bf16");
   auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +

@@ -2,6 +2,8 @@
 // the registered commands (octbench/cli.h). Each command lives in its own file
 // here, named after it; plugins may add more.
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
 #include <cstdlib>
 #include <iostream>
 
@@ -78,4 +80,38 @@ int run_cli(int argc, char** argv) {
 
 }  // namespace octb
 
-int main(int argc, char** argv) { return octb::run_cli(argc, argv); }
+namespace {
+
+// Commands that keep the cores busy for long. On a shared machine their
+// OpenMP threads should sleep when idle instead of spinning (libgomp spins
+// about 300,000 times first): two training runs on 2 cores took 3.6-4.8x the
+// time of one with spinning, 1.8-2.0x with OMP_WAIT_POLICY=PASSIVE (README,
+// "Sharing the machine"). libgomp reads the policy once, when it is loaded,
+// so the process starts itself again with it set. A policy the user set is
+// kept; `bench` keeps libgomp's default (it times against PyTorch's).
+bool wants_passive_wait(int argc, char** argv) {
+  if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return false;
+  static const char* heavy[] = {"run", "train", "evaluate", "import", "simulate", "saliency",
+                                "track"};
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a.empty() || a[0] == '-') {
+      if ((a == "--threads" || a == "--device" || a == "--plugin") && i + 1 < argc) ++i;
+      continue;
+    }
+    for (const char* h : heavy)
+      if (a == h) return true;
+    return false;  // the first word that is not an option is the command
+  }
+  return false;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (wants_passive_wait(argc, argv)) {
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    execv("/proc/self/exe", argv);  // returns only on failure: go on as we are
+  }
+  return octb::run_cli(argc, argv);
+}
