@@ -1,9 +1,9 @@
 // The octbench command line: global options, plugin loading, and dispatch to
 // the registered commands (octbench/cli.h). Each command lives in its own file
 // here, named after it; plugins may add more.
-#include <CLI/CLI.hpp>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <iostream>
 
@@ -91,8 +91,8 @@ namespace {
 // kept; `bench` keeps libgomp's default (it times against PyTorch's).
 bool wants_passive_wait(int argc, char** argv) {
   if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return false;
-  static const char* heavy[] = {"run", "train", "evaluate", "import", "simulate", "saliency",
-                                "track"};
+  static const char* heavy[] = {"run",      "train",    "evaluate", "import",
+                                "simulate", "saliency", "track"};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a.empty() || a[0] == '-') {
