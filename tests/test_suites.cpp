@@ -204,6 +204,36 @@ TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains
              Catch::Contains("0 cells"));
 }
 
+TEST_CASE("submit --dry-run prints the array and merge scripts and writes nothing",
+          "[suites][slurm]") {
+  auto d = octb_test::scratch_dir("submit-dry");
+  auto p = write_suite(d, two_cell_suite("dry", 1, 4, "\"md\", \"vol\""));
+  const fs::path out = d / "run";
+  auto r =
+      octbench("--threads 1 submit " + p.string() + " --slurm --scale smoke --out " + out.string() +
+               " --partition gpu --gres gpu:1 --time 4:00:00 --cpus-per-task 3 --mem 8G "
+               "--array-parallelism 1 --sbatch-arg=--account=lab --cells-per-task 2 --dry-run");
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  for (const char* want :
+       {"#SBATCH --partition=gpu", "#SBATCH --gres=gpu:1", "#SBATCH --time=4:00:00",
+        "#SBATCH --cpus-per-task=3", "#SBATCH --mem=8G", "#SBATCH --account=lab",
+        "#SBATCH --requeue", "#SBATCH --signal=B:USR1@120", "--resume --cells-only",
+        "scontrol requeue", "--gather", "--array=0-0%1",
+        "b-inception-md-3d-s1,b-inception-vol-3d-s1", "--dependency=afterany:<array job id>"})
+    CHECK_THAT(r.output, Catch::Contains(want));
+  CHECK_FALSE(fs::exists(out));  // nothing written
+
+  auto no_flag = octbench("submit " + p.string() + " --out " + out.string());
+  CHECK(no_flag.rc == 2);
+  CHECK_THAT(no_flag.output, Catch::Contains("submit needs --slurm"));
+  auto no_plan = octbench("submit --retry-failed " + d.string());
+  CHECK(no_plan.rc == 2);
+  CHECK_THAT(no_plan.output, Catch::Contains("plan.json' is missing"));
+  auto st = octbench("status " + d.string());
+  CHECK(st.rc == 2);
+}
+
 TEST_CASE("a suite killed mid-cell resumes to the same numbers as an uninterrupted run",
           "[suites]") {
   auto d = octb_test::scratch_dir("suite-kill");

@@ -112,7 +112,7 @@ struct Submission {
 
 int submit(const Submission& s, const std::string& label) {
   const fs::path slurm = s.dir / "slurm", logs = slurm / "logs";
-  fs::create_directories(logs);
+  if (!s.dry_run) fs::create_directories(logs);
   int n = 0;
   while (fs::exists(slurm / fmt::format("tasks-{}.txt", n))) ++n;
   const fs::path tasks_file = slurm / fmt::format("tasks-{}.txt", n);
