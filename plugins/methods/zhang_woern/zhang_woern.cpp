@@ -199,14 +199,8 @@ class ZhangWoern : public Method {
                 {"hexapod_to_oct", iso_json(x_)},
                 {"reference", model_ ? "model of marker " + marker_ : std::string("scan")}};
     if (model_) summary_["reference_model_fit"] = ref_fit_;
-    if (ctx.on_epoch) {
-      EpochRecord e;
-      e.epoch = 1;
-      e.train_loss = pos_mae;
-      e.val_loss = pos_mae;
-      e.seconds = secs;
-      ctx.on_epoch(e);
-    }
+    // No on_epoch: a registration has no training curve (a one-point chart
+    // said nothing); the calibration error is in the summary above.
   }
 
   Eigen::MatrixXd predict(const Dataset& d, const std::vector<int64_t>& idx) override {
