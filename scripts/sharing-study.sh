@@ -37,4 +37,22 @@ for policy in ${POLICIES:-spin octbench}; do
   wait $p1; ta=$(date +%s.%N); wait $p2; tb=$(date +%s.%N)
   echo "wait policy $policy, --threads $threads: two at once $(secs "$t0" "$ta") s and $(secs "$t0" "$tb") s"
 done
+# An import beside a training run (the needle data of ../shared, when there).
+needle=../shared/data/oct-needle-laves2020/volumes
+if [ -d "$needle" ] && [ -z "${NO_IMPORT:-}" ]; then
+  for policy in ${POLICIES:-spin octbench}; do
+    unset OMP_WAIT_POLICY GOMP_SPINCOUNT
+    case $policy in
+      spin) export GOMP_SPINCOUNT=300000 ;;
+      PASSIVE) export OMP_WAIT_POLICY=PASSIVE ;;
+      GOMP_SPINCOUNT=*) export GOMP_SPINCOUNT=${policy#GOMP_SPINCOUNT=} ;;
+    esac
+    "$build/octbench" --threads "$threads" import npz "$needle" --limit 2500 --size 64x64x64 \
+      --out "$w/needle-$policy.h5" >/dev/null 2>&1 & pi=$!
+    sleep 2
+    t0=$(date +%s.%N); train "$w/beside-import-$policy"; t1=$(date +%s.%N)
+    kill $pi 2>/dev/null || true; wait $pi 2>/dev/null || true
+    echo "wait policy $policy, --threads $threads: one run beside an import $(secs "$t0" "$t1") s"
+  done
+fi
 echo "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"

@@ -301,6 +301,8 @@ TEST_CASE("zhang_woern fits and predicts noise-free simulated volumes, failures 
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "run" / "metrics.json"));
   REQUIRE(j["status"] == "ok");
   REQUIRE(j["metrics"].contains("failures"));
+  // a registration has no training curve to draw (report.html says so instead)
+  CHECK_FALSE(std::filesystem::exists(dir / "run" / "curves.svg"));
   REQUIRE(j["summary"]["reference"] == "model of marker B");
   const auto& pred = j["prediction"];
   REQUIRE(pred["volumes"] == 40);
