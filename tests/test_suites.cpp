@@ -26,6 +26,23 @@ static std::string two_cell_suite(const std::string& name, int epochs, int seed,
          representations + "]\narchitecture_params = { width = 0.25 }\n";
 }
 
+TEST_CASE("a dataset source's declared ranges are enforced with line and column", "[suites]") {
+  auto d = octb_test::scratch_dir("suite-source-range");
+  auto p = write_suite(d, R"(name = "rg"
+[datasets.b]
+simulate = { marker = "B", count = -5, split = [8, 1, 1], size = 32, seed = -3 }
+[[cells]]
+dataset = "b"
+representation = "vol"
+)");
+  auto r = octbench("run " + p.string() + " --out " + (d / "out").string());
+  INFO(r.output);
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("s.toml:3:36: 'count' = -5 is outside [0, 16777216]") &&
+                           Catch::Contains("s.toml:3:77: 'seed' = -3 is outside"));
+  CHECK_FALSE(fs::exists(d / "out"));
+}
+
 TEST_CASE("suite validation reports every problem with line and column", "[suites]") {
   auto d = octb_test::scratch_dir("suite-invalid");
   auto p = write_suite(d, R"(name = "bad"

@@ -2,10 +2,12 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <sys/file.h>
 #include <toml++/toml.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -606,6 +608,25 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
           for (const auto& is : issues) {
             const toml::node* at = is.key.empty() ? nullptr : st->get(is.key);
             c.error(at ? at : st, is.message);
+          }
+          // The declared ranges and choices hold for every source: checked here
+          // for each key the source itself did not already find fault with.
+          std::set<std::string> faulted;
+          for (const auto& is : issues) faulted.insert(is.key);
+          for (const auto& p : src.params) {
+            const toml::node* v = st->get(p.name);
+            if (!v || faulted.count(p.name)) continue;
+            const auto x = v->value<double>();
+            if ((p.type == ParamType::Int || p.type == ParamType::Real) && x &&
+                ((p.min && *x < *p.min) || (p.max && *x > *p.max)))
+              c.error(v, fmt::format("'{}' = {} is outside [{}, {}] ({})", p.name, *x,
+                                     p.min ? fmt::format("{}", *p.min) : "-inf",
+                                     p.max ? fmt::format("{}", *p.max) : "inf", p.help));
+            if (p.type == ParamType::Choice)
+              if (auto sv = v->value<std::string>();
+                  sv && std::find(p.choices.begin(), p.choices.end(), *sv) == p.choices.end())
+                c.error(v, fmt::format("'{}' = '{}' is not one of: {}", p.name, *sv,
+                                       fmt::join(p.choices, ", ")));
           }
           dataset_size[d.name] = volume_size;
         }
