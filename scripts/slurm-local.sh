@@ -89,8 +89,11 @@ up() {
 down() {
   for p in slurmd slurmctld munged; do
     if pid_alive "$D/$p.pid"; then
-      kill "$(cat "$D/$p.pid")" || true
-      for _ in $(seq 20); do pid_alive "$D/$p.pid" || break; sleep 0.5; done
+      local pid
+      pid=$(cat "$D/$p.pid")
+      kill "$pid" || true
+      # the daemons remove their pid files before they have ended: wait on the process
+      for _ in $(seq 40); do kill -0 "$pid" 2>/dev/null || break; sleep 0.25; done
     fi
   done
   [ -L /run/munge/munge.socket.2 ] && rm -f /run/munge/munge.socket.2
