@@ -19,16 +19,19 @@ train() {  # $1: output folder
     --arch-param width=0.25 --representation vol --repr-param size=32 --split 3d \
     --epochs "$epochs" --lr 1e-3 --out "$1" >/dev/null 2>&1
 }
+set_policy() {  # the environment of one case
+  unset OMP_WAIT_POLICY GOMP_SPINCOUNT
+  case $1 in
+    spin) export GOMP_SPINCOUNT=300000 ;;
+    PASSIVE) export OMP_WAIT_POLICY=PASSIVE ;;
+    GOMP_SPINCOUNT=*) export GOMP_SPINCOUNT=${1#GOMP_SPINCOUNT=} ;;
+  esac
+}
 secs() { python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$1" "$2"; }
 # "spin": libgomp's default spin count, given explicitly (octbench then keeps
 # it); "octbench": nothing set, octbench's long commands choose PASSIVE.
 for policy in ${POLICIES:-spin octbench}; do
-  unset OMP_WAIT_POLICY GOMP_SPINCOUNT
-  case $policy in
-    spin) export GOMP_SPINCOUNT=300000 ;;
-    PASSIVE) export OMP_WAIT_POLICY=PASSIVE ;;
-    GOMP_SPINCOUNT=*) export GOMP_SPINCOUNT=${policy#GOMP_SPINCOUNT=} ;;
-  esac
+  set_policy "$policy"
   t0=$(date +%s.%N); train "$w/alone-$policy"; t1=$(date +%s.%N)
   echo "wait policy $policy, --threads $threads: one run alone $(secs "$t0" "$t1") s"
   t0=$(date +%s.%N)
@@ -41,12 +44,7 @@ done
 needle=../shared/data/oct-needle-laves2020/volumes
 if [ -d "$needle" ] && [ -z "${NO_IMPORT:-}" ]; then
   for policy in ${POLICIES:-spin octbench}; do
-    unset OMP_WAIT_POLICY GOMP_SPINCOUNT
-    case $policy in
-      spin) export GOMP_SPINCOUNT=300000 ;;
-      PASSIVE) export OMP_WAIT_POLICY=PASSIVE ;;
-      GOMP_SPINCOUNT=*) export GOMP_SPINCOUNT=${policy#GOMP_SPINCOUNT=} ;;
-    esac
+    set_policy "$policy"
     "$build/octbench" --threads "$threads" import npz "$needle" --limit 2500 --size 64x64x64 \
       --out "$w/needle-$policy.h5" >/dev/null 2>&1 & pi=$!
     sleep 2

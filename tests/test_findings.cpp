@@ -128,7 +128,7 @@ TEST_CASE("findings: a planted difference is reproduced, its opposite reversed",
   }
 }
 
-TEST_CASE("findings: no difference is inconclusive; missing cells are 'not run'", "[findings]") {
+TEST_CASE("findings: no difference is inconclusive, missing cells are 'not run'", "[findings]") {
   const fs::path base = octb_test::scratch_dir("findings-null");
   // shift 0 with noise: the interval must span 0 (seed 7's draw: checked stable)
   auto f = compute_findings(planted_run(base / "null", 0.0, 2.0, 1), (base / "null").string());

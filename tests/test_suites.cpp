@@ -127,7 +127,7 @@ architecture_params = { width = 0.25 }
   CHECK_THROWS_WITH(octb::load_suite(p.string(), "huge"), Catch::Contains("unknown scale 'huge'"));
 }
 
-TEST_CASE("a failing cell is recorded and the others go on; --resume keeps finished cells",
+TEST_CASE("a failing cell is recorded and the others go on, --resume keeps finished cells",
           "[suites]") {
   auto d = octb_test::scratch_dir("suite-run");
   auto p = write_suite(d, R"(name = "t"
@@ -167,7 +167,7 @@ training = { lr = 1000.0 }
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
 }
 
-TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains; status",
+TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains, status counts",
           "[suites][cache]") {
   auto d = octb_test::scratch_dir("suite-cache");
   auto p = write_suite(d, two_cell_suite("cc", 1, 4, "\"md\", \"vol\""));

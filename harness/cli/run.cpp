@@ -24,7 +24,6 @@
 #include "octbench/run_plan.h"
 #include "octbench/run_results.h"
 #include "octbench/safe_path.h"
-#include "octbench/stable_hash.h"
 #include "octbench/suite.h"
 #include "octbench/version.h"
 
@@ -80,14 +79,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           "merge job gathers them)");
     if (!a->gather) install_preemption_handlers();
     const auto& rep = reporters().at(a->reporter);
-    std::map<std::string, std::string> dirs;
-    for (const auto& kv : a->dataset_dirs) {
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0)
-        throw InputError(
-            fmt::format("--dataset-dir '{}' must be NAME=DIR (NAME: a dataset of the suite)", kv));
-      dirs[kv.substr(0, eq)] = kv.substr(eq + 1);
-    }
+    const auto dirs = parse_dataset_dirs(a->dataset_dirs);
     Suite s = load_suite(a->suite, a->scale, dirs);
     std::vector<SuiteCell> cells;
     int64_t shard_i = 1, shard_n = 1;
@@ -116,26 +108,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       if (out.empty()) out = base / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
     }
-    nlohmann::json identity_cells =
-        nlohmann::json::array();  // every cell of the suite, not only this shard's
-    for (const auto& c : s.cells)
-      identity_cells.push_back({{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}});
-    const RunFolder folder(
-        out.string(),
-        {{"suite", s.name},
-         {"scale", a->scale},
-         {"suite_hash", fmt::format("{:016x}", stable_hash(identity_cells.dump()))}},
-        a->cells_only || a->gather);
+    const RunFolder folder(out.string(), run_identity(s, a->scale), a->cells_only || a->gather);
     fs::create_directories(out / "cells");
-    {
-      RunPlan plan;
-      plan.suite = s.name;
-      plan.suite_file = fs::absolute(a->suite).string();
-      plan.scale = a->scale;
-      plan.dataset_dirs = dirs;
-      for (const auto& c : s.cells) plan.cells.push_back(c.name);
-      write_run_plan(out.string(), plan);
-    }
+    write_run_plan(out.string(), make_run_plan(s, a->suite, a->scale, dirs));
     const std::string cache = (fs::path("results") / "cache").string();
     const bool use_cache = !a->no_cache && !a->gather && a->cache != "off";
     const CellCache cell_cache(a->cache);
@@ -220,10 +195,11 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                                  dataset_hashes[c.dataset], s.datasets.at(c.dataset).label_max,
                                  t.to_json(), at::get_num_threads());
           }
-          if (key && cell_cache.find(key->hex)) {
+          const auto entry = key ? cell_cache.find(key->hex) : std::nullopt;
+          if (entry) {
             cell_cache.restore(key->hex, dir.string());
             take_metrics(load_json(dir / "metrics.json"));
-            rec["cached_from"] = fs::absolute(*cell_cache.find(key->hex)).string();
+            rec["cached_from"] = fs::absolute(*entry).string();
             ++reused;
             fmt::print("{}: in the cell cache, not trained ({})\n", tag,
                        rec["cached_from"].get<std::string>());

@@ -19,7 +19,6 @@
 #include "octbench/run_folder.h"
 #include "octbench/run_plan.h"
 #include "octbench/safe_path.h"
-#include "octbench/stable_hash.h"
 #include "octbench/subprocess.h"
 #include "octbench/suite.h"
 
@@ -292,13 +291,8 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
       s.global_args.push_back(g.device);
     }
     std::map<std::string, std::string> dirs;
-    for (const auto& kv : a->dataset_dirs) {
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0)
-        throw InputError(
-            fmt::format("--dataset-dir '{}' must be NAME=DIR (NAME: a dataset of the suite)", kv));
-      dirs[kv.substr(0, eq)] = fs::absolute(kv.substr(eq + 1)).string();
-    }
+    for (const auto& [name, dir] : parse_dataset_dirs(a->dataset_dirs))
+      dirs[name] = fs::absolute(dir).string();
     std::vector<std::string> todo;
     std::string label;
     if (!a->retry.empty()) {
@@ -343,26 +337,14 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
       if (a->suite.empty()) throw InputError("submit needs a suite .toml (or --retry-failed DIR)");
       Suite suite = load_suite(a->suite, a->scale, dirs);
       s.opt = a->o;
-      s.plan.suite = suite.name;
-      s.plan.suite_file = fs::absolute(a->suite).string();
-      s.plan.scale = a->scale;
-      s.plan.dataset_dirs = dirs;
-      for (const auto& c : suite.cells) s.plan.cells.push_back(c.name);
+      s.plan = make_run_plan(suite, a->suite, a->scale, dirs);
       fs::path out = a->out;
       if (out.empty())
         out = fs::path("results") / suite.name / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
       s.dir = fs::absolute(out);
-      nlohmann::json identity_cells = nlohmann::json::array();
-      for (const auto& c : suite.cells)
-        identity_cells.push_back({{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}});
       if (!a->dry_run) {
         // the same owner check as `run`: a folder holds the cells of one suite
-        const RunFolder folder(
-            s.dir.string(),
-            {{"suite", suite.name},
-             {"scale", a->scale},
-             {"suite_hash", fmt::format("{:016x}", stable_hash(identity_cells.dump()))}},
-            true);
+        const RunFolder folder(s.dir.string(), run_identity(suite, a->scale), true);
         fs::create_directories(s.dir / "cells");
         write_run_plan(s.dir.string(), s.plan);
       }

@@ -13,6 +13,8 @@
 #include "octbench/provenance.h"
 #include "octbench/run_folder.h"
 #include "octbench/safe_path.h"
+#include "octbench/stable_hash.h"
+#include "octbench/suite.h"
 
 namespace fs = std::filesystem;
 
@@ -33,6 +35,38 @@ nlohmann::json RunPlan::to_json() const {
           {"suite", suite},      {"suite_file", suite_file},
           {"scale", scale},      {"dataset_dirs", dataset_dirs},
           {"cells", cells}};
+}
+
+RunPlan make_run_plan(const Suite& suite, const std::string& suite_file, const std::string& scale,
+                      const std::map<std::string, std::string>& dataset_dirs) {
+  RunPlan p;
+  p.suite = suite.name;
+  p.suite_file = fs::absolute(suite_file).string();
+  p.scale = scale;
+  p.dataset_dirs = dataset_dirs;
+  for (const auto& c : suite.cells) p.cells.push_back(c.name);
+  return p;
+}
+
+nlohmann::json run_identity(const Suite& suite, const std::string& scale) {
+  nlohmann::json cells = nlohmann::json::array();
+  for (const auto& c : suite.cells)
+    cells.push_back({{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}});
+  return {{"suite", suite.name},
+          {"scale", scale},
+          {"suite_hash", fmt::format("{:016x}", stable_hash(cells.dump()))}};
+}
+
+std::map<std::string, std::string> parse_dataset_dirs(const std::vector<std::string>& values) {
+  std::map<std::string, std::string> dirs;
+  for (const auto& kv : values) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw InputError(
+          fmt::format("--dataset-dir '{}' must be NAME=DIR (NAME: a dataset of the suite)", kv));
+    dirs[kv.substr(0, eq)] = kv.substr(eq + 1);
+  }
+  return dirs;
 }
 
 void write_run_plan(const std::string& dir, const RunPlan& plan) {

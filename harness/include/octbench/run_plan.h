@@ -17,12 +17,25 @@
 
 namespace octb {
 
+struct Suite;
+
 struct RunPlan {
   std::string suite, suite_file, scale;
   std::map<std::string, std::string> dataset_dirs;
   std::vector<std::string> cells;
   nlohmann::json to_json() const;
 };
+
+/// The plan of `suite` run at `scale` from `suite_file` (made absolute).
+RunPlan make_run_plan(const Suite& suite, const std::string& suite_file, const std::string& scale,
+                      const std::map<std::string, std::string>& dataset_dirs);
+
+/// The identity a RunFolder checks: {"suite", "scale", "suite_hash"}, the hash
+/// over every cell's name, key and seed.
+nlohmann::json run_identity(const Suite& suite, const std::string& scale);
+
+/// --dataset-dir NAME=DIR values as {NAME: DIR}; InputError naming a bad one.
+std::map<std::string, std::string> parse_dataset_dirs(const std::vector<std::string>& values);
 
 /// Writes DIR/plan.json (atomically) unless it holds the same plan.
 void write_run_plan(const std::string& dir, const RunPlan& plan);
