@@ -4,6 +4,8 @@
 #include <nlohmann/json.hpp>
 
 #include "octbench/error.h"
+#include "octbench/run_folder.h"
+#include "octbench/run_plan.h"
 #include "octbench/suite.h"
 #include "test_util.h"
 
@@ -219,6 +221,23 @@ TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains
   CHECK_THAT(gc.output, Catch::Contains("freed 4 cells"));
   CHECK_THAT(octbench("cache ls --cache " + (d / "cache").string()).output,
              Catch::Contains("0 cells"));
+}
+
+TEST_CASE("status shows a cell that is starting (locked, no task.json yet)", "[suites][slurm]") {
+  auto d = octb_test::scratch_dir("status-starting");
+  octb::RunPlan plan;
+  plan.suite = "x";
+  plan.suite_file = (d / "s.toml").string();
+  plan.scale = "smoke";
+  plan.cells = {"a", "b"};
+  octb::write_run_plan(d.string(), plan);
+  octb::CellLock lock((d / "cells" / "a").string());
+  REQUIRE(lock.try_lock());
+  auto st = octbench("status " + d.string());
+  INFO(st.output);
+  CHECK(st.rc == 1);
+  CHECK_THAT(st.output, Catch::Contains("0 done, 1 running, 0 failed, 1 pending") &&
+                            Catch::Contains("starting"));
 }
 
 TEST_CASE("submit --dry-run prints the array and merge scripts and writes nothing",

@@ -86,8 +86,10 @@ OCTB_CLI_COMMAND(
         job = st.task.value("SLURM_JOB_ID", "");
       std::string note;
       if (st.status == CellStatus::failed) note = st.reason;
-      if (st.status == CellStatus::running)
-        note = fmt::format("on {} (pid {})", st.task.value("host", "?"), st.task.value("pid", 0));
+      if (st.status == CellStatus::running)  // task.json comes once its dataset is ready
+        note = st.task.is_object() ? fmt::format("on {} (pid {})", st.task.value("host", "?"),
+                                                 st.task.value("pid", 0))
+                                   : "starting";
       if (st.status == CellStatus::pending && st.checkpointed) note = "checkpointed, resumes";
       if (st.cached) note = "from the cell cache";
       if (note.size() > 160) note = note.substr(0, 157) + "...";
