@@ -155,6 +155,11 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           const CellState st = cell_state(out.string(), c.name);
           if (st.status == CellStatus::done) {
             take_metrics(load_json(dir / "metrics.json"));
+            // the training time the cell's task spent (the gather itself took none)
+            double secs = 0;
+            for (const auto& n : rec["summary"].value("networks", nlohmann::json::array()))
+              secs += n.value("seconds", 0.0);
+            rec["seconds"] = secs;
           } else if (st.status == CellStatus::failed) {
             rec["status"] = "failed";
             rec["error"] = st.reason;
