@@ -42,7 +42,7 @@ static void BM_ZhangWoern(benchmark::State& state) {
   ctx.data = d;
   m->fit(ctx);
   const auto& test = d->split("test");
-  for (auto _ : state) benchmark::DoNotOptimize(m->predict(*d, test));
+  for (auto _ : state) benchmark::DoNotOptimize(m->predict(*d, test).poses);
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(test.size()));
   state.SetLabel(std::string(model ? "model" : "scan") + ", threads " +
                  std::to_string(state.range(1)));

@@ -91,7 +91,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* input, size_t size) {
     auto method = octb::load_trained_method(work);
     auto ds = octb::Dataset::open(data);
     auto p = method->predict(*ds, {4});
-    volatile double x = p(0, 0);
+    volatile double x = p.poses(0, 0);
     (void)x;
   } catch (const octb::InputError&) {
   }

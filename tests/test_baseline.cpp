@@ -268,7 +268,7 @@ Errors test_errors(const std::string& dataset, const std::filesystem::path& mode
   m->load(model.string());
   const auto& test = data->split("test");
   Errors e;
-  e.predicted = m->predict(*data, test);
+  e.predicted = m->predict(*data, test).poses;
   const Eigen::MatrixXd t = select_rows(data->poses(), test);
   std::vector<double> pos, ori;
   const double voxel = data->meta().spacing_mm[2];
@@ -285,7 +285,7 @@ Errors test_errors(const std::string& dataset, const std::filesystem::path& mode
   e.median_position = median(pos);
   e.median_max_angle = median(ori);
   // deterministic: a second predict gives the same numbers
-  REQUIRE((m->predict(*data, test) - e.predicted).cwiseAbs().maxCoeff() == 0);
+  REQUIRE((m->predict(*data, test).poses - e.predicted).cwiseAbs().maxCoeff() == 0);
   return e;
 }
 }  // namespace

@@ -587,13 +587,13 @@ TEST_CASE("a tampered model folder is refused, tensor by tensor", "[security]") 
   const auto mj = d / "m" / "model" / "method.json";
   const std::string original = octb_test::read_file(mj);
   auto j = nlohmann::json::parse(original);
-  j["split"] = "6d";
+  j["params"]["split"] = "6d";
   j.erase("networks");
   std::ofstream(mj, std::ios::trunc) << j.dump(2);
   r = octbench("--threads 2 evaluate --model " + (d / "m").string() + " --dataset " + data);
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("network-0.pt': tensor") && Catch::Contains("split 6d"));
-  j["split"] = "3d";
+  j["params"]["split"] = "3d";
   j["target_min"][0] = "x";
   std::ofstream(mj, std::ios::trunc) << j.dump(2);
   r = octbench("--threads 2 evaluate --model " + (d / "m").string() + " --dataset " + data);

@@ -1,7 +1,9 @@
 #include <catch2/catch.hpp>
+#include <cmath>
 
 #include "octbench/metric.h"
 #include "octbench/metric_math.h"
+#include "octbench/quantile.h"
 
 using namespace octb;
 
@@ -39,4 +41,21 @@ TEST_CASE("RMSE and MSE", "[metrics]") {
 TEST_CASE("metrics are registered under their names", "[metrics]") {
   CHECK(metrics().at("mae").compute(pred(), truth()).mean == Approx(0.5));
   CHECK(metrics().at("acc").unit == "1");
+}
+
+TEST_CASE("one quantile function, three named rules", "[metrics]") {
+  using octb::QuantileRule;
+  const std::vector<double> even{4, 1, 3, 2}, odd{5, 1, 4, 2, 3};
+  CHECK(octb::median(even) == 2.5);  // the mean of the middle two
+  CHECK(octb::median(odd) == 3);
+  CHECK(octb::quantile(even, 0.5, QuantileRule::Higher) == 3);  // the upper median
+  CHECK(octb::quantile(odd, 0.5, QuantileRule::Higher) == 3);
+  std::vector<double> ten;
+  for (int i = 10; i >= 1; --i) ten.push_back(i);
+  CHECK(octb::quantile(ten, 0.9, QuantileRule::InvertedCdf) == 9);  // nearest rank: ceil(9) = 9th
+  CHECK(octb::quantile(ten, 0.91, QuantileRule::InvertedCdf) == 10);
+  CHECK(octb::quantile(ten, 0.9, QuantileRule::Linear) == Approx(9.1));
+  CHECK(octb::quantile(ten, 0.0) == 1);
+  CHECK(octb::quantile(ten, 1.0) == 10);
+  CHECK(std::isnan(octb::median({})));
 }

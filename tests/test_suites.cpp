@@ -6,6 +6,7 @@
 #include "octbench/error.h"
 #include "octbench/run_folder.h"
 #include "octbench/run_plan.h"
+#include "octbench/run_results.h"
 #include "octbench/suite.h"
 #include "test_util.h"
 
@@ -73,7 +74,8 @@ dataset = "nope"
     CHECK_THAT(m, Catch::Contains(f + ":5:23: unknown marker 'C' (markers: A, B)"));
     CHECK_THAT(m, Catch::Contains(f + ":9:17: unknown architecture 'inceptoin' (registered: "
                                       "inception, resnet_a, resnet_b, resnext)"));
-    CHECK_THAT(m, Catch::Contains(f + ":11:9: unknown label split '4d' (splits: 6d, 3d, 1d)"));
+    CHECK_THAT(m, Catch::Contains(f + ":11:9: method 'cnn': parameter 'split' = '4d' is not one "
+                                      "of: 6d, 3d, 1d"));
     CHECK_THAT(
         m, Catch::Contains(
                f +
@@ -417,4 +419,87 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
       suite + " --scale smoke --dataset-dir needle=" + src + " --out run2 --cells 'needle-zhang*'");
   REQUIRE(again.rc == 0);
   CHECK_THAT(again.output, !Catch::Contains("importing dataset"));
+}
+
+TEST_CASE("a component is one resolved tree however the suite spells it", "[suites][params]") {
+  auto d = octb_test::scratch_dir("suite-components");
+  const std::string head = R"(name = "c"
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
+[[cells]]
+dataset = "b"
+)";
+  std::ofstream(d / "a.toml") << head
+                              << "architecture = \"inception\"\narchitecture_params = { link = "
+                                 "\"concat\", width = 0.25 }\n";
+  std::ofstream(d / "b.toml") << head
+                              << "architecture = { name = \"inception\", link = \"concat\", "
+                                 "width = 0.25 }\n";
+  auto a = octb::load_suite((d / "a.toml").string(), "paper");
+  auto b = octb::load_suite((d / "b.toml").string(), "paper");
+  REQUIRE(a.cells.size() == 1);
+  REQUIRE(b.cells.size() == 1);
+  CHECK(a.cells[0].name == "b-inception_link=concat_-vol-3d-s1");
+  CHECK(a.cells[0].name == b.cells[0].name);
+  CHECK(a.cells[0].key == b.cells[0].key);
+  const auto& key = a.cells[0].key;
+  CHECK(key["architecture"] == "inception");
+  CHECK(key["representation"] == "vol");
+  CHECK(key["params"]["architecture"]["params"]["link"] == "concat");
+  CHECK(key["params"]["architecture"]["params"]["width"] == 0.25);
+  CHECK(key["params"]["representation"]["params"]["size"] == 32);  // the dataset's size
+  CHECK(octb::key_value(key, "architecture.link") == "concat");
+  CHECK(octb::key_value(key, "architecture_params.link") == "concat");  // the schema-1 spelling
+  CHECK(octb::key_value(key, "architecture.width") == "0.25");
+  CHECK(octb::key_value(key, "split") == "3d");
+  CHECK(octb::key_value(key, "architecture.nope").empty());
+
+  // a schema-1 key (parameters as text) upgrades to the same tree
+  nlohmann::json v1{{"dataset", "b"},
+                    {"method", "cnn"},
+                    {"architecture", "inception"},
+                    {"architecture_params", "link=concat,width=0.25"},
+                    {"representation", "vol"},
+                    {"representation_params", "size=32"},
+                    {"split", "3d"},
+                    {"training", key["training"]}};
+  CHECK(octb::upgrade_cell_key(v1) == key);
+
+  // a problem inside an inline component table is reported at its value
+  std::ofstream(d / "e.toml") << head
+                              << "architecture = [\"resnet_b\", { name = \"inception\", link = "
+                                 "\"resid\" }]\n";
+  CHECK_THROWS_WITH(
+      octb::load_suite((d / "e.toml").string(), "paper"),
+      Catch::Contains((d / "e.toml").string() +
+                      ":6:58: architecture 'inception': parameter 'link' = 'resid' is "
+                      "not one of: residual, concat, none"));
+}
+
+TEST_CASE("file is a registered dataset source; file = PATH is its short form", "[suites]") {
+  auto d = octb_test::scratch_dir("suite-file-source");
+  const auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  std::ofstream(d / "s.toml") << "name = \"f\"\n[datasets.a]\nfile = \"" << data
+                              << "\"\n[datasets.b]\nfile = { path = \"" << data
+                              << "\" }\n[datasets.c]\nfile = { path = \"missing.h5\" }\n"
+                                 "[[cells]]\ndataset = [\"a\", \"b\"]\n";
+  try {
+    octb::load_suite((d / "s.toml").string(), "paper");
+    FAIL("no error");
+  } catch (const octb::InputError& e) {
+    CHECK_THAT(e.what(), Catch::Contains((d / "s.toml").string() + ":7:17: dataset file '" +
+                                         (d / "missing.h5").string() + "' does not exist"));
+    CHECK_THAT(e.what(), Catch::StartsWith("1 problem in suite:"));
+  }
+  std::ofstream(d / "s.toml") << "name = \"f\"\n[datasets.a]\nfile = \"" << data
+                              << "\"\n[datasets.b]\nfile = { path = \"" << data
+                              << "\" }\n[[cells]]\ndataset = [\"a\", \"b\"]\n";
+  auto s = octb::load_suite((d / "s.toml").string(), "paper");
+  for (const char* n : {"a", "b"}) {
+    CHECK(s.datasets.at(n).source == "file");
+    CHECK(octb::materialize_dataset(s.datasets.at(n), (d / "cache").string()) == data);
+  }
+  CHECK_FALSE(fs::exists(d / "cache"));  // nothing written: the file is used where it is
+  REQUIRE(s.cells.size() == 2);
+  CHECK(s.cells[0].key["params"]["representation"]["params"]["size"] == 32);
 }

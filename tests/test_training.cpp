@@ -237,3 +237,55 @@ TEST_CASE("train names the problem with bad arguments", "[training]") {
   r = octbench("train --dataset " + data + " --time-budget 3x --out " + (d / "c").string());
   CHECK_THAT(r.output, Catch::Contains("unit must be s, m or h"));
 }
+
+TEST_CASE(
+    "train --param sets a component's parameters, method.json holds the resolved tree, and a "
+    "version-1 method.json still loads",
+    "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("train-param-tree");
+  auto r = octbench("--threads 2 train --dataset " + data +
+                    " --param architecture=inception --param architecture.width=0.25"
+                    " --param architecture.link=concat --param split=6d --epochs 1 --out " +
+                    (d / "a").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("inception/vol/6d on "));
+  auto mj = nlohmann::json::parse(octb_test::read_file(d / "a" / "model" / "method.json"));
+  CHECK(mj["schema_version"] == 2);
+  CHECK(mj["method"] == "cnn");
+  CHECK(mj["params"]["architecture"]["name"] == "inception");
+  CHECK(mj["params"]["architecture"]["params"]["link"] == "concat");
+  CHECK(mj["params"]["architecture"]["params"]["width"] == 0.25);
+  // the representation's size is the dataset's lateral size, as suites do
+  CHECK(mj["params"]["representation"]["params"]["size"] == 32);
+  CHECK(mj["params"]["split"] == "6d");
+  auto before = octbench("evaluate --model " + (d / "a").string() + " --dataset " + data);
+  REQUIRE(before.rc == 0);
+
+  // the same model folder as version 1 wrote it: parameters flat, components as NAME + NAME_params
+  nlohmann::json v1 = mj;
+  v1.erase("params");
+  v1["schema_version"] = 1;
+  v1["architecture"] = "inception";
+  v1["architecture_params"] = mj["params"]["architecture"]["params"];
+  v1["representation"] = "vol";
+  v1["representation_params"] = mj["params"]["representation"]["params"];
+  v1["split"] = "6d";
+  std::ofstream(d / "a" / "model" / "method.json") << v1.dump(2);
+  auto after = octbench("evaluate --model " + (d / "a").string() + " --dataset " + data);
+  INFO(after.output);
+  REQUIRE(after.rc == 0);
+  CHECK(after.output == before.output);
+
+  // shorthand flags name the parameters they set; a method without them refuses them
+  r = octbench("train --dataset " + data + " --method zhang_woern --architecture inception --out " +
+               (d / "z").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("--architecture does not apply to method 'zhang_woern'"));
+  r = octbench("train --dataset " + data + " --param architecture.lnk=concat --out " +
+               (d / "b").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("architecture 'inception': unknown parameter 'lnk'"));
+  CHECK_FALSE(fs::exists(d / "b"));
+}

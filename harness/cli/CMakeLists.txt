@@ -8,7 +8,11 @@ add_library(octb_cli OBJECT
   cache.cpp
   check_plugin.cpp
   compare.cpp
+  evaluate.cpp
   import.cpp
+  label_max.cpp
+  merge.cpp
+  report.cpp
   run.cpp
   saliency.cpp
   show.cpp

@@ -85,6 +85,8 @@ void list_kind(const Registry<Entry>& reg, const std::string& key, bool show_par
           for (size_t i = 0; i < p.choices.size(); ++i) range += (i ? "|" : "") + p.choices[i];
           range += "}";
         }
+        if (p.type == ParamType::Component)
+          range = fmt::format(" {{any {}: `octbench list {}s --params`}}", p.registry, p.registry);
         std::cout << fmt::format("      {:<14} {:<6} = {:<10}{}  {}\n", p.name, to_string(p.type),
                                  format_value(p.default_value), range, p.help);
       }

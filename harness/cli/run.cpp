@@ -114,7 +114,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     const std::string cache = (fs::path("results") / "cache").string();
     const bool use_cache = !a->no_cache && !a->gather && a->cache != "off";
     const CellCache cell_cache(a->cache);
-    nlohmann::json run{{"schema_version", 1},
+    nlohmann::json run{{"schema_version", 2},
                        {"kind", "octbench.run"},
                        {"suite", s.name},
                        {"suite_file", fs::absolute(a->suite).string()},
@@ -278,24 +278,6 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
                failed, reused ? fmt::format(", {} from the cell cache", reused) : std::string());
     return failed ? 1 : 0;
-  };
-}
-
-OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
-(CLI::App& sub, const GlobalOptions&) {
-  struct Args {
-    std::string dir, reporter = "console";
-  };
-  auto a = std::make_shared<Args>();
-  sub.add_option("run_dir", a->dir, "run folder written by `octbench run`")->required();
-  sub.add_option("--reporter", a->reporter, "table printed (console, markdown, csv, latex, json)");
-  return [a] {
-    auto run = load_json(fs::path(a->dir) / "run.json");
-    run = write_run_reports(a->dir, run);
-    reporters().at(a->reporter).create()->report(run, std::cout);
-    if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
-      std::cout << "\nfindings: " << findings_summary_line(run["findings"]["summary"]) << "\n";
-    return 0;
   };
 }
 

@@ -58,7 +58,11 @@ OCTB_CLI_COMMAND(track,
       if (r.index < 0 || r.index >= d->size())
         throw InputError(
             fmt::format("'{}': volume index {} outside [0, {})", r.file, r.index, d->size()));
-      Eigen::Matrix<double, 6, 1> p = method->predict(*d, {r.index}).row(0).transpose();
+      const Predictions pred = method->predict(*d, {r.index});
+      if (!pred.failures.empty())
+        throw InputError(fmt::format("'{}' volume {}: the method could not handle it ({})", r.file,
+                                     r.index, pred.failures.front().reason));
+      Eigen::Matrix<double, 6, 1> p = pred.poses.row(0).transpose();
       return p;
     };
     const VolumeRef ra = parse_ref(a->a), rb = parse_ref(a->b);

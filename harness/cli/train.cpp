@@ -1,10 +1,11 @@
-// `octbench train` and `octbench evaluate`.
+// `octbench train`: one method on one dataset, evaluated on its test split.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <fstream>
 
+#include "label_max.h"
 #include "octbench/atomic_file.h"
 #include "octbench/cli.h"
 #include "octbench/dataset.h"
@@ -42,24 +43,13 @@ double parse_duration(const std::string& s) {
   }
 }
 
-Eigen::VectorXd parse_label_max(const std::string& s, const Dataset& d) {
-  if (s.empty()) return label_maxima(d.poses());
-  Eigen::VectorXd v(6);
-  if (std::sscanf(s.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf", &v(0), &v(1), &v(2), &v(3), &v(4), &v(5)) !=
-          6 ||
-      (v.array() <= 0).any())
-    throw InputError(fmt::format("--label-max '{}' must be six positive numbers", s));
-  return v;
-}
-
 }  // namespace
 
 OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the test split")
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
-    std::string dataset, out, method = "cnn", representation = "vol", architecture = "inception",
-                              split = "3d";
-    std::vector<std::string> arch_params, repr_params, method_params;
+    std::string dataset, out, method = kDefaultMethod, representation, architecture, split;
+    std::vector<std::string> arch_params, repr_params, params;
     std::string time_budget, variant = "paper", label_max;
     int64_t epochs = 0, batch = 15, patience = -1, max_drops = -1;
     double lr = 0;
@@ -71,14 +61,15 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
   sub.add_option("--out", a->out, "run folder (metrics.json, curves, checkpoints, model)")
       ->required();
-  sub.add_option("--method", a->method, "registered method");
-  sub.add_option("--representation", a->representation, "representation (cnn)");
-  sub.add_option("--architecture", a->architecture, "architecture (cnn)");
-  sub.add_option("--split", a->split, "label split 6d | 3d | 1d (cnn)");
-  sub.add_option("--arch-param", a->arch_params, "architecture parameter k=v (repeatable)");
-  sub.add_option("--repr-param", a->repr_params, "representation parameter k=v (repeatable)");
-  sub.add_option("--method-param", a->method_params,
-                 "method parameter k=v (repeatable; methods other than cnn)");
+  sub.add_option("--method", a->method, "registered method (default cnn)");
+  sub.add_option("--param,--method-param", a->params,
+                 "method parameter k=v, a component's as architecture.link=concat (repeatable; "
+                 "`octbench list methods --params`)");
+  sub.add_option("--architecture", a->architecture, "same as --param architecture=NAME");
+  sub.add_option("--arch-param", a->arch_params, "same as --param architecture.k=v (repeatable)");
+  sub.add_option("--representation", a->representation, "same as --param representation=NAME");
+  sub.add_option("--repr-param", a->repr_params, "same as --param representation.k=v (repeatable)");
+  sub.add_option("--split", a->split, "same as --param split=S (6d | 3d | 1d)");
   sub.add_option("--seed", a->seed, "seed (initialisation and shuffling)");
   sub.add_option("--epochs", a->epochs, "epoch budget (default: until the schedule ends)")
       ->check(CLI::NonNegativeNumber);
@@ -102,29 +93,43 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
   return [a, &g] {
     install_preemption_handlers();  // SIGTERM / SIGUSR1: checkpoint, exit 75, --resume goes on
-    std::map<std::string, ParamValue> mp;
-    if (a->method == "cnn") {
-      auto join = [](const std::vector<std::string>& v) {
-        std::string s;
-        for (const auto& x : v) s += (s.empty() ? "" : ",") + x;
-        return s;
-      };
-      // The rule suites follow: a representation's 'size' not given is the dataset's lateral size.
-      auto repr_params = a->repr_params;
-      bool has_size = false, given = false;
-      for (const auto& p : representations().at(a->representation).params)
-        has_size |= p.name == "size";
-      for (const auto& kv : repr_params) given |= kv.rfind("size=", 0) == 0;
-      if (has_size && !given)
-        repr_params.push_back(fmt::format("size={}", Dataset::open(a->dataset)->meta().shape[2]));
-      mp = {{"architecture", a->architecture},
-            {"representation", a->representation},
-            {"split", a->split},
-            {"architecture_params", join(a->arch_params)},
-            {"representation_params", join(repr_params)}};
-    } else {
-      mp = parse_param_assignments(methods().at(a->method).params, a->method_params);
-    }
+    const MethodEntry& me = methods().at(a->method);
+    // the shorthand flags are --param assignments of the parameters they name
+    std::vector<std::string> kv;
+    const auto shorthand = [&](const char* flag, const char* param, const std::string& value) {
+      bool declared = false;
+      for (const auto& p : me.params) declared |= p.name == param;
+      if (!declared)
+        throw InputError(
+            fmt::format("{} does not apply to method '{}' (its parameters: {}; "
+                        "`octbench list methods --params`)",
+                        flag, a->method, [&] {
+                          std::string l;
+                          for (const auto& p : me.params) l += (l.empty() ? "" : ", ") + p.name;
+                          return l.empty() ? std::string("none") : l;
+                        }()));
+      kv.push_back(std::string(param) + value);
+    };
+    if (!a->architecture.empty())
+      shorthand("--architecture", "architecture", "=" + a->architecture);
+    for (const auto& p : a->arch_params) shorthand("--arch-param", "architecture", "." + p);
+    if (!a->representation.empty())
+      shorthand("--representation", "representation", "=" + a->representation);
+    for (const auto& p : a->repr_params) shorthand("--repr-param", "representation", "." + p);
+    if (!a->split.empty()) shorthand("--split", "split", "=" + a->split);
+    kv.insert(kv.end(), a->params.begin(), a->params.end());
+    // The rule suites follow: a representation's 'size' not given is the dataset's lateral size.
+    const auto mp = with_context_defaults(me.params, parse_param_assignments(me.params, kv),
+                                          Dataset::open(a->dataset)->meta().shape[2], std::nullopt);
+    // every parameter checked before anything is written
+    const Params resolved = resolve_params_or_throw(me.params, mp, "method '" + a->method + "'");
+    if (me.check)
+      for (const auto& i : me.check(resolved)) throw InputError(i.message);
+    std::string what;  // inception/vol/3d, or the method's name
+    for (const auto& [k, v] : method_columns(me, resolved))
+      if (!v.empty() && (k == "architecture" || k == "representation" || k == "split"))
+        what += (what.empty() ? "" : "/") + v;
+    if (!me.columns) what = a->method;
     CellRequest req(a->dataset, a->out);
     req.method = a->method;
     req.method_params = mp;
@@ -158,11 +163,9 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
       return 0;
     }
     const double sps = out["summary"].value("samples_per_s", 0.0);
-    fmt::print(
-        "{} on {} ({} test volumes){}:\n",
-        a->method == "cnn" ? a->architecture + "/" + a->representation + "/" + a->split : a->method,
-        a->dataset, out["metrics"]["n"].get<int64_t>(),
-        sps > 0 ? fmt::format(", {:.1f} training samples/s", sps) : "");
+    fmt::print("{} on {} ({} test volumes){}:\n", what, a->dataset,
+               out["metrics"]["n"].get<int64_t>(),
+               sps > 0 ? fmt::format(", {:.1f} training samples/s", sps) : "");
     print_metrics(out["metrics"]);
     if (out.contains("per_volume")) {
       const auto& v = out["per_volume"];
@@ -186,40 +189,6 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
           out["summary"]["peak_rss_mib"].get<double>(), per_net);
     }
     fmt::print("wrote {}\n", (fs::path(a->out) / "metrics.json").string());
-    return 0;
-  };
-}
-
-OCTB_CLI_COMMAND(evaluate, "re-evaluate a trained run's model on a dataset split")
-(CLI::App& sub, const GlobalOptions& g) {
-  struct Args {
-    std::string model, dataset, split = "test", label_max, out;
-  };
-  auto a = std::make_shared<Args>();
-  sub.add_option("--model", a->model, "run folder written by `octbench train`")->required();
-  sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
-  sub.add_option("--split", a->split, "train | val | test")
-      ->check(CLI::IsMember({"train", "val", "test"}));
-  sub.add_option("--label-max", a->label_max, "per-component maxima for the normalised MSE");
-  sub.add_option("--out", a->out, "write the metrics JSON here (default: print only)");
-  return [a, &g] {
-    auto method = load_trained_method(a->model);
-    auto data = Dataset::open(a->dataset);
-    const auto& idx = data->split(a->split);
-    if (idx.empty())
-      throw InputError(fmt::format("dataset '{}': split '{}' is empty", a->dataset, a->split));
-    auto m = evaluate_poses(method->predict(*data, idx), select_rows(data->poses(), idx),
-                            parse_label_max(a->label_max, *data));
-    nlohmann::json out{{"schema_version", 1},
-                       {"kind", "octbench.metrics"},
-                       {"status", "ok"},
-                       {"provenance", provenance(at::get_num_threads(), 0, g.device)},
-                       {"method", method->config()},
-                       {"split", a->split},
-                       {"metrics", m}};
-    fmt::print("{} on {} split '{}' ({} volumes):\n", a->model, a->dataset, a->split, idx.size());
-    print_metrics(m);
-    if (!a->out.empty()) write_text_atomic(a->out, out.dump(2) + "\n");
     return 0;
   };
 }

@@ -7,6 +7,7 @@ target_sources(octbench_core PRIVATE
   conformance.cpp
   dataset.cpp
   evaluation.cpp
+  file_source.cpp
   findings.cpp
   frozen_network.cpp
   html_report.cpp
@@ -26,6 +27,7 @@ target_sources(octbench_core PRIVATE
   pose.cpp
   progress.cpp
   provenance.cpp
+  quantile.cpp
   registries.cpp
   representation_ops.cpp
   run_cell.cpp

@@ -125,7 +125,7 @@ std::vector<std::string> check_conformance(const std::string& prefix) {
     check_common(*e, "reporter", out);
     try {
       // reporters get an aggregated run (write_run_reports aggregates first)
-      nlohmann::json run{{"schema_version", 1},
+      nlohmann::json run{{"schema_version", 2},
                          {"kind", "octbench.run"},
                          {"suite", "conformance"},
                          {"cells", nlohmann::json::array()}};
@@ -139,8 +139,11 @@ std::vector<std::string> check_conformance(const std::string& prefix) {
   }
   for (const DatasetSourceEntry* e : selected(dataset_sources(), prefix)) {
     check_common(*e, "dataset source", out);
-    if (!e->resolve || !e->write)
-      out.push_back(fmt::format("dataset source '{}': resolve and write must be set", e->name));
+    if (!e->resolve || (!e->write && !e->existing))
+      out.push_back(fmt::format(
+          "dataset source '{}': resolve must be set, and write (or existing, for a source that "
+          "names a file that is already there)",
+          e->name));
   }
   return out;
 }

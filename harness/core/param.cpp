@@ -21,19 +21,85 @@ const char* to_string(ParamType t) {
       return "string";
     case ParamType::Choice:
       return "choice";
+    case ParamType::Component:
+      return "component";
   }
   return "?";
+}
+
+ParamValue component(std::string name, std::map<std::string, ParamValue> params) {
+  auto c = std::make_shared<ComponentValue>();
+  c->name = std::move(name);
+  c->params = std::move(params);
+  return std::shared_ptr<const ComponentValue>(std::move(c));
+}
+
+const ComponentValue* as_component(const ParamValue& v) {
+  auto p = std::get_if<std::shared_ptr<const ComponentValue>>(&v);
+  return p ? p->get() : nullptr;
+}
+
+static std::string canonical_text(const std::map<std::string, ParamValue>& values) {
+  std::string s;
+  for (const auto& [k, v] : values) {
+    if (!s.empty()) s += ",";
+    s += k + "=" + format_value(v);
+  }
+  return s;
 }
 
 std::string format_value(const ParamValue& v) {
   if (auto b = std::get_if<bool>(&v)) return *b ? "true" : "false";
   if (auto i = std::get_if<int64_t>(&v)) return std::to_string(*i);
   if (auto d = std::get_if<double>(&v)) return fmt::format("{:g}", *d);
+  if (auto c = as_component(v))
+    return c->params.empty() ? c->name : c->name + "(" + canonical_text(c->params) + ")";
   return std::get<std::string>(v);
 }
 
 nlohmann::json to_json(const ParamValue& v) {
-  return std::visit([](const auto& x) { return nlohmann::json(x); }, v);
+  if (auto c = as_component(v)) {
+    nlohmann::json p = nlohmann::json::object();
+    for (const auto& [k, x] : c->params) p[k] = to_json(x);
+    return {{"name", c->name}, {"params", p}};
+  }
+  return std::visit(
+      [](const auto& x) -> nlohmann::json {
+        using T = std::decay_t<decltype(x)>;
+        if constexpr (std::is_same_v<T, std::shared_ptr<const ComponentValue>>)
+          return nullptr;
+        else
+          return nlohmann::json(x);
+      },
+      v);
+}
+
+std::map<std::string, ParamValue> params_from_json(const nlohmann::json& obj,
+                                                   const std::string& where) {
+  if (!obj.is_object())
+    throw InputError(fmt::format("{}: parameters must be an object of name: value", where));
+  std::map<std::string, ParamValue> out;
+  for (const auto& [k, v] : obj.items()) {
+    const std::string at = where + "." + k;
+    if (v.is_boolean())
+      out[k] = v.get<bool>();
+    else if (v.is_number_integer())
+      out[k] = v.get<int64_t>();
+    else if (v.is_number())
+      out[k] = v.get<double>();
+    else if (v.is_string())
+      out[k] = v.get<std::string>();
+    else if (v.is_object() && v.contains("name") && v["name"].is_string())
+      out[k] = component(v["name"].get<std::string>(),
+                         v.contains("params") ? params_from_json(v["params"], at + ".params")
+                                              : std::map<std::string, ParamValue>{});
+    else
+      throw InputError(fmt::format(
+          "{}: a parameter must be a number, string, boolean or a component {{\"name\": ..., "
+          "\"params\": {{...}}}} (got {})",
+          at, v.dump().substr(0, 80)));
+  }
+  return out;
 }
 
 ParamSpec ParamSpec::boolean(std::string name, bool def, std::string help) {
@@ -83,6 +149,16 @@ ParamSpec ParamSpec::choice(std::string name, std::string def, std::vector<std::
   p.help = std::move(help);
   return p;
 }
+ParamSpec ParamSpec::component(std::string name, std::string registry, std::string def,
+                               std::string help) {
+  ParamSpec p;
+  p.name = std::move(name);
+  p.type = ParamType::Component;
+  p.default_value = std::move(def);
+  p.registry = std::move(registry);
+  p.help = std::move(help);
+  return p;
+}
 
 nlohmann::json to_json(const ParamSpec& p) {
   nlohmann::json j{{"name", p.name},
@@ -92,6 +168,7 @@ nlohmann::json to_json(const ParamSpec& p) {
   if (p.min) j["min"] = *p.min;
   if (p.max) j["max"] = *p.max;
   if (!p.choices.empty()) j["choices"] = p.choices;
+  if (!p.registry.empty()) j["registry"] = p.registry;
   return j;
 }
 
@@ -121,19 +198,18 @@ const std::string& Params::get_string(const std::string& k) const {
     throw Error(fmt::format("internal: parameter '{}' is not a declared string", k));
   return std::get<std::string>(it->second);
 }
+const ComponentValue& Params::get_component(const std::string& k) const {
+  auto it = values_.find(k);
+  const ComponentValue* c = it == values_.end() ? nullptr : as_component(it->second);
+  if (!c) throw Error(fmt::format("internal: parameter '{}' is not a declared component", k));
+  return *c;
+}
 nlohmann::json Params::to_json() const {
   nlohmann::json j = nlohmann::json::object();
   for (const auto& [k, v] : values_) j[k] = octb::to_json(v);
   return j;
 }
-std::string Params::canonical() const {
-  std::string s;
-  for (const auto& [k, v] : values_) {
-    if (!s.empty()) s += ",";
-    s += k + "=" + format_value(v);
-  }
-  return s;
-}
+std::string Params::canonical() const { return canonical_text(values_); }
 
 static std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
   std::string s;
@@ -159,11 +235,11 @@ Params resolve_params(const std::vector<ParamSpec>& specs,
   }
   for (const auto& s : specs) {
     auto it = given.find(s.name);
-    if (it == given.end()) {
+    if (it == given.end() && s.type != ParamType::Component) {
       out.set(s.name, s.default_value);
       continue;
     }
-    const ParamValue& v = it->second;
+    const ParamValue& v = it == given.end() ? s.default_value : it->second;
     auto type_issue = [&] {
       issues.push_back({s.name, fmt::format("parameter '{}' must be {} (got '{}')", s.name,
                                             to_string(s.type), format_value(v))});
@@ -228,6 +304,35 @@ Params resolve_params(const std::vector<ParamSpec>& specs,
         out.set(s.name, v);
         break;
       }
+      case ParamType::Component: {
+        std::string name;
+        std::map<std::string, ParamValue> sub;
+        if (auto str = std::get_if<std::string>(&v))
+          name = *str;
+        else if (auto c = as_component(v)) {
+          name = c->name;
+          sub = c->params;
+        } else {
+          issues.push_back(
+              {s.name, fmt::format("parameter '{}' must name a registered {} (got '{}')", s.name,
+                                   s.registry, format_value(v))});
+          continue;
+        }
+        std::string error;
+        const std::vector<ParamSpec>* specs_of = component_params(s.registry, name, error);
+        if (!specs_of) {
+          issues.push_back({s.name, error});
+          continue;
+        }
+        std::vector<ParamIssue> inner;
+        Params resolved = resolve_params(*specs_of, sub, inner);
+        for (auto& i : inner)
+          issues.push_back(
+              {s.name + "." + i.key, fmt::format("{} '{}': {}", s.registry, name, i.message)});
+        if (!inner.empty()) continue;
+        out.set(s.name, component(name, resolved.values()));
+        break;
+      }
     }
   }
   return out;
@@ -246,49 +351,71 @@ Params resolve_params_or_throw(const std::vector<ParamSpec>& specs,
   return p;
 }
 
+static ParamValue parse_scalar(const ParamSpec* spec, const std::string& v) {
+  if (!spec) return v;
+  try {
+    switch (spec->type) {
+      case ParamType::Bool:
+        if (v == "true" || v == "1") return true;
+        if (v == "false" || v == "0") return false;
+        return v;
+      case ParamType::Int: {
+        size_t pos = 0;
+        long long x = std::stoll(v, &pos);
+        return pos == v.size() ? ParamValue(static_cast<int64_t>(x)) : ParamValue(v);
+      }
+      case ParamType::Real: {
+        size_t pos = 0;
+        double x = std::stod(v, &pos);
+        return pos == v.size() ? ParamValue(x) : ParamValue(v);
+      }
+      default:
+        return v;
+    }
+  } catch (const std::exception&) {
+    return v;  // resolve_params reports the type error
+  }
+}
+
 std::map<std::string, ParamValue> parse_param_assignments(const std::vector<ParamSpec>& specs,
                                                           const std::vector<std::string>& kvs) {
   std::map<std::string, ParamValue> out;
+  // component name -> its "sub=value" assignments, in the order given
+  std::map<std::string, std::vector<std::string>> nested;
+  std::vector<std::string> nested_order;
   for (const auto& kv : kvs) {
     auto eq = kv.find('=');
     if (eq == std::string::npos || eq == 0)
       throw InputError(fmt::format("parameter '{}' must be written key=value", kv));
     std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
+    const auto dot = k.find('.');
+    const std::string head = k.substr(0, dot);
     const ParamSpec* spec = nullptr;
     for (const auto& s : specs)
-      if (s.name == k) spec = &s;
-    if (!spec) {
-      out[k] = v;
+      if (s.name == head) spec = &s;
+    if (dot != std::string::npos) {
+      if (!spec || spec->type != ParamType::Component) {
+        out[k] = v;  // reported by resolve_params as unknown
+        continue;
+      }
+      if (!nested.count(head)) nested_order.push_back(head);
+      nested[head].push_back(kv.substr(dot + 1));
       continue;
     }
-    try {
-      switch (spec->type) {
-        case ParamType::Bool:
-          if (v == "true" || v == "1")
-            out[k] = true;
-          else if (v == "false" || v == "0")
-            out[k] = false;
-          else
-            out[k] = v;
-          break;
-        case ParamType::Int: {
-          size_t pos = 0;
-          long long x = std::stoll(v, &pos);
-          out[k] = pos == v.size() ? ParamValue(static_cast<int64_t>(x)) : ParamValue(v);
-          break;
-        }
-        case ParamType::Real: {
-          size_t pos = 0;
-          double x = std::stod(v, &pos);
-          out[k] = pos == v.size() ? ParamValue(x) : ParamValue(v);
-          break;
-        }
-        default:
-          out[k] = v;
-      }
-    } catch (const std::exception&) {
-      out[k] = v;  // resolve_params reports the type error
+    out[k] = parse_scalar(spec, v);
+  }
+  for (const auto& head : nested_order) {
+    const ParamSpec* spec = nullptr;
+    for (const auto& s : specs)
+      if (s.name == head) spec = &s;
+    std::string name = std::get<std::string>(spec->default_value);
+    if (auto it = out.find(head); it != out.end()) {
+      if (auto str = std::get_if<std::string>(&it->second)) name = *str;
     }
+    std::string error;
+    const std::vector<ParamSpec>* sub = component_params(spec->registry, name, error);
+    static const std::vector<ParamSpec> none;
+    out[head] = component(name, parse_param_assignments(sub ? *sub : none, nested[head]));
   }
   return out;
 }

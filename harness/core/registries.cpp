@@ -39,6 +39,30 @@ Registry<DatasetSourceEntry>& dataset_sources() {
   return r;
 }
 
+namespace {
+template <class Entry>
+const std::vector<ParamSpec>* params_of(const Registry<Entry>& r, const std::string& name,
+                                        std::string& error) {
+  if (const Entry* e = r.find(name)) return &e->params;
+  error = r.unknown_message(name);
+  return nullptr;
+}
+}  // namespace
+
+const std::vector<ParamSpec>* component_params(const std::string& registry, const std::string& name,
+                                               std::string& error) {
+  if (registry == architectures().kind()) return params_of(architectures(), name, error);
+  if (registry == representations().kind()) return params_of(representations(), name, error);
+  if (registry == methods().kind()) return params_of(methods(), name, error);
+  if (registry == metrics().kind()) return params_of(metrics(), name, error);
+  if (registry == reporters().kind()) return params_of(reporters(), name, error);
+  error = fmt::format(
+      "internal: no registry of kind '{}' (kinds: architecture, representation, method, metric, "
+      "reporter)",
+      registry);
+  return nullptr;
+}
+
 const char* to_string(Layout l) {
   switch (l) {
     case Layout::Volume:
@@ -106,6 +130,59 @@ std::unique_ptr<Method> make_method(const std::string& name,
                                     const std::map<std::string, ParamValue>& given) {
   const auto& e = methods().at(name);
   return e.create(resolve_params_or_throw(e.params, given, "method '" + name + "'"));
+}
+
+std::map<std::string, std::string> method_columns(const MethodEntry& e, const Params& resolved) {
+  if (e.columns) return e.columns(resolved);
+  return {{"architecture", e.name}, {"representation", ""}, {"split", ""}};
+}
+
+std::string method_cell_label(const MethodEntry& e, const Params& resolved,
+                              const std::map<std::string, ParamValue>& given) {
+  if (e.cell_label) return e.cell_label(resolved, given);
+  std::string kv;
+  for (const auto& [k, v] : given) kv += (kv.empty() ? "" : ",") + k + "=" + format_value(v);
+  return kv.empty() ? e.name : e.name + "[" + kv + "]";
+}
+
+nlohmann::json method_config(const std::string& name, const Params& resolved) {
+  return {{"schema_version", 2}, {"method", name}, {"params", resolved.to_json()}};
+}
+
+std::map<std::string, ParamValue> with_context_defaults(const std::vector<ParamSpec>& specs,
+                                                        std::map<std::string, ParamValue> given,
+                                                        std::optional<int64_t> lateral_size,
+                                                        std::optional<double> width) {
+  for (const auto& s : specs) {
+    if (s.type != ParamType::Component) continue;
+    std::optional<std::pair<std::string, ParamValue>> fill;
+    if (s.registry == representations().kind() && lateral_size)
+      fill = {"size", ParamValue(*lateral_size)};
+    else if (s.registry == architectures().kind() && width)
+      fill = {"width", ParamValue(*width)};
+    if (!fill) continue;
+    std::string name;
+    std::map<std::string, ParamValue> sub;
+    auto it = given.find(s.name);
+    if (it == given.end())
+      name = std::get<std::string>(s.default_value);
+    else if (auto str = std::get_if<std::string>(&it->second))
+      name = *str;
+    else if (auto c = as_component(it->second)) {
+      name = c->name;
+      sub = c->params;
+    } else
+      continue;  // resolve_params reports it
+    std::string error;
+    const auto* declared = component_params(s.registry, name, error);
+    if (!declared || sub.count(fill->first)) continue;
+    bool declares = false;
+    for (const auto& p : *declared) declares |= p.name == fill->first;
+    if (!declares) continue;
+    sub[fill->first] = fill->second;
+    given[s.name] = component(name, std::move(sub));
+  }
+  return given;
 }
 
 std::unique_ptr<Representation> make_representation(

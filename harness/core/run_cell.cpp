@@ -16,6 +16,7 @@
 #include "octbench/method.h"
 #include "octbench/plot.h"
 #include "octbench/provenance.h"
+#include "octbench/quantile.h"
 
 namespace fs = std::filesystem;
 
@@ -64,17 +65,8 @@ void print_metrics(const nlohmann::json& m) {
 }
 
 namespace {
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n == 0 ? std::nan("") : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 double percentile90(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty()
-             ? std::nan("")
-             : v[std::min(v.size() - 1,
-                          static_cast<size_t>(std::ceil(0.9 * static_cast<double>(v.size()))) - 1)];
+  return quantile(std::move(v), 0.9, QuantileRule::InvertedCdf);
 }
 // Per-volume errors of the test split: predictions.csv (labels, predictions,
 // errors) and the summary that goes into metrics.json as "per_volume".
@@ -142,7 +134,7 @@ nlohmann::json run_cell(const CellRequest& r) {
     std::fflush(stdout);
   };
   nlohmann::json out{
-      {"schema_version", 1},
+      {"schema_version", 2},
       {"kind", "octbench.metrics"},
       {"provenance", provenance(at::get_num_threads(), r.train.seed, r.train.device)},
       {"dataset",
@@ -169,21 +161,28 @@ nlohmann::json run_cell(const CellRequest& r) {
     write_text_atomic(metrics_path, out.dump(2) + "\n");
     return out;
   }
-  auto pred = method->predict(*data, test);
+  const Predictions predictions = method->predict(*data, test);
+  const Eigen::MatrixXd& pred = predictions.poses;
   out["status"] = "ok";
   out["split"] = "test";
   out["summary"] = method->training_summary();
   const Eigen::MatrixXd truth = select_rows(data->poses(), test);
   out["metrics"] = evaluate_poses(
       pred, truth, r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
-  auto report = method->prediction_report();
-  std::set<int64_t>
-      failed;  // volumes the method could not predict (it reports them; predicted as a fallback)
-  for (const auto& f : report.value("failed", nlohmann::json::array()))
-    failed.insert(f.at("index").get<int64_t>());
+  // volumes the method could not predict (predicted as its fallback, counted in every metric)
+  std::set<int64_t> failed;
+  nlohmann::json failed_json = nlohmann::json::array();
+  for (const auto& f : predictions.failures) {
+    failed.insert(f.index);
+    failed_json.push_back({{"index", f.index}, {"reason", f.reason}});
+  }
   out["per_volume"] = write_predictions(r.out_dir, test, pred, truth, failed);
-  if (!report.empty()) {
-    out["metrics"]["failures"] = report.value("failures", 0);
+  // a method that can fail says so even with 0 failures (its details are set)
+  if (!predictions.failures.empty() || !predictions.details.empty()) {
+    nlohmann::json report = predictions.details;
+    report["failures"] = predictions.failures.size();
+    report["failed"] = failed_json;
+    out["metrics"]["failures"] = predictions.failures.size();
     out["prediction"] = report;
   }
   write_text_atomic(metrics_path, out.dump(2) + "\n");

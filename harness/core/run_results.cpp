@@ -6,6 +6,7 @@
 #include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <optional>
 #include <sstream>
@@ -13,6 +14,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/findings.h"
 #include "octbench/html_report.h"
+#include "octbench/method.h"
 #include "octbench/metric.h"
 #include "octbench/reporter.h"
 
@@ -108,25 +110,87 @@ void aggregate_run(nlohmann::json& run) {
   run["groups"] = out;
 }
 
-// A configuration value of a group: a key ("split", "dataset", ...) or one
-// parameter of a parameter list ("architecture_params.link").
+// A configuration value of a cell key: a column ("split", "dataset", ...), a
+// method parameter, or a path into a component ("architecture.link"; the
+// schema-1 spelling "architecture_params.link" and "method_params.NAME" too).
 std::string key_value(const nlohmann::json& key, const std::string& name) {
+  const auto text = [](const nlohmann::json& v) -> std::string {
+    if (v.is_string()) return v.get<std::string>();
+    if (v.is_object()) return v.value("name", std::string());
+    if (v.is_number_float()) return fmt::format("{:g}", v.get<double>());
+    return v.dump();
+  };
   const auto dot = name.find('.');
-  if (dot == std::string::npos)
-    return key.contains(name)
-               ? (key[name].is_string() ? key[name].get<std::string>() : key[name].dump())
-               : "";
-  const std::string list = key.value(name.substr(0, dot), std::string()),
-                    want = name.substr(dot + 1) + "=";
-  size_t start = 0;
-  while (start <= list.size()) {
-    size_t end = list.find(',', start);
-    if (end == std::string::npos) end = list.size();
-    const std::string kv = list.substr(start, end - start);
-    if (kv.rfind(want, 0) == 0) return kv.substr(want.size());
-    start = end + 1;
+  if (dot == std::string::npos) {
+    if (key.contains(name)) return text(key[name]);
+    if (key.contains("params") && key["params"].contains(name)) return text(key["params"][name]);
+    return "";
   }
-  return "";
+  if (!key.contains("params") || !key["params"].is_object()) return "";
+  std::string head = name.substr(0, dot), rest = name.substr(dot + 1);
+  const nlohmann::json* node = &key["params"];
+  const std::string suffix = "_params";
+  if (head == "method_params") {
+    head = rest.substr(0, rest.find('.'));
+    rest = rest.find('.') == std::string::npos ? "" : rest.substr(rest.find('.') + 1);
+  } else if (head.size() > suffix.size() &&
+             head.compare(head.size() - suffix.size(), suffix.size(), suffix) == 0) {
+    head = head.substr(0, head.size() - suffix.size());
+  }
+  for (;;) {
+    if (!node->is_object() || !node->contains(head)) return "";
+    node = &(*node)[head];
+    if (rest.empty()) return text(*node);
+    if (!node->is_object() || !node->contains("params")) return "";
+    node = &(*node)["params"];
+    const auto d = rest.find('.');
+    head = rest.substr(0, d);
+    rest = d == std::string::npos ? "" : rest.substr(d + 1);
+  }
+}
+
+nlohmann::json upgrade_cell_key(const nlohmann::json& key) {
+  if (key.contains("params") || !key.contains("method") || !key["method"].is_string()) return key;
+  const std::string method = key["method"];
+  const MethodEntry* e = methods().find(method);
+  if (!e) return key;
+  try {
+    std::vector<ParamIssue> issues;
+    const Params resolved = resolve_params(e->params, schema1_params(method, key), issues);
+    if (!issues.empty()) return key;
+    nlohmann::json out{{"dataset", key.value("dataset", std::string())}, {"method", method}};
+    for (const auto& [k, v] : method_columns(*e, resolved)) out[k] = v;
+    out["params"] = resolved.to_json();
+    if (key.contains("training")) out["training"] = key["training"];
+    return out;
+  } catch (const InputError&) {
+    return key;
+  }
+}
+
+nlohmann::json read_run_json(const std::string& dir_or_file) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path p = fs::is_directory(dir_or_file, ec) ? fs::path(dir_or_file) / "run.json"
+                                                       : fs::path(dir_or_file);
+  std::ifstream f(p);
+  if (!f)
+    throw InputError(
+        fmt::format("'{}' is missing: give a run folder written by `octbench run`", p.string()));
+  auto j = nlohmann::json::parse(f, nullptr, false);
+  if (j.is_discarded() || !j.is_object() || !j.contains("cells") || !j["cells"].is_array())
+    throw InputError(fmt::format("'{}' is not a run.json", p.string()));
+  upgrade_run(j);
+  return j;
+}
+
+void upgrade_run(nlohmann::json& run) {
+  if (run.value("schema_version", 1) >= 2) return;
+  for (const char* list : {"cells", "groups"})
+    if (run.contains(list) && run[list].is_array())
+      for (auto& c : run[list])
+        if (c.contains("key")) c["key"] = upgrade_cell_key(c["key"]);
+  run["schema_version"] = 2;
 }
 
 namespace {

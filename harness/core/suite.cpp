@@ -62,7 +62,11 @@ struct Checker {
     const auto& b = n->source().begin;
     return fmt::format("{}:{}:{}", path, b.line, b.column);
   }
-  void error(const toml::node* n, const std::string& msg) { errors.push_back(at(n) + ": " + msg); }
+  // The same problem found for several cells of one [[cells]] table is reported once.
+  void error(const toml::node* n, const std::string& msg) {
+    std::string e = at(n) + ": " + msg;
+    if (std::find(errors.begin(), errors.end(), e) == errors.end()) errors.push_back(std::move(e));
+  }
   void keys(const toml::table& t, const std::set<std::string>& allowed, const char* where) {
     for (const auto& [k, v] : t)
       if (!allowed.count(std::string(k.str()))) {
@@ -211,57 +215,106 @@ bool known_dataset(Checker& c, const Suite& s, const std::string& name, const to
   return false;
 }
 
-// Cells of a method that is not a CNN (the classical baseline): dataset ×
-// method parameters. Such methods are deterministic, so they run once, with
-// the first seed; architecture and representation do not apply.
-void add_method_cells(Checker& c, Suite& s, const toml::table& t, const toml::node& node,
-                      const std::string& method, const std::vector<int64_t>& seeds,
-                      std::set<std::string>& names) {
-  const auto* me = methods().find(method);
-  if (!me) {
-    c.error(t.get("method"), methods().unknown_message(method));
-    return;
+// A TOML value as a parameter value: a scalar, or a component written as a
+// table { name = "inception", link = "concat" } (nested components alike).
+// `where` gets the node of every parameter path, for messages.
+std::optional<ParamValue> toml_param(Checker& c, const toml::node& n, const std::string& path,
+                                     std::map<std::string, const toml::node*>& where) {
+  if (auto p = to_param(n)) {
+    where[path] = &n;
+    return p;
   }
-  for (const char* k : {"architecture", "representation", "split", "architecture_params",
-                        "representation_params", "training"})
-    if (t.get(k))
-      c.error(t.get(k),
-              fmt::format("'{}' does not apply to method '{}' (it is not a CNN)", k, method));
+  if (const auto* t = n.as_table()) {
+    auto name = (*t)["name"].value<std::string>();
+    if (!name) {
+      c.error(&n,
+              fmt::format("'{}' is a table: it needs 'name' (a registered component) and "
+                          "then its parameters, e.g. {{ name = \"inception\", link = \"concat\" }}",
+                          path));
+      return std::nullopt;
+    }
+    where[path] = t->get("name");
+    std::map<std::string, ParamValue> sub;
+    for (const auto& [k, v] : *t) {
+      if (k.str() == "name") continue;
+      if (auto x = toml_param(c, v, path + "." + std::string(k.str()), where))
+        sub[std::string(k.str())] = *x;
+    }
+    return component(*name, std::move(sub));
+  }
+  c.error(&n, fmt::format("'{}' must be a number, string, boolean or a component table "
+                          "{{ name = ..., ... }}",
+                          path));
+  return std::nullopt;
+}
+
+// One value a [[cells]] table gives a method parameter (an array gives several:
+// one cell each), with the nodes of its parts.
+struct ParamChoice {
+  ParamValue value;
   std::map<std::string, const toml::node*> where;
-  auto mp = param_table(c, t.get("method_params"), "method_params", where);
-  std::vector<ParamIssue> issues;
-  resolve_params(me->params, mp, issues);
-  for (const auto& i : issues)
-    c.error(where.count(i.key) ? where[i.key] : t.get("method"),
-            "method '" + method + "': " + i.message);
-  int64_t seed = seeds.empty() ? 1 : seeds.front();
-  if (auto a = t["seeds"].as_array(); a && !a->empty()) seed = (*a)[0].value_or(seed);
-  auto dsets = c.strings(t.get("dataset"), "dataset");
-  if (dsets.empty()) c.error(&node, "[[cells]] needs 'dataset'");
-  std::string kv;
-  for (const auto& [k, v] : mp) kv += (kv.empty() ? "" : ",") + k + "=" + format_value(v);
-  for (const auto& [dn, dnode] : dsets) {
-    if (!known_dataset(c, s, dn, dnode)) continue;
-    SuiteCell cell;
-    cell.dataset = dn;
-    cell.method = method;
-    cell.method_params = mp;
-    cell.train.seed = static_cast<uint64_t>(seed);
-    cell.name =
-        sanitize(fmt::format("{}-{}{}-s{}", dn, method, kv.empty() ? "" : "[" + kv + "]", seed));
-    cell.key = {{"dataset", dn},
-                {"method", method},
-                {"method_params", kv},
-                {"architecture", method},
-                {"architecture_params", kv},
-                {"representation", "features"},
-                {"representation_params", ""},
-                {"split", "6d"}};
-    if (!names.insert(cell.name).second)
-      c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
-    else
-      s.cells.push_back(cell);
+};
+
+// The choices of every parameter the cell table gives, in declaration order.
+// A component parameter P also takes P_params = { ... }: parameters for each
+// of its choices (a choice's own table wins).
+std::vector<std::pair<std::string, std::vector<ParamChoice>>> cell_choices(Checker& c,
+                                                                           const toml::table& t,
+                                                                           const MethodEntry& m) {
+  std::vector<std::pair<std::string, std::vector<ParamChoice>>> out;
+  for (const auto& spec : m.params) {
+    std::vector<ParamChoice> choices;
+    if (const toml::node* n = t.get(spec.name)) {
+      auto add = [&](const toml::node& x) {
+        ParamChoice ch;
+        if (auto v = toml_param(c, x, spec.name, ch.where)) {
+          ch.value = *v;
+          choices.push_back(std::move(ch));
+        }
+      };
+      if (const auto* arr = n->as_array()) {
+        for (const auto& x : *arr) add(x);
+        if (arr->empty()) c.error(n, fmt::format("'{}' is an empty array", spec.name));
+      } else {
+        add(*n);
+      }
+    }
+    if (spec.type == ParamType::Component) {
+      const std::string list = spec.name + "_params";
+      if (const toml::node* n = t.get(list)) {
+        std::map<std::string, ParamValue> sub;
+        std::map<std::string, const toml::node*> where;
+        if (const auto* pt = n->as_table()) {
+          for (const auto& [k, v] : *pt)
+            if (auto x = toml_param(c, v, spec.name + "." + std::string(k.str()), where))
+              sub[std::string(k.str())] = *x;
+        } else {
+          c.error(n, fmt::format("'{}' must be a table", list));
+        }
+        if (choices.empty())
+          choices.push_back({ParamValue(std::get<std::string>(spec.default_value)), {}});
+        for (auto& ch : choices) {
+          std::string name;
+          std::map<std::string, ParamValue> own;
+          if (auto str = std::get_if<std::string>(&ch.value))
+            name = *str;
+          else if (const ComponentValue* cv = as_component(ch.value)) {
+            name = cv->name;
+            own = cv->params;
+          } else
+            continue;  // resolve_params reports it
+          for (const auto& [k, v] : sub)
+            if (!own.count(k)) {
+              own[k] = v;
+              ch.where[spec.name + "." + k] = where[spec.name + "." + k];
+            }
+          ch.value = component(name, std::move(own));
+        }
+      }
+    }
+    if (!choices.empty()) out.emplace_back(spec.name, std::move(choices));
   }
+  return out;
 }
 
 // [[tables]] and [[references]]: checked here, rendered by the reporters.
@@ -288,17 +341,34 @@ std::optional<std::vector<std::pair<const toml::table*, const toml::node*>>> arr
 }
 
 void parse_tables(Checker& c, const toml::table& root, Suite& s) {
-  static const std::set<std::string> plain{"dataset", "method", "architecture", "representation",
-                                           "split"};
+  // dataset, method, a column of some method (architecture, representation,
+  // split), a parameter of some method, or a path into a component parameter
+  // (architecture.link); the schema-1 spellings architecture_params.NAME,
+  // representation_params.NAME and method_params.NAME name the same values.
+  std::set<std::string> plain{"dataset", "method", "architecture", "representation", "split"};
+  std::set<std::string> components;
+  for (const MethodEntry* m : methods().entries())
+    for (const auto& p : m->params) {
+      plain.insert(p.name);
+      if (p.type == ParamType::Component) components.insert(p.name);
+    }
   auto key_ok = [&](const std::string& k) {
     if (plain.count(k)) return true;
-    for (const char* p : {"architecture_params.", "representation_params.", "method_params."})
-      if (k.rfind(p, 0) == 0 && k.size() > std::string(p).size()) return true;
-    return false;
+    const auto dot = k.find('.');
+    if (dot == std::string::npos || dot + 1 >= k.size()) return false;
+    const std::string head = k.substr(0, dot);
+    if (head == "method_params") return true;
+    if (components.count(head)) return true;
+    const std::string suffix = "_params";
+    return head.size() > suffix.size() &&
+           head.compare(head.size() - suffix.size(), suffix.size(), suffix) == 0 &&
+           components.count(head.substr(0, head.size() - suffix.size()));
   };
-  const char* key_help =
-      "dataset, method, architecture, representation, split, or architecture_params.NAME, "
-      "representation_params.NAME, method_params.NAME";
+  std::string key_help =
+      "dataset, method, architecture, representation, split, a method "
+      "parameter, or COMPONENT.NAME (";
+  for (const auto& x : components) key_help += x + ".NAME, ";
+  key_help += "e.g. architecture.link)";
   const auto tables = array_of_tables(c, root, "tables");
   if (!tables) return;
   for (const auto& entry : *tables) {
@@ -544,7 +614,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         c.error(&v, fmt::format("'datasets.{}' must be a table", d.name));
         continue;
       }
-      std::set<std::string> allowed{"file", "label_max"};
+      std::set<std::string> allowed{"label_max"};
       for (const auto& n : dataset_sources().names()) allowed.insert(n);
       c.keys(*t, allowed, "a dataset");
       if (const toml::node* lm = t->get("label_max")) {
@@ -562,29 +632,24 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
           c.error(lm, "'label_max' must be 6 positive numbers (t_x, t_y, t_z, θ_x, θ_y, θ_z)");
         }
       }
-      if (auto f = (*t)["file"].value<std::string>()) {
-        d.file = *f;
-        if (!fs::path(d.file).is_absolute())
-          d.file = (fs::path(path).parent_path() / d.file).lexically_normal().string();
-        std::error_code ec;
-        if (!fs::exists(d.file, ec))
-          c.error(t->get("file"), fmt::format("dataset file '{}' does not exist", d.file));
-        else {
-          try {
-            dataset_size[d.name] = Dataset::open(d.file)->meta().shape[2];
-          } catch (const InputError& e) {
-            c.error(t->get("file"), e.what());
-          }
-        }
-      } else {
+      // file = "x.h5" is short for file = { path = "x.h5" }
+      toml::table file_table;
+      const toml::node* shorthand = nullptr;
+      if (const toml::node* f = t->get("file"); f && f->as_string()) {
+        file_table.insert("path", *f->as_string());
+        shorthand = f;
+      }
+      {
         // a registered dataset source's table: [datasets.NAME.SOURCE]
         std::vector<std::pair<const DatasetSourceEntry*, const toml::node*>> given;
         for (const auto& [key, node] : *t)
           if (const DatasetSourceEntry* e = dataset_sources().find(std::string(key.str())))
-            given.emplace_back(e, &node);
+            given.emplace_back(e, node.as_string() && key.str() == "file"
+                                      ? static_cast<const toml::node*>(&file_table)
+                                      : &node);
         if (given.size() != 1) {
-          c.error(&v, fmt::format("dataset '{}' needs 'file' or one dataset source table ({}){}",
-                                  d.name, dataset_sources().registered_list(),
+          c.error(&v, fmt::format("dataset '{}' needs one dataset source ({}){}", d.name,
+                                  dataset_sources().registered_list(),
                                   given.empty() ? "" : ", not several"));
         } else if (const toml::table* st = given[0].second->as_table(); !st) {
           c.error(given[0].second,
@@ -607,7 +672,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
           d.settings = src.resolve(toml_to_json(*st), ctx, volume_size, issues);
           for (const auto& is : issues) {
             const toml::node* at = is.key.empty() ? nullptr : st->get(is.key);
-            c.error(at ? at : st, is.message);
+            c.error(shorthand ? shorthand : at ? at : st, is.message);
           }
           // The declared ranges and choices hold for every source: checked here
           // for each key the source itself did not already find fault with.
@@ -629,6 +694,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
                                        fmt::join(p.choices, ", ")));
           }
           dataset_size[d.name] = volume_size;
+          if (src.existing && issues.empty()) d.file = src.existing(d.settings);
         }
       }
       s.datasets[d.name] = d;
@@ -649,7 +715,8 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
     }
   }
 
-  // cells
+  // cells: dataset × every combination of the method parameters given as
+  // arrays × seeds, for any registered method (a cell without 'method' is a cnn)
   auto cells = root["cells"].as_array();
   if (!cells)
     c.errors.push_back(fmt::format("{}: the suite needs at least one [[cells]] table", path));
@@ -661,113 +728,131 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         c.error(&node, "each [[cells]] entry must be a table");
         continue;
       }
-      c.keys(*t,
-             {"dataset", "method", "method_params", "architecture", "representation", "split",
-              "seeds", "architecture_params", "representation_params", "training"},
-             "[[cells]]");
-      const std::string method = (*t)["method"].value_or(std::string("cnn"));
-      if (method != "cnn") {
-        add_method_cells(c, s, *t, node, method, seeds, names);
+      const std::string method = (*t)["method"].value_or(std::string(kDefaultMethod));
+      const MethodEntry* me = methods().find(method);
+      if (!me) {
+        c.error(t->get("method") ? t->get("method") : &node, methods().unknown_message(method));
         continue;
       }
+      // keys: the cell's own, the method's parameters (and P_params for a component P)
+      std::set<std::string> allowed{"dataset", "method", "method_params", "seeds"};
+      if (me->seeded) allowed.insert("training");
+      std::vector<std::string> own;
+      for (const auto& p : me->params) {
+        allowed.insert(p.name);
+        own.push_back(p.name);
+        if (p.type == ParamType::Component) allowed.insert(p.name + "_params");
+      }
+      for (const auto& [k, v] : *t) {
+        const std::string key(k.str());
+        if (allowed.count(key)) continue;
+        bool elsewhere = key == "training";
+        for (const MethodEntry* other : methods().entries())
+          for (const auto& p : other->params)
+            elsewhere |=
+                p.name == key || (p.type == ParamType::Component && p.name + "_params" == key);
+        if (elsewhere)
+          c.error(&v,
+                  fmt::format("'{}' does not apply to method '{}' ({})", key, method,
+                              key == "training"
+                                  ? "its result does not depend on training settings"
+                                  : "its parameters: " +
+                                        (own.empty() ? std::string("none")
+                                                     : fmt::format("{}", fmt::join(own, ", ")))));
+        else
+          c.errors.push_back(fmt::format("{}:{}:{}: unknown key '{}' in [[cells]] (allowed: {})",
+                                         path, k.source().begin.line, k.source().begin.column, key,
+                                         fmt::join(allowed, ", ")));
+      }
       TrainOptions train = defaults;
-      apply_training(c, t->get("training"), train);
-      if (sc.epochs) train.max_epochs = *sc.epochs;
+      if (me->seeded) {
+        apply_training(c, t->get("training"), train);
+        if (sc.epochs) train.max_epochs = *sc.epochs;
+      }
       std::vector<int64_t> cell_seeds = seeds;
       if (auto a = (*t)["seeds"].as_array()) {
         cell_seeds.clear();
         for (const auto& e : *a)
           if (auto i = e.value<int64_t>()) cell_seeds.push_back(*i);
       }
-      std::map<std::string, const toml::node*> awhere, rwhere;
-      auto aparams = param_table(c, t->get("architecture_params"), "architecture_params", awhere);
-      auto rparams =
-          param_table(c, t->get("representation_params"), "representation_params", rwhere);
+      if (!me->seeded) cell_seeds = {cell_seeds.empty() ? 1 : cell_seeds.front()};
+      // method_params = { ... }: parameters as one table (any method)
+      std::map<std::string, const toml::node*> mwhere;
+      std::map<std::string, ParamValue> mparams;
+      if (const toml::node* mpn = t->get("method_params")) {
+        if (const auto* mt = mpn->as_table()) {
+          for (const auto& [k, v] : *mt)
+            if (auto x = toml_param(c, v, std::string(k.str()), mwhere))
+              mparams[std::string(k.str())] = *x;
+        } else {
+          c.error(mpn, "'method_params' must be a table");
+        }
+      }
+      const auto choices = cell_choices(c, *t, *me);
       auto dsets = c.strings(t->get("dataset"), "dataset");
       if (dsets.empty()) c.error(&node, "[[cells]] needs 'dataset'");
-      auto archs = c.strings(t->get("architecture"), "architecture");
-      if (archs.empty()) archs.emplace_back("inception", &node);
-      auto reprs = c.strings(t->get("representation"), "representation");
-      if (reprs.empty()) reprs.emplace_back("vol", &node);
-      auto splits = c.strings(t->get("split"), "split");
-      if (splits.empty()) splits.emplace_back("3d", &node);
-      for (const auto& [sp, sn] : splits)
-        if (sp != "6d" && sp != "3d" && sp != "1d")
-          c.error(sn, fmt::format("unknown label split '{}' (splits: 6d, 3d, 1d)", sp));
       for (const auto& [dn, dnode] : dsets) {
         if (!known_dataset(c, s, dn, dnode)) continue;
-        for (const auto& [an, anode] : archs) {
-          const auto* ae = architectures().find(an);
-          if (!ae) {
-            c.error(anode, architectures().unknown_message(an));
-            continue;
+        std::vector<size_t> at(choices.size(), 0);
+        for (bool more = true; more;) {
+          std::map<std::string, ParamValue> given = mparams;
+          std::map<std::string, const toml::node*> where = mwhere;
+          for (size_t i = 0; i < choices.size(); ++i) {
+            const ParamChoice& ch = choices[i].second[at[i]];
+            given[choices[i].first] = ch.value;
+            for (const auto& [k, n] : ch.where) where[k] = n;
           }
-          auto ap = aparams;
-          if (sc.width && !ap.count("width")) ap["width"] = *sc.width;
+          // next combination (the last parameter varies fastest)
+          more = false;
+          for (size_t i = choices.size(); i-- > 0;) {
+            if (++at[i] < choices[i].second.size()) {
+              more = true;
+              break;
+            }
+            at[i] = 0;
+          }
+          std::optional<int64_t> lateral;
+          if (dataset_size.count(dn)) lateral = dataset_size[dn];
+          const auto full = with_context_defaults(me->params, given, lateral, sc.width);
           std::vector<ParamIssue> issues;
-          resolve_params(ae->params, ap, issues);
-          for (const auto& i : issues)
-            c.error(awhere.count(i.key) ? awhere[i.key] : anode,
-                    "architecture '" + an + "': " + i.message);
-          for (const auto& [rn, rnode] : reprs) {
-            const auto* re = representations().find(rn);
-            if (!re) {
-              c.error(rnode, representations().unknown_message(rn));
-              continue;
+          const Params resolved = resolve_params(me->params, full, issues);
+          if (issues.empty() && me->check) issues = me->check(resolved);
+          for (const auto& i : issues) {
+            const toml::node* n = nullptr;
+            for (std::string k = i.key; !n && !k.empty();) {
+              if (where.count(k)) n = where[k];
+              const auto dot = k.rfind('.');
+              k = dot == std::string::npos ? std::string() : k.substr(0, dot);
             }
-            if (!ae->accepts(re->layout)) {
-              c.error(rnode, fmt::format(
-                                 "architecture '{}' does not accept representation '{}' ({} input)",
-                                 an, rn, to_string(re->layout)));
-              continue;
-            }
-            auto rp = rparams;
-            bool has_size = false;
-            for (const auto& p : re->params) has_size |= p.name == "size";
-            if (has_size && !rp.count("size") && dataset_size.count(dn))
-              rp["size"] = dataset_size[dn];
-            std::vector<ParamIssue> ri;
-            resolve_params(re->params, rp, ri);
-            for (const auto& i : ri)
-              c.error(rwhere.count(i.key) ? rwhere[i.key] : rnode,
-                      "representation '" + rn + "': " + i.message);
-            for (const auto& [sp, sn] : splits) {
-              for (auto seed : cell_seeds) {
-                SuiteCell cell;
-                cell.dataset = dn;
-                std::string extra;
-                for (const auto& [k, v] : aparams)
-                  if (k != "width") extra += (extra.empty() ? "" : ",") + k + "=" + format_value(v);
-                cell.name =
-                    sanitize(fmt::format("{}-{}{}-{}-{}-s{}", dn, an,
-                                         extra.empty() ? "" : "[" + extra + "]", rn, sp, seed));
-                auto kv = [](const std::map<std::string, ParamValue>& m) {
-                  std::string out;
-                  for (const auto& [k, v] : m)
-                    out += (out.empty() ? "" : ",") + k + "=" + format_value(v);
-                  return out;
-                };
-                cell.method_params = {{"architecture", an},
-                                      {"representation", rn},
-                                      {"split", sp},
-                                      {"architecture_params", kv(ap)},
-                                      {"representation_params", kv(rp)}};
-                cell.train = train;
-                cell.train.seed = static_cast<uint64_t>(seed);
-                nlohmann::json key{{"dataset", dn},        {"method", "cnn"},
-                                   {"architecture", an},   {"architecture_params", kv(ap)},
-                                   {"representation", rn}, {"representation_params", kv(rp)},
-                                   {"split", sp}};
-                nlohmann::json tj = train.to_json();
-                tj.erase("seed");
-                key["training"] = tj;
-                cell.key = key;
-                if (!names.insert(cell.name).second)
-                  c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
-                else
-                  s.cells.push_back(cell);
-              }
-            }
+            bool component_issue = i.key.find('.') != std::string::npos;
+            for (const auto& p : me->params)
+              component_issue |= p.name == i.key && p.type == ParamType::Component;
+            c.error(n ? n : &node,
+                    component_issue ? i.message : "method '" + method + "': " + i.message);
+          }
+          if (!issues.empty()) continue;
+          nlohmann::json key{{"dataset", dn}, {"method", method}};
+          for (const auto& [k, v] : method_columns(*me, resolved)) key[k] = v;
+          key["params"] = resolved.to_json();
+          if (me->seeded) {
+            nlohmann::json tj = train.to_json();
+            tj.erase("seed");
+            key["training"] = tj;
+          }
+          const std::string label = method_cell_label(*me, resolved, given);
+          for (auto seed : cell_seeds) {
+            SuiteCell cell;
+            cell.dataset = dn;
+            cell.method = method;
+            cell.method_params = full;
+            cell.train = train;
+            cell.train.seed = static_cast<uint64_t>(seed);
+            cell.name = sanitize(fmt::format("{}-{}-s{}", dn, label, seed));
+            cell.key = key;
+            if (!names.insert(cell.name).second)
+              c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
+            else
+              s.cells.push_back(cell);
           }
         }
       }
@@ -784,8 +869,8 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
 }
 
 std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_dir) {
-  if (!d.file.empty()) return d.file;
   const DatasetSourceEntry& src = dataset_sources().at(d.source);
+  if (src.existing) return src.existing(d.settings);
   // the dataset schema is part of the key: a new schema, new cache entries
   std::string text = fmt::format("schema{}", kDatasetSchemaVersion) + d.settings.dump();
   if (src.cache_key_extra) text += src.cache_key_extra(d.settings);

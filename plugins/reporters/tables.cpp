@@ -178,7 +178,7 @@ struct Latex : Reporter {
 };
 
 struct Json : Reporter {
-  static std::string help() { return "the canonical run JSON (schema_version 1)"; }
+  static std::string help() { return "the canonical run JSON (schema_version 2)"; }
   void report(const nlohmann::json& run, std::ostream& out) override { out << run.dump(2) << "\n"; }
 };
 

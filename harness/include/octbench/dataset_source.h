@@ -1,8 +1,8 @@
 // Dataset-source plugins: what a suite's [datasets.NAME.SOURCE] table turns
 // into an HDF5 dataset file (docs/dataset-format.md). The simulator plugin
-// registers "simulate", the core registers "import" (.npz volumes); a suite
-// may name any registered source. An existing file is named with `file`
-// instead, which is not a source.
+// registers "simulate", the core registers "import" (.npz volumes) and
+// "file" (an existing dataset, `file = "x.h5"` for short); a suite may name
+// any registered source.
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -37,6 +37,8 @@ struct DatasetSourceContext {
 ///    length.
 ///  - write(dataset, settings, path) writes the dataset file at `path`
 ///    atomically (temporary file, then rename); it may print one line.
+///  - A source that names a file that exists already sets existing(settings)
+///    (its path) instead: nothing is written or cached.
 struct DatasetSourceEntry : EntryBase {
   std::string what;  // "a simulated dataset", for messages
   std::function<nlohmann::json(const nlohmann::json& table, const DatasetSourceContext& ctx,
@@ -46,6 +48,7 @@ struct DatasetSourceEntry : EntryBase {
   std::function<void(const std::string& dataset, const nlohmann::json& settings,
                      const std::string& path)>
       write;
+  std::function<std::string(const nlohmann::json& settings)> existing;
 };
 
 Registry<DatasetSourceEntry>& dataset_sources();

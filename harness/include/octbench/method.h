@@ -7,7 +7,9 @@
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "octbench/registry.h"
@@ -16,6 +18,9 @@
 namespace octb {
 
 class Dataset;
+
+/// The method of a suite's [[cells]] table that names none, and of `octbench train`.
+inline constexpr const char* kDefaultMethod = "cnn";
 
 /// What fit() gets: the dataset, training settings, a work folder for
 /// checkpoints, whether to resume from them, and a per-epoch callback.
@@ -30,24 +35,41 @@ struct FitContext {
   std::function<void(const std::string&)> log;
 };
 
+/// A volume predict() could not handle (a registration that failed), with why.
+struct PredictionFailure {
+  int64_t index = 0;  // the dataset index of the volume
+  std::string reason;
+};
+
+/// What predict() returns: a pose per volume asked for, and the volumes among
+/// them the method could not handle. A failed volume still has a row (the
+/// method's fallback, e.g. the training mean pose) and is counted in every
+/// metric, never dropped.
+struct Predictions {
+  Eigen::MatrixXd poses;  // [N, 6], the order of the indices given
+  std::vector<PredictionFailure> failures;
+  /// Method-specific facts about this call (counts by reason, timing, the
+  /// fallback), written to metrics.json's "prediction"; may stay empty.
+  nlohmann::json details = nlohmann::json::object();
+};
+
 /// Contract: fit() is called once, on the dataset's training split (the
 /// validation split may be used for model selection, never the test split).
-/// predict() then returns [N, 6] poses in the hexapod frame: t_x, t_y, t_z in
-/// mm, θ_x, θ_y, θ_z in degrees. save()/load() round-trip a fitted method.
+/// predict() then returns [N, 6] poses in the hexapod frame (t_x, t_y, t_z in
+/// mm, θ_x, θ_y, θ_z in degrees) with the volumes it could not handle.
+/// save()/load() round-trip a fitted method.
 class Method {
  public:
   virtual ~Method() = default;
   virtual void fit(const FitContext& ctx) = 0;
-  virtual Eigen::MatrixXd predict(const Dataset& data, const std::vector<int64_t>& indices) = 0;
+  virtual Predictions predict(const Dataset& data, const std::vector<int64_t>& indices) = 0;
   virtual void save(const std::string& dir) const = 0;
   virtual void load(const std::string& dir) = 0;
-  /// Configuration that identifies this method (for hashes and reports).
+  /// Configuration that identifies this method (for hashes and reports):
+  /// method_config(NAME, resolved parameters), plus anything else that identifies it.
   virtual nlohmann::json config() const = 0;
   /// Training summary after fit() (epochs, timings, throughput); empty if not trained.
   virtual nlohmann::json training_summary() const { return nlohmann::json::object(); }
-  /// About the last predict() call: volumes the method could not handle
-  /// ({"failures": n, "failed": [{"index", "reason"}...]}); empty if none can fail.
-  virtual nlohmann::json prediction_report() const { return nlohmann::json::object(); }
   /// Names of the networks fit() trains, in EpochRecord::network order
   /// ("position", "orientation", ...), for curves and logs; empty if none.
   virtual std::vector<std::string> network_names() const { return {}; }
@@ -68,23 +90,98 @@ std::unique_ptr<Method> make_method(const std::string& name,
 /// names), as written by `octbench train` or a suite cell. Bad input: InputError.
 std::unique_ptr<Method> load_trained_method(const std::string& run_dir);
 
+/// A method's entry. Beyond create(), all optional (the defaults in brackets).
 struct MethodEntry : EntryBase {
   std::function<std::unique_ptr<Method>(const Params&)> create;
+  /// Problems across resolved parameters that no single declaration can state
+  /// (cnn: an architecture that does not accept the representation's layout),
+  /// keyed by parameter path. Suites report them with the key's line. [none]
+  std::function<std::vector<ParamIssue>(const Params&)> check;
+  /// The configuration in the words of the paper's tables: "architecture",
+  /// "representation" and "split" (more allowed), used by the per-configuration
+  /// table, [[tables]], [[claims]] and `where`. [architecture = the method's name]
+  std::function<std::map<std::string, std::string>(const Params&)> columns;
+  /// The part of a suite cell's name that names the configuration, from the
+  /// resolved parameters and those the suite gave. [NAME or NAME[k=v,...] of the given ones]
+  std::function<std::string(const Params& resolved, const std::map<std::string, ParamValue>& given)>
+      cell_label;
+  /// false: the result does not depend on the seed or the training settings
+  /// (a suite runs one cell per configuration and refuses `training`). [true]
+  bool seeded = true;
 };
 
 Registry<MethodEntry>& methods();
 
+/// The columns of a configuration (MethodEntry::columns, or its default).
+std::map<std::string, std::string> method_columns(const MethodEntry& e, const Params& resolved);
+
+/// A suite cell's configuration label (MethodEntry::cell_label, or its default).
+std::string method_cell_label(const MethodEntry& e, const Params& resolved,
+                              const std::map<std::string, ParamValue>& given);
+
+/// What a method's configuration is, as method.json, metrics.json and cell keys
+/// hold it (schema_version 2): {"schema_version": 2, "method": NAME, "params": TREE}.
+nlohmann::json method_config(const std::string& name, const Params& resolved);
+
+/// A schema-1 configuration (method.json or cell key of octbench before
+/// composable parameters: parameters flat, a component as NAME plus
+/// NAME_params "k=v,..." or object, other methods' "method_params" text) as a
+/// parameter tree for `method`.
+std::map<std::string, ParamValue> schema1_params(const std::string& method,
+                                                 const nlohmann::json& flat);
+
+/// Fills, where not given, what the context supplies: a representation
+/// component's `size` (the dataset's lateral size) and an architecture
+/// component's `width` (a suite scale's width), for every Component parameter
+/// of `specs` of those kinds whose chosen component declares them.
+std::map<std::string, ParamValue> with_context_defaults(const std::vector<ParamSpec>& specs,
+                                                        std::map<std::string, ParamValue> given,
+                                                        std::optional<int64_t> lateral_size,
+                                                        std::optional<double> width);
+
+namespace detail {
+template <class T, class = void>
+struct has_check : std::false_type {};
+template <class T>
+struct has_check<T, std::void_t<decltype(T::check(std::declval<const Params&>()))>>
+    : std::true_type {};
+template <class T, class = void>
+struct has_columns : std::false_type {};
+template <class T>
+struct has_columns<T, std::void_t<decltype(T::columns(std::declval<const Params&>()))>>
+    : std::true_type {};
+template <class T, class = void>
+struct has_cell_label : std::false_type {};
+template <class T>
+struct has_cell_label<T, std::void_t<decltype(T::cell_label(
+                             std::declval<const Params&>(),
+                             std::declval<const std::map<std::string, ParamValue>&>()))>>
+    : std::true_type {};
+template <class T, class = void>
+struct has_seeded : std::false_type {};
+template <class T>
+struct has_seeded<T, std::void_t<decltype(T::seeded())>> : std::true_type {};
+}  // namespace detail
+
+/// Entry for a type with static help(), params() and a constructor from
+/// Params, and optionally static check(), columns(), cell_label(), seeded().
+template <class T>
+MethodEntry make_method_entry(const char* name, std::string origin) {
+  MethodEntry e;
+  e.name = name;
+  e.help = T::help();
+  e.params = T::params();
+  e.create = [](const Params& p) { return std::unique_ptr<Method>(new T(p)); };
+  if constexpr (detail::has_check<T>::value) e.check = &T::check;
+  if constexpr (detail::has_columns<T>::value) e.columns = &T::columns;
+  if constexpr (detail::has_cell_label<T>::value) e.cell_label = &T::cell_label;
+  if constexpr (detail::has_seeded<T>::value) e.seeded = T::seeded();
+  e.origin = std::move(origin);
+  return e;
+}
+
 }  // namespace octb
 
-#define OCTB_REGISTER_METHOD(Type, key)                                                      \
-  static const bool OCTB_UNIQUE(octb_method_registered_) = ::octb::methods().add_static([] { \
-    ::octb::MethodEntry e;                                                                   \
-    e.name = key;                                                                            \
-    e.help = Type::help();                                                                   \
-    e.params = Type::params();                                                               \
-    e.create = [](const ::octb::Params& p) {                                                 \
-      return std::unique_ptr<::octb::Method>(new Type(p));                                   \
-    };                                                                                       \
-    e.origin = OCTB_BUILTIN_ORIGIN;                                                          \
-    return e;                                                                                \
-  }())
+#define OCTB_REGISTER_METHOD(Type, key)                    \
+  static const bool OCTB_UNIQUE(octb_method_registered_) = \
+      ::octb::methods().add_static(::octb::make_method_entry<Type>(key, OCTB_BUILTIN_ORIGIN))

@@ -53,6 +53,11 @@ class PluginRegistrar {
   void representation(const char* name) {
     add(make_representation_entry<T>(name, origin_));
   }
+  /// registrar.method<MyMethod>("my_method") (octbench/method.h: make_method_entry)
+  template <class T>
+  void method(const char* name) {
+    add(make_method_entry<T>(name, origin_));
+  }
 
   /// Checks every collected entry against the registries (and each other);
   /// returns the problems. Empty means commit() will succeed.

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "octbench/method.h"
 #include "octbench/param.h"
 #include "octbench/trainer.h"
 
@@ -15,7 +16,7 @@ struct CellRequest {
   CellRequest(std::string dataset, std::string out_dir)
       : dataset(std::move(dataset)), out_dir(std::move(out_dir)) {}
   std::string dataset, out_dir;
-  std::string method = "cnn";
+  std::string method = kDefaultMethod;
   std::map<std::string, ParamValue> method_params;
   TrainOptions train;
   bool resume = false;

@@ -1,4 +1,4 @@
-// The canonical run JSON (run.json, schema_version 1) and its aggregation.
+// The canonical run JSON (run.json, schema_version 2) and its aggregation.
 #pragma once
 #include <nlohmann/json.hpp>
 #include <string>
@@ -14,10 +14,24 @@ namespace octb {
 /// (Student t). Adds run["groups"] and marks the best group per dataset.
 void aggregate_run(nlohmann::json& run);
 
-/// A configuration value of a cell key as text: a key ("split", "dataset",
-/// ...) or one parameter of a parameter list ("architecture_params.link");
-/// "" when absent.
+/// A configuration value of a cell key as text: a column ("split",
+/// "dataset", "architecture", ...), a method parameter, or a path into a
+/// component parameter ("architecture.link"; also spelt
+/// "architecture_params.link", as schema 1 did); "" when absent.
 std::string key_value(const nlohmann::json& key, const std::string& name);
+
+/// A schema-1 cell key (parameters as "k=v" text) as schema 2 (the resolved
+/// tree under "params"), resolved against today's registries; returned
+/// unchanged when already schema 2 or when its method is not registered.
+nlohmann::json upgrade_cell_key(const nlohmann::json& key);
+
+/// Reads a run.json (a run folder or the file itself), upgraded to schema 2.
+/// Throws InputError naming the file when it is missing or not a run.json.
+nlohmann::json read_run_json(const std::string& dir_or_file);
+
+/// Upgrades a schema-1 run.json in place (cell and group keys), so that
+/// report, compare and merge read version-1 run folders.
+void upgrade_run(nlohmann::json& run);
 
 /// A table as reporters render it: an optional spanning header row (label,
 /// number of columns), the column header, the rows, and which cells are bold

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "octbench/method.h"
 #include "octbench/param.h"
 #include "octbench/trainer.h"
 
@@ -22,10 +23,13 @@ struct SuiteDataset {
 struct SuiteCell {
   std::string name;  // unique, stable: dataset-architecture-representation-split-sSEED[-params]
   std::string dataset;
-  std::string method = "cnn";
-  std::map<std::string, ParamValue> method_params;
+  std::string method = kDefaultMethod;
+  std::map<std::string, ParamValue> method_params;  // as given, with the context's defaults
   TrainOptions train;
-  nlohmann::json key;  // configuration without the seed (groups seeds of one cell)
+  // The configuration without the seed (groups seeds of one cell): dataset,
+  // method, its columns (architecture, representation, split), "params" (the
+  // resolved tree) and "training" (seeded methods).
+  nlohmann::json key;
 };
 
 struct Suite {

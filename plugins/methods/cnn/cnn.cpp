@@ -23,19 +23,6 @@
 namespace octb {
 namespace {
 
-std::map<std::string, ParamValue> parse_kv_list(const std::vector<ParamSpec>& specs,
-                                                const std::string& text) {
-  std::vector<std::string> kv;
-  size_t start = 0;
-  while (start < text.size()) {
-    size_t end = text.find(',', start);
-    if (end == std::string::npos) end = text.size();
-    if (end > start) kv.push_back(text.substr(start, end - start));
-    start = end + 1;
-  }
-  return parse_param_assignments(specs, kv);
-}
-
 std::vector<std::vector<int64_t>> label_groups(const std::string& split) {
   if (split == "6d") return {{0, 1, 2, 3, 4, 5}};
   if (split == "3d") return {{0, 1, 2}, {3, 4, 5}};
@@ -45,44 +32,56 @@ std::vector<std::vector<int64_t>> label_groups(const std::string& split) {
 class CnnMethod : public Method {
  public:
   explicit CnnMethod(const Params& p)
-      : arch_(p.get_string("architecture")),
-        repr_(p.get_string("representation")),
-        split_(p.get_string("split")) {
-    const auto& ae = architectures().at(arch_);
-    const auto& re = representations().at(repr_);
-    arch_params_ = resolve_params_or_throw(
-        ae.params, parse_kv_list(ae.params, p.get_string("architecture_params")),
-        "architecture '" + arch_ + "'");
-    repr_params_ = resolve_params_or_throw(
-        re.params, parse_kv_list(re.params, p.get_string("representation_params")),
-        "representation '" + repr_ + "'");
-    if (!ae.accepts(re.layout))
-      throw InputError(
-          fmt::format("architecture '{}' does not accept representation '{}' ({} input)", arch_,
-                      repr_, to_string(re.layout)));
-    representation_ = re.create(repr_params_);
+      : params_(p),
+        arch_(p.get_component("architecture").name),
+        repr_(p.get_component("representation").name),
+        split_(p.get_string("split")),
+        arch_params_(p.get_component("architecture").params),
+        repr_params_(p.get_component("representation").params) {
+    for (const auto& i : check(p)) throw InputError(i.message);
+    representation_ = representations().at(repr_).create(repr_params_);
   }
 
   static std::string help() {
     return "a CNN: representation -> architecture, one network per label group";
   }
   static std::vector<ParamSpec> params() {
-    return {ParamSpec::string("architecture", "inception", "registered architecture"),
-            ParamSpec::string("representation", "vol", "registered representation"),
+    return {ParamSpec::component("architecture", "architecture", "inception",
+                                 "the network: a registered architecture and its parameters"),
+            ParamSpec::component("representation", "representation", "vol",
+                                 "its input: a registered representation and its parameters"),
             ParamSpec::choice("split", "3d", {"6d", "3d", "1d"},
-                              "label split: one, two or six networks"),
-            ParamSpec::string("architecture_params", "", "architecture parameters, k=v,k=v"),
-            ParamSpec::string("representation_params", "", "representation parameters, k=v,k=v")};
+                              "label split: one, two or six networks")};
+  }
+  // The architecture must accept the representation's layout.
+  static std::vector<ParamIssue> check(const Params& p) {
+    const auto& an = p.get_component("architecture").name;
+    const auto& rn = p.get_component("representation").name;
+    const auto& ae = architectures().at(an);
+    const auto& re = representations().at(rn);
+    if (ae.accepts(re.layout)) return {};
+    return {{"representation",
+             fmt::format("architecture '{}' does not accept representation '{}' ({} input)", an, rn,
+                         to_string(re.layout))}};
+  }
+  static std::map<std::string, std::string> columns(const Params& p) {
+    return {{"architecture", p.get_component("architecture").name},
+            {"representation", p.get_component("representation").name},
+            {"split", p.get_string("split")}};
+  }
+  // dataset-ARCH[params given, but the width a scale sets]-REPR-SPLIT
+  static std::string cell_label(const Params& p, const std::map<std::string, ParamValue>& given) {
+    std::string extra;
+    if (auto it = given.find("architecture"); it != given.end())
+      if (const ComponentValue* c = as_component(it->second))
+        for (const auto& [k, v] : c->params)
+          if (k != "width") extra += (extra.empty() ? "" : ",") + k + "=" + format_value(v);
+    return fmt::format("{}{}-{}-{}", p.get_component("architecture").name,
+                       extra.empty() ? "" : "[" + extra + "]",
+                       p.get_component("representation").name, p.get_string("split"));
   }
 
-  nlohmann::json config() const override {
-    return {{"method", "cnn"},
-            {"architecture", arch_},
-            {"architecture_params", arch_params_.to_json()},
-            {"representation", repr_},
-            {"representation_params", repr_params_.to_json()},
-            {"split", split_}};
-  }
+  nlohmann::json config() const override { return method_config("cnn", params_); }
   nlohmann::json training_summary() const override { return summary_; }
   std::vector<std::string> network_names() const override {
     if (split_ == "6d") return {"pose"};
@@ -157,7 +156,7 @@ class CnnMethod : public Method {
     summary_["config_hash"] = hash;
   }
 
-  Eigen::MatrixXd predict(const Dataset& d, const std::vector<int64_t>& idx) override {
+  Predictions predict(const Dataset& d, const std::vector<int64_t>& idx) override {
     if (nets_.empty()) throw Error("cnn: predict() before fit() or load()");
     auto x = inputs(d, idx);
     if (x.size(0)) x -= mean_;
@@ -172,7 +171,9 @@ class CnnMethod : public Method {
           out(i, col) = lo_(col) + a[i][static_cast<int64_t>(c)] * (hi_(col) - lo_(col));
         }
     }
-    return out;
+    Predictions result;
+    result.poses = std::move(out);
+    return result;  // a network handles every volume
   }
 
   std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& d, int64_t index, int64_t network,
@@ -194,8 +195,7 @@ class CnnMethod : public Method {
 
   void save(const std::string& dir) const override {
     std::filesystem::create_directories(dir);
-    nlohmann::json j = config();
-    j["schema_version"] = 1;
+    nlohmann::json j = config();  // schema_version 2
     j["input_shape"] = shape_.sizes();
     j["layout"] = to_string(shape_.layout);
     j["target_min"] = std::vector<double>(lo_.data(), lo_.data() + 6);
@@ -349,6 +349,7 @@ class CnnMethod : public Method {
     return fmt::format("{:016x}", stable_hash(text));
   }
 
+  Params params_;
   std::string arch_, repr_, split_;
   Params arch_params_, repr_params_;
   std::unique_ptr<Representation> representation_;

@@ -9,6 +9,7 @@
 #include <nanoflann.hpp>
 
 #include "octbench/error.h"
+#include "octbench/quantile.h"
 
 namespace octb {
 
@@ -248,7 +249,7 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
                    Eigen::Isometry3d t) {
   IcpResult r;
   const size_t n = moving.size();
-  std::vector<double> d2(n), sorted(n);
+  std::vector<double> d2(n);
   std::vector<size_t> match(n);
   Eigen::Matrix3Xd src(3, static_cast<Eigen::Index>(n)), dst(3, static_cast<Eigen::Index>(n)),
       nrm(3, o.point_to_plane ? static_cast<Eigen::Index>(n) : 0);
@@ -263,10 +264,7 @@ IcpResult icp_from(const PointCloud& moving, const FixedCloud& fixed, const IcpO
     // (occluders, faces only this volume shows). A floor keeps the outline's
     // pairs, which hold the in-plane pose; a fixed trimmed fraction would let
     // the cloud slide along the top face until they drop out.
-    sorted = d2;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(n / 2),
-                     sorted.end());
-    const double median = std::sqrt(sorted[n / 2]);
+    const double median = std::sqrt(quantile(d2, 0.5, QuantileRule::Higher));
     const double cut = std::max(o.reject_k * median, o.reject_floor_mm);
     Eigen::Index kept = 0;
     double sum = 0;
@@ -373,8 +371,7 @@ Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& m) {
 }  // namespace
 
 double median_of(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-  return v[v.size() / 2];
+  return quantile(std::move(v), 0.5, QuantileRule::Higher);
 }
 
 Eigen::Isometry3d solve_ax_xb(const std::vector<Eigen::Isometry3d>& a,

@@ -84,10 +84,14 @@ class ZhangWoern : public Method {
   }
 
   nlohmann::json config() const override {
-    return {{"method", "zhang_woern"}, {"params", params_json()}};
+    return {{"schema_version", 2}, {"method", "zhang_woern"}, {"params", params_json()}};
   }
+  // In the paper's tables: its own column, on surface features, all six labels at once.
+  static std::map<std::string, std::string> columns(const Params&) {
+    return {{"architecture", "zhang_woern"}, {"representation", "features"}, {"split", "6d"}};
+  }
+  static bool seeded() { return false; }  // deterministic: one cell per configuration
   nlohmann::json training_summary() const override { return summary_; }
-  nlohmann::json prediction_report() const override { return report_; }
 
   void fit(const FitContext& ctx) override {
     const Dataset& d = *ctx.data;
@@ -203,7 +207,7 @@ class ZhangWoern : public Method {
     // said nothing); the calibration error is in the summary above.
   }
 
-  Eigen::MatrixXd predict(const Dataset& d, const std::vector<int64_t>& idx) override {
+  Predictions predict(const Dataset& d, const std::vector<int64_t>& idx) override {
     if (!fitted_) throw Error("zhang_woern: predict() before fit() or load()");
     if (d.meta().shape != shape_)
       throw InputError(fmt::format(
@@ -215,28 +219,26 @@ class ZhangWoern : public Method {
           "zhang_woern: dataset '{}' shows marker '{}', the model was fitted to marker {}",
           d.path(), d.meta().marker, marker_));
     auto regs = register_all(d, idx);
-    Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 6);
-    nlohmann::json failed = nlohmann::json::array();
+    Predictions out;
+    out.poses.resize(static_cast<Eigen::Index>(idx.size()), 6);
     std::map<std::string, int64_t> reasons;
     for (size_t k = 0; k < idx.size(); ++k) {
       if (regs[k].ok) {
-        out.row(static_cast<Eigen::Index>(k)) = to_pose(regs[k]).transpose();
+        out.poses.row(static_cast<Eigen::Index>(k)) = to_pose(regs[k]).transpose();
       } else {
         // a failed registration predicts the training mean pose and is counted, never dropped
-        out.row(static_cast<Eigen::Index>(k)) = mean_pose_.transpose();
-        failed.push_back({{"index", idx[k]}, {"reason", regs[k].reason}});
+        out.poses.row(static_cast<Eigen::Index>(k)) = mean_pose_.transpose();
+        out.failures.push_back({idx[k], regs[k].reason});
         ++reasons[regs[k].reason.substr(0, regs[k].reason.find(':'))];
       }
     }
     int64_t skipped = 0;
     for (const auto& r : regs) skipped += r.ok && r.model_fit_skipped;
-    report_ = {{"volumes", idx.size()},
-               {"model_fits_skipped", skipped},
-               {"failures", failed.size()},
-               {"failed", failed},
-               {"reasons", reasons},
-               {"ms_per_volume", last_ms_per_volume_},
-               {"fallback", "training mean pose"}};
+    out.details = {{"volumes", idx.size()},
+                   {"model_fits_skipped", skipped},
+                   {"reasons", reasons},
+                   {"ms_per_volume", last_ms_per_volume_},
+                   {"fallback", "training mean pose"}};
     return out;
   }
 
@@ -335,7 +337,7 @@ class ZhangWoern : public Method {
   nlohmann::json ref_fit_ = nlohmann::json::object();
   bool fitted_ = false;
   double last_ms_per_volume_ = 0;
-  nlohmann::json summary_ = nlohmann::json::object(), report_ = nlohmann::json::object();
+  nlohmann::json summary_ = nlohmann::json::object();
 
   void set(const Params& p) {
     features_.threshold_k = p.get_real("threshold_k");

@@ -1,0 +1,30 @@
+// `octbench report DIR`: a run's tables, report.html and findings, again from its run.json.
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "octbench/cli.h"
+#include "octbench/findings.h"
+#include "octbench/reporter.h"
+#include "octbench/run_results.h"
+
+namespace octb {
+
+OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    std::string dir, reporter = "console";
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("run_dir", a->dir, "run folder written by `octbench run`")->required();
+  sub.add_option("--reporter", a->reporter, "table printed (console, markdown, csv, latex, json)");
+  return [a] {
+    auto run = read_run_json(a->dir);  // a version-1 run folder: keys as schema 2
+    run = write_run_reports(a->dir, run);
+    reporters().at(a->reporter).create()->report(run, std::cout);
+    if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
+      std::cout << "\nfindings: " << findings_summary_line(run["findings"]["summary"]) << "\n";
+    return 0;
+  };
+}
+
+}  // namespace octb
