@@ -108,27 +108,6 @@ std::optional<ParamValue> to_param(const toml::node& n) {
   return std::nullopt;
 }
 
-std::map<std::string, ParamValue> param_table(Checker& c, const toml::node* n, const char* what,
-                                              std::map<std::string, const toml::node*>& where) {
-  std::map<std::string, ParamValue> out;
-  if (!n) return out;
-  auto t = n->as_table();
-  if (!t) {
-    c.error(n, fmt::format("'{}' must be a table", what));
-    return out;
-  }
-  for (const auto& [k, v] : *t) {
-    auto p = to_param(v);
-    if (!p) {
-      c.error(&v, fmt::format("'{}.{}' must be a number, string or boolean", what, k.str()));
-      continue;
-    }
-    out[std::string(k.str())] = *p;
-    where[std::string(k.str())] = &v;
-  }
-  return out;
-}
-
 void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   if (!n) return;
   auto t = n->as_table();
