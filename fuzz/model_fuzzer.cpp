@@ -47,11 +47,10 @@ void make_base() {
     w.commit();
   }
   auto ds = octb::Dataset::open(data);
-  auto method = octb::make_method("cnn", {{"architecture", std::string("resnet_a")},
-                                          {"representation", std::string("vol")},
-                                          {"split", std::string("3d")},
-                                          {"architecture_params", std::string("width=0.25")},
-                                          {"representation_params", std::string("size=32")}});
+  auto method =
+      octb::make_method("cnn", {{"architecture", octb::component("resnet_a", {{"width", 0.25}})},
+                                {"representation", octb::component("vol", {{"size", int64_t{32}}})},
+                                {"split", std::string("3d")}});
   octb::FitContext ctx;
   ctx.data = ds;
   ctx.train.max_epochs = 1;
