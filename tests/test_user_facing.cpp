@@ -102,3 +102,43 @@ TEST_CASE("provenance names the kernels' instruction sets: CPU flags and oneDNN'
   CHECK(p["onednn_isa"].is_string());
   CHECK(p["onednn_isa"] != "");
 }
+
+// The per-configuration table of a 3-seed run (mean ± std [±ci] in seven
+// columns) was wider than a 1,400 px page; the page's check now says so.
+TEST_CASE("report.html keeps a 3-seed per-configuration table within a 1400 px page", "[browser]") {
+  auto d = octb_test::scratch_dir("user-browser-wide");
+  nlohmann::json run{{"schema_version", 2}, {"suite", "wide"}, {"scale", "lite"}};
+  run["cells"] = nlohmann::json::array();
+  int k = 0;
+  for (const char* ds : {"markerA", "markerB"})
+    for (const char* arch : {"inception", "resnet_a", "resnet_b", "resnext"})
+      for (int seed = 1; seed <= 3; ++seed, ++k) {
+        nlohmann::json m;
+        for (const char* part : {"position", "orientation"})
+          for (const char* x : {"mae", "rmae", "acc"})
+            m[part][x] = {{"mean", 100.0 + 37.0 * ((k * 7 + seed) % 9)}, {"std", 123.45}};
+        m["nmse"] = 0.01 * (1 + k % 5);
+        run["cells"].push_back(
+            {{"name", std::string(ds) + "-" + arch + "-vol-3d-s" + std::to_string(seed)},
+             {"key",
+              {{"dataset", ds},
+               {"method", "cnn"},
+               {"architecture", arch},
+               {"representation", "vol"},
+               {"split", "3d"}}},
+             {"seed", seed},
+             {"status", "ok"},
+             {"metrics", m}});
+      }
+  fs::create_directories(d / "run");
+  std::ofstream(d / "run" / "run.json") << run.dump();
+  auto r = octb_test::octbench("report " + (d / "run").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("[±"));  // several seeds: the CI is printed
+  r = octb_test::run("bash " + std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/browser-check.sh " +
+                     (d / "run").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 0 charts, 1 tables"));
+}

@@ -37,8 +37,19 @@ std::string esc(const std::string& s) {
   return o;
 }
 
+// A cell's text: a statistic over several seeds, "mean ± std [±ci]", puts its
+// confidence interval on a line of its own, so that a table of many columns
+// stays within the page.
+std::string cell_html(const std::string& text) {
+  const std::string e = esc(text);
+  const auto at = e.find(" [±");
+  return at == std::string::npos
+             ? e
+             : e.substr(0, at) + "<br><span class=\"ci\">" + e.substr(at + 1) + "</span>";
+}
+
 std::string table_html(const ResultTable& t) {
-  std::string h = "<h2>" + esc(t.title) + "</h2>\n<table>\n";
+  std::string h = "<h2>" + esc(t.title) + "</h2>\n<div class=\"table-wrap\"><table>\n";
   if (!t.spans.empty()) {
     h += "<tr>";
     for (const auto& [label, n] : t.spans)
@@ -51,10 +62,10 @@ std::string table_html(const ResultTable& t) {
   for (size_t i = 0; i < t.rows.size(); ++i) {
     h += "<tr>";
     for (size_t j = 0; j < t.rows[i].size(); ++j)
-      h += (t.bold[i][j] ? "<td class=\"best\">" : "<td>") + esc(t.rows[i][j]) + "</td>";
+      h += (t.bold[i][j] ? "<td class=\"best\">" : "<td>") + cell_html(t.rows[i][j]) + "</td>";
     h += "</tr>\n";
   }
-  h += "</table>\n";
+  h += "</table></div>\n";
   for (const auto& n : t.notes) h += "<p class=\"note\">" + esc(n) + "</p>\n";
   return h;
 }
@@ -76,7 +87,11 @@ std::string html_report(const std::string& run_dir, const nlohmann::json& run) {
 <style>
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
 table { border-collapse: collapse; margin: 0.5em 0 0.3em; font-size: 14px; }
+.table-wrap { max-width: 100%; overflow-x: auto; }
 th, td { border-bottom: 1px solid #ccc; padding: 3px 9px; text-align: left; white-space: nowrap; }
+th { white-space: normal; vertical-align: bottom; }
+td { vertical-align: top; }
+span.ci { color: #666; font-size: 12px; }
 th.span { text-align: center; border-bottom: 2px solid #888; }
 td.best { font-weight: bold; }
 td.failed { color: #b00; }
@@ -143,6 +158,10 @@ if (location.hash === '#layout-check') {
     const c = svg.getBBox();
     if (c.x < vb.x - 1 || c.y < vb.y - 1 || c.x + c.width > vb.x + vb.width + 1 || c.y + c.height > vb.y + vb.height + 1)
       problems.push('chart ' + i + ' draws outside its viewBox');
+  });
+  document.querySelectorAll('.table-wrap').forEach((w, i) => {
+    if (w.scrollWidth > w.clientWidth + 1)
+      problems.push('table ' + i + ' is wider than the page (' + w.scrollWidth + ' px of ' + w.clientWidth + ')');
   });
   const pre = document.createElement('pre');
   pre.id = 'layout-check';
