@@ -22,11 +22,8 @@ add_library(octb_cli OBJECT
   train.cpp
 )
 target_link_libraries(octb_cli PRIVATE octbench::core CLI11::CLI11)
-# `saliency` writes its maps as HDF5
-target_include_directories(octb_cli PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_options(octb_cli PRIVATE ${OCTB_WARNINGS})
 if(OCTB_USE_PCH)
   target_precompile_headers(octb_cli REUSE_FROM octb_plugin_pch)
 endif()
 target_sources(octbench PRIVATE $<TARGET_OBJECTS:octb_cli>)
-target_link_libraries(octbench PRIVATE ${HDF5_C_LIBRARIES})

@@ -34,6 +34,7 @@ target_sources(octbench_core PRIVATE
   run_folder.cpp
   run_plan.cpp
   run_results.cpp
+  saliency_file.cpp
   safe_path.cpp
   source_table.cpp
   subprocess.cpp
