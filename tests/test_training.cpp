@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -288,4 +289,59 @@ TEST_CASE(
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("architecture 'inception': unknown parameter 'lnk'"));
   CHECK_FALSE(fs::exists(d / "b"));
+}
+
+TEST_CASE("the cosine schedule warms up, decays to its final learning rate and is recorded",
+          "[training]") {
+  octb::TrainOptions o;
+  o.schedule = "cosine";
+  o.lr = 1e-3;
+  o.max_epochs = 10;
+  o.warmup_epochs = 2;
+  o.final_lr_factor = 0.01;
+  CHECK(o.cosine_lr(1) == Approx(0.5e-3));                      // half-way through the warm-up
+  CHECK(o.cosine_lr(2) == Approx(1e-3));                        // the peak
+  CHECK(o.cosine_lr(6) == Approx(1e-5 + (1e-3 - 1e-5) * 0.5));  // half-way through the decay
+  CHECK(o.cosine_lr(10) == Approx(1e-5));
+  CHECK(o.cosine_lr(0) > 0);
+  CHECK(o.to_json()["schedule"] == "cosine");
+  CHECK_FALSE(octb::TrainOptions().to_json().contains("schedule"));  // old config hashes hold
+
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("train-cosine");
+  auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
+                    " --split 3d --epochs 4 --lr 1e-3 --schedule cosine --warmup-epochs 1"
+                    " --final-lr-factor 0.1 --out " +
+                    d.string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto m = metrics_of(d);
+  CHECK(m["training"]["schedule"] == "cosine");
+  CHECK(m["training"]["final_lr_factor"] == 0.1);
+  // it trains every epoch it was given, whatever the validation does
+  for (const auto& n : m["summary"]["networks"]) CHECK(n["epochs"] == 4);
+  // the last batch's learning rate, per network and epoch: warm-up, then decreasing
+  std::ifstream csv(d / "curves.csv");
+  std::string line;
+  std::getline(csv, line);
+  std::map<int, std::vector<double>> lr;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> f;
+    std::stringstream ls(line);
+    for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+    lr[std::stoi(f[0])].push_back(std::stod(f[4]));
+  }
+  REQUIRE(lr.size() == 2);
+  for (const auto& [net, v] : lr) {
+    REQUIRE(v.size() == 4);
+    CHECK(v[0] > 0.5e-3);  // the last batch of the warm-up epoch is past half the peak
+    CHECK(v[1] < v[0]);
+    CHECK(v[2] < v[1]);
+    CHECK(v[3] < v[2]);
+    CHECK(v[3] > 1e-4 * 0.99);  // never below lr x final_lr_factor
+  }
+  auto bad = octbench(std::string("train --dataset ") + data + kSmallNet +
+                      " --schedule cosine --out " + (d / "x").string());
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("give --epochs N"));
 }

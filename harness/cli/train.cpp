@@ -55,7 +55,8 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     double lr = 0;
     uint64_t seed = 1;
     bool resume = false, ema = false;
-    std::string precision = "fp32";
+    std::string precision = "fp32", schedule = "plateau";
+    double warmup_epochs = -1, final_lr_factor = -1;
   };
   auto a = std::make_shared<Args>();
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
@@ -80,6 +81,15 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--patience", a->patience,
                  "epochs without improvement before the learning rate drops");
   sub.add_option("--max-drops", a->max_drops, "learning-rate drops before stopping");
+  sub.add_option("--schedule", a->schedule,
+                 "plateau (the paper's drops on stalled validation) | cosine (warm-up, then "
+                 "cosine decay to the last of --epochs)")
+      ->check(CLI::IsMember({"plateau", "cosine"}));
+  sub.add_option("--warmup-epochs", a->warmup_epochs, "cosine: linear warm-up epochs (default 1)")
+      ->check(CLI::NonNegativeNumber);
+  sub.add_option("--final-lr-factor", a->final_lr_factor,
+                 "cosine: the last learning rate as a share of --lr (default 0.01)")
+      ->check(CLI::Range(0.0, 1.0));
   sub.add_option("--variant", a->variant,
                  "paper | code (the authors' code: lr 5e-4, eps 1e-6, halving after 150, EMA)")
       ->check(CLI::IsMember({"paper", "code"}));
@@ -143,6 +153,11 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     if (a->patience >= 0) req.train.patience = a->patience;
     if (a->max_drops >= 0) req.train.max_drops = a->max_drops;
     if (a->ema) req.train.ema = true;
+    req.train.schedule = a->schedule;
+    if (a->warmup_epochs >= 0) req.train.warmup_epochs = a->warmup_epochs;
+    if (a->final_lr_factor >= 0) req.train.final_lr_factor = a->final_lr_factor;
+    if (a->schedule == "cosine" && a->epochs <= 0)
+      throw InputError("--schedule cosine decays to the last epoch: give --epochs N");
     req.train.precision = a->precision;
     req.resume = a->resume;
     req.require_test = false;

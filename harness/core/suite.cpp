@@ -117,7 +117,7 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   }
   c.keys(*t,
          {"epochs", "lr", "batch", "patience", "max_drops", "variant", "ema", "time_budget_s",
-          "precision"},
+          "precision", "schedule", "warmup_epochs", "final_lr_factor"},
          "training");
   if (auto v = (*t)["variant"].value<std::string>()) {
     try {
@@ -150,6 +150,15 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   num("patience", 0, 1e6, [&](double v) { o.patience = static_cast<int64_t>(v); });
   num("max_drops", 0, 100, [&](double v) { o.max_drops = static_cast<int64_t>(v); });
   num("time_budget_s", 0, 1e9, [&](double v) { o.time_budget_s = v; });
+  num("warmup_epochs", 0, 1e6, [&](double v) { o.warmup_epochs = v; });
+  num("final_lr_factor", 0, 1, [&](double v) { o.final_lr_factor = v; });
+  if (const toml::node* p = t->get("schedule")) {
+    auto v = p->value<std::string>();
+    if (v && (*v == "plateau" || *v == "cosine"))
+      o.schedule = *v;
+    else
+      c.error(p, "'training.schedule' must be \"plateau\" or \"cosine\"");
+  }
   if (const toml::node* e = t->get("ema")) {
     if (auto b = e->as_boolean())
       o.ema = b->get();

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -79,9 +80,25 @@ nlohmann::json TrainOptions::to_json() const {
                    {"ema_decay", ema_decay},
                    {"seed", seed},
                    {"device", device}};
-  // "precision" joins only when not the default, so earlier runs' config hashes still match
+  // "precision" and the schedule join only when not the default, so earlier
+  // runs' config hashes still match
   if (precision != "fp32") j["precision"] = precision;
+  if (schedule != "plateau") {
+    j["schedule"] = schedule;
+    j["warmup_epochs"] = warmup_epochs;
+    j["final_lr_factor"] = final_lr_factor;
+  }
   return j;
+}
+
+double TrainOptions::cosine_lr(double epochs) const {
+  const double total = static_cast<double>(max_epochs);
+  const double w = std::min(warmup_epochs, total);
+  if (epochs < w) return lr * std::max(epochs, 1e-3 * w) / w;
+  const double span = total - w;
+  const double t = span > 0 ? std::clamp((epochs - w) / span, 0.0, 1.0) : 1.0;
+  const double lo = lr * final_lr_factor;
+  return lo + (lr - lo) * 0.5 * (1 + std::cos(M_PI * t));
 }
 
 namespace {
@@ -292,6 +309,13 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   const bool have_val = data.x_val.defined() && data.x_val.size(0) > 0;
   if (o.precision != "fp32" && o.precision != "bf16")
     throw InputError(fmt::format("unknown precision '{}' (fp32, bf16)", o.precision));
+  if (o.schedule != "plateau" && o.schedule != "cosine")
+    throw InputError(fmt::format("unknown training schedule '{}' (plateau, cosine)", o.schedule));
+  const bool cosine = o.schedule == "cosine";
+  const auto set_lr = [&](double lr) {
+    sch.lr = lr;
+    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
+  };
   const bool bf16 = o.precision == "bf16";
   if (bf16 && !dev.is_cpu())
     throw InputError(
@@ -331,6 +355,9 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     for (int64_t i = first; i < n; i += o.batch) {
       const int64_t m = std::min(o.batch, n - i);
       if (m < 2 && n >= 2) break;  // BatchNorm needs two samples; the rest is reshuffled next epoch
+      if (cosine)
+        set_lr(o.cosine_lr(static_cast<double>(sch.epoch) +
+                           static_cast<double>(i) / static_cast<double>(n)));
       auto idx = torch::from_blob(order.data() + i, {m}, torch::kInt64);
       auto xb = data.x_train.index_select(0, idx).to(dev),
            yb = data.y_train.index_select(0, idx).to(dev);
@@ -403,15 +430,15 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
       sch.best_epoch = sch.epoch + 1;
       sch.stale = 0;
       best = copy_state(net);
+    } else if (cosine) {
+      ++sch.stale;  // the cosine schedule ends at max_epochs, whatever the validation does
     } else if (++sch.stale >= o.patience) {
       if (sch.drops >= o.max_drops) {
         sch.done = true;
       } else {
-        sch.lr *= o.lr_factor;
+        set_lr(sch.lr * o.lr_factor);
         ++sch.drops;
         sch.stale = 0;
-        for (auto& g : opt.param_groups())
-          static_cast<torch::optim::AdamOptions&>(g.options()).lr(sch.lr);
       }
     }
     if (o.ema) load_state(net, live);

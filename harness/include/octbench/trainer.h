@@ -42,6 +42,13 @@ struct TrainOptions {
   int64_t max_drops = 3;   // stop after this many drops without improvement
   bool ema = false;        // exponential moving average of weights
   double ema_decay = 0.99;
+  /// "plateau" (the paper's: lr_factor after `patience` stale epochs, stop
+  /// after max_drops), or "cosine": linear warm-up over `warmup_epochs`, then
+  /// cosine decay to lr × final_lr_factor at max_epochs, updated every batch;
+  /// it trains exactly max_epochs (patience and max_drops unused).
+  std::string schedule = "plateau";
+  double warmup_epochs = 1;
+  double final_lr_factor = 0.01;
   uint64_t seed = 1;
   std::string device = "cpu";
   /// "fp32", or "bf16": training forward passes under CPU autocast to bfloat16
@@ -51,6 +58,9 @@ struct TrainOptions {
   /// 0.99.
   void variant(const std::string& v);
   nlohmann::json to_json() const;
+  /// The learning rate at `epochs` (fractional: epochs completed plus the
+  /// share of the current one) under the cosine schedule.
+  double cosine_lr(double epochs) const;
 };
 
 /// The data of one network's training: inputs [N, C, ...] (already mean-subtracted)
