@@ -5,7 +5,7 @@
 #
 #   scripts/fuzz.sh build             configure and build it
 #   scripts/fuzz.sh run [SECONDS] [TARGET...]
-#                                     run each target (npz h5 suite model) for
+#                                     run each target (npz h5 suite model run_json) for
 #                                     SECONDS (default 60; FUZZ_RUNS=N stops
 #                                     after N executions) from its seed corpus;
 #                                     prints "fuzz TARGET: N executions in S s"
@@ -29,7 +29,7 @@ build() {
       -DCMAKE_C_FLAGS_FUZZ="-O1 -gline-tables-only" -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
       -DOCTB_FUZZ=ON -DOCTB_SANITIZE=ON -DOCTB_BUILD_BENCH=OFF
   fi
-  cmake --build "$B" -j "$JOBS" --target npz_fuzzer h5_fuzzer suite_fuzzer model_fuzzer octbench octbench_tests
+  cmake --build "$B" -j "$JOBS" --target npz_fuzzer h5_fuzzer suite_fuzzer model_fuzzer run_json_fuzzer octbench octbench_tests
 }
 
 # The working corpus of a target: the committed seeds (fuzz/corpus/TARGET),
@@ -51,7 +51,7 @@ corpus() {
 
 run() {
   local secs=${1:-60}; shift || true
-  local targets=("$@"); [ ${#targets[@]} -gt 0 ] || targets=(npz h5 suite model)
+  local targets=("$@"); [ ${#targets[@]} -gt 0 ] || targets=(npz h5 suite model run_json)
   local failed=0
   for t in "${targets[@]}"; do
     local dir log; dir=$(corpus "$t"); log="$B/fuzz/$t.log"

@@ -112,34 +112,42 @@ TEST_CASE("findings: a planted difference is reproduced, its opposite reversed",
   const fs::path base = octb_test::scratch_dir("findings-planted");
   for (int seeds : {1, 3}) {
     const fs::path d = base / fmt::format("run{}", seeds);
-    auto f = compute_findings(planted_run(d, 3.0, 1.0, seeds), d.string());
-    REQUIRE(f["findings"].size() == 1);
-    const auto& x = f["findings"][0];
-    INFO(x.dump());
-    CHECK(x["verdict"] == "reproduced");
-    CHECK(x["difference"]["mean"].get<double>() == Approx(3.0).margin(0.5));
-    CHECK(x["seeds"].size() == static_cast<size_t>(seeds));
-    CHECK(x["paired"] == true);
-    CHECK(f["summary"]["reproduced"] == 1);
-    CHECK(findings_summary_line(f["summary"]) == "1 of 1 reproduced, 0 reversed, 0 inconclusive");
+    auto f = compute_findings(run_from_json(planted_run(d, 3.0, 1.0, seeds), ""), d.string());
+    REQUIRE(f.findings.size() == 1);
+    const auto& x = f.findings[0];
+    INFO(to_json(x).dump());
+    CHECK(x.verdict == "reproduced");
+    REQUIRE(x.difference);
+    CHECK(x.difference->mean == Approx(3.0).margin(0.5));
+    CHECK(x.seeds.size() == static_cast<size_t>(seeds));
+    CHECK(x.paired);
+    CHECK(f.counts.at("reproduced") == 1);
+    CHECK(f.summary_line() == "1 of 1 reproduced, 0 reversed, 0 inconclusive");
+    // the JSON mapping: what run.json holds reads back to the same findings
+    const auto j = to_json(f);
+    CHECK(j["summary"]["claims"] == 1);
+    CHECK(j["findings"][0]["seeds"][0].contains("wilcoxon_p"));
+    CHECK(to_json(findings_from_json(j, "")) == j);
     const fs::path r = base / fmt::format("rev{}", seeds);
-    auto g = compute_findings(planted_run(r, -3.0, 1.0, seeds), r.string());
-    CHECK(g["findings"][0]["verdict"] == "reversed");
+    auto g = compute_findings(run_from_json(planted_run(r, -3.0, 1.0, seeds), ""), r.string());
+    CHECK(g.findings[0].verdict == "reversed");
   }
 }
 
 TEST_CASE("findings: no difference is inconclusive, missing cells are 'not run'", "[findings]") {
   const fs::path base = octb_test::scratch_dir("findings-null");
   // shift 0 with noise: the interval must span 0 (seed 7's draw: checked stable)
-  auto f = compute_findings(planted_run(base / "null", 0.0, 2.0, 1), (base / "null").string());
-  CHECK(f["findings"][0]["verdict"] == "inconclusive");
-  CHECK(f["findings"][0]["difference"]["ci95"][0].get<double>() < 0);
-  CHECK(f["findings"][0]["difference"]["ci95"][1].get<double>() > 0);
+  auto f = compute_findings(run_from_json(planted_run(base / "null", 0.0, 2.0, 1), ""),
+                            (base / "null").string());
+  CHECK(f.findings[0].verdict == "inconclusive");
+  REQUIRE(f.findings[0].difference);
+  CHECK(f.findings[0].difference->lo < 0);
+  CHECK(f.findings[0].difference->hi > 0);
   auto run = planted_run(base / "gone", 3.0, 1.0, 1);
   run["cells"][1]["status"] = "failed";
-  auto g = compute_findings(run, (base / "gone").string());
-  CHECK(g["findings"][0]["verdict"] == "not run");
-  CHECK(g["summary"]["not run"] == 1);
+  auto g = compute_findings(run_from_json(run, ""), (base / "gone").string());
+  CHECK(g.findings[0].verdict == "not run");
+  CHECK(g.counts.at("not run") == 1);
   // the findings table every reporter renders
   const auto table = findings_table(f);
   REQUIRE(table.rows.size() == 1);

@@ -15,6 +15,7 @@
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/npz.h"
+#include "octbench/results.h"
 #include "octbench/safe_path.h"
 #include "octbench/utf8.h"
 #include "test_util.h"
@@ -573,6 +574,40 @@ TEST_CASE("a run folder belongs to one suite and one process", "[security]") {
   ::close(fd);
   r = octbench("--threads 2 run " + a + " --out " + (d / "run").string() + " --resume");
   CHECK(r.rc == 0);
+}
+
+TEST_CASE(
+    "run.json reads into the typed record and back unchanged; a field of the wrong type is refused "
+    "with its path",
+    "[security]") {
+  auto d = octb_test::scratch_dir("hostile-run-json");
+  const auto good = octb_test::small_dataset("b32-hostile", 24, "16,4,4");
+  std::ofstream(d / "z.toml") << "name = \"z\"\n[datasets.good]\nfile = \"" << good
+                              << "\"\n[[cells]]\ndataset = \"good\"\nmethod = "
+                                 "\"zhang_woern\"\nmethod_params = {reference = \"scan\"}\n";
+  auto r =
+      octbench("--threads 2 run " + (d / "z.toml").string() + " --out " + (d / "run").string());
+  REQUIRE(r.rc == 0);
+  const auto j = nlohmann::json::parse(octb_test::read_file(d / "run" / "run.json"));
+  CHECK(octb::to_json(octb::run_from_json(j, "run.json")) == j);
+  REQUIRE(j["cells"][0]["metrics"]["position"].contains("mae"));
+  auto bad = j;
+  bad["cells"][0]["metrics"]["position"]["mae"]["mean"] = "12";
+  fs::create_directories(d / "bad");
+  std::ofstream(d / "bad" / "run.json") << bad.dump(2);
+  const std::string before = octb_test::read_file(d / "bad" / "run.json");
+  r = octbench("report " + (d / "bad").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("run.json: cells[0].metrics.position.mae.mean must be a "
+                                       "number"));
+  CHECK(octb_test::read_file(d / "bad" / "run.json") == before);
+  CHECK_FALSE(fs::exists(d / "bad" / "report.html"));
+  bad = j;
+  bad["cells"] = "none";
+  std::ofstream(d / "bad" / "run.json") << bad.dump(2);
+  r = octbench("report " + (d / "bad").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("is not a run.json"));
 }
 
 // ---- model folders -------------------------------------------------------------------

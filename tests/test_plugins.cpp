@@ -1,7 +1,10 @@
+#include <fmt/format.h>
+
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "octbench/plugin_api.h"
 #include "test_util.h"
 
 using octb_test::octbench;
@@ -35,7 +38,9 @@ TEST_CASE("loader refuses a wrong API version", "[plugins]") {
   auto r = octbench(std::string("--plugin ") + OCTB_BAD_API_SO + " list");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("wrong API version on plugin 'from_the_future'"));
-  CHECK_THAT(r.output, Catch::Contains("got 99, supported 1"));
+  CHECK_THAT(r.output,
+             Catch::Contains(fmt::format("got {}, supported {}", OCTB_PLUGIN_API_VERSION + 98,
+                                         OCTB_PLUGIN_API_VERSION)));
 }
 
 TEST_CASE("loader refuses a name collision and names both registrants", "[plugins]") {

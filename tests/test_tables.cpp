@@ -22,7 +22,7 @@ nlohmann::json stat(double mean, double sd) { return {{"mean", mean}, {"std", sd
 
 // A run of `suite` whose cells have distinct, made-up metrics: cell i has
 // position MAE 40 − 3·((i·7) mod 11) µm, so the best entries are not simply the first.
-nlohmann::json fake_run(const octb::Suite& s) {
+octb::RunRecord fake_run(const octb::Suite& s) {
   nlohmann::json run{{"schema_version", 1},
                      {"kind", "octbench.run"},
                      {"suite", s.name},
@@ -52,8 +52,9 @@ nlohmann::json fake_run(const octb::Suite& s) {
                             {"metrics", m},
                             {"summary", nlohmann::json::object()}});
   }
-  octb::aggregate_run(run);
-  return run;
+  auto rec = octb::run_from_json(run, "fake run");
+  octb::aggregate_run(rec);
+  return rec;
 }
 
 std::string mask(const std::string& s) {
@@ -150,11 +151,11 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
   auto s = octb::load_suite(
       (fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "baseline.toml").string(), "smoke");
   auto run = fake_run(s);
-  run["provenance"] = {{"git_sha", "abc123"}};
+  run.provenance = {{"git_sha", "abc123"}};
   fs::create_directories(d / "cells" / s.cells[0].name);
   std::ofstream(d / "cells" / s.cells[0].name / "curves.svg")
       << "<?xml version=\"1.0\"?>\n<svg id=\"curve-probe\"></svg>\n";
-  std::ofstream(d / "run.json") << run.dump();
+  std::ofstream(d / "run.json") << octb::to_json(run).dump();
   auto r = octb_test::octbench("report " + d.string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
@@ -177,4 +178,27 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
   for (size_t at = fig.find("<rect x="); at != std::string::npos; at = fig.find("<rect x=", at + 1))
     ++bars;
   REQUIRE(bars == 4);  // two methods × two parts
+}
+
+TEST_CASE("the run record's JSON mapping round-trips and keeps fields it does not model",
+          "[tables]") {
+  auto s = octb::load_suite(
+      (fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "label_split.toml").string(), "smoke");
+  auto rec = fake_run(s);
+  auto j = octb::to_json(rec);
+  j["merged_from"] = {"/a", "/b"};  // a field of a later version, at every level
+  j["cells"][0]["note"] = "kept";
+  j["cells"][0]["metrics"]["extra_figure"] = 3;
+  const auto back = octb::run_from_json(j, "run.json");
+  CHECK(octb::to_json(back) == j);
+  REQUIRE(back.groups.size() == rec.groups.size());
+  const auto* mae = back.groups[0].find("position", "mae");
+  REQUIRE(mae);
+  CHECK(mae->n == 1);
+  CHECK(mae->sample_std.has_value());
+  CHECK(back.cells[0].metrics->find("orientation", "acc"));
+  // a wrong type is an error naming the file and the field
+  j["groups"][1]["best"] = "yes";
+  CHECK_THROWS_WITH(octb::run_from_json(j, "run.json"),
+                    Catch::Contains("run.json: groups[1].best must be true or false"));
 }

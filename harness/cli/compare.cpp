@@ -21,15 +21,19 @@ namespace octb {
 namespace {
 
 // A run.json aggregated (a version-1 baseline compares with a version-2 run).
-nlohmann::json load_run(const std::string& dir) {
-  auto j = read_run_json(dir);
-  aggregate_run(j);
-  return j;
+RunRecord load_run(const std::string& dir) {
+  auto r = read_run(dir);
+  aggregate_run(r);
+  return r;
 }
 
 std::string describe(const nlohmann::json& key) {
-  return fmt::format("{} {} {} {}", key.value("dataset", "?"), key.value("architecture", "?"),
-                     key.value("representation", "?"), key.value("split", "?"));
+  const auto v = [&](const char* k) {
+    const std::string x = key_value(key, k);
+    return x.empty() ? std::string("?") : x;
+  };
+  return fmt::format("{} {} {} {}", v("dataset"), v("architecture"), v("representation"),
+                     v("split"));
 }
 
 }  // namespace
@@ -53,37 +57,38 @@ OCTB_CLI_COMMAND(
       ->check(CLI::Range(0.0, 100.0));
   return [a] {
     auto base = load_run(a->baseline), cand = load_run(a->candidate);
-    std::map<std::string, nlohmann::json> bg;
-    for (const auto& g : base["groups"]) bg[g["key"].dump()] = g;
+    std::map<std::string, const GroupResult*> bg;
+    for (const auto& g : base.groups) bg[g.key.dump()] = &g;
     int regressions = 0, matched = 0;
     fmt::print("{:<44} {:<12} {:>12} {:>12} {:>9}  {}\n", "configuration", "figure", "baseline",
                "new", "change", "verdict");
     std::set<std::string> seen;
-    for (const auto& g : cand["groups"]) {
-      const std::string k = g["key"].dump();
+    for (const auto& g : cand.groups) {
+      const std::string k = g.key.dump();
       seen.insert(k);
       auto it = bg.find(k);
       if (it == bg.end()) {
-        fmt::print("{:<44} new configuration, not in the baseline\n", describe(g["key"]));
+        fmt::print("{:<44} new configuration, not in the baseline\n", describe(g.key));
         continue;
       }
       ++matched;
       for (const char* part : {"position", "orientation"}) {
-        const auto& b = it->second;
-        if (!b.contains(part) || !g.contains(part)) {
-          fmt::print("{:<44} {:<12} failed in {}\n", describe(g["key"]), part,
-                     g.contains(part) ? "the baseline" : "the new run");
-          if (!g.contains(part)) ++regressions;
+        const Statistic* b = it->second->find(part, "mae");
+        const Statistic* n = g.find(part, "mae");
+        if (!b || !n) {
+          fmt::print("{:<44} {:<12} failed in {}\n", describe(g.key), part,
+                     n ? "the baseline" : "the new run");
+          if (!n) ++regressions;
           continue;
         }
-        const double bm = b[part]["mae"]["mean"], nm = g[part]["mae"]["mean"];
-        const double bs = b[part]["mae"]["std"], ns = g[part]["mae"]["std"];
+        const double bm = b->mean, nm = n->mean;
+        const double bs = b->std, ns = n->std;
         const double allowed =
             std::max(a->tolerance * bm, a->sigmas * std::sqrt(bs * bs + ns * ns));
         const bool worse = nm - bm > allowed;
         const bool better = bm - nm > allowed;
         regressions += worse;
-        fmt::print("{:<44} {:<12} {:>12.4g} {:>12.4g} {:>+8.1f}%  {}\n", describe(g["key"]),
+        fmt::print("{:<44} {:<12} {:>12.4g} {:>12.4g} {:>+8.1f}%  {}\n", describe(g.key),
                    std::string(part) + " MAE", bm, nm, bm != 0 ? 100 * (nm - bm) / bm : 0.0,
                    worse    ? fmt::format("REGRESSION (allowed +{:.3g})", allowed)
                    : better ? "better"
@@ -91,7 +96,7 @@ OCTB_CLI_COMMAND(
       }
     }
     for (const auto& [k, g] : bg)
-      if (!seen.count(k)) fmt::print("{:<44} missing from the new run\n", describe(g["key"]));
+      if (!seen.count(k)) fmt::print("{:<44} missing from the new run\n", describe(g->key));
     fmt::print("{} configurations compared, {} regression{}\n", matched, regressions,
                regressions == 1 ? "" : "s");
     return regressions ? 1 : 0;

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 
 #include "octbench/cli.h"
 #include "octbench/error.h"
@@ -26,39 +27,38 @@ OCTB_CLI_COMMAND(merge, "merge shards of one suite (run folders) into one run")
   sub.add_option("runs", a->dirs, "run folders to merge")->required();
   sub.add_option("--out", a->out, "merged run folder")->required();
   return [a] {
-    nlohmann::json merged;
+    std::optional<RunRecord> merged;
     std::map<std::string, std::string> from;
+    nlohmann::json merged_from = nlohmann::json::array();
     for (const auto& d : a->dirs) {
-      auto r = read_run_json(d);
-      if (merged.is_null()) {
+      RunRecord r = read_run(d);
+      if (!merged) {
         merged = r;
-        merged["cells"] = nlohmann::json::array();
-        merged["merged_from"] = nlohmann::json::array();
-      } else if (r.value("suite", "") != merged.value("suite", "") ||
-                 r.value("scale", "") != merged.value("scale", "")) {
+        merged->cells.clear();
+      } else if (r.suite != merged->suite || r.scale != merged->scale) {
         throw InputError(fmt::format("'{}' is a run of suite '{}' at scale '{}', not '{}' at '{}'",
-                                     d, r.value("suite", ""), r.value("scale", ""),
-                                     merged.value("suite", ""), merged.value("scale", "")));
+                                     d, r.suite, r.scale, merged->suite, merged->scale));
       }
-      merged["merged_from"].push_back(fs::absolute(d).string());
-      for (auto c : r["cells"]) {
-        const std::string name = c["name"];
-        if (from.count(name))
-          throw InputError(fmt::format("cell '{}' is in both '{}' and '{}'", name, from[name], d));
-        from[name] = d;
-        c["run_dir"] = fs::absolute(d).string();
-        merged["cells"].push_back(c);
+      merged_from.push_back(fs::absolute(d).string());
+      for (auto& c : r.cells) {
+        if (from.count(c.name))
+          throw InputError(
+              fmt::format("cell '{}' is in both '{}' and '{}'", c.name, from[c.name], d));
+        from[c.name] = d;
+        c.run_dir = fs::absolute(d).string();
+        merged->cells.push_back(std::move(c));
       }
     }
-    std::sort(
-        merged["cells"].begin(), merged["cells"].end(),
-        [](const nlohmann::json& x, const nlohmann::json& y) { return x["name"] < y["name"]; });
-    merged["shard"] = "merged";
-    merged.erase("groups");
+    std::sort(merged->cells.begin(), merged->cells.end(),
+              [](const CellResult& x, const CellResult& y) { return x.name < y.name; });
+    merged->shard = "merged";
+    merged->extra["merged_from"] = merged_from;
+    merged->groups.clear();
+    merged->findings.reset();
     fs::create_directories(a->out);
-    auto with_groups = write_run_reports(a->out, merged);
+    const RunRecord with_groups = write_run_reports(a->out, *merged);
     reporters().at("console").create()->report(with_groups, std::cout);
-    fmt::print("merged {} cells from {} runs into {}\n", merged["cells"].size(), a->dirs.size(),
+    fmt::print("merged {} cells from {} runs into {}\n", with_groups.cells.size(), a->dirs.size(),
                a->out);
     return 0;
   };

@@ -18,11 +18,12 @@ OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
   sub.add_option("run_dir", a->dir, "run folder written by `octbench run`")->required();
   sub.add_option("--reporter", a->reporter, "table printed (console, markdown, csv, latex, json)");
   return [a] {
-    auto run = read_run_json(a->dir);  // a version-1 run folder: keys as schema 2
-    run = write_run_reports(a->dir, run);
-    reporters().at(a->reporter).create()->report(run, std::cout);
-    if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
-      std::cout << "\nfindings: " << findings_summary_line(run["findings"]["summary"]) << "\n";
+    const auto& rep = reporters().at(a->reporter);  // an unknown name fails before any write
+    // a version-1 run folder: keys as schema 2
+    const RunRecord run = write_run_reports(a->dir, read_run(a->dir));
+    rep.create()->report(run, std::cout);
+    if (run.findings && !run.findings->findings.empty())
+      std::cout << "\nfindings: " << run.findings->summary_line() << "\n";
     return 0;
   };
 }

@@ -114,22 +114,20 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     const std::string cache = (fs::path("results") / "cache").string();
     const bool use_cache = !a->no_cache && !a->gather && a->cache != "off";
     const CellCache cell_cache(a->cache);
-    nlohmann::json run{{"schema_version", 2},
-                       {"kind", "octbench.run"},
-                       {"suite", s.name},
-                       {"suite_file", fs::absolute(a->suite).string()},
-                       {"description", s.description},
-                       {"scale", a->scale},
-                       {"shard", a->shard.empty() ? "1/1" : a->shard},
-                       {"provenance", provenance(at::get_num_threads(), 0, g.device)},
-                       {"tables", s.tables},
-                       {"references", s.references},
-                       {"claims", s.claims},
-                       {"cells", nlohmann::json::array()}};
+    RunRecord run;
+    run.suite = s.name;
+    run.suite_file = fs::absolute(a->suite).string();
+    run.description = s.description;
+    run.scale = a->scale;
+    run.shard = a->shard.empty() ? "1/1" : a->shard;
+    run.provenance = provenance(at::get_num_threads(), 0, g.device);
+    run.tables = s.tables;
+    run.references = s.references;
+    run.claims = s.claims;
     fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
                out.string(), a->gather ? " (gathering)" : "");
     std::map<std::string, std::string> dataset_paths, dataset_hashes;
-    nlohmann::json reported;  // the aggregated run, with findings, as last written
+    std::optional<RunRecord> reported;  // the aggregated run, with findings, as last written
     int failed = 0, trained = 0, reused = 0;
     for (size_t i = 0; i < cells.size(); ++i) {
       const auto& c = cells[i];
@@ -138,15 +136,21 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
             fmt::format("stopped by signal {} before cell '{}'", preemption_signal(), c.name));
       const fs::path dir = join_inside(out / "cells", c.name, "cell name");
       const std::string tag = fmt::format("[{}/{}] {}", i + 1, cells.size(), c.name);
-      nlohmann::json rec{{"name", c.name}, {"key", c.key}, {"seed", c.train.seed}};
+      CellResult rec;
+      rec.name = c.name;
+      rec.key = c.key;
+      rec.seed = static_cast<int64_t>(c.train.seed);
       const auto t0 = std::chrono::steady_clock::now();
+      // the cell's metrics.json (as run_cell returned it, or read back)
       auto take_metrics = [&](const nlohmann::json& m) {
-        rec["status"] = m["status"];
-        if (m["status"] == "ok") {
-          rec["metrics"] = m["metrics"];
-          rec["summary"] = m["summary"];
+        rec.status = m.value("status", "failed");
+        if (rec.ok()) {
+          if (m.contains("metrics"))
+            rec.metrics = cell_metrics_from_json(m.at("metrics"),
+                                                 (dir / "metrics.json").string() + ": metrics");
+          rec.summary = m.value("summary", nlohmann::json());
         } else {
-          rec["error"] = m.value("error", "failed");
+          rec.error = m.value("error", "failed");
         }
       };
       CellLock lock(dir.string());
@@ -157,15 +161,16 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
             take_metrics(load_json(dir / "metrics.json"));
             // the training time the cell's task spent (the gather itself took none)
             double secs = 0;
-            for (const auto& n : rec["summary"].value("networks", nlohmann::json::array()))
-              secs += n.value("seconds", 0.0);
-            rec["seconds"] = secs;
+            if (rec.summary.is_object())
+              for (const auto& n : rec.summary.value("networks", nlohmann::json::array()))
+                secs += n.value("seconds", 0.0);
+            rec.seconds = secs;
           } else if (st.status == CellStatus::failed) {
-            rec["status"] = "failed";
-            rec["error"] = st.reason;
+            rec.status = "failed";
+            rec.error = st.reason;
           } else {
-            rec["status"] = "missing";
-            rec["error"] =
+            rec.status = "missing";
+            rec.error =
                 st.status == CellStatus::running
                     ? fmt::format("still running ({}): gather again when it ends", st.task.dump())
                     : fmt::format(
@@ -173,8 +178,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                           "--retry-failed {}` runs it)",
                           dir.string(), out.string());
           }
-          if (rec["status"] != "ok") ++failed;
-          run["cells"].push_back(rec);
+          if (!rec.ok()) ++failed;
+          run.cells.push_back(rec);
           continue;
         }
         if (!lock.try_lock()) {
@@ -184,7 +189,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
         if (a->resume && fs::exists(dir / "metrics.json") &&
             load_json(dir / "metrics.json").value("status", "") == "ok") {
           take_metrics(load_json(dir / "metrics.json"));
-          rec["skipped"] = true;
+          rec.skipped = true;
           fmt::print("{}: finished earlier, kept\n", tag);
         } else {
           if (!dataset_paths.count(c.dataset))
@@ -204,10 +209,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           if (entry) {
             cell_cache.restore(key->hex, dir.string());
             take_metrics(load_json(dir / "metrics.json"));
-            rec["cached_from"] = fs::absolute(*entry).string();
+            rec.cached_from = fs::absolute(*entry).string();
             ++reused;
-            fmt::print("{}: in the cell cache, not trained ({})\n", tag,
-                       rec["cached_from"].get<std::string>());
+            fmt::print("{}: in the cell cache, not trained ({})\n", tag, rec.cached_from);
           } else {
             fmt::print("{}\n", tag);
             std::fflush(stdout);
@@ -242,8 +246,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       } catch (const Preempted&) {
         throw;  // the checkpoint is written; the cell resumes when the task runs again
       } catch (const std::exception& e) {  // one cell's failure never loses the others
-        rec["status"] = "failed";
-        rec["error"] = e.what();
+        rec.status = "failed";
+        rec.error = e.what();
         try {
           write_text_atomic((dir / "failed.json").string(), nlohmann::json{{"error", e.what()},
                                                                            {"task", current_task()},
@@ -253,12 +257,12 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
         } catch (const std::exception&) {
         }
       }
-      if (rec["status"] != "ok") {
+      if (!rec.ok()) {
         ++failed;
-        fmt::print("    FAILED: {}\n", rec["error"].get<std::string>());
+        fmt::print("    FAILED: {}\n", rec.error);
       }
-      rec["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      run["cells"].push_back(rec);
+      rec.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      run.cells.push_back(rec);
       // after every cell: a crash keeps what is done (the tasks of an array leave it to --gather)
       if (!a->cells_only) reported = write_run_reports(out.string(), run);
     }
@@ -269,12 +273,12 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           cells.size(), trained, reused, failed, a->suite, out.string());
       return failed ? 1 : 0;
     }
-    run = a->gather || reported.is_null() ? write_run_reports(out.string(), run) : reported;
+    run = a->gather || !reported ? write_run_reports(out.string(), run) : *reported;
     std::ostringstream table;
     rep.create()->report(run, table);
     std::cout << "\n" << table.str();
-    if (run.contains("findings") && run["findings"]["summary"].value("claims", 0) > 0)
-      fmt::print("\nfindings: {}\n", findings_summary_line(run["findings"]["summary"]));
+    if (run.findings && !run.findings->findings.empty())
+      fmt::print("\nfindings: {}\n", run.findings->summary_line());
     fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
                failed, reused ? fmt::format(", {} from the cell cache", reused) : std::string());
     return failed ? 1 : 0;

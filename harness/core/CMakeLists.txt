@@ -33,6 +33,7 @@ target_sources(octbench_core PRIVATE
   run_cell.cpp
   run_folder.cpp
   run_plan.cpp
+  results.cpp
   run_results.cpp
   saliency_file.cpp
   safe_path.cpp

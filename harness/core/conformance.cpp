@@ -125,10 +125,8 @@ std::vector<std::string> check_conformance(const std::string& prefix) {
     check_common(*e, "reporter", out);
     try {
       // reporters get an aggregated run (write_run_reports aggregates first)
-      nlohmann::json run{{"schema_version", 2},
-                         {"kind", "octbench.run"},
-                         {"suite", "conformance"},
-                         {"cells", nlohmann::json::array()}};
+      RunRecord run;
+      run.suite = "conformance";
       aggregate_run(run);
       std::ostringstream s;
       e->create()->report(run, s);

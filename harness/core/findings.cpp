@@ -43,45 +43,40 @@ std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& par
   return out;
 }
 
-fs::path cell_dir(const nlohmann::json& cell, const std::string& run_dir) {
-  const std::string base = cell.value("run_dir", run_dir);
-  return fs::path(base) / "cells" / cell.at("name").get<std::string>();
-}
-
 }  // namespace
 
-nlohmann::json compute_findings(const nlohmann::json& run, const std::string& run_dir) {
-  nlohmann::json out = nlohmann::json::array();
-  std::map<std::string, int> count{
-      {"reproduced", 0}, {"reversed", 0}, {"inconclusive", 0}, {"not run", 0}};
-  // held here: the cell pointers below point into it
-  const nlohmann::json cells = run.value("cells", nlohmann::json::array());
-  const nlohmann::json claims = run.value("claims", nlohmann::json::array());
-  for (const auto& claim : claims) {
-    nlohmann::json f{{"text", claim.at("text")}, {"metric", claim.value("metric", "position.mae")}};
-    if (claim.contains("paper")) f["paper"] = claim["paper"];
-    if (claim.contains("source")) f["source"] = claim["source"];
-    const std::string metric = f["metric"];
-    const std::string part = metric.substr(0, metric.find('.'));
+Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
+  Findings out;
+  for (const char* v : {"reproduced", "reversed", "inconclusive", "not run"}) out.counts[v] = 0;
+  for (const auto& claim : run.claims) {
+    Finding f;
+    f.text = claim.at("text").get<std::string>();
+    f.metric = claim.value("metric", "position.mae");
+    if (claim.contains("paper"))
+      f.paper = std::array<double, 2>{claim["paper"].at(0).get<double>(),
+                                      claim["paper"].at(1).get<double>()};
+    f.source = claim.value("source", "");
+    const std::string part = f.metric.substr(0, f.metric.find('.'));
     nlohmann::json better = claim.value("where", nlohmann::json::object()), worse = better;
     for (const auto& [k, v] : claim.at("better").items()) better[k] = v;
     for (const auto& [k, v] : claim.at("worse").items()) worse[k] = v;
     // seed -> cells on each side
-    std::map<int64_t, std::vector<const nlohmann::json*>> b, w;
-    for (const auto& c : cells) {
-      if (c.value("status", "") != "ok" || !c.contains("key")) continue;
-      const int64_t seed = c.value("seed", int64_t{0});
-      if (matches(c["key"], better)) b[seed].push_back(&c);
-      if (matches(c["key"], worse)) w[seed].push_back(&c);
+    std::map<int64_t, std::vector<const CellResult*>> b, w;
+    for (const auto& c : run.cells) {
+      if (!c.ok()) continue;
+      if (matches(c.key, better)) b[c.seed].push_back(&c);
+      if (matches(c.key, worse)) w[c.seed].push_back(&c);
     }
     std::vector<double> seed_means, ours_b, ours_w;
     MeanInterval last;  // the one seed's interval
     // Paired on the same test volumes when both sides name the same dataset.
-    const bool paired =
-        !claim.at("better").contains("dataset") && !claim.at("worse").contains("dataset");
-    f["paired"] = paired;
-    nlohmann::json seeds = nlohmann::json::array();
+    f.paired = !claim.at("better").contains("dataset") && !claim.at("worse").contains("dataset");
     std::string why;
+    const auto mae = [&](const CellResult& c) {
+      const MetricValue* v = c.metrics ? c.metrics->find(part, "mae") : nullptr;
+      if (!v) throw std::runtime_error(fmt::format("cell '{}' has no {} MAE", c.name, part));
+      return v->mean;
+    };
     for (const auto& [seed, bc] : b) {
       if (!w.count(seed)) continue;
       const auto& wc = w.at(seed);
@@ -91,12 +86,12 @@ nlohmann::json compute_findings(const nlohmann::json& run, const std::string& ru
         continue;
       }
       try {
-        const auto eb = per_volume(cell_dir(*bc[0], run_dir) / "predictions.csv", part);
-        const auto ew = per_volume(cell_dir(*wc[0], run_dir) / "predictions.csv", part);
+        const auto eb = per_volume(bc[0]->dir(run_dir) / "predictions.csv", part);
+        const auto ew = per_volume(wc[0]->dir(run_dir) / "predictions.csv", part);
         std::vector<double> d;
         MeanInterval ti;
         WilcoxonResult wr;
-        if (paired) {
+        if (f.paired) {
           for (const auto& [idx, e] : eb)
             if (auto it = ew.find(idx); it != ew.end()) d.push_back(it->second - e);
           if (d.empty()) {
@@ -112,63 +107,57 @@ nlohmann::json compute_findings(const nlohmann::json& run, const std::string& ru
           ti = welch_interval(xw, xb);
           wr.p = ti.p;
         }
+        const double mb = mae(*bc[0]), mw = mae(*wc[0]);
         seed_means.push_back(ti.mean);
         last = ti;
-        if (paired) last.p = wr.p;  // one seed: the signed-rank p-value
-        ours_b.push_back(bc[0]->at("metrics").at(part).at("mae").at("mean").get<double>());
-        ours_w.push_back(wc[0]->at("metrics").at(part).at("mae").at("mean").get<double>());
-        seeds.push_back({{"seed", seed},
-                         {"volumes", paired ? d.size() : eb.size() + ew.size()},
-                         {"difference", ti.mean},
-                         {"ci95", {ti.lo, ti.hi}},
-                         {paired ? "wilcoxon_p" : "welch_p", wr.p},
-                         {"better_cell", bc[0]->at("name")},
-                         {"worse_cell", wc[0]->at("name")}});
+        if (f.paired) last.p = wr.p;  // one seed: the signed-rank p-value
+        ours_b.push_back(mb);
+        ours_w.push_back(mw);
+        SeedDifference sd;
+        sd.seed = seed;
+        sd.volumes = static_cast<int64_t>(f.paired ? d.size() : eb.size() + ew.size());
+        sd.difference = ti.mean;
+        sd.lo = ti.lo;
+        sd.hi = ti.hi;
+        sd.p = wr.p;
+        sd.paired = f.paired;
+        sd.better_cell = bc[0]->name;
+        sd.worse_cell = wc[0]->name;
+        f.seeds.push_back(sd);
       } catch (const std::exception& e) {
         why = e.what();
       }
     }
-    f["seeds"] = seeds;
-    if (seeds.empty()) {
-      f["verdict"] = "not run";
-      f["why"] = why.empty() ? "no seed has a finished cell on both sides" : why;
+    if (f.seeds.empty()) {
+      f.verdict = "not run";
+      f.why = why.empty() ? "no seed has a finished cell on both sides" : why;
     } else {
       MeanInterval m;
-      if (seeds.size() == 1) {
+      if (f.seeds.size() == 1) {
         m = last;
-        f["test"] = paired
-                        ? "paired over test volumes: t-interval, Wilcoxon signed-rank p (one seed)"
-                        : "unpaired over test volumes: Welch t (one seed; different datasets)";
+        f.test = f.paired
+                     ? "paired over test volumes: t-interval, Wilcoxon signed-rank p (one seed)"
+                     : "unpaired over test volumes: Welch t (one seed; different datasets)";
       } else {
         m = t_interval(seed_means);
-        f["test"] = fmt::format("t over {} seeds' mean differences", seeds.size());
+        f.test = fmt::format("t over {} seeds' mean differences", f.seeds.size());
       }
       auto mean = [](const std::vector<double>& v) {
         double s = 0;
         for (double x : v) s += x;
         return s / static_cast<double>(v.size());
       };
-      f["ours"] = {mean(ours_b), mean(ours_w)};
-      f["difference"] = {{"mean", m.mean}, {"ci95", {m.lo, m.hi}}, {"p", m.p}};
-      f["verdict"] = m.lo > 0 ? "reproduced" : m.hi < 0 ? "reversed" : "inconclusive";
+      f.ours = std::array<double, 2>{mean(ours_b), mean(ours_w)};
+      f.difference = Finding::Difference{m.mean, m.lo, m.hi, m.p};
+      f.verdict = m.lo > 0 ? "reproduced" : m.hi < 0 ? "reversed" : "inconclusive";
     }
-    ++count[f["verdict"].get<std::string>()];
-    out.push_back(f);
+    ++out.counts[f.verdict];
+    out.findings.push_back(std::move(f));
   }
-  nlohmann::json summary{{"claims", out.size()}};
-  for (const auto& [k, n] : count) summary[k] = n;
-  return {{"findings", out}, {"summary", summary}};
+  return out;
 }
 
-std::string findings_summary_line(const nlohmann::json& s) {
-  std::string line =
-      fmt::format("{} of {} reproduced, {} reversed, {} inconclusive", s.value("reproduced", 0),
-                  s.value("claims", 0), s.value("reversed", 0), s.value("inconclusive", 0));
-  if (s.value("not run", 0) > 0) line += fmt::format(", {} not run", s.value("not run", 0));
-  return line;
-}
-
-ResultTable findings_table(const nlohmann::json& fj) {
+ResultTable findings_table(const Findings& fs) {
   ResultTable t;
   t.title = "Findings: the paper's claims checked on this run";
   t.header = {"finding",
@@ -178,31 +167,29 @@ ResultTable findings_table(const nlohmann::json& fj) {
               "difference [95 % CI]",
               "p",
               "verdict"};
-  for (const auto& f : fj.value("findings", nlohmann::json::array())) {
-    const bool pos = f.value("metric", "") == "position.mae";
+  for (const auto& f : fs.findings) {
+    const bool pos = f.metric == "position.mae";
     const char* unit = pos ? "µm" : "°";
     auto num = [&](double v) { return fmt::format(pos ? "{:.2f}" : "{:.3f}", v); };
-    std::vector<std::string> r{f.value("text", ""), f.value("metric", "")};
-    r.push_back(f.contains("paper") ? num(f["paper"][0]) + " / " + num(f["paper"][1]) : "");
-    if (f.contains("difference")) {
-      r.push_back(num(f["ours"][0]) + " / " + num(f["ours"][1]));
-      const auto& d = f["difference"];
-      r.push_back(fmt::format("{} {} [{}, {}]", num(d["mean"]), unit, num(d["ci95"][0]),
-                              num(d["ci95"][1])));
-      r.push_back(fmt::format("{:.2g}", d["p"].get<double>()));
+    std::vector<std::string> r{f.text, f.metric};
+    r.push_back(f.paper ? num((*f.paper)[0]) + " / " + num((*f.paper)[1]) : "");
+    if (f.difference && f.ours) {
+      r.push_back(num((*f.ours)[0]) + " / " + num((*f.ours)[1]));
+      const auto& d = *f.difference;
+      r.push_back(fmt::format("{} {} [{}, {}]", num(d.mean), unit, num(d.lo), num(d.hi)));
+      r.push_back(fmt::format("{:.2g}", d.p));
     } else {
       r.insert(r.end(), {"", "", ""});
     }
-    r.push_back(f.value("verdict", ""));
+    r.push_back(f.verdict);
     t.rows.push_back(r);
     t.bold.push_back(std::vector<bool>(r.size(), false));
-    if (f.contains("why"))
-      t.notes.push_back(f.value("text", "") + ": not run: " + f.value("why", ""));
+    if (!f.why.empty()) t.notes.push_back(f.text + ": not run: " + f.why);
   }
-  t.notes.insert(t.notes.begin(),
-                 findings_summary_line(fj.value("summary", nlohmann::json::object())) +
-                     ". Difference: error of the worse minus the better configuration on the "
-                     "same test volumes (positive: the claim holds).");
+  t.notes.insert(t.notes.begin(), fs.summary_line() +
+                                      ". Difference: error of the worse minus the better "
+                                      "configuration on the same test volumes (positive: the "
+                                      "claim holds).");
   return t;
 }
 

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -79,10 +80,10 @@ std::string read_text(const fs::path& p) {
 
 }  // namespace
 
-std::string html_report(const std::string& run_dir, const nlohmann::json& run) {
+std::string html_report(const std::string& run_dir, const RunRecord& run) {
   std::string h = R"(<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
-<title>)" + esc(run.value("suite", std::string("octbench run"))) +
+<title>)" + esc(run.suite.empty() ? "octbench run" : run.suite) +
                   R"( - octbench report</title>
 <style>
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
@@ -103,32 +104,35 @@ p.note { color: #555; font-size: 13px; margin: 0.2em 0; }
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
 </style></head><body>
 )";
-  h += "<h1>" + esc(run.value("suite", std::string("run"))) + "</h1>\n";
-  h += "<p>" + esc(run.value("description", std::string())) + "</p>\n";
+  h += "<h1>" + esc(run.suite.empty() ? "run" : run.suite) + "</h1>\n";
+  h += "<p>" + esc(run.description) + "</p>\n";
   h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n",
-                   esc(run.value("scale", std::string("?"))),
-                   esc(run.value("shard", std::string("1/1"))), run.at("cells").size());
+                   esc(run.scale.empty() ? "?" : run.scale),
+                   esc(run.shard.empty() ? "1/1" : run.shard), run.cells.size());
   for (const auto& t : all_tables(run)) {
     h += table_html(t);
     if (!t.figure.empty())
       h += "<div class=\"figure\">" + svg_bar_chart(t.title, t.figure) + "</div>\n";
   }
   h += "<h2>Cells</h2>\n<div class=\"cells\">\n";
-  for (const auto& c : run.at("cells")) {
-    const std::string name = c.at("name");
-    h += "<div class=\"cell\"><h3>" + esc(name) + "</h3>\n";
-    if (c.at("status") == "ok") {
-      const auto& m = c.at("metrics");
+  for (const auto& c : run.cells) {
+    h += "<div class=\"cell\"><h3>" + esc(c.name) + "</h3>\n";
+    if (c.ok() && c.metrics) {
+      const auto mae = [&](const char* part) {
+        const MetricValue* v = c.metrics->find(part, "mae");
+        return v ? v->mean : std::nan("");
+      };
       h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {:.0f} s{}</p>\n",
-                       m["position"]["mae"]["mean"].get<double>(),
-                       m["orientation"]["mae"]["mean"].get<double>(), c.value("seconds", 0.0),
-                       m.contains("failures") ? fmt::format(", {} volumes failed to register",
-                                                            m["failures"].get<int64_t>())
-                                              : "");
+                       mae("position"), mae("orientation"), c.seconds,
+                       c.metrics->failures
+                           ? fmt::format(", {} volumes failed to register", *c.metrics->failures)
+                           : "");
+    } else if (c.ok()) {
+      h += fmt::format("<p>trained, not evaluated, {:.0f} s</p>\n", c.seconds);
     } else {
-      h += "<p class=\"failed\">failed: " + esc(c.value("error", std::string("?"))) + "</p>\n";
+      h += "<p class=\"failed\">failed: " + esc(c.error.empty() ? "?" : c.error) + "</p>\n";
     }
-    const fs::path svg = fs::path(run_dir) / "cells" / name / "curves.svg";
+    const fs::path svg = c.dir(run_dir) / "curves.svg";
     std::error_code ec;
     if (fs::exists(svg, ec)) {
       std::string s = read_text(svg);
@@ -139,8 +143,7 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
     }
     h += "</div>\n";
   }
-  h += "</div>\n<h2>Provenance</h2>\n<pre>" +
-       esc(run.value("provenance", nlohmann::json::object()).dump(2)) + "</pre>\n";
+  h += "</div>\n<h2>Provenance</h2>\n<pre>" + esc(run.provenance.dump(2)) + "</pre>\n";
   // Opened as report.html#layout-check, the page checks its own layout (every
   // chart inside its card and its content inside its viewBox) and writes the
   // verdict into <pre id="layout-check">: the browser test reads it.

@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -19,95 +18,68 @@
 #include "octbench/reporter.h"
 
 namespace octb {
-namespace {
 
-double t95(int64_t dof) {  // two-sided 95 % Student t quantile, as paired_stats uses
-  return dof <= 0 ? 0
-                  : boost::math::quantile(boost::math::complement(
-                        boost::math::students_t(static_cast<double>(dof)), 0.025));
-}
-
-nlohmann::json stats(const std::vector<double>& v) {
-  const double n = static_cast<double>(v.size());
-  double mean = 0;
-  for (double x : v) mean += x / n;
-  double var = 0;
-  for (double x : v) var += (x - mean) * (x - mean);
-  const double sd = v.size() > 1 ? std::sqrt(var / (n - 1)) : 0;
-  return {
-      {"mean", mean},
-      {"std", sd},
-      {"ci95", v.size() > 1 ? t95(static_cast<int64_t>(v.size()) - 1) * sd / std::sqrt(n) : 0.0},
-      {"n", v.size()}};
-}
-
-}  // namespace
-
-void aggregate_run(nlohmann::json& run) {
-  std::map<std::string, nlohmann::json> groups;
-  std::vector<std::string> order;
-  for (const auto& c : run.at("cells")) {
-    const std::string k = c.at("key").dump();
-    if (!groups.count(k)) {
-      groups[k] = {{"key", c.at("key")}, {"cells", nlohmann::json::array()}, {"failed", 0}};
-      order.push_back(k);
+void aggregate_run(RunRecord& run) {
+  std::map<std::string, size_t> index;  // key text -> group
+  std::vector<GroupResult> groups;
+  std::vector<std::vector<const CellResult*>> members;
+  for (const auto& c : run.cells) {
+    const std::string k = c.key.dump();
+    auto [it, fresh] = index.emplace(k, groups.size());
+    if (fresh) {
+      groups.emplace_back();
+      groups.back().key = c.key;
+      members.emplace_back();
     }
-    groups[k]["cells"].push_back(c.at("name"));
-    if (c.at("status") != "ok") groups[k]["failed"] = groups[k]["failed"].get<int>() + 1;
+    GroupResult& g = groups[it->second];
+    g.cells.push_back(c.name);
+    if (!c.ok()) ++g.failed;
+    if (c.ok() && c.metrics) members[it->second].push_back(&c);
   }
-  nlohmann::json out = nlohmann::json::array();
-  for (const auto& k : order) {
-    auto g = groups[k];
+  for (size_t gi = 0; gi < groups.size(); ++gi) {
+    GroupResult& g = groups[gi];
+    const auto& ok = members[gi];
+    if (ok.empty()) continue;
     for (const char* part : {"position", "orientation"}) {
       // every registered metric that every ok cell of the group has (a run
       // folder written before a metric was registered lacks it)
       for (const MetricEntry* e : metrics().entries()) {
-        const std::string& m = e->name;
         std::vector<double> v, within;
-        bool complete = true;
-        for (const auto& c : run.at("cells"))
-          if (c.at("key").dump() == k && c.at("status") == "ok") {
-            const auto& cm = c.at("metrics");
-            if (!cm.contains(part) || !cm.at(part).contains(m)) {
-              complete = false;
-              break;
-            }
-            v.push_back(cm.at(part).at(m).at("mean").get<double>());
-            within.push_back(cm.at(part).at(m).at("std").get<double>());
+        for (const CellResult* c : ok)
+          if (const MetricValue* x = c->metrics->find(part, e->name)) {
+            v.push_back(x->mean);
+            within.push_back(x->std);
           }
-        if (!complete || v.empty()) continue;
-        auto s = stats(v);
-        s["sample_std"] = stats(within)["mean"];  // std over test samples, averaged over seeds
-        g[part][m] = s;
+        if (v.size() != ok.size()) continue;
+        Statistic s = Statistic::of(v);
+        s.sample_std = Statistic::of(within).mean;  // std over test samples, averaged over seeds
+        g.groups[part][e->name] = s;
       }
     }
     std::vector<double> nm;
-    for (const auto& c : run.at("cells"))
-      if (c.at("key").dump() == k && c.at("status") == "ok")
-        nm.push_back(c["metrics"]["nmse"].get<double>());
-    if (!nm.empty()) g["nmse"] = stats(nm);
+    for (const CellResult* c : ok)
+      if (c->metrics->nmse) nm.push_back(*c->metrics->nmse);
+    if (!nm.empty()) g.nmse = Statistic::of(nm);
     // methods that register volume by volume report their failures (0 included)
     double vf = 0;
     bool reports = false;
-    for (const auto& c : run.at("cells"))
-      if (c.at("key").dump() == k && c.at("status") == "ok" && c["metrics"].contains("failures")) {
-        vf += c["metrics"]["failures"].get<double>();
+    for (const CellResult* c : ok)
+      if (c->metrics->failures) {
+        vf += static_cast<double>(*c->metrics->failures);
         reports = true;
       }
-    if (reports) g["volume_failures"] = vf / static_cast<double>(nm.size());
-    out.push_back(g);
+    if (reports) g.volume_failures = vf / static_cast<double>(ok.size());
   }
   // best per dataset by position MAE
   std::map<std::string, std::pair<double, size_t>> best;
-  for (size_t i = 0; i < out.size(); ++i) {
-    out[i]["best"] = false;
-    if (!out[i].contains("position")) continue;
-    const std::string d = out[i]["key"]["dataset"];
-    const double m = out[i]["position"]["mae"]["mean"];
-    if (!best.count(d) || m < best[d].first) best[d] = {m, i};
+  for (size_t i = 0; i < groups.size(); ++i) {
+    const Statistic* m = groups[i].find("position", "mae");
+    if (!m) continue;
+    const std::string d = key_value(groups[i].key, "dataset");
+    if (!best.count(d) || m->mean < best[d].first) best[d] = {m->mean, i};
   }
-  for (const auto& [d, b] : best) out[b.second]["best"] = true;
-  run["groups"] = out;
+  for (const auto& [d, b] : best) groups[b.second].best = true;
+  run.groups = std::move(groups);
 }
 
 // A configuration value of a cell key: a column ("split", "dataset", ...), a
@@ -168,7 +140,7 @@ nlohmann::json upgrade_cell_key(const nlohmann::json& key) {
   }
 }
 
-nlohmann::json read_run_json(const std::string& dir_or_file) {
+RunRecord read_run(const std::string& dir_or_file) {
   namespace fs = std::filesystem;
   std::error_code ec;
   const fs::path p = fs::is_directory(dir_or_file, ec) ? fs::path(dir_or_file) / "run.json"
@@ -181,7 +153,7 @@ nlohmann::json read_run_json(const std::string& dir_or_file) {
   if (j.is_discarded() || !j.is_object() || !j.contains("cells") || !j["cells"].is_array())
     throw InputError(fmt::format("'{}' is not a run.json", p.string()));
   upgrade_run(j);
-  return j;
+  return run_from_json(j, p.string());
 }
 
 void upgrade_run(nlohmann::json& run) {
@@ -198,59 +170,57 @@ namespace {
 // "mean ± std": one seed: std over test samples (the paper's form); several:
 // std across seeds with the 95 % CI in brackets.
 // The spread a statistic is shown with: the std across seeds, or over test samples for one seed.
-double spread_of(const nlohmann::json& s) {
-  return s["n"].get<int64_t>() > 1 ? s["std"].get<double>() : s["sample_std"].get<double>();
+double spread_of(const Statistic& s) { return s.n > 1 ? s.std : s.sample_std.value_or(0.0); }
+
+std::string fmt_stat(const Statistic& s, const char* f) {
+  if (s.n > 1)
+    return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"), s.mean,
+                       spread_of(s), s.ci95);
+  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s.mean, spread_of(s));
 }
 
-std::string fmt_stat(const nlohmann::json& s, const char* f) {
-  if (s["n"].get<int64_t>() > 1)
-    return fmt::format(fmt::runtime(std::string(f) + " ± " + f + " [±" + f + "]"),
-                       s["mean"].get<double>(), spread_of(s), s["ci95"].get<double>());
-  return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s["mean"].get<double>(),
-                     spread_of(s));
+// A statistic the group may lack (a metric registered after the run): zero.
+const Statistic& stat_of(const GroupResult& g, const std::string& part, const char* metric) {
+  static const Statistic none;
+  const Statistic* s = g.find(part, metric);
+  return s ? *s : none;
 }
 
 }  // namespace
 
-ResultTable result_table(const nlohmann::json& run) {
+ResultTable result_table(const RunRecord& run) {
   ResultTable t;
-  t.title = fmt::format("{}: one row per configuration", run.value("suite", std::string("run")));
+  t.title = fmt::format("{}: one row per configuration", run.suite.empty() ? "run" : run.suite);
   // a "vol. failed" column when a method of the run reports per-volume failures
   bool vol_col = false;
-  for (const auto& g : run.at("groups")) vol_col = vol_col || g.contains("volume_failures");
+  for (const auto& g : run.groups) vol_col = vol_col || g.volume_failures.has_value();
   t.header = {"dataset", "architecture", "representation", "split", "seeds"};
   if (vol_col) t.header.push_back("vol. failed");
   const size_t pos_mae = t.header.size();
   t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)",
                                    "orient. rMAE", "orient. aCC", "nMSE"});
-  for (const auto& g : run.at("groups")) {
-    const auto& k = g.at("key");
-    std::vector<std::string> r{k.at("dataset"), k.at("architecture"), k.at("representation"),
-                               k.at("split")};
-    const int64_t n = g.contains("position") ? g["position"]["mae"]["n"].get<int64_t>() : 0;
-    std::string seeds = g.at("failed").get<int>()
-                            ? fmt::format("{} ({} failed)", n, g.at("failed").get<int>())
-                            : std::to_string(n);
-    r.push_back(seeds);
-    if (vol_col)
-      r.push_back(g.contains("volume_failures")
-                      ? fmt::format("{:g}", g["volume_failures"].get<double>())
-                      : "");
+  for (const auto& g : run.groups) {
+    const auto& k = g.key;
+    std::vector<std::string> r{key_value(k, "dataset"), key_value(k, "architecture"),
+                               key_value(k, "representation"), key_value(k, "split")};
+    const Statistic* mae = g.find("position", "mae");
+    const int64_t n = mae ? mae->n : 0;
+    r.push_back(g.failed ? fmt::format("{} ({} failed)", n, g.failed) : std::to_string(n));
+    if (vol_col) r.push_back(g.volume_failures ? fmt::format("{:g}", *g.volume_failures) : "");
     for (const char* part : {"position", "orientation"}) {
-      if (!g.contains(part)) {
+      if (!g.groups.count(part)) {
         r.insert(r.end(), {"failed", "", ""});
         continue;
       }
-      const auto& p = g[part];
       const bool pos = std::string(part) == "position";
-      r.push_back(fmt_stat(p["mae"], pos ? "{:.2f}" : "{:.3f}"));
-      r.push_back(fmt_stat(p["rmae"], "{:.3f}"));
-      r.push_back(fmt::format("{:.4f}", p["acc"]["mean"].get<double>()));
+      r.push_back(fmt_stat(stat_of(g, part, "mae"), pos ? "{:.2f}" : "{:.3f}"));
+      r.push_back(fmt_stat(stat_of(g, part, "rmae"), "{:.3f}"));
+      r.push_back(fmt::format("{:.4f}", stat_of(g, part, "acc").mean));
     }
-    r.push_back(g.contains("nmse") ? fmt::format("{:.5f}", g["nmse"]["mean"].get<double>()) : "");
+    r.push_back(g.nmse ? fmt::format("{:.5f}", g.nmse->mean) : "");
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
-    b[pos_mae] = g.at("best").get<bool>();
+    b[pos_mae] = g.best;
     t.bold.push_back(b);
   }
   t.notes.push_back(
@@ -267,12 +237,12 @@ namespace {
 
 // The suite's [[references]]: published results, in a table of their own
 // (their labels are long, and they have no architecture or seeds).
-std::optional<ResultTable> references_table(const nlohmann::json& run) {
-  const auto refs = run.value("references", nlohmann::json::array());
+std::optional<ResultTable> references_table(const RunRecord& run) {
+  const auto& refs = run.references;
   if (refs.empty()) return std::nullopt;
   ResultTable t;
   t.title = fmt::format("{}: published results to compare with (not measured by this run)",
-                        run.value("suite", std::string("run")));
+                        run.suite.empty() ? "run" : run.suite);
   t.header = {"reference",       "dataset", "representation", "split", "pos. MAE (µm)",
               "orient. MAE (°)", "nMSE"};
   for (const auto& ref : refs) {
@@ -298,18 +268,18 @@ std::optional<ResultTable> references_table(const nlohmann::json& run) {
 
 }  // namespace
 
-std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
+std::vector<ResultTable> layout_tables(const RunRecord& run) {
   std::vector<ResultTable> out;
-  for (const auto& spec : run.value("tables", nlohmann::json::array())) {
+  for (const auto& spec : run.tables) {
     ResultTable t;
     t.title = spec.value("title", std::string("table"));
     const std::string col_key = spec.at("columns"), row_key = spec.value("rows", std::string());
     const nlohmann::json where = spec.value("where", nlohmann::json::object());
-    std::vector<const nlohmann::json*> groups;
-    for (const auto& g : run.at("groups")) {
+    std::vector<const GroupResult*> groups;
+    for (const auto& g : run.groups) {
       bool ok = true;
       for (const auto& [k, v] : where.items()) {
-        const std::string x = key_value(g.at("key"), k);
+        const std::string x = key_value(g.key, k);
         bool any = false;
         for (const auto& w : v) any |= w.get<std::string>() == x;  // any of the listed values
         ok &= any;
@@ -323,7 +293,7 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
         return v;
       }
       for (const auto* g : groups) {
-        const auto x = key_value(g->at("key"), key);
+        const auto x = key_value(g->key, key);
         if (std::find(v.begin(), v.end(), x) == v.end()) v.push_back(x);
       }
       return v;
@@ -343,10 +313,10 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
       t.spans.emplace_back(part == "position" ? "Position" : "Orientation", cols.size());
       for (const auto& l : col_labels) t.header.push_back(l);
     }
-    auto find = [&](const std::string& row, const std::string& col) -> const nlohmann::json* {
+    auto find = [&](const std::string& row, const std::string& col) -> const GroupResult* {
       for (const auto* g : groups)
-        if (key_value(g->at("key"), col_key) == col &&
-            (row_key.empty() || key_value(g->at("key"), row_key) == row))
+        if (key_value(g->key, col_key) == col &&
+            (row_key.empty() || key_value(g->key, row_key) == row))
           return g;
       return nullptr;
     };
@@ -363,13 +333,13 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
           panel.labels.push_back(row_key.empty() ? col_labels[ci]
                                                  : row_labels[ri] + ", " + col_labels[ci]);
           const auto* g = find(rows[ri], cols[ci]);
-          if (!g || !g->contains(parts[pi])) {
+          if (!g || !g->groups.count(parts[pi])) {
             panel.value.push_back(std::nan(""));
             panel.error.push_back(std::nan(""));
             continue;
           }
-          const auto& s = (*g)[parts[pi]]["mae"];
-          panel.value.push_back(s["mean"].get<double>());
+          const auto& s = stat_of(*g, parts[pi], "mae");
+          panel.value.push_back(s.mean);
           panel.error.push_back(spread_of(s));  // the spread the table prints
         }
       for (const char* m : {"mae", "rmae", "acc"}) {
@@ -382,15 +352,15 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
           std::vector<double> v;
           for (const auto& col : cols) {
             const auto* g = find(rows[ri], col);
-            if (!g || !g->contains(part)) {
+            if (!g || !g->groups.count(part)) {
               r.push_back("–");
               v.push_back(std::nan(""));
               continue;
             }
-            const auto& s = (*g)[part][m];
-            v.push_back(s["mean"].get<double>());
+            const auto& s = stat_of(*g, part, m);
+            v.push_back(s.mean);
             if (std::string(m) == "acc")
-              r.push_back(fmt::format("{:.4f}", s["mean"].get<double>()));
+              r.push_back(fmt::format("{:.4f}", s.mean));
             else if (std::string(m) == "mae")
               r.push_back(fmt_stat(s, pos ? "{:.2f}" : "{:.3f}") + (pos ? " µm" : "°"));
             else
@@ -418,21 +388,19 @@ std::vector<ResultTable> layout_tables(const nlohmann::json& run) {
   return out;
 }
 
-std::vector<ResultTable> all_tables(const nlohmann::json& run) {
+std::vector<ResultTable> all_tables(const RunRecord& run) {
   std::vector<ResultTable> t{result_table(run)};
   if (auto r = references_table(run)) t.push_back(std::move(*r));
   for (auto& x : layout_tables(run)) t.push_back(std::move(x));
-  if (run.contains("findings") &&
-      !run["findings"].value("findings", nlohmann::json::array()).empty())
-    t.push_back(findings_table(run["findings"]));
+  if (run.findings && !run.findings->findings.empty()) t.push_back(findings_table(*run.findings));
   return t;
 }
 
-nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run) {
+RunRecord write_run_reports(const std::string& dir, RunRecord run) {
   aggregate_run(run);
-  if (run.contains("claims")) run["findings"] = compute_findings(run, dir);
+  run.findings = compute_findings(run, dir);
   const std::filesystem::path d(dir);
-  write_text_atomic((d / "run.json").string(), run.dump(2) + "\n");
+  write_text_atomic((d / "run.json").string(), to_json(run).dump(2) + "\n");
   for (const auto* e : reporters().entries()) {
     if (e->name == "json") continue;
     std::ostringstream s;

@@ -27,9 +27,9 @@ std::vector<std::string> flat_header(const ResultTable& t) {
 
 struct Console : Reporter {
   static std::string help() { return "aligned text tables for a terminal"; }
-  void report(const nlohmann::json& run, std::ostream& out) override {
-    out << fmt::format("suite {} ({} cells)\n", run.value("suite", std::string("?")),
-                       run.at("cells").size());
+  void report(const RunRecord& run, std::ostream& out) override {
+    out << fmt::format("suite {} ({} cells)\n", run.suite.empty() ? "?" : run.suite,
+                       run.cells.size());
     for (const auto& t : all_tables(run)) {
       std::vector<std::vector<std::string>> cells;
       for (size_t i = 0; i < t.rows.size(); ++i) {
@@ -77,7 +77,7 @@ struct Console : Reporter {
 
 struct Markdown : Reporter {
   static std::string help() { return "GitHub Markdown tables"; }
-  void report(const nlohmann::json& run, std::ostream& out) override {
+  void report(const RunRecord& run, std::ostream& out) override {
     bool first = true;
     for (const auto& t : all_tables(run)) {
       if (!first) out << "\n";
@@ -106,7 +106,7 @@ struct Csv : Reporter {
     return "comma-separated values, one row per configuration (the paper layouts are in the other "
            "formats)";
   }
-  void report(const nlohmann::json& run, std::ostream& out) override {
+  void report(const RunRecord& run, std::ostream& out) override {
     auto t = result_table(run);
     auto q = [](const std::string& s) {
       return s.find(',') == std::string::npos ? s : "\"" + s + "\"";
@@ -130,7 +130,7 @@ struct Latex : Reporter {
   static std::string help() {
     return "LaTeX tabulars (booktabs), spanning Position / Orientation headers";
   }
-  void report(const nlohmann::json& run, std::ostream& out) override {
+  void report(const RunRecord& run, std::ostream& out) override {
     auto esc = [](std::string s) {
       std::string o;
       for (char c : s) {
@@ -179,7 +179,9 @@ struct Latex : Reporter {
 
 struct Json : Reporter {
   static std::string help() { return "the canonical run JSON (schema_version 2)"; }
-  void report(const nlohmann::json& run, std::ostream& out) override { out << run.dump(2) << "\n"; }
+  void report(const RunRecord& run, std::ostream& out) override {
+    out << to_json(run).dump(2) << "\n";
+  }
 };
 
 }  // namespace

@@ -8,10 +8,10 @@
 
 namespace octb {
 
-/// For every claim of run["claims"], the cells of run["cells"] (status ok)
+/// For every claim of run.claims, the cells of run.cells (status ok)
 /// whose key matches `where` and `better`, and those matching `where` and
 /// `worse`, are paired by seed; each pair's predictions.csv (in
-/// RUN/cells/NAME/, or CELL.run_dir/cells/NAME/ for merged runs) gives the
+/// CellResult::dir: RUN/cells/NAME/, or run_dir/cells/NAME/ for merged runs) gives the
 /// per-volume differences d = error(worse) − error(better) on the same test
 /// volumes (positive: the claim holds).
 ///  - one seed: the mean of d over volumes with its 95 % t-interval, and the
@@ -20,16 +20,13 @@ namespace octb {
 ///    t-interval and t-test p-value (each seed's Wilcoxon p is listed too).
 /// Verdict: "reproduced" when the interval lies above 0, "reversed" when below,
 /// "inconclusive" when it spans 0, "not run" without a complete pair.
-/// Returns {"findings": [...], "summary": {...}}; `run_dir` is the run folder.
-/// A claim matching more than one cell per seed and side is "not run", with why.
-nlohmann::json compute_findings(const nlohmann::json& run, const std::string& run_dir);
+/// `run_dir` is the run folder. A claim matching more than one cell per seed
+/// and side is "not run", with why.
+Findings compute_findings(const RunRecord& run, const std::string& run_dir);
 
 /// The findings as a table every reporter renders (after the run's other
 /// tables): claim, the paper's two numbers, ours, the paired difference with
 /// its 95 % interval, p, verdict; the summary line as its note.
-ResultTable findings_table(const nlohmann::json& findings);
-
-/// "k of n reproduced, m reversed, r inconclusive[, x not run]".
-std::string findings_summary_line(const nlohmann::json& summary);
+ResultTable findings_table(const Findings& findings);
 
 }  // namespace octb

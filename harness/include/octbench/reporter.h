@@ -1,20 +1,22 @@
-// Reporter plugins: render a run (canonical JSON) as a table format.
+// Reporter plugins: render a run (the typed record) as a table format.
 #pragma once
 #include <functional>
 #include <memory>
-#include <nlohmann/json.hpp>
 #include <ostream>
 
 #include "octbench/registry.h"
+#include "octbench/results.h"
 
 namespace octb {
 
-/// Contract: report() reads only the canonical run JSON (schema in
-/// docs/results-format.md) and writes one complete document to `out`.
+/// Contract: report() reads only the run record (aggregated: run.groups set;
+/// run.findings set when the suite has claims; docs/results-format.md) and
+/// writes one complete document to `out`. all_tables() (run_results.h) gives
+/// the tables every built-in reporter renders.
 class Reporter {
  public:
   virtual ~Reporter() = default;
-  virtual void report(const nlohmann::json& run, std::ostream& out) = 0;
+  virtual void report(const RunRecord& run, std::ostream& out) = 0;
 };
 
 struct ReporterEntry : EntryBase {

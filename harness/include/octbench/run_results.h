@@ -1,4 +1,4 @@
-// The canonical run JSON (run.json, schema_version 2) and its aggregation.
+// A run's aggregation and tables (the typed record: octbench/results.h).
 #pragma once
 #include <nlohmann/json.hpp>
 #include <string>
@@ -6,13 +6,15 @@
 #include <vector>
 
 #include "octbench/plot.h"
+#include "octbench/results.h"
 
 namespace octb {
 
 /// Groups a run's cells by configuration (all but the seed) and reports, per
 /// group and figure, mean ± std across seeds and a 95 % confidence interval
-/// (Student t). Adds run["groups"] and marks the best group per dataset.
-void aggregate_run(nlohmann::json& run);
+/// (Student t). Sets run.groups, in the order of their first cells, and marks
+/// the best group per dataset.
+void aggregate_run(RunRecord& run);
 
 /// A configuration value of a cell key as text: a column ("split",
 /// "dataset", "architecture", ...), a method parameter, or a path into a
@@ -26,8 +28,9 @@ std::string key_value(const nlohmann::json& key, const std::string& name);
 nlohmann::json upgrade_cell_key(const nlohmann::json& key);
 
 /// Reads a run.json (a run folder or the file itself), upgraded to schema 2.
-/// Throws InputError naming the file when it is missing or not a run.json.
-nlohmann::json read_run_json(const std::string& dir_or_file);
+/// Throws InputError naming the file (and the field) when it is missing, not
+/// a run.json, or has a field of the wrong type.
+RunRecord read_run(const std::string& dir_or_file);
 
 /// Upgrades a schema-1 run.json in place (cell and group keys), so that
 /// report, compare and merge read version-1 run folders.
@@ -50,21 +53,21 @@ struct ResultTable {
 
 /// One row per configuration: every group of the run. The best position MAE
 /// per dataset is bold.
-ResultTable result_table(const nlohmann::json& run);
+ResultTable result_table(const RunRecord& run);
 
 /// The suite's [[tables]] in the paper's layouts (docs/suites.md): metric rows
 /// (MAE, rMAE, aCC) per part, one column per value of a configuration key,
 /// optional row groups; the best entry of each row is bold.
-std::vector<ResultTable> layout_tables(const nlohmann::json& run);
+std::vector<ResultTable> layout_tables(const RunRecord& run);
 
 /// result_table(), the suite's [[references]] (published results) in a table
 /// of their own, layout_tables(), then the findings table when the run has
 /// claims (octbench/findings.h).
-std::vector<ResultTable> all_tables(const nlohmann::json& run);
+std::vector<ResultTable> all_tables(const RunRecord& run);
 
-/// Aggregates `run`, computes its findings (run["findings"], from the cells'
+/// Aggregates `run`, computes its findings (run.findings, from the cells'
 /// predictions.csv under `dir`), and writes dir/run.json and dir/table.<ext> for every
 /// registered reporter but json, and report.html, each atomically. Returns the aggregated run.
-nlohmann::json write_run_reports(const std::string& dir, nlohmann::json run);
+RunRecord write_run_reports(const std::string& dir, RunRecord run);
 
 }  // namespace octb

@@ -1,0 +1,458 @@
+#include "octbench/results.h"
+
+#include <fmt/format.h>
+
+#include <boost/math/distributions/students_t.hpp>
+#include <cmath>
+
+#include "octbench/error.h"
+
+namespace octb {
+namespace {
+
+// A JSON object read field by field; a field of the wrong type is an
+// InputError naming its path. Fields read are removed from `rest`, which is
+// what the record keeps as `extra`.
+class Reader {
+ public:
+  Reader(const nlohmann::json& j, std::string path) : j_(j), path_(std::move(path)) {
+    if (!j.is_object()) fail("", "must be an object");
+    rest_ = j;
+  }
+  bool has(const char* k) const { return j_.contains(k) && !j_.at(k).is_null(); }
+  // the path of field k: "FILE: cells[3].metrics" (the root's path is "FILE:" or "")
+  std::string at(const std::string& k) const {
+    if (path_.empty()) return k;
+    return path_ + (path_.back() == ':' ? " " : ".") + k;
+  }
+  [[noreturn]] void fail(const std::string& k, const std::string& what) const {
+    throw InputError(fmt::format("{} {}", k.empty() ? path_ : at(k), what));
+  }
+  const nlohmann::json& raw(const char* k) {
+    rest_.erase(k);
+    return j_.at(k);
+  }
+  double num(const char* k, double def = 0) {
+    if (!has(k)) return take(k, def);
+    const auto& v = raw(k);
+    if (!v.is_number()) fail(k, "must be a number");
+    return v.get<double>();
+  }
+  int64_t integer(const char* k, int64_t def = 0) {
+    if (!has(k)) return take(k, def);
+    const auto& v = raw(k);
+    if (!v.is_number()) fail(k, "must be an integer");
+    return v.is_number_float() ? static_cast<int64_t>(v.get<double>()) : v.get<int64_t>();
+  }
+  std::string str(const char* k, const std::string& def = {}) {
+    if (!has(k)) return take(k, def);
+    const auto& v = raw(k);
+    if (!v.is_string()) fail(k, "must be a string");
+    return v.get<std::string>();
+  }
+  bool boolean(const char* k, bool def = false) {
+    if (!has(k)) return take(k, def);
+    const auto& v = raw(k);
+    if (!v.is_boolean()) fail(k, "must be true or false");
+    return v.get<bool>();
+  }
+  std::vector<double> numbers(const char* k) {
+    std::vector<double> out;
+    if (!has(k)) return take(k, out);
+    const auto& v = raw(k);
+    if (!v.is_array()) fail(k, "must be an array of numbers");
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (!v[i].is_number()) fail(fmt::format("{}[{}]", k, i), "must be a number");
+      out.push_back(v[i].get<double>());
+    }
+    return out;
+  }
+  std::optional<std::array<double, 2>> pair(const char* k) {
+    if (!has(k)) return take(k, std::optional<std::array<double, 2>>());
+    const auto v = numbers(k);
+    if (v.size() != 2) fail(k, "must be two numbers");
+    return std::array<double, 2>{v[0], v[1]};
+  }
+  /// An object or array kept as it is, or `def`.
+  nlohmann::json json(const char* k, const nlohmann::json& def) {
+    if (!has(k)) return take(k, def);
+    return raw(k);
+  }
+  const nlohmann::json& array(const char* k) {
+    static const nlohmann::json empty = nlohmann::json::array();
+    if (!has(k)) {
+      rest_.erase(k);
+      return empty;
+    }
+    const auto& v = raw(k);
+    if (!v.is_array()) fail(k, "must be an array");
+    return v;
+  }
+  const nlohmann::json& object(const char* k) {
+    const auto& v = raw(k);
+    if (!v.is_object()) fail(k, "must be an object");
+    return v;
+  }
+  nlohmann::json rest() const { return rest_; }
+
+ private:
+  template <class T>
+  T take(const char* k, T def) {
+    rest_.erase(k);  // a null field is dropped
+    return def;
+  }
+  const nlohmann::json& j_;
+  std::string path_;
+  nlohmann::json rest_;
+};
+
+void merge_extra(nlohmann::json& j, const nlohmann::json& extra) {
+  for (const auto& [k, v] : extra.items())
+    if (!j.contains(k)) j[k] = v;
+}
+
+double t95(int64_t dof) {  // two-sided 95 % Student t quantile, as paired_stats uses
+  return dof <= 0 ? 0
+                  : boost::math::quantile(boost::math::complement(
+                        boost::math::students_t(static_cast<double>(dof)), 0.025));
+}
+
+MetricValue metric_value(const nlohmann::json& j, const std::string& path) {
+  Reader r(j, path);
+  return {r.num("mean"), r.num("std")};
+}
+
+Statistic statistic(const nlohmann::json& j, const std::string& path) {
+  Reader r(j, path);
+  Statistic s;
+  s.mean = r.num("mean");
+  s.std = r.num("std");
+  s.ci95 = r.num("ci95");
+  s.n = r.integer("n");
+  if (r.has("sample_std")) s.sample_std = r.num("sample_std");
+  return s;
+}
+
+// The label groups evaluate_poses writes.
+constexpr const char* kGroups[] = {"position", "orientation"};
+
+MetricGroup metric_group(const nlohmann::json& j, const std::string& path) {
+  Reader r(j, path);
+  MetricGroup g;
+  g.unit = r.str("unit");
+  g.mae_per_component = r.numbers("mae_per_component");
+  const nlohmann::json rest =
+      r.rest();  // the metrics: every field but unit and the per-component MAE
+  for (const auto& [k, v] : rest.items()) {
+    if (!v.is_object()) continue;
+    g.values[k] = metric_value(v, r.at(k));
+  }
+  return g;
+}
+
+}  // namespace
+
+const MetricValue* MetricGroup::find(const std::string& metric) const {
+  auto it = values.find(metric);
+  return it == values.end() ? nullptr : &it->second;
+}
+
+const MetricValue* CellMetrics::find(const std::string& group, const std::string& metric) const {
+  auto it = groups.find(group);
+  return it == groups.end() ? nullptr : it->second.find(metric);
+}
+
+const Statistic* GroupResult::find(const std::string& group, const std::string& metric) const {
+  auto it = groups.find(group);
+  if (it == groups.end()) return nullptr;
+  auto m = it->second.find(metric);
+  return m == it->second.end() ? nullptr : &m->second;
+}
+
+Statistic Statistic::of(const std::vector<double>& v) {
+  Statistic s;
+  s.n = static_cast<int64_t>(v.size());
+  if (v.empty()) return s;
+  const double n = static_cast<double>(v.size());
+  for (double x : v) s.mean += x / n;
+  double var = 0;
+  for (double x : v) var += (x - s.mean) * (x - s.mean);
+  s.std = v.size() > 1 ? std::sqrt(var / (n - 1)) : 0;
+  s.ci95 = v.size() > 1 ? t95(s.n - 1) * s.std / std::sqrt(n) : 0.0;
+  return s;
+}
+
+std::filesystem::path CellResult::dir(const std::string& run_folder) const {
+  return std::filesystem::path(run_dir.empty() ? run_folder : run_dir) / "cells" / name;
+}
+
+std::string Findings::summary_line() const {
+  const auto n = [&](const char* k) {
+    auto it = counts.find(k);
+    return it == counts.end() ? int64_t{0} : it->second;
+  };
+  std::string line =
+      fmt::format("{} of {} reproduced, {} reversed, {} inconclusive", n("reproduced"),
+                  findings.size(), n("reversed"), n("inconclusive"));
+  if (n("not run") > 0) line += fmt::format(", {} not run", n("not run"));
+  return line;
+}
+
+// --- to JSON ----------------------------------------------------------------
+
+nlohmann::json to_json(const MetricGroup& g) {
+  nlohmann::json j = nlohmann::json::object();
+  if (!g.unit.empty()) j["unit"] = g.unit;
+  for (const auto& [k, v] : g.values) j[k] = {{"mean", v.mean}, {"std", v.std}};
+  if (!g.mae_per_component.empty()) j["mae_per_component"] = g.mae_per_component;
+  return j;
+}
+
+nlohmann::json to_json(const CellMetrics& m) {
+  nlohmann::json j{{"n", m.n}};
+  for (const auto& [k, g] : m.groups) j[k] = to_json(g);
+  if (m.nmse) j["nmse"] = *m.nmse;
+  if (!m.label_max.empty()) j["label_max"] = m.label_max;
+  if (m.failures) j["failures"] = *m.failures;
+  merge_extra(j, m.extra);
+  return j;
+}
+
+nlohmann::json to_json(const Statistic& s) {
+  nlohmann::json j{{"mean", s.mean}, {"std", s.std}, {"ci95", s.ci95}, {"n", s.n}};
+  if (s.sample_std) j["sample_std"] = *s.sample_std;
+  return j;
+}
+
+nlohmann::json to_json(const CellResult& c) {
+  nlohmann::json j{{"name", c.name},
+                   {"key", c.key},
+                   {"seed", c.seed},
+                   {"status", c.status},
+                   {"seconds", c.seconds}};
+  if (!c.error.empty()) j["error"] = c.error;
+  if (c.metrics) j["metrics"] = to_json(*c.metrics);
+  if (!c.summary.is_null()) j["summary"] = c.summary;
+  if (c.skipped) j["skipped"] = true;
+  if (!c.cached_from.empty()) j["cached_from"] = c.cached_from;
+  if (!c.run_dir.empty()) j["run_dir"] = c.run_dir;
+  merge_extra(j, c.extra);
+  return j;
+}
+
+nlohmann::json to_json(const GroupResult& g) {
+  nlohmann::json j{{"key", g.key}, {"cells", g.cells}, {"failed", g.failed}, {"best", g.best}};
+  for (const auto& [part, ms] : g.groups)
+    for (const auto& [m, s] : ms) j[part][m] = to_json(s);
+  if (g.nmse) j["nmse"] = to_json(*g.nmse);
+  if (g.volume_failures) j["volume_failures"] = *g.volume_failures;
+  return j;
+}
+
+nlohmann::json to_json(const Finding& f) {
+  nlohmann::json j{{"text", f.text},
+                   {"metric", f.metric},
+                   {"paired", f.paired},
+                   {"verdict", f.verdict},
+                   {"seeds", nlohmann::json::array()}};
+  if (!f.source.empty()) j["source"] = f.source;
+  if (f.paper) j["paper"] = *f.paper;
+  for (const auto& s : f.seeds)
+    j["seeds"].push_back({{"seed", s.seed},
+                          {"volumes", s.volumes},
+                          {"difference", s.difference},
+                          {"ci95", {s.lo, s.hi}},
+                          {s.paired ? "wilcoxon_p" : "welch_p", s.p},
+                          {"better_cell", s.better_cell},
+                          {"worse_cell", s.worse_cell}});
+  if (!f.why.empty()) j["why"] = f.why;
+  if (!f.test.empty()) j["test"] = f.test;
+  if (f.ours) j["ours"] = *f.ours;
+  if (f.difference)
+    j["difference"] = {{"mean", f.difference->mean},
+                       {"ci95", {f.difference->lo, f.difference->hi}},
+                       {"p", f.difference->p}};
+  return j;
+}
+
+nlohmann::json to_json(const Findings& f) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& x : f.findings) list.push_back(to_json(x));
+  nlohmann::json summary{{"claims", f.findings.size()}};
+  for (const auto& [k, n] : f.counts) summary[k] = n;
+  return {{"findings", list}, {"summary", summary}};
+}
+
+nlohmann::json to_json(const RunRecord& r) {
+  nlohmann::json j{{"schema_version", r.schema_version},
+                   {"kind", r.kind},
+                   {"suite", r.suite},
+                   {"tables", r.tables},
+                   {"references", r.references},
+                   {"claims", r.claims},
+                   {"provenance", r.provenance},
+                   {"cells", nlohmann::json::array()}};
+  for (const auto& [k, v] :
+       {std::pair<const char*, const std::string*>{"suite_file", &r.suite_file},
+        {"description", &r.description},
+        {"scale", &r.scale},
+        {"shard", &r.shard}})
+    if (!v->empty()) j[k] = *v;
+  for (const auto& c : r.cells) j["cells"].push_back(to_json(c));
+  if (!r.groups.empty()) {
+    j["groups"] = nlohmann::json::array();
+    for (const auto& g : r.groups) j["groups"].push_back(to_json(g));
+  }
+  if (r.findings) j["findings"] = to_json(*r.findings);
+  merge_extra(j, r.extra);
+  return j;
+}
+
+// --- from JSON --------------------------------------------------------------
+
+CellMetrics cell_metrics_from_json(const nlohmann::json& j, const std::string& where) {
+  Reader r(j, where);
+  CellMetrics m;
+  m.n = r.integer("n");
+  for (const char* g : kGroups)
+    if (r.has(g)) m.groups[g] = metric_group(r.object(g), r.at(g));
+  if (r.has("nmse")) m.nmse = r.num("nmse");
+  m.label_max = r.numbers("label_max");
+  if (r.has("failures")) m.failures = r.integer("failures");
+  m.extra = r.rest();
+  return m;
+}
+
+CellResult cell_from_json(const nlohmann::json& j, const std::string& where) {
+  Reader r(j, where);
+  CellResult c;
+  c.name = r.str("name");
+  if (c.name.empty()) r.fail("name", "is missing: every cell has a name");
+  c.key = r.json("key", nlohmann::json::object());
+  if (!c.key.is_object()) r.fail("key", "must be an object");
+  c.seed = r.integer("seed");
+  c.status = r.str("status", "missing");
+  c.error = r.str("error");
+  c.seconds = r.num("seconds");
+  if (r.has("metrics")) c.metrics = cell_metrics_from_json(r.object("metrics"), r.at("metrics"));
+  c.summary = r.json("summary", nullptr);
+  c.skipped = r.boolean("skipped");
+  c.cached_from = r.str("cached_from");
+  c.run_dir = r.str("run_dir");
+  c.extra = r.rest();
+  return c;
+}
+
+namespace {
+
+GroupResult group_from_json(const nlohmann::json& j, const std::string& where) {
+  Reader r(j, where);
+  GroupResult g;
+  g.key = r.json("key", nlohmann::json::object());
+  for (const auto& c : r.array("cells")) {
+    if (!c.is_string()) r.fail("cells", "must be cell names");
+    g.cells.push_back(c.get<std::string>());
+  }
+  g.failed = r.integer("failed");
+  g.best = r.boolean("best");
+  for (const char* part : kGroups) {
+    if (!r.has(part)) continue;
+    for (const auto& [m, s] : r.object(part).items())
+      g.groups[part][m] = statistic(s, r.at(part) + "." + m);
+  }
+  if (r.has("nmse")) g.nmse = statistic(r.object("nmse"), r.at("nmse"));
+  if (r.has("volume_failures")) g.volume_failures = r.num("volume_failures");
+  return g;
+}
+
+Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
+  Reader r(j, where);
+  Finding f;
+  f.text = r.str("text");
+  f.metric = r.str("metric", "position.mae");
+  f.source = r.str("source");
+  f.paper = r.pair("paper");
+  f.paired = r.boolean("paired", true);
+  const auto& seeds = r.array("seeds");
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    Reader s(seeds[i], fmt::format("{}[{}]", r.at("seeds"), i));
+    SeedDifference d;
+    d.seed = s.integer("seed");
+    d.volumes = s.integer("volumes");
+    d.difference = s.num("difference");
+    if (auto ci = s.pair("ci95")) {
+      d.lo = (*ci)[0];
+      d.hi = (*ci)[1];
+    }
+    d.paired = !s.has("welch_p");
+    d.p = d.paired ? s.num("wilcoxon_p", 1) : s.num("welch_p", 1);
+    d.better_cell = s.str("better_cell");
+    d.worse_cell = s.str("worse_cell");
+    f.seeds.push_back(d);
+  }
+  f.verdict = r.str("verdict");
+  f.why = r.str("why");
+  f.test = r.str("test");
+  f.ours = r.pair("ours");
+  if (r.has("difference")) {
+    Reader d(r.object("difference"), r.at("difference"));
+    Finding::Difference x;
+    x.mean = d.num("mean");
+    if (auto ci = d.pair("ci95")) {
+      x.lo = (*ci)[0];
+      x.hi = (*ci)[1];
+    }
+    x.p = d.num("p", 1);
+    f.difference = x;
+  }
+  return f;
+}
+
+}  // namespace
+
+Findings findings_from_json(const nlohmann::json& j, const std::string& where) {
+  Reader r(j, where);
+  Findings f;
+  const auto& list = r.array("findings");
+  for (size_t i = 0; i < list.size(); ++i)
+    f.findings.push_back(finding_from_json(list[i], fmt::format("{}[{}]", r.at("findings"), i)));
+  if (r.has("summary")) {
+    for (const auto& [k, v] : r.object("summary").items()) {
+      if (k == "claims") continue;
+      if (!v.is_number()) r.fail("summary." + k, "must be a count");
+      f.counts[k] = v.get<int64_t>();
+    }
+  }
+  return f;
+}
+
+RunRecord run_from_json(const nlohmann::json& j, const std::string& where) {
+  Reader r(j, where.empty() ? where : where + ":");
+  RunRecord run;
+  run.schema_version = static_cast<int>(r.integer("schema_version", 1));
+  run.kind = r.str("kind", "octbench.run");
+  run.suite = r.str("suite");
+  run.suite_file = r.str("suite_file");
+  run.description = r.str("description");
+  run.scale = r.str("scale");
+  run.shard = r.str("shard");
+  run.provenance = r.json("provenance", nlohmann::json::object());
+  for (const char* k : {"tables", "references", "claims"}) {
+    nlohmann::json v = r.array(k);
+    (std::string(k) == "tables"       ? run.tables
+     : std::string(k) == "references" ? run.references
+                                      : run.claims) = v;
+  }
+  if (!r.has("cells")) r.fail("cells", "is missing: not a run.json");
+  const auto& cells = r.array("cells");
+  for (size_t i = 0; i < cells.size(); ++i)
+    run.cells.push_back(cell_from_json(cells[i], fmt::format("{}[{}]", r.at("cells"), i)));
+  const auto& groups = r.array("groups");
+  for (size_t i = 0; i < groups.size(); ++i)
+    run.groups.push_back(group_from_json(groups[i], fmt::format("{}[{}]", r.at("groups"), i)));
+  if (r.has("findings")) run.findings = findings_from_json(r.object("findings"), r.at("findings"));
+  run.extra = r.rest();
+  return run;
+}
+
+}  // namespace octb

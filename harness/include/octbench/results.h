@@ -1,0 +1,150 @@
+// The typed result model: what a run measured, per cell, per configuration
+// and per claim, with one JSON mapping (run.json, schema_version 2;
+// docs/results-format.md). Reporters, report.html, compare and merge read a
+// RunRecord; nothing else parses run.json.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "octbench/metric.h"
+
+namespace octb {
+
+/// One label group's figures on one cell's test volumes ("position" in µm,
+/// "orientation" in degrees): every registered metric's mean ± std over the
+/// volumes, and the MAE of each component.
+struct MetricGroup {
+  std::string unit;                           // "um" | "deg"
+  std::map<std::string, MetricValue> values;  // metric name -> mean ± std over test volumes
+  std::vector<double> mae_per_component;
+  /// The metric, or nullptr when the cell has none of that name.
+  const MetricValue* find(const std::string& metric) const;
+};
+
+/// The test figures of one cell (evaluate_poses, plus the failures of a
+/// method that registers volume by volume).
+struct CellMetrics {
+  int64_t n = 0;                              // test volumes
+  std::map<std::string, MetricGroup> groups;  // "position", "orientation"
+  std::optional<double> nmse;                 // normalised MSE with label_max
+  std::vector<double> label_max;
+  std::optional<int64_t> failures;                  // volumes the method could not register
+  nlohmann::json extra = nlohmann::json::object();  // fields this version does not model
+  const MetricValue* find(const std::string& group, const std::string& metric) const;
+};
+
+/// A figure over the seeds of one configuration: mean, std (N−1) and the
+/// half-width of the 95 % Student-t interval across seeds; sample_std is the
+/// std over test volumes averaged over seeds (what one seed's table shows).
+struct Statistic {
+  double mean = 0, std = 0, ci95 = 0;
+  int64_t n = 0;
+  std::optional<double> sample_std;
+  /// Of the values of n seeds.
+  static Statistic of(const std::vector<double>& values);
+};
+
+/// One cell of a run: a configuration (key) at one seed.
+struct CellResult {
+  std::string name;
+  nlohmann::json key;  // the configuration (docs/results-format.md, "The cell key")
+  int64_t seed = 0;
+  std::string status;  // "ok" | "failed" | "missing"
+  std::string error;   // when not ok
+  double seconds = 0;
+  std::optional<CellMetrics> metrics;  // when ok and evaluated
+  nlohmann::json summary;              // the method's training summary, as metrics.json has it
+  bool skipped = false;                // --resume kept it
+  std::string cached_from;             // restored from the cell cache
+  std::string run_dir;                 // merged runs: the run folder the cell's files are in
+  nlohmann::json extra = nlohmann::json::object();
+  bool ok() const { return status == "ok"; }
+  /// The cell's folder: RUN/cells/NAME, RUN being run_dir when set.
+  std::filesystem::path dir(const std::string& run_folder) const;
+};
+
+/// The cells of one configuration (every seed), aggregated by aggregate_run().
+struct GroupResult {
+  nlohmann::json key;
+  std::vector<std::string> cells;
+  int64_t failed = 0;
+  /// label group -> metric -> statistic over the group's ok cells; a metric
+  /// only when every ok cell has it
+  std::map<std::string, std::map<std::string, Statistic>> groups;
+  std::optional<Statistic> nmse;
+  std::optional<double> volume_failures;  // mean over seeds, for methods that report them
+  bool best = false;                      // lowest position MAE of its dataset
+  const Statistic* find(const std::string& group, const std::string& metric) const;
+};
+
+/// One seed's paired (or, across datasets, unpaired) difference of a claim.
+struct SeedDifference {
+  int64_t seed = 0, volumes = 0;
+  double difference = 0, lo = 0, hi = 0, p = 1;
+  bool paired = true;  // p: Wilcoxon signed-rank when paired, Welch t otherwise
+  std::string better_cell, worse_cell;
+};
+
+/// A claim of the suite checked on the run (octbench/findings.h).
+struct Finding {
+  std::string text, metric, source;
+  std::optional<std::array<double, 2>> paper;  // the paper's better / worse figures
+  bool paired = true;
+  std::vector<SeedDifference> seeds;
+  std::string verdict;                        // reproduced | reversed | inconclusive | not run
+  std::string why;                            // not run: why
+  std::string test;                           // the test used, in words
+  std::optional<std::array<double, 2>> ours;  // better / worse, mean over seeds
+  struct Difference {
+    double mean = 0, lo = 0, hi = 0, p = 1;
+  };
+  std::optional<Difference> difference;
+};
+
+struct Findings {
+  std::vector<Finding> findings;
+  /// verdict -> count (every verdict present, 0 included)
+  std::map<std::string, int64_t> counts;
+  /// "k of n reproduced, m reversed, r inconclusive[, x not run]".
+  std::string summary_line() const;
+};
+
+/// A run: the suite's declarations and every cell, the configurations
+/// aggregated, the findings.
+struct RunRecord {
+  int schema_version = 2;
+  std::string kind = "octbench.run", suite, suite_file, description, scale, shard;
+  nlohmann::json provenance = nlohmann::json::object();
+  /// The suite's [[tables]], [[references]] and [[claims]] as load_suite()
+  /// validated them (docs/suites.md).
+  nlohmann::json tables = nlohmann::json::array(), references = nlohmann::json::array(),
+                 claims = nlohmann::json::array();
+  std::vector<CellResult> cells;
+  std::vector<GroupResult> groups;  // aggregate_run()
+  std::optional<Findings> findings;
+  nlohmann::json extra = nlohmann::json::object();  // fields this version does not model
+};
+
+/// The JSON mapping, one per type. from_json accepts what to_json writes and
+/// earlier versions' files (missing fields default); a field of the wrong type
+/// throws InputError naming its path, prefixed by `where` (the file).
+nlohmann::json to_json(const MetricGroup& g);
+nlohmann::json to_json(const CellMetrics& m);
+nlohmann::json to_json(const Statistic& s);
+nlohmann::json to_json(const CellResult& c);
+nlohmann::json to_json(const GroupResult& g);
+nlohmann::json to_json(const Finding& f);
+nlohmann::json to_json(const Findings& f);
+nlohmann::json to_json(const RunRecord& r);
+CellMetrics cell_metrics_from_json(const nlohmann::json& j, const std::string& where);
+CellResult cell_from_json(const nlohmann::json& j, const std::string& where);
+Findings findings_from_json(const nlohmann::json& j, const std::string& where);
+RunRecord run_from_json(const nlohmann::json& j, const std::string& where);
+
+}  // namespace octb
