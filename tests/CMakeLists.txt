@@ -32,7 +32,8 @@ target_compile_definitions(octbench_tests PRIVATE
   OCTB_BAD_NO_ENTRY_SO="$<TARGET_FILE:octb_bad_no_entry>"
   OCTB_BAD_API_SO="$<TARGET_FILE:octb_bad_api>"
   OCTB_BAD_COLLISION_SO="$<TARGET_FILE:octb_bad_collision>"
-  OCTB_EXAMPLE_PLUGIN_SO="${CMAKE_BINARY_DIR}/example-plugin/octbench_plain_cnn.so")
+  OCTB_EXAMPLE_PLUGIN_SO="${CMAKE_BINARY_DIR}/example-plugin/octbench_plain_cnn.so"
+  OCTB_DENSENET3D_SO="${CMAKE_BINARY_DIR}/densenet3d-plugin/octbench_densenet3d.so")
 target_include_directories(octbench_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_C_INCLUDE_DIRS})
 find_package(ZLIB REQUIRED)
 target_link_libraries(octbench_tests PRIVATE ${HDF5_C_LIBRARIES} PkgConfig::LIBZIP ZLIB::ZLIB)
@@ -73,6 +74,12 @@ add_test(NAME example_plugin_build
           -DBIN=${CMAKE_BINARY_DIR}/example-plugin -Doctbench_DIR=${CMAKE_BINARY_DIR}
           -DTorch_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_example_plugin.cmake)
 set_tests_properties(example_plugin_build PROPERTIES FIXTURES_SETUP example_plugin TIMEOUT 900)
+# DenseNet3D, the architecture plugin of the real-data comparison, alike
+add_test(NAME densenet3d_plugin_build
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR}/plugins/examples/densenet3d
+          -DBIN=${CMAKE_BINARY_DIR}/densenet3d-plugin -Doctbench_DIR=${CMAKE_BINARY_DIR}
+          -DTorch_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_example_plugin.cmake)
+set_tests_properties(densenet3d_plugin_build PROPERTIES FIXTURES_SETUP example_plugin TIMEOUT 900)
 add_test(NAME example_plugin_loads COMMAND octbench_tests "[example]")
 set_tests_properties(example_plugin_loads PROPERTIES FIXTURES_REQUIRED example_plugin TIMEOUT 900)
 

@@ -1,4 +1,4 @@
-# Configures and builds plugins/examples/plain_cnn as a separate project.
+# Configures and builds a plugin of plugins/examples/ (SRC) as a separate project in BIN.
 execute_process(COMMAND ${CMAKE_COMMAND} -S ${SRC} -B ${BIN} -DCMAKE_BUILD_TYPE=Release
                         -Doctbench_DIR=${octbench_DIR} -DTorch_DIR=${Torch_DIR}
                 RESULT_VARIABLE rc)

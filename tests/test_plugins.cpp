@@ -2,6 +2,7 @@
 
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "octbench/plugin_api.h"
@@ -111,4 +112,37 @@ TEST_CASE("the example plugin builds out of tree, loads and is listed", "[exampl
     CHECK(r2.rc == 0);
     CHECK_THAT(r2.output, Catch::Contains("plain_cnn"));
   }
+}
+
+// Needs the DenseNet3D plugin built by the densenet3d_plugin_build test (fixture).
+TEST_CASE("the DenseNet3D plugin conforms and runs in a suite cell", "[example]") {
+  const std::string so = OCTB_DENSENET3D_SO;
+  REQUIRE(std::filesystem::exists(so));
+  auto r = octbench("check-plugin " + so);
+  INFO(r.output);
+  CHECK(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("conforms"));
+  r = octbench("--plugin " + so + " list architectures --json --params");
+  REQUIRE(r.rc == 0);
+  auto j = nlohmann::json::parse(r.output);
+  int64_t params = 0;
+  for (const auto& a : j.at("architectures"))
+    if (a.at("name") == "densenet3d") params = a.at("parameter_count").get<int64_t>();
+  CHECK(params == 1325739);  // defaults: growth 24, 4 layers per block, width 1
+  const auto d = octb_test::scratch_dir("densenet3d-suite");
+  const auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  std::ofstream(d / "s.toml") << "name = \"d\"\n[training]\nepochs = 1\n[datasets.b]\nfile = \""
+                              << data
+                              << "\"\n[[cells]]\ndataset = \"b\"\narchitecture = { name = "
+                                 "\"densenet3d\", width = 0.25, block_layers = 2 }\n"
+                                 "representation = \"vol\"\nsplit = \"6d\"\n";
+  r = octbench("--plugin " + so + " --threads 2 run " + (d / "s.toml").string() + " --out " +
+               (d / "run").string());
+  INFO(r.output);
+  CHECK(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("densenet3d"));
+  // without the plugin the suite names the problem
+  r = octbench("run " + (d / "s.toml").string() + " --out " + (d / "run2").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("unknown architecture 'densenet3d'"));
 }
