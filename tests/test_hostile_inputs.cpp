@@ -11,6 +11,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 
 #include "octbench/dataset.h"
 #include "octbench/error.h"
@@ -608,6 +609,34 @@ TEST_CASE(
   r = octbench("report " + (d / "bad").string());
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("is not a run.json"));
+  // the suite's declarations and the cell names are checked too: the tables index into them,
+  // and a cell's files are read from RUN/cells/NAME
+  const std::vector<std::pair<std::function<void(nlohmann::json&)>, std::string>> cases{
+      {[](nlohmann::json& x) {
+         x["tables"] = {{{"columns", 5}}};
+       },
+       "run.json: tables[0].columns must be a string"},
+      {[](nlohmann::json& x) {
+         x["tables"] = {{{"columns", "split"}, {"labels", {"a", "b"}}, {"order", {"6d"}}}};
+       },
+       "run.json: tables[0].labels must have as many entries as order"},
+      {[](nlohmann::json& x) {
+         x["claims"] = {{{"text", "t"}, {"better", {{"a", 1}}}}};
+       },
+       "run.json: claims[0].better.a must be a string"},
+      {[](nlohmann::json& x) { x["cells"][0]["name"] = "../../elsewhere"; },
+       "'../../elsewhere' is not a cell name"},
+  };
+  for (const auto& [tamper, message] : cases) {
+    bad = j;
+    tamper(bad);
+    std::ofstream(d / "bad" / "run.json") << bad.dump(2);
+    r = octbench("report " + (d / "bad").string());
+    INFO(message);
+    CHECK(r.rc == 2);
+    CHECK_THAT(r.output, Catch::Contains(message));
+  }
+  CHECK_FALSE(fs::exists(d / "bad" / "report.html"));
 }
 
 // ---- model folders -------------------------------------------------------------------

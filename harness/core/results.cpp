@@ -328,6 +328,10 @@ CellResult cell_from_json(const nlohmann::json& j, const std::string& where) {
   CellResult c;
   c.name = r.str("name");
   if (c.name.empty()) r.fail("name", "is missing: every cell has a name");
+  // a cell's files are read from RUN/cells/NAME: a name is one path component
+  if (c.name == "." || c.name == ".." ||
+      c.name.find_first_of(std::string("/\\\0", 3)) != std::string::npos)
+    r.fail("name", fmt::format("'{}' is not a cell name (one folder name, no '/')", c.name));
   c.key = r.json("key", nlohmann::json::object());
   if (!c.key.is_object()) r.fail("key", "must be an object");
   c.seed = r.integer("seed");
@@ -408,6 +412,81 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
   return f;
 }
 
+// The suite's declarations in a run.json: load_suite() validated them when
+// the run was made, but the file may come from anyone; the tables and the
+// findings index into them, so their shape is checked here.
+void check_strings(const nlohmann::json& v, const std::string& path) {
+  if (!v.is_array()) throw InputError(path + " must be an array of strings");
+  for (size_t i = 0; i < v.size(); ++i)
+    if (!v[i].is_string()) throw InputError(fmt::format("{}[{}] must be a string", path, i));
+}
+
+void check_declarations(const RunRecord& run, const std::string& root) {
+  const auto at = [&](const char* list, size_t i) {
+    return fmt::format("{}{}{}[{}]", root, root.empty() ? "" : " ", list, i);
+  };
+  for (size_t i = 0; i < run.tables.size(); ++i) {
+    const auto& t = run.tables[i];
+    const std::string p = at("tables", i);
+    if (!t.is_object()) throw InputError(p + " must be an object");
+    if (!t.contains("columns") || !t["columns"].is_string())
+      throw InputError(p + ".columns must be a string (a key of the cells)");
+    for (const char* k : {"title", "caption", "rows"})
+      if (t.contains(k) && !t[k].is_string())
+        throw InputError(fmt::format("{}.{} must be a string", p, k));
+    for (const char* k : {"order", "labels", "row_order", "row_labels", "parts"})
+      if (t.contains(k)) check_strings(t[k], p + "." + k);
+    if (t.contains("parts"))
+      for (const auto& x : t["parts"])
+        if (x != "position" && x != "orientation")
+          throw InputError(p + ".parts: unknown part " + x.dump() + " (position, orientation)");
+    for (const auto& [a, b] :
+         {std::pair<const char*, const char*>{"order", "labels"}, {"row_order", "row_labels"}}) {
+      if (t.contains(b) && (!t.contains(a) || t[a].size() != t[b].size()))
+        throw InputError(fmt::format("{}.{} must have as many entries as {}", p, b, a));
+    }
+    if (t.contains("where")) {
+      if (!t["where"].is_object()) throw InputError(p + ".where must be an object");
+      for (const auto& [k, v] : t["where"].items()) check_strings(v, p + ".where." + k);
+    }
+  }
+  for (size_t i = 0; i < run.claims.size(); ++i) {
+    const auto& c = run.claims[i];
+    const std::string p = at("claims", i);
+    if (!c.is_object()) throw InputError(p + " must be an object");
+    if (!c.contains("text") || !c["text"].is_string())
+      throw InputError(p + ".text must be a string");
+    for (const char* k : {"metric", "source"})
+      if (c.contains(k) && !c[k].is_string())
+        throw InputError(fmt::format("{}.{} must be a string", p, k));
+    if (c.contains("metric") && c["metric"] != "position.mae" && c["metric"] != "orientation.mae")
+      throw InputError(p + ".metric must be \"position.mae\" or \"orientation.mae\"");
+    for (const char* k : {"better", "worse", "where"}) {
+      if (!c.contains(k)) {
+        if (std::string(k) == "where") continue;
+        throw InputError(fmt::format("{}.{} is missing", p, k));
+      }
+      if (!c[k].is_object()) throw InputError(fmt::format("{}.{} must be an object", p, k));
+      for (const auto& [key, v] : c[k].items())
+        if (!v.is_string()) throw InputError(fmt::format("{}.{}.{} must be a string", p, k, key));
+    }
+    if (c.contains("paper") && (!c["paper"].is_array() || c["paper"].size() != 2 ||
+                                !c["paper"][0].is_number() || !c["paper"][1].is_number()))
+      throw InputError(p + ".paper must be two numbers");
+  }
+  for (size_t i = 0; i < run.references.size(); ++i) {
+    const auto& r = run.references[i];
+    const std::string p = at("references", i);
+    if (!r.is_object()) throw InputError(p + " must be an object");
+    for (const char* k : {"label", "source", "dataset", "representation", "split"})
+      if (r.contains(k) && !r[k].is_string())
+        throw InputError(fmt::format("{}.{} must be a string", p, k));
+    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg"})
+      if (r.contains(k) && !r[k].is_number())
+        throw InputError(fmt::format("{}.{} must be a number", p, k));
+  }
+}
+
 }  // namespace
 
 Findings findings_from_json(const nlohmann::json& j, const std::string& where) {
@@ -452,6 +531,7 @@ RunRecord run_from_json(const nlohmann::json& j, const std::string& where) {
     run.groups.push_back(group_from_json(groups[i], fmt::format("{}[{}]", r.at("groups"), i)));
   if (r.has("findings")) run.findings = findings_from_json(r.object("findings"), r.at("findings"));
   run.extra = r.rest();
+  check_declarations(run, where.empty() ? where : where + ":");
   return run;
 }
 
