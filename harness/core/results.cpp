@@ -42,7 +42,14 @@ class Reader {
     if (!has(k)) return take(k, def);
     const auto& v = raw(k);
     if (!v.is_number()) fail(k, "must be an integer");
-    return v.is_number_float() ? static_cast<int64_t>(v.get<double>()) : v.get<int64_t>();
+    if (v.is_number_float()) {  // a whole number in range: a cast of anything else is undefined
+      const double d = v.get<double>();
+      if (!(std::abs(d) < 9e15) || d != std::floor(d)) fail(k, "must be an integer");
+      return static_cast<int64_t>(d);
+    }
+    if (v.is_number_unsigned() && v.get<uint64_t>() > static_cast<uint64_t>(INT64_MAX))
+      fail(k, "is out of range");
+    return v.get<int64_t>();
   }
   std::string str(const char* k, const std::string& def = {}) {
     if (!has(k)) return take(k, def);
