@@ -102,6 +102,23 @@ dataset = "b"
   auto suite = octb::load_suite(with("bf16").string(), "paper");
   REQUIRE_FALSE(suite.cells.empty());
   CHECK(suite.cells.front().train.precision == "bf16");
+  // the schedule alike; a cosine cell records it in its key (so its cache entry is its own)
+  auto sched = [&](const std::string& v) {
+    return write_suite(d, "name = \"p\"\ntraining = { schedule = \"" + v + R"(", epochs = 5 }
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
+[[cells]]
+dataset = "b"
+)");
+  };
+  const auto bad_schedule = sched("onecycle");
+  CHECK_THROWS_WITH(
+      octb::load_suite(bad_schedule.string(), "paper"),
+      Catch::Contains(bad_schedule.string() +
+                      ":2:25: 'training.schedule' must be \"plateau\" or \"cosine\""));
+  auto cosine = octb::load_suite(sched("cosine").string(), "paper");
+  CHECK(cosine.cells.front().train.schedule == "cosine");
+  CHECK(cosine.cells.front().key["training"]["schedule"] == "cosine");
 }
 
 TEST_CASE("a TOML syntax error names the line and column", "[suites]") {

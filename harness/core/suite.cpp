@@ -152,25 +152,23 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   num("time_budget_s", 0, 1e9, [&](double v) { o.time_budget_s = v; });
   num("warmup_epochs", 0, 1e6, [&](double v) { o.warmup_epochs = v; });
   num("final_lr_factor", 0, 1, [&](double v) { o.final_lr_factor = v; });
-  if (const toml::node* p = t->get("schedule")) {
+  // a string that must be one of two
+  auto either = [&](const char* k, const char* a, const char* b, std::string& out) {
+    const toml::node* p = t->get(k);
+    if (!p) return;
     auto v = p->value<std::string>();
-    if (v && (*v == "plateau" || *v == "cosine"))
-      o.schedule = *v;
+    if (v && (*v == a || *v == b))
+      out = *v;
     else
-      c.error(p, "'training.schedule' must be \"plateau\" or \"cosine\"");
-  }
+      c.error(p, fmt::format("'training.{}' must be \"{}\" or \"{}\"", k, a, b));
+  };
+  either("schedule", "plateau", "cosine", o.schedule);
+  either("precision", "fp32", "bf16", o.precision);
   if (const toml::node* e = t->get("ema")) {
     if (auto b = e->as_boolean())
       o.ema = b->get();
     else
       c.error(e, "'training.ema' must be true or false");
-  }
-  if (const toml::node* p = t->get("precision")) {
-    auto v = p->value<std::string>();
-    if (v && (*v == "fp32" || *v == "bf16"))
-      o.precision = *v;
-    else
-      c.error(p, "'training.precision' must be \"fp32\" or \"bf16\"");
   }
 }
 
