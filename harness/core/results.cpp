@@ -2,10 +2,10 @@
 
 #include <fmt/format.h>
 
-#include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 
 #include "octbench/error.h"
+#include "octbench/paired_stats.h"
 
 namespace octb {
 namespace {
@@ -118,12 +118,6 @@ void merge_extra(nlohmann::json& j, const nlohmann::json& extra) {
     if (!j.contains(k)) j[k] = v;
 }
 
-double t95(int64_t dof) {  // two-sided 95 % Student t quantile, as paired_stats uses
-  return dof <= 0 ? 0
-                  : boost::math::quantile(boost::math::complement(
-                        boost::math::students_t(static_cast<double>(dof)), 0.025));
-}
-
 MetricValue metric_value(const nlohmann::json& j, const std::string& path) {
   Reader r(j, path);
   return {r.num("mean"), r.num("std")};
@@ -185,7 +179,10 @@ Statistic Statistic::of(const std::vector<double>& v) {
   double var = 0;
   for (double x : v) var += (x - s.mean) * (x - s.mean);
   s.std = v.size() > 1 ? std::sqrt(var / (n - 1)) : 0;
-  s.ci95 = v.size() > 1 ? t95(s.n - 1) * s.std / std::sqrt(n) : 0.0;
+  if (v.size() > 1) {  // the same Student-t interval the findings use (paired_stats.h)
+    const MeanInterval t = t_interval(v);
+    s.ci95 = t.hi - t.mean;
+  }
   return s;
 }
 
