@@ -369,6 +369,65 @@ TEST_CASE("a change to a stored volume that Fletcher-32 cannot see fails the vol
   CHECK_THROWS_WITH(ds2->volume(0), Catch::Contains("volume 0 fails its CRC-32"));
 }
 
+TEST_CASE("hostile HDF5: /source_files of the wrong kind or count is refused", "[security]") {
+  auto d = octb_test::scratch_dir("hostile-h5-source-files");
+  auto make = [&](const std::string& name) {
+    const auto path = (d / name).string();
+    DatasetMeta m;
+    m.shape = {8, 8, 8};
+    m.spacing_mm = {0.1, 0.1, 0.1};
+    m.fov_mm = {0.8, 0.8, 0.8};
+    m.marker = "test";
+    DatasetWriter w(path, 2, m);
+    auto v = volume_bytes(512, 3);
+    w.write_volume(0, reinterpret_cast<const uint8_t*>(v.data()));
+    w.write_volume(1, reinterpret_cast<const uint8_t*>(v.data()));
+    w.set_poses(Eigen::MatrixXd::Zero(2, 6));
+    w.set_split("train", {0});
+    w.set_split("test", {1});
+    w.set_source_files({"a.npz", "b.npz"});
+    w.commit();
+    return path;
+  };
+  const auto good = make("good.h5");
+  REQUIRE(open_error(good).empty());
+  CHECK(Dataset::open(good)->source_files() == std::vector<std::string>{"a.npz", "b.npz"});
+  // replace /source_files by `n` strings of type `t` holding `bytes`
+  auto replace = [&](const std::string& name, hid_t t, hsize_t n, const void* bytes) {
+    const auto path = make(name);
+    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    REQUIRE(H5Ldelete(f, "source_files", H5P_DEFAULT) >= 0);
+    hid_t s = H5Screate_simple(1, &n, nullptr);
+    hid_t ds = H5Dcreate2(f, "source_files", t, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    REQUIRE(H5Dwrite(ds, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, bytes) >= 0);
+    H5Dclose(ds);
+    H5Sclose(s);
+    H5Fclose(f);
+    return open_error(path);
+  };
+  hid_t fixed = H5Tcopy(H5T_C_S1);
+  H5Tset_size(fixed, 4);
+  CHECK_THAT(replace("three.h5", fixed, 3, "aaaabbbbcccc"),
+             Catch::Contains("'/source_files' must hold one name per volume (2)"));
+  CHECK_THAT(replace("empty.h5", fixed, 2, "aaaa\0\0\0\0"),
+             Catch::Contains("'/source_files' entry 1 is empty or not valid UTF-8"));
+  CHECK_THAT(replace("utf8.h5", fixed, 2, "aaaa\xff\xfe\0\0"),
+             Catch::Contains("'/source_files' entry 1 is empty or not valid UTF-8"));
+  hid_t vlen = H5Tcopy(H5T_C_S1);
+  H5Tset_size(vlen, H5T_VARIABLE);
+  const char* names[2] = {"a.npz", "b.npz"};
+  CHECK_THAT(replace("vlen.h5", vlen, 2, names),
+             Catch::Contains("'/source_files' must hold fixed-length strings"));
+  hid_t big = H5Tcopy(H5T_C_S1);
+  H5Tset_size(big, 5000);
+  std::string huge(10000, 'x');
+  CHECK_THAT(replace("long.h5", big, 2, huge.data()),
+             Catch::Contains("'/source_files' names of 5000 bytes: must be 1 to 1024"));
+  H5Tclose(fixed);
+  H5Tclose(vlen);
+  H5Tclose(big);
+}
+
 // ---- .npz --------------------------------------------------------------------------
 
 TEST_CASE("an .npy header padded with 40,000 spaces is parsed without deep recursion",

@@ -1,6 +1,9 @@
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
 
 #include "octbench/dataset.h"
 #include "octbench/error.h"
@@ -34,6 +37,42 @@ TEST_CASE("import npz reads real needle volumes", "[import]") {
   CHECK(ds->poses().rightCols(3).maxCoeff() <= 8.0);
   CHECK(ds->volume(0).max().item<int>() > 100);  // the needle is bright
   CHECK(ds->meta().source.at("crop_depth") == 8);
+  // every volume's source file, in the sorted order of the directory
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(needle_dir()))
+    if (e.path().extension() == ".npz") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  names.resize(10);
+  CHECK(ds->source_files() == names);
+
+  SECTION("a run records the split and every volume's source file (files.csv, metrics.json)") {
+    auto r2 = octb_test::octbench(
+        "--threads 2 train --dataset " + (d / "n.h5").string() +
+        " --representation vol --architecture inception --arch-param width=0.25 --split 3d "
+        "--epochs 1 --out " +
+        (d / "run").string());
+    REQUIRE(r2.rc == 0);
+    const auto text = octb_test::read_file(d / "run" / "files.csv");
+    CHECK(text.rfind("index,split,source_file\n", 0) == 0);
+    auto rows = octb_test::csv_rows(text);  // without the header
+    REQUIRE(rows.size() == 10);
+    std::map<std::string, size_t> per_split;
+    for (size_t i = 0; i < rows.size(); ++i) {
+      CHECK(rows[i][0] == std::to_string(i));
+      CHECK(rows[i][2] == names[i]);
+      ++per_split[rows[i][1]];
+    }
+    CHECK(per_split == std::map<std::string, size_t>{{"test", 2}, {"train", 6}, {"val", 2}});
+    for (auto i : ds->split("test")) CHECK(rows[static_cast<size_t>(i)][1] == "test");
+    auto m = nlohmann::json::parse(octb_test::read_file(d / "run" / "metrics.json"));
+    const auto& rec = m.at("dataset");
+    CHECK(rec.at("split") == nlohmann::json{{"train", 6}, {"val", 2}, {"test", 2}});
+    CHECK(rec.at("source").at("split_seed") == 1);
+    CHECK(rec.at("first_file") == names.front());
+    CHECK(rec.at("files").at("file") == "files.csv");
+    CHECK(rec.at("files").at("names_recorded") == true);
+    CHECK(rec.at("content_hash").get<std::string>().size() == 16);
+  }
 }
 
 TEST_CASE("malformed npz input is refused with the file named", "[import]") {

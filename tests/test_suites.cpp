@@ -121,6 +121,68 @@ dataset = "b"
   CHECK(cosine.cells.front().key["training"]["schedule"] == "cosine");
 }
 
+TEST_CASE("a scale sets training and seeds over every cell's", "[suites]") {
+  auto d = octb_test::scratch_dir("suite-scale-training");
+  auto p = write_suite(d, R"(name = "s"
+seeds = [1]
+training = { lr = 1e-4 }
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
+[[cells]]
+dataset = "b"
+training = { batch = 7 }
+[scales.fast]
+epochs = 12
+seeds = [4, 5, 6]
+training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true }
+[scales.other]
+training = { lr = -1 }
+)");
+  // a bad table in any scale is an error, with its line and column
+  CHECK_THROWS_WITH(octb::load_suite(p.string(), "fast"),
+                    Catch::Contains(p.string() + ":14:19: 'training.lr' = -1 is out of range"));
+  p = write_suite(d, R"(name = "s"
+seeds = [1]
+training = { lr = 1e-4 }
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
+[[cells]]
+dataset = "b"
+training = { batch = 7 }
+[scales.fast]
+epochs = 12
+seeds = [4, 5, 6]
+training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true }
+)");
+  auto fast = octb::load_suite(p.string(), "fast");
+  REQUIRE(fast.cells.size() == 3);
+  std::vector<uint64_t> seeds;
+  for (const auto& c : fast.cells) {
+    seeds.push_back(c.train.seed);
+    CHECK(c.train.schedule == "cosine");
+    CHECK(c.train.lr == 3e-3);
+    CHECK(c.train.ema);
+    CHECK(c.train.max_epochs == 12);
+    CHECK(c.train.batch == 7);  // the cell's own, where the scale says nothing
+  }
+  CHECK(seeds == std::vector<uint64_t>{4, 5, 6});
+  auto paper = octb::load_suite(p.string(), "paper");
+  REQUIRE(paper.cells.size() == 1);
+  CHECK(paper.cells.front().train.lr == 1e-4);
+  CHECK(paper.cells.front().train.schedule == "plateau");
+  // seeds must be integers
+  p = write_suite(d, R"(name = "s"
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
+[[cells]]
+dataset = "b"
+[scales.fast]
+seeds = ["one"]
+)");
+  CHECK_THROWS_WITH(octb::load_suite(p.string(), "fast"),
+                    Catch::Contains(":7:10: 'scales.fast.seeds' entries must be integers"));
+}
+
 TEST_CASE("a TOML syntax error names the line and column", "[suites]") {
   auto d = octb_test::scratch_dir("suite-syntax");
   auto p = write_suite(d, "name = \"x\"\n[datasets\n");

@@ -345,3 +345,62 @@ TEST_CASE("the cosine schedule warms up, decays to its final learning rate and i
   CHECK(bad.rc == 2);
   CHECK_THAT(bad.output, Catch::Contains("give --epochs N"));
 }
+
+TEST_CASE("evaluate: the trained label maxima by default, and several models as an ensemble",
+          "[training]") {
+  auto data = octb_test::small_dataset("ensemble", 60, "40,10,10");
+  auto d = octb_test::scratch_dir("evaluate-ensemble");
+  const std::string lm = "1,1,0.6,6,6,8";
+  for (const char* seed : {"1", "2"}) {
+    auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
+                      " --split 6d --epochs 2 --lr 1e-3 --label-max " + lm + " --seed " + seed +
+                      " --out " + (d / seed).string());
+    INFO(r.output);
+    REQUIRE(r.rc == 0);
+  }
+  // one model: the label maxima it was trained with, so its nMSE is metrics.json's
+  auto e = octbench("evaluate --model " + (d / "1").string() + " --dataset " + data + " --out " +
+                    (d / "e1.json").string());
+  INFO(e.output);
+  REQUIRE(e.rc == 0);
+  CHECK_THAT(e.output, Catch::Contains("label maxima (" + (d / "1").string() + "/metrics.json)"));
+  const double trained = metrics_of(d / "1")["metrics"]["nmse"];
+  const auto e1 = nlohmann::json::parse(octb_test::read_file(d / "e1.json"));
+  CHECK(e1["metrics"]["nmse"].get<double>() == Approx(trained).epsilon(1e-9));
+  CHECK(e1["dataset"]["split"]["test"] == 10);
+
+  // two models: the poses of both predictions.csv averaged, then scored
+  e = octbench("evaluate --model " + (d / "1").string() + " --model " + (d / "2").string() +
+               " --dataset " + data + " --out " + (d / "e12.json").string() + " --predictions " +
+               (d / "p12.csv").string());
+  INFO(e.output);
+  REQUIRE(e.rc == 0);
+  CHECK_THAT(e.output, Catch::Contains("ensemble of 2 models"));
+  auto p1 = octb_test::csv_rows(octb_test::read_file(d / "1" / "predictions.csv"));
+  auto p2 = octb_test::csv_rows(octb_test::read_file(d / "2" / "predictions.csv"));
+  REQUIRE(p1.size() == 10);  // csv_rows skips the header
+  REQUIRE(p2.size() == 10);
+  Eigen::MatrixXd mean(10, 6), truth(10, 6);
+  for (int i = 0; i < 10; ++i)
+    for (int k = 0; k < 6; ++k) {
+      REQUIRE(p1[i][0] == p2[i][0]);
+      truth(i, k) = std::stod(p1[i][1 + k]);
+      mean(i, k) = 0.5 * (std::stod(p1[i][7 + k]) + std::stod(p2[i][7 + k]));
+    }
+  Eigen::VectorXd max(6);
+  max << 1, 1, 0.6, 6, 6, 8;
+  const double want = octb::evaluate_poses(mean, truth, max)["nmse"];
+  const auto e12 = nlohmann::json::parse(octb_test::read_file(d / "e12.json"));
+  // predictions.csv keeps 6 decimals, so the two agree to rounding
+  CHECK(e12["metrics"]["nmse"].get<double>() == Approx(want).epsilon(1e-4));
+  CHECK(e12["ensemble"]["models"].size() == 2);
+  CHECK(e12["per_volume"]["volumes"] == 10);
+  auto rows = octb_test::csv_rows(octb_test::read_file(d / "p12.csv"));
+  REQUIRE(rows.size() == 10);
+  CHECK(std::stod(rows[0][7]) == Approx(mean(0, 0)).margin(2e-6));
+  // a missing model folder is named
+  e = octbench("evaluate --model " + (d / "1").string() + " --model " + (d / "nope").string() +
+               " --dataset " + data);
+  CHECK(e.rc == 2);
+  CHECK_THAT(e.output, Catch::Contains("nope' holds no trained model"));
+}

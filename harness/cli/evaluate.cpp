@@ -1,7 +1,12 @@
-// `octbench evaluate --model RUN --dataset FILE`: a trained model on a dataset split.
+// `octbench evaluate --model RUN [--model RUN2 ...] --dataset FILE`: trained
+// models on a dataset split; several models are evaluated as one ensemble
+// (their predicted poses averaged volume by volume).
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <filesystem>
+#include <fstream>
+#include <set>
 
 #include "label_max.h"
 #include "octbench/atomic_file.h"
@@ -15,37 +20,110 @@
 
 namespace octb {
 
-OCTB_CLI_COMMAND(evaluate, "re-evaluate a trained run's model on a dataset split")
+namespace {
+
+// The label maxima a model was evaluated with when it was trained (its
+// metrics.json, written by `train` or a suite cell), so that its nMSE on
+// another file uses the same normalisation. Empty when not recorded.
+Eigen::VectorXd recorded_label_max(const std::string& model_dir) {
+  namespace fs = std::filesystem;
+  std::ifstream f(fs::path(model_dir) / "metrics.json");
+  if (!f) return {};
+  auto j = nlohmann::json::parse(f, nullptr, false);
+  if (j.is_discarded() || !j.is_object() || !j.contains("metrics")) return {};
+  const auto& m = j["metrics"];
+  if (!m.is_object() || !m.contains("label_max")) return {};
+  const auto& lm = m["label_max"];
+  if (!lm.is_array() || lm.size() != 6) return {};
+  Eigen::VectorXd v(6);
+  for (int k = 0; k < 6; ++k) {
+    if (!lm[k].is_number() || !(lm[k].get<double>() > 0)) return {};
+    v(k) = lm[k].get<double>();
+  }
+  return v;
+}
+
+}  // namespace
+
+OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on a dataset split")
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
-    std::string model, dataset, split = "test", label_max, out;
+    std::vector<std::string> models;
+    std::string dataset, split = "test", label_max, out, predictions;
   };
   auto a = std::make_shared<Args>();
-  sub.add_option("--model", a->model, "run folder written by `octbench train`")->required();
+  sub.add_option("--model", a->models,
+                 "run or cell folder written by `octbench train` or `run` (repeat it: the models' "
+                 "poses are averaged, an ensemble)")
+      ->required();
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
   sub.add_option("--split", a->split, "train | val | test")
       ->check(CLI::IsMember({"train", "val", "test"}));
-  sub.add_option("--label-max", a->label_max, "per-component maxima for the normalised MSE");
+  sub.add_option("--label-max", a->label_max,
+                 "per-component maxima for the normalised MSE (default: those the first model "
+                 "was evaluated with, from its metrics.json; else the dataset's)");
   sub.add_option("--out", a->out, "write the metrics JSON here (default: print only)");
+  sub.add_option("--predictions", a->predictions,
+                 "write every volume's label, prediction and errors here (CSV)");
   return [a, &g] {
-    auto method = load_trained_method(a->model);
+    std::vector<std::unique_ptr<Method>> methods;
+    for (const auto& m : a->models) methods.push_back(load_trained_method(m));
     auto data = Dataset::open(a->dataset);
     const auto& idx = data->split(a->split);
     if (idx.empty())
       throw InputError(fmt::format("dataset '{}': split '{}' is empty", a->dataset, a->split));
-    const Predictions pred = method->predict(*data, idx);
-    auto m = evaluate_poses(pred.poses, select_rows(data->poses(), idx),
-                            parse_label_max(a->label_max, *data));
-    if (!pred.failures.empty() || !pred.details.empty()) m["failures"] = pred.failures.size();
+    Eigen::VectorXd label_max;
+    std::string label_max_from;
+    if (!a->label_max.empty()) {
+      label_max = parse_label_max(a->label_max, *data);
+      label_max_from = "--label-max";
+    } else if ((label_max = recorded_label_max(a->models.front())).size() == 6) {
+      label_max_from = a->models.front() + "/metrics.json";
+    } else {
+      label_max = label_maxima(data->poses());
+      label_max_from = "the dataset's largest |label|";
+    }
+    Eigen::MatrixXd poses;
+    std::set<int64_t> failed;
+    nlohmann::json configs = nlohmann::json::array();
+    for (size_t i = 0; i < methods.size(); ++i) {
+      Predictions pred = methods[i]->predict(*data, idx);
+      if (pred.poses.rows() != static_cast<Eigen::Index>(idx.size()) || pred.poses.cols() != 6)
+        throw InputError(fmt::format("'{}' returned {} x {} poses for {} volumes", a->models[i],
+                                     pred.poses.rows(), pred.poses.cols(), idx.size()));
+      poses = i == 0 ? pred.poses : Eigen::MatrixXd(poses + pred.poses);
+      for (const auto& f : pred.failures) failed.insert(f.index);
+      configs.push_back(methods[i]->config());
+    }
+    poses /= static_cast<double>(methods.size());
+    const Eigen::MatrixXd truth = select_rows(data->poses(), idx);
+    auto m = evaluate_poses(poses, truth, label_max);
+    if (!failed.empty()) m["failures"] = failed.size();
     nlohmann::json out{{"schema_version", 2},
                        {"kind", "octbench.metrics"},
                        {"status", "ok"},
                        {"provenance", provenance(at::get_num_threads(), 0, g.device)},
-                       {"method", method->config()},
+                       {"dataset", dataset_record(*data, a->dataset)},
                        {"split", a->split},
+                       {"label_max_from", label_max_from},
                        {"metrics", m}};
-    fmt::print("{} on {} split '{}' ({} volumes):\n", a->model, a->dataset, a->split, idx.size());
+    if (methods.size() == 1) {
+      out["method"] = configs.front();
+    } else {
+      out["ensemble"] = {{"models", a->models}, {"methods", configs}};
+    }
+    if (methods.size() == 1)
+      fmt::print("{} on {} split '{}' ({} volumes):\n", a->models.front(), a->dataset, a->split,
+                 idx.size());
+    else
+      fmt::print("ensemble of {} models (poses averaged) on {} split '{}' ({} volumes):\n",
+                 methods.size(), a->dataset, a->split, idx.size());
     print_metrics(m);
+    fmt::print("  label maxima ({}) {:.4g}\n", label_max_from, fmt::join(label_max, ", "));
+    if (!a->predictions.empty()) {
+      out["per_volume"] = write_predictions_csv(a->predictions, idx, poses, truth, failed);
+      print_per_volume(out["per_volume"]);
+    }
     if (!a->out.empty()) write_text_atomic(a->out, out.dump(2) + "\n");
     return 0;
   };

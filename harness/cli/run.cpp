@@ -144,6 +144,13 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       // the cell's metrics.json (as run_cell returned it, or read back)
       auto take_metrics = [&](const nlohmann::json& m) {
         rec.status = m.value("status", "failed");
+        if (!run.datasets.contains(c.dataset) && m.contains("dataset") &&
+            m["dataset"].is_object()) {
+          nlohmann::json d = m["dataset"];
+          if (d.contains("files") && d["files"].is_object())
+            d["files"]["file"] = (fs::path("cells") / c.name / "files.csv").generic_string();
+          run.datasets[c.dataset] = d;
+        }
         if (rec.ok()) {
           if (m.contains("metrics"))
             rec.metrics = cell_metrics_from_json(m.at("metrics"),

@@ -182,16 +182,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
                out["metrics"]["n"].get<int64_t>(),
                sps > 0 ? fmt::format(", {:.1f} training samples/s", sps) : "");
     print_metrics(out["metrics"]);
-    if (out.contains("per_volume")) {
-      const auto& v = out["per_volume"];
-      fmt::print(
-          "  per volume   median position error {:.1f} µm (90 %: {:.1f}), median largest angle "
-          "error "
-          "{:.3f}° (90 %: {:.3f}); predictions.csv\n",
-          v["median_position_error_um"].get<double>(), v["p90_position_error_um"].get<double>(),
-          v["median_largest_angle_error_deg"].get<double>(),
-          v["p90_largest_angle_error_deg"].get<double>());
-    }
+    if (out.contains("per_volume")) print_per_volume(out["per_volume"]);
     if (out["summary"].contains("peak_rss_mib")) {
       std::string per_net;
       for (const auto& n : out["summary"]["networks"])

@@ -700,6 +700,35 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
       fail(path, "'/objects' cannot be read");
     d->objects_ = m;
   }
+  // source file names (imported sets)
+  if (has_link(f, "source_files")) {
+    require_hard_link(f, "source_files", path);
+    H5Handle sf(H5Dopen2(f, "source_files", H5P_DEFAULT), H5Dclose);
+    if (!sf.ok()) fail(path, "'/source_files' cannot be opened");
+    check_storage(sf, "source_files", path);
+    H5Handle t(H5Dget_type(sf), H5Tclose);
+    if (H5Tget_class(t) != H5T_STRING || H5Tis_variable_str(t) != 0)
+      fail(path, "'/source_files' must hold fixed-length strings");
+    const size_t len = H5Tget_size(t);
+    auto sd = dims_of(sf);
+    if (sd.size() != 1 || static_cast<int64_t>(sd[0]) != d->n_)
+      fail(path, fmt::format("'/source_files' must hold one name per volume ({})", d->n_));
+    if (len == 0 || len > kMaxSourceFileName)
+      fail(path, fmt::format("'/source_files' names of {} bytes: must be 1 to {}", len,
+                             kMaxSourceFileName));
+    std::vector<char> buf(len * static_cast<size_t>(d->n_));
+    H5Handle mt(H5Tcopy(t), H5Tclose);  // the stored type: no charset conversion
+    if (H5Dread(sf, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) < 0)
+      fail(path, "'/source_files' cannot be read (corrupted file)");
+    d->source_files_.reserve(static_cast<size_t>(d->n_));
+    for (int64_t i = 0; i < d->n_; ++i) {
+      const char* b = buf.data() + static_cast<size_t>(i) * len;
+      std::string name(b, strnlen(b, len));
+      if (name.empty() || !is_valid_utf8(name))
+        fail(path, fmt::format("'/source_files' entry {} is empty or not valid UTF-8", i));
+      d->source_files_.push_back(std::move(name));
+    }
+  }
   return d;
 }
 
@@ -914,6 +943,34 @@ void DatasetWriter::set_objects(
     check_write(H5Dwrite(d, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), path_,
                 "'/objects'");
   write_string_attr(d, "names", nlohmann::json(meta_.object_names).dump(), path_);
+}
+
+void DatasetWriter::set_source_files(const std::vector<std::string>& names) {
+  if (static_cast<int64_t>(names.size()) != n_)
+    throw Error("dataset writer: source files must name every volume");
+  size_t len = 1;
+  for (const auto& n : names) {
+    if (n.empty() || n.size() > kMaxSourceFileName || n.find('\0') != std::string::npos ||
+        !is_valid_utf8(n))
+      throw InputError(
+          fmt::format("dataset '{}': source file name '{}' must be 1 to {} bytes of UTF-8", path_,
+                      n, kMaxSourceFileName));
+    len = std::max(len, n.size());
+  }
+  std::vector<char> buf(len * names.size(), '\0');
+  for (size_t i = 0; i < names.size(); ++i)
+    std::copy(names[i].begin(), names[i].end(), &buf[i * len]);
+  H5Lock lock;
+  H5Handle t(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(t, len);
+  H5Tset_strpad(t, H5T_STR_NULLPAD);
+  H5Tset_cset(t, H5T_CSET_UTF8);
+  hsize_t dims[1] = {names.size()};
+  H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
+  H5Handle d(H5Dcreate2(file_, "source_files", t, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+             H5Dclose);
+  check_write(d.ok() ? H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) : -1, path_,
+              "'/source_files'");
 }
 
 void DatasetWriter::commit() {

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <mutex>
 #include <sstream>
 
 #include "octbench/paired_stats.h"
@@ -22,7 +23,7 @@ bool matches(const nlohmann::json& key, const nlohmann::json& want) {
 }
 
 // Per-volume errors of one cell: index -> error (µm for position, degrees for orientation).
-std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& part) {
+std::map<int64_t, double> read_per_volume(const fs::path& csv, const std::string& part) {
   std::ifstream in(csv);
   if (!in) throw std::runtime_error(fmt::format("cannot read '{}'", csv.string()));
   std::string line;
@@ -41,6 +42,35 @@ std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& par
     out[static_cast<int64_t>(v[0])] = e / 3 * scale;
   }
   return out;
+}
+
+// The same, remembered while the file keeps its size and modification time:
+// `run` rewrites the findings after every cell, and each claim reads the cells
+// it pairs, so without it a suite of n cells read O(n^2) predictions.csv.
+std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& part) {
+  struct Entry {
+    uintmax_t size;
+    fs::file_time_type mtime;
+    std::map<int64_t, double> errors;
+  };
+  static std::mutex mu;
+  static std::map<std::string, Entry> memo;
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(csv, ec);
+  const auto mtime = ec ? fs::file_time_type() : fs::last_write_time(csv, ec);
+  if (ec) return read_per_volume(csv, part);  // names the file in its error
+  const std::string key = csv.string() + "\n" + part;
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    auto it = memo.find(key);
+    if (it != memo.end() && it->second.size == size && it->second.mtime == mtime)
+      return it->second.errors;
+  }
+  auto errors = read_per_volume(csv, part);
+  std::lock_guard<std::mutex> lock(mu);
+  if (memo.size() > 4096) memo.clear();  // bounded: a long-lived process reading many runs
+  memo[key] = Entry{size, mtime, errors};
+  return errors;
 }
 
 }  // namespace

@@ -89,6 +89,9 @@ ImportSummary import_npz_dir(const ImportOptions& opt) {
   }
   bar.finish();
   w->set_poses(poses);
+  std::vector<std::string> names;
+  for (const auto& f : files) names.push_back(fs::path(f).filename().string());
+  w->set_source_files(names);
   for (const auto& [name, idx] : random_split(n, {f0, f1, f2}, a->seed)) w->set_split(name, idx);
   w->commit();
   ImportSummary s;

@@ -303,6 +303,7 @@ nlohmann::json to_json(const RunRecord& r) {
         {"shard", &r.shard}})
     if (!v->empty()) j[k] = *v;
   for (const auto& c : r.cells) j["cells"].push_back(to_json(c));
+  if (!r.datasets.empty()) j["datasets"] = r.datasets;
   if (!r.groups.empty()) {
     j["groups"] = nlohmann::json::array();
     for (const auto& g : r.groups) j["groups"].push_back(to_json(g));
@@ -530,6 +531,7 @@ RunRecord run_from_json(const nlohmann::json& j, const std::string& where) {
   const auto& cells = r.array("cells");
   for (size_t i = 0; i < cells.size(); ++i)
     run.cells.push_back(cell_from_json(cells[i], fmt::format("{}[{}]", r.at("cells"), i)));
+  if (r.has("datasets")) run.datasets = r.object("datasets");
   const auto& groups = r.array("groups");
   for (size_t i = 0; i < groups.size(); ++i)
     run.groups.push_back(group_from_json(groups[i], fmt::format("{}[{}]", r.at("groups"), i)));

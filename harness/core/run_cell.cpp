@@ -10,6 +10,7 @@
 #include <set>
 
 #include "octbench/atomic_file.h"
+#include "octbench/cell_cache.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/evaluation.h"
@@ -17,6 +18,7 @@
 #include "octbench/plot.h"
 #include "octbench/provenance.h"
 #include "octbench/quantile.h"
+#include "octbench/stable_hash.h"
 
 namespace fs = std::filesystem;
 
@@ -68,11 +70,18 @@ namespace {
 double percentile90(std::vector<double> v) {
   return quantile(std::move(v), 0.9, QuantileRule::InvertedCdf);
 }
-// Per-volume errors of the test split: predictions.csv (labels, predictions,
-// errors) and the summary that goes into metrics.json as "per_volume".
-nlohmann::json write_predictions(const std::string& dir, const std::vector<int64_t>& idx,
-                                 const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
-                                 const std::set<int64_t>& failed) {
+// RFC 4180: quoted when it holds a comma, quote or line break
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+}  // namespace
+
+nlohmann::json write_predictions_csv(const std::string& path, const std::vector<int64_t>& idx,
+                                     const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
+                                     const std::set<int64_t>& failed) {
   std::string csv =
       "index,t_x_mm,t_y_mm,t_z_mm,theta_x_deg,theta_y_deg,theta_z_deg,pred_t_x_mm,pred_t_y_mm,pred_"
       "t_z_mm,"
@@ -88,15 +97,58 @@ nlohmann::json write_predictions(const std::string& dir, const std::vector<int64
     csv += fmt::format(",{:.3f},{:.5f},{}\n", pos.back(), ang.back(),
                        failed.count(idx[static_cast<size_t>(i)]) ? 1 : 0);
   }
-  write_text_atomic((fs::path(dir) / "predictions.csv").string(), csv);
+  write_text_atomic(path, csv);
   return {{"volumes", pos.size()},
           {"median_position_error_um", median(pos)},
           {"p90_position_error_um", percentile90(pos)},
           {"median_largest_angle_error_deg", median(ang)},
           {"p90_largest_angle_error_deg", percentile90(ang)},
-          {"file", "predictions.csv"}};
+          {"file", fs::path(path).filename().string()}};
 }
-}  // namespace
+
+std::string files_csv(const Dataset& d) {
+  std::vector<std::string> split(static_cast<size_t>(d.size()), "none");
+  for (const char* name : {"train", "val", "test"})
+    for (auto i : d.split(name)) split[static_cast<size_t>(i)] = name;
+  const auto& files = d.source_files();
+  std::string csv = files.empty() ? "index,split\n" : "index,split,source_file\n";
+  for (int64_t i = 0; i < d.size(); ++i) {
+    csv += fmt::format("{},{}", i, split[static_cast<size_t>(i)]);
+    if (!files.empty()) csv += "," + csv_field(files[static_cast<size_t>(i)]);
+    csv += "\n";
+  }
+  return csv;
+}
+
+nlohmann::json dataset_record(const Dataset& d, const std::string& path) {
+  nlohmann::json splits = nlohmann::json::object();
+  for (const char* name : {"train", "val", "test"}) splits[name] = d.split(name).size();
+  nlohmann::json j{
+      {"path", fs::absolute(path).string()},     {"marker", d.meta().marker}, {"volumes", d.size()},
+      {"content_hash", dataset_content_hash(d)}, {"source", d.meta().source}, {"split", splits}};
+  if (!d.source_files().empty()) {
+    j["first_file"] = d.source_files().front();
+    j["last_file"] = d.source_files().back();
+  }
+  return j;
+}
+
+nlohmann::json write_files_csv(const Dataset& d, const std::string& dir) {
+  const std::string csv = files_csv(d);
+  write_text_atomic((fs::path(dir) / "files.csv").string(), csv);
+  return {{"file", "files.csv"},
+          {"hash", fmt::format("{:016x}", stable_hash(csv))},
+          {"names_recorded", !d.source_files().empty()}};
+}
+
+void print_per_volume(const nlohmann::json& v) {
+  fmt::print(
+      "  per volume   median position error {:.1f} µm (90 %: {:.1f}), median largest angle error "
+      "{:.3f}° (90 %: {:.3f}); {}\n",
+      v["median_position_error_um"].get<double>(), v["p90_position_error_um"].get<double>(),
+      v["median_largest_angle_error_deg"].get<double>(),
+      v["p90_largest_angle_error_deg"].get<double>(), v.value("file", std::string()));
+}
 
 nlohmann::json run_cell(const CellRequest& r) {
   fs::create_directories(r.out_dir);
@@ -137,12 +189,10 @@ nlohmann::json run_cell(const CellRequest& r) {
       {"schema_version", 2},
       {"kind", "octbench.metrics"},
       {"provenance", provenance(at::get_num_threads(), r.train.seed, r.train.device)},
-      {"dataset",
-       {{"path", fs::absolute(r.dataset).string()},
-        {"marker", data->meta().marker},
-        {"volumes", data->size()}}},
+      {"dataset", dataset_record(*data, r.dataset)},
       {"method", method->config()},
       {"training", r.train.to_json()}};
+  out["dataset"]["files"] = write_files_csv(*data, r.out_dir);
   const std::string metrics_path = (fs::path(r.out_dir) / "metrics.json").string();
   try {
     method->fit(ctx);
@@ -176,7 +226,8 @@ nlohmann::json run_cell(const CellRequest& r) {
     failed.insert(f.index);
     failed_json.push_back({{"index", f.index}, {"reason", f.reason}});
   }
-  out["per_volume"] = write_predictions(r.out_dir, test, pred, truth, failed);
+  out["per_volume"] = write_predictions_csv((fs::path(r.out_dir) / "predictions.csv").string(),
+                                            test, pred, truth, failed);
   // a method that can fail says so even with 0 failures (its details are set)
   if (!predictions.failures.empty() || !predictions.details.empty()) {
     nlohmann::json report = predictions.details;

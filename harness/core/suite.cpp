@@ -175,12 +175,15 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
 struct Scale {
   std::optional<int64_t> count, size, epochs;
   std::optional<double> width;
+  const toml::node* training = nullptr;  // [scales.X.training]: over every cell's training
+  std::optional<std::vector<int64_t>> seeds;
 };
 
 Scale builtin_scale(const std::string& s) {
-  if (s == "smoke") return {60, 32, 2, 0.25};
-  if (s == "lite") return {600, 32, 30, 0.5};
-  return {};
+  Scale sc;
+  if (s == "smoke") sc.count = 60, sc.size = 32, sc.epochs = 2, sc.width = 0.25;
+  if (s == "lite") sc.count = 600, sc.size = 32, sc.epochs = 30, sc.width = 0.5;
+  return sc;
 }
 
 std::string sanitize(std::string s) {
@@ -551,8 +554,28 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         c.error(&v, fmt::format("'scales.{}' must be a table", k.str()));
         continue;
       }
-      c.keys(*t, {"count", "size", "epochs", "width"}, "a scale");
+      c.keys(*t, {"count", "size", "epochs", "width", "training", "seeds"}, "a scale");
       const std::string scale_key(k.str());
+      if (const toml::node* tr = t->get("training")) {
+        TrainOptions check;  // every scale's table is validated, not only the chosen one's
+        const size_t before = c.errors.size();
+        apply_training(c, tr, check);
+        if (scale_key == scale_name && c.errors.size() == before) sc.training = tr;
+      }
+      if (const toml::node* sn = t->get("seeds")) {
+        std::vector<int64_t> v;
+        const auto* a = sn->as_array();
+        if (!a || a->empty())
+          c.error(sn, fmt::format("'scales.{}.seeds' must be a list of integers", scale_key));
+        if (a)
+          for (const auto& e : *a) {
+            if (auto i = e.value<int64_t>())
+              v.push_back(*i);
+            else
+              c.error(&e, fmt::format("'scales.{}.seeds' entries must be integers", scale_key));
+          }
+        if (scale_key == scale_name && a && !a->empty()) sc.seeds = v;
+      }
       auto integer = [&](const char* key, int64_t lo, int64_t hi, std::optional<int64_t>& out) {
         const toml::node* x = t->get(key);
         if (!x) return;
@@ -700,6 +723,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         c.error(&e, "'seeds' entries must be integers");
     }
   }
+  if (sc.seeds) seeds = *sc.seeds;
 
   // cells: dataset × every combination of the method parameters given as
   // arrays × seeds, for any registered method (a cell without 'method' is a cnn)
@@ -754,6 +778,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
       if (me->seeded) {
         apply_training(c, t->get("training"), train);
         if (sc.epochs) train.max_epochs = *sc.epochs;
+        if (sc.training) apply_training(c, sc.training, train);
       }
       std::vector<int64_t> cell_seeds = seeds;
       if (auto a = (*t)["seeds"].as_array()) {

@@ -1,5 +1,6 @@
 // The paper's input representations (docs/representations.md):
-//  vol    the volume at size x size x size/4 (depth area-averaged), 1 channel
+//  vol    the volume at size x size x depth (depth area-averaged; depth 0 = size/4,
+//         the paper's 64x64x16), 1 channel
 //  vol2d  the same volume with slices (z-1, z, z+1) as 3 channels, for 1x3x3 kernels
 //  m1     max intensity along z (x-y view), from a size^3 volume
 //  m3     max intensity along z, y and x as 3 channels
@@ -17,39 +18,49 @@ namespace {
 ParamSpec size_param() {
   return ParamSpec::integer(
       "size", 64, 8, 512,
-      "lateral size in voxels (vol: size x size x size/4; projections from size^3)");
+      "lateral size in voxels (vol: size x size x depth; projections from size^3)");
+}
+
+ParamSpec depth_param() {
+  return ParamSpec::integer("depth", 0, 0, 512,
+                            "depth samples of the volume (0: size/4, the paper's 64x64x16)");
+}
+
+int64_t volume_depth(const Params& p) {
+  const int64_t d = p.get_int("depth");
+  return d > 0 ? d : p.get_int("size") / 4;
 }
 
 class Vol : public Representation {
  public:
-  explicit Vol(const Params& p) : size_(p.get_int("size")) {}
-  static std::string help() { return "the volume, size x size x size/4 (paper: 64x64x16)"; }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
+  explicit Vol(const Params& p) : size_(p.get_int("size")), depth_(volume_depth(p)) {}
+  static std::string help() { return "the volume, size x size x depth (paper: 64x64x16)"; }
+  static std::vector<ParamSpec> params() { return {size_param(), depth_param()}; }
   static Layout layout() { return Layout::Volume; }
   InputShape output_shape(const VolumeShape&) const override {
-    return {Layout::Volume, 1, {size_ / 4, size_, size_}};
+    return {Layout::Volume, 1, {depth_, size_, size_}};
   }
   torch::Tensor compute(const torch::Tensor& v) const override {
-    return resample_volume(v, size_ / 4, size_, size_).unsqueeze(0);
+    return resample_volume(v, depth_, size_, size_).unsqueeze(0);
   }
 
  private:
-  int64_t size_;
+  int64_t size_, depth_;
 };
 
 class Vol2d : public Representation {
  public:
-  explicit Vol2d(const Params& p) : size_(p.get_int("size")) {}
+  explicit Vol2d(const Params& p) : size_(p.get_int("size")), depth_(volume_depth(p)) {}
   static std::string help() {
     return "the volume with neighbouring z-slices (z-1, z, z+1) as 3 channels";
   }
-  static std::vector<ParamSpec> params() { return {size_param()}; }
+  static std::vector<ParamSpec> params() { return {size_param(), depth_param()}; }
   static Layout layout() { return Layout::Slices; }
   InputShape output_shape(const VolumeShape&) const override {
-    return {Layout::Slices, 3, {size_ / 4, size_, size_}};
+    return {Layout::Slices, 3, {depth_, size_, size_}};
   }
   torch::Tensor compute(const torch::Tensor& v) const override {
-    auto vol = resample_volume(v, size_ / 4, size_, size_);
+    auto vol = resample_volume(v, depth_, size_, size_);
     const int64_t d = vol.size(0);
     auto idx = torch::arange(d);
     auto prev = (idx - 1).clamp_min(0), next = (idx + 1).clamp_max(d - 1);
@@ -57,7 +68,7 @@ class Vol2d : public Representation {
   }
 
  private:
-  int64_t size_;
+  int64_t size_, depth_;
 };
 
 // Projections from a size^3 cube. `channels` picks which maps, in order.

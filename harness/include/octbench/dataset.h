@@ -4,6 +4,8 @@
 //   /splits/train|val|test  int64 indices
 //   /objects  uint8 [N, K] (occlusion sets only): object type k present in volume n;
 //             attribute "names" lists the K types
+//   /source_files  fixed-length strings [N] (imported sets only): the file each
+//             volume came from, relative to the imported directory
 // Root attributes: schema_version, spacing_mm [3] (z, y, x), fov_mm [3],
 // marker, source (JSON), created, octbench_version.
 #pragma once
@@ -28,6 +30,8 @@ class AtomicFile;
 constexpr int kDatasetSchemaVersion = 2;
 /// Largest single volume the reader allocates.
 constexpr int64_t kMaxVolumeBytes = int64_t{1} << 30;
+/// Longest name /source_files may hold per volume.
+constexpr size_t kMaxSourceFileName = 1024;
 /// Largest size a single dataset array may claim before the reader refuses it.
 constexpr int64_t kMaxDatasetBytes = int64_t{64} << 30;
 
@@ -67,6 +71,9 @@ class Dataset {
   const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& objects() const { return objects_; }
   /// Per-volume CRC-32 of the stored bytes (/volume_crc32), checked on every read.
   const std::vector<uint32_t>& volume_crc32() const { return crc_; }
+  /// The file each volume was imported from (/source_files); empty for
+  /// simulated sets and for files imported before it was recorded.
+  const std::vector<std::string>& source_files() const { return source_files_; }
 
  private:
   Dataset() = default;
@@ -82,6 +89,7 @@ class Dataset {
   std::vector<int> filters_;    // /volumes' filter pipeline, in write order
   bool direct_chunks_ = false;  // decode chunks here (bounded, both checksums)
   std::vector<uint32_t> crc_;   // per-volume CRC-32 (schema 2)
+  std::vector<std::string> source_files_;
 };
 
 /// Writes a dataset to `<path>.partial-<pid>` and renames it to `path` on
@@ -99,6 +107,8 @@ class DatasetWriter {
   void set_poses(const Eigen::MatrixXd& poses);
   void set_split(const std::string& name, const std::vector<int64_t>& indices);
   void set_objects(const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& present);
+  /// One name per volume (at most kMaxSourceFileName bytes of UTF-8 each).
+  void set_source_files(const std::vector<std::string>& names);
   /// Flushes, closes and renames into place. Throws if any volume was not written.
   void commit();
 

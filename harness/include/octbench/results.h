@@ -126,6 +126,10 @@ struct RunRecord {
   nlohmann::json tables = nlohmann::json::array(), references = nlohmann::json::array(),
                  claims = nlohmann::json::array();
   std::vector<CellResult> cells;
+  /// By suite dataset name: the first cell's metrics.json "dataset" record
+  /// (path, content hash, source, split sizes), its "files" pointing at that
+  /// cell's files.csv (every volume's split and source file). Omitted when empty.
+  nlohmann::json datasets = nlohmann::json::object();
   std::vector<GroupResult> groups;  // aggregate_run()
   std::optional<Findings> findings;
   nlohmann::json extra = nlohmann::json::object();  // fields this version does not model

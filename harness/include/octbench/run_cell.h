@@ -4,6 +4,7 @@
 #include <Eigen/Dense>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 
 #include "octbench/method.h"
@@ -11,6 +12,8 @@
 #include "octbench/trainer.h"
 
 namespace octb {
+
+class Dataset;
 
 struct CellRequest {
   CellRequest(std::string dataset, std::string out_dir)
@@ -36,5 +39,29 @@ nlohmann::json run_cell(const CellRequest& r);
 
 /// Prints a metrics block (position / orientation / nmse) to stdout.
 void print_metrics(const nlohmann::json& metrics);
+
+/// Writes `path` (CSV: dataset index, label, prediction, position error in µm,
+/// largest angle error in degrees, failed) for the volumes `idx`, atomically,
+/// and returns the summary metrics.json keeps as "per_volume" (median and 90th
+/// percentile of both errors, the file's name).
+nlohmann::json write_predictions_csv(const std::string& path, const std::vector<int64_t>& idx,
+                                     const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
+                                     const std::set<int64_t>& failed);
+
+/// metrics.json's "dataset" record: the path, marker, volume count, content
+/// hash (the cell cache's), the file's source (simulator parameters, or the
+/// imported directory with its split seed and fractions), the split sizes,
+/// and the first and last source file of an imported set.
+nlohmann::json dataset_record(const Dataset& d, const std::string& path);
+
+/// The dataset's volume list as CSV: index, split (train | val | test |
+/// none) and, for an imported set, the source file each volume came from.
+std::string files_csv(const Dataset& d);
+
+/// Writes files_csv() to dir/files.csv and returns {file, hash, names_recorded}.
+nlohmann::json write_files_csv(const Dataset& d, const std::string& dir);
+
+/// Prints a "per_volume" summary as one line.
+void print_per_volume(const nlohmann::json& per_volume);
 
 }  // namespace octb
