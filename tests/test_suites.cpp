@@ -486,6 +486,16 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
     REQUIRE(c["status"] == "ok");
     REQUIRE(c["metrics"]["label_max"] == nlohmann::json({1, 1, 0.6, 6, 6, 8}));
   }
+  // run.json records the dataset's split and points at the file list of a cell
+  const auto& rec = run.at("datasets").at("needle");
+  CHECK(rec.at("volumes") == 60);
+  CHECK(rec.at("split") == nlohmann::json{{"train", 36}, {"val", 12}, {"test", 12}});
+  CHECK(rec.at("source").at("files") == 60);
+  const auto files =
+      octb_test::read_file(d / "run" / rec.at("files").at("file").get<std::string>());
+  CHECK(files.rfind("index,split,source_file\n", 0) == 0);
+  CHECK(octb_test::csv_rows(files).size() == 60);
+  CHECK(rec.at("files").at("names_recorded") == true);
   const std::string table = octb_test::read_file(d / "run" / "table.txt");
   CHECK_THAT(table, Catch::Contains("published results to compare with"));
   CHECK_THAT(table, Catch::Contains("0.002120") && Catch::Contains("0.001341"));  // six rows
