@@ -6,6 +6,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "octbench/architecture.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -141,4 +142,36 @@ TEST_CASE("report.html keeps a 3-seed per-configuration table within a 1400 px p
   INFO(r.output);
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 0 charts, 1 tables"));
+}
+
+TEST_CASE("peak times every convolution of the architecture and a GEMM, in fp32 (and bf16)",
+          "[cli]") {
+  auto d = octb_test::scratch_dir("peak");
+  auto r = octb_test::octbench(
+      "--threads 2 peak --gemm 64 --size 32 --width 0.1 --batch 2 "
+      "--reps 2 --json " +
+      (d / "peak.json").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto j = nlohmann::json::parse(octb_test::read_file(d / "peak.json"));
+  CHECK(j["kind"] == "octbench.peak");
+  CHECK(j["gemm"]["fp32"]["gflops"].get<double>() > 0);
+  // the trace found every Conv3d module the network holds
+  auto net =
+      octb::make_network("inception", {octb::Layout::Volume, 1, {8, 32, 32}}, 3, {{"width", 0.1}});
+  int convs = 0;
+  for (const auto& m : net->modules(/*include_self=*/false))
+    if (dynamic_cast<torch::nn::Conv3dImpl*>(m.get())) ++convs;
+  REQUIRE(convs > 10);
+  CHECK(j["network"]["convolutions"] == convs);
+  const auto& fp32 = j["convolutions"]["fp32"];
+  int counted = 0;
+  for (const auto& s : fp32["shapes"]) counted += s["count"].get<int>();
+  CHECK(counted == convs);
+  CHECK(fp32["gflop_per_pass"].get<double>() > 0);
+  for (const char* pass : {"forward", "backward_data", "backward_weights"})
+    CHECK(fp32["passes"][pass]["gflops"].get<double>() > 0);
+  r = octb_test::octbench("peak --architecture nope");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("nope"));
 }

@@ -12,6 +12,7 @@ add_library(octb_cli OBJECT
   import.cpp
   label_max.cpp
   merge.cpp
+  peak.cpp
   report.cpp
   run.cpp
   saliency.cpp

@@ -1,0 +1,273 @@
+// `octbench peak`: the throughput this CPU reaches through LibTorch (oneDNN /
+// MKL) on a large GEMM and on an architecture's own convolutions (forward,
+// backward data, backward weights), in fp32 and bf16, so that every speed of
+// the project can be stated as a fraction of what the machine can do
+// (docs/performance.md).
+#include <fmt/format.h>
+#include <torch/csrc/jit/frontend/tracer.h>
+#include <torch/torch.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <map>
+
+#include "octbench/architecture.h"
+#include "octbench/atomic_file.h"
+#include "octbench/cli.h"
+#include "octbench/error.h"
+#include "octbench/layers.h"
+#include "octbench/provenance.h"
+#include "octbench/trainer.h"
+
+namespace octb {
+namespace {
+
+struct Spread {
+  double mean_s = 0, std_s = 0;
+};
+
+// `reps` timed calls after one untimed call (oneDNN primitive creation).
+Spread time_calls(const std::function<void()>& f, int64_t reps) {
+  f();
+  std::vector<double> s;
+  for (int64_t i = 0; i < reps; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f();
+    s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  Spread r;
+  for (double v : s) r.mean_s += v / static_cast<double>(s.size());
+  for (double v : s) r.std_s += (v - r.mean_s) * (v - r.mean_s);
+  r.std_s = s.size() > 1 ? std::sqrt(r.std_s / static_cast<double>(s.size() - 1)) : 0;
+  return r;
+}
+
+// One convolution of the network, as the tracer saw it (batch 1).
+struct ConvShape {
+  std::vector<int64_t> input, weight, stride, padding, dilation;
+  int64_t groups = 1;
+  bool bias = false;
+  bool operator<(const ConvShape& o) const {
+    return std::tie(input, weight, stride, padding, dilation, groups, bias) <
+           std::tie(o.input, o.weight, o.stride, o.padding, o.dilation, o.groups, o.bias);
+  }
+  std::string str() const {
+    return fmt::format("{} * {} s{} p{}{}", fmt::join(input, "x"), fmt::join(weight, "x"),
+                       fmt::join(stride, ""), fmt::join(padding, ""),
+                       groups > 1 ? fmt::format(" g{}", groups) : std::string());
+  }
+};
+
+// Every convolution of `net` on an input of `sizes` (with its count), from a
+// trace: works for any registered architecture, plugins' included.
+std::map<ConvShape, int> convolutions(Network& net, const std::vector<int64_t>& sizes) {
+  const bool was_fast = fast_inference();
+  set_fast_inference(false);  // plain aten convolutions, BatchNorm unfolded
+  net.eval();
+  std::vector<std::pair<torch::Tensor, bool>> params;
+  for (auto& p : net.parameters())
+    params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
+  std::shared_ptr<torch::jit::Graph> graph;
+  try {
+    torch::NoGradGuard ng;
+    auto traced = torch::jit::tracer::trace(
+        {torch::zeros(sizes)},
+        [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
+        [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
+        /*force_outplace=*/false);
+    graph = traced.first->graph;
+  } catch (const std::exception& e) {
+    for (auto& [p, rg] : params) p.requires_grad_(rg);
+    set_fast_inference(was_fast);
+    throw Error(
+        fmt::format("peak: cannot trace the network: {}", std::string(e.what()).substr(0, 300)));
+  }
+  for (auto& [p, rg] : params) p.requires_grad_(rg);
+  set_fast_inference(was_fast);
+  std::map<ConvShape, int> out;
+  for (const auto* n : graph->nodes()) {
+    const std::string kind = n->kind().toQualString();
+    if (kind != "aten::_convolution" && kind != "aten::conv3d" && kind != "aten::conv2d" &&
+        kind != "aten::convolution")
+      continue;
+    auto sizes_of = [](const torch::jit::Value* v) {
+      auto t = v->type()->cast<c10::TensorType>();
+      auto s = t ? t->sizes().concrete_sizes() : c10::nullopt;
+      return s ? *s : std::vector<int64_t>();
+    };
+    // an int list: a constant, or a prim::ListConstruct of constants
+    auto ints = [&](size_t i) {
+      const torch::jit::Value* v = n->input(i);
+      if (auto iv = torch::jit::toIValue(v)) return iv->toIntVector();
+      std::vector<int64_t> out;
+      const torch::jit::Node* p = v->node();
+      if (p->kind() != c10::prim::ListConstruct)
+        throw Error(fmt::format("peak: {} argument {} is not a constant list", kind, i));
+      for (const auto* e : p->inputs()) {
+        auto iv = torch::jit::toIValue(e);
+        if (!iv || !iv->isInt())
+          throw Error(fmt::format("peak: {} argument {} is not constant", kind, i));
+        out.push_back(iv->toInt());
+      }
+      return out;
+    };
+    auto integer = [&](size_t i) {
+      auto iv = torch::jit::toIValue(n->input(i));
+      if (!iv || !iv->isInt())
+        throw Error(fmt::format("peak: {} argument {} is not constant", kind, i));
+      return iv->toInt();
+    };
+    ConvShape c;
+    c.input = sizes_of(n->input(0));
+    c.weight = sizes_of(n->input(1));
+    if (c.input.empty() || c.weight.empty()) continue;
+    c.bias = !n->input(2)->type()->cast<c10::NoneType>();
+    c.stride = ints(3);
+    c.padding = ints(4);
+    c.dilation = ints(5);
+    c.groups = integer(kind == "aten::_convolution" || kind == "aten::convolution" ? 8 : 6);
+    ++out[c];
+  }
+  return out;
+}
+
+}  // namespace
+
+OCTB_CLI_COMMAND(peak,
+                 "this CPU's fp32 / bf16 throughput through LibTorch: a large GEMM and an "
+                 "architecture's own convolutions (forward, backward data, backward weights)")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    int64_t gemm = 2048, size = 64, batch = 15, reps = 5;
+    double width = 1.0;
+    std::string architecture = "inception", json;
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("--gemm", a->gemm, "GEMM edge (N x N times N x N)")
+      ->check(CLI::Range(int64_t{64}, int64_t{16384}));
+  sub.add_option("--architecture", a->architecture, "a registered architecture (volume input)");
+  sub.add_option("--size", a->size, "lateral input size (depth is size/4; the paper: 64)")
+      ->check(CLI::Range(int64_t{8}, int64_t{512}));
+  sub.add_option("--width", a->width, "width multiplier (1 = published widths)")
+      ->check(CLI::Range(0.05, 4.0));
+  sub.add_option("--batch", a->batch, "batch of the convolutions (the paper's training: 15)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1024}));
+  sub.add_option("--reps", a->reps, "timed repetitions of each operation (after one untimed)")
+      ->check(CLI::Range(int64_t{2}, int64_t{100000}));
+  sub.add_option("--json", a->json, "also write the figures as JSON here");
+  return [a] {
+    torch::NoGradGuard ng;
+    const bool bf16_ok = cpu_has_bf16_convolutions();
+    std::vector<torch::ScalarType> types{torch::kFloat32};
+    if (bf16_ok) types.push_back(torch::kBFloat16);
+    auto name = [](torch::ScalarType t) { return t == torch::kFloat32 ? "fp32" : "bf16"; };
+    nlohmann::json out{{"schema_version", 1},
+                       {"kind", "octbench.peak"},
+                       {"provenance", provenance(at::get_num_threads(), 0, "cpu")},
+                       {"reps", a->reps}};
+    fmt::print("peak throughput, {} threads, {} timed repetitions each (mean ± std){}\n",
+               at::get_num_threads(), a->reps,
+               bf16_ok ? "" : "; bf16 not measured: this CPU lacks AVX-512 BW/VL/DQ");
+    // GEMM
+    std::map<std::string, double> gemm_gflops;
+    torch::manual_seed(1);
+    for (auto t : types) {
+      auto x = torch::randn({a->gemm, a->gemm}).to(t), y = torch::randn({a->gemm, a->gemm}).to(t);
+      const Spread s = time_calls([&] { (void)torch::mm(x, y); }, a->reps);
+      const double gf = 2.0 * std::pow(static_cast<double>(a->gemm), 3) / s.mean_s / 1e9;
+      gemm_gflops[name(t)] = gf;
+      fmt::print("  GEMM {}^3 {}: {:8.1f} GFLOP/s ({:.2f} ± {:.2f} ms)\n", a->gemm, name(t), gf,
+                 s.mean_s * 1e3, s.std_s * 1e3);
+      out["gemm"][name(t)] = {{"n", a->gemm}, {"gflops", gf}, {"seconds", {s.mean_s, s.std_s}}};
+    }
+    // the architecture's convolutions
+    const int64_t d = std::max<int64_t>(1, a->size / 4);
+    const InputShape in{Layout::Volume, 1, {d, a->size, a->size}};
+    torch::manual_seed(1);
+    auto net = make_network(a->architecture, in, 3, {{"width", a->width}});
+    auto sizes = in.sizes();
+    sizes.insert(sizes.begin(), 1);
+    const auto convs = convolutions(*net, sizes);
+    if (convs.empty())
+      throw InputError(
+          fmt::format("peak: architecture '{}' has no convolutions to time", a->architecture));
+    int total = 0;
+    for (const auto& [c, k] : convs) total += k;
+    fmt::print("{} at {} (width {}, batch {}): {} convolutions, {} distinct shapes\n",
+               a->architecture, in.str(), a->width, a->batch, total, convs.size());
+    out["network"] = {{"architecture", a->architecture},
+                      {"input", in.str()},
+                      {"width", a->width},
+                      {"batch", a->batch},
+                      {"convolutions", total},
+                      {"shapes", convs.size()}};
+    for (auto t : types) {
+      std::map<std::string, double> seconds, var;
+      double flops = 0;
+      nlohmann::json rows = nlohmann::json::array();
+      for (const auto& [c, k] : convs) {
+        auto xs = c.input;
+        xs[0] = a->batch;
+        auto x = torch::randn(xs).to(t), w = (torch::randn(c.weight) * 0.05).to(t);
+        auto b = c.bias ? torch::zeros({c.weight[0]}).to(t) : torch::Tensor();
+        const std::vector<int64_t> opad(c.stride.size(), 0);
+        auto fwd = [&] {
+          return at::convolution(x, w, b, c.stride, c.padding, c.dilation, false, opad, c.groups);
+        };
+        auto y = fwd();
+        auto gy = torch::randn_like(y);
+        double per = 2.0 * static_cast<double>(y.numel());  // multiply-adds per output, times 2
+        for (size_t i = 1; i < c.weight.size(); ++i) per *= static_cast<double>(c.weight[i]);
+        c10::optional<at::IntArrayRef> bias_sizes;
+        std::vector<int64_t> bs{c.weight[0]};
+        if (c.bias) bias_sizes = at::IntArrayRef(bs);
+        auto backward = [&](std::array<bool, 3> mask) {
+          (void)at::convolution_backward(gy, x, w, bias_sizes, c.stride, c.padding, c.dilation,
+                                         false, opad, c.groups, mask);
+        };
+        const Spread f = time_calls([&] { (void)fwd(); }, a->reps);
+        const Spread bd = time_calls([&] { backward({true, false, false}); }, a->reps);
+        const Spread bw = time_calls([&] { backward({false, true, false}); }, a->reps);
+        for (const auto& [pass, s] : {std::pair<const char*, Spread>{"forward", f},
+                                      {"backward_data", bd},
+                                      {"backward_weights", bw}}) {
+          seconds[pass] += k * s.mean_s;
+          var[pass] += k * k * s.std_s * s.std_s;
+        }
+        flops += k * per;
+        rows.push_back({{"shape", c.str()},
+                        {"count", k},
+                        {"gflop", per / 1e9},
+                        {"forward_s", {f.mean_s, f.std_s}},
+                        {"backward_data_s", {bd.mean_s, bd.std_s}},
+                        {"backward_weights_s", {bw.mean_s, bw.std_s}}});
+      }
+      fmt::print("  {} ({:.1f} GFLOP per pass):\n", name(t), flops / 1e9);
+      nlohmann::json passes;
+      double all = 0;
+      for (const char* pass : {"forward", "backward_data", "backward_weights"}) {
+        const double gf = flops / seconds[pass] / 1e9;
+        all += seconds[pass];
+        fmt::print("    {:<17} {:8.3f} ± {:.3f} s  {:8.1f} GFLOP/s  {:5.1f} % of the {} GEMM\n",
+                   pass, seconds[pass], std::sqrt(var[pass]), gf, 100 * gf / gemm_gflops[name(t)],
+                   name(t));
+        passes[pass] = {{"seconds", {seconds[pass], std::sqrt(var[pass])}},
+                        {"gflops", gf},
+                        {"fraction_of_gemm", gf / gemm_gflops[name(t)]}};
+      }
+      const double gf = 3 * flops / all / 1e9;
+      fmt::print("    {:<17} {:8.3f} s          {:8.1f} GFLOP/s  {:5.1f} % of the {} GEMM\n",
+                 "all three", all, gf, 100 * gf / gemm_gflops[name(t)], name(t));
+      passes["all"] = {
+          {"seconds", all}, {"gflops", gf}, {"fraction_of_gemm", gf / gemm_gflops[name(t)]}};
+      out["convolutions"][name(t)] = {
+          {"gflop_per_pass", flops / 1e9}, {"passes", passes}, {"shapes", rows}};
+    }
+    if (!a->json.empty()) write_text_atomic(a->json, out.dump(2) + "\n");
+    return 0;
+  };
+}
+
+}  // namespace octb
