@@ -233,6 +233,24 @@ fs::path npz_folder(const std::string& name, int files = 6) {
   return d;
 }
 
+// A valid two-volume 8^3 dataset (train {0}, test {1}), with source file names if given.
+void write_two_volumes(const std::string& path, const std::vector<std::string>& source_files = {}) {
+  DatasetMeta m;
+  m.shape = {8, 8, 8};
+  m.spacing_mm = {0.1, 0.1, 0.1};
+  m.fov_mm = {0.8, 0.8, 0.8};
+  m.marker = "test";
+  DatasetWriter w(path, 2, m);
+  auto v = volume_bytes(512, 3);
+  w.write_volume(0, reinterpret_cast<const uint8_t*>(v.data()));
+  w.write_volume(1, reinterpret_cast<const uint8_t*>(v.data()));
+  w.set_poses(Eigen::MatrixXd::Zero(2, 6));
+  w.set_split("train", {0});
+  w.set_split("test", {1});
+  if (!source_files.empty()) w.set_source_files(source_files);
+  w.commit();
+}
+
 std::vector<std::string> files_under(const fs::path& d) {
   std::vector<std::string> out;
   for (const auto& e : fs::recursive_directory_iterator(d))
@@ -316,21 +334,7 @@ TEST_CASE("a change to a stored volume that Fletcher-32 cannot see fails the vol
           "[security]") {
   auto d = octb_test::scratch_dir("hostile-h5-fletcher");
   const auto path = (d / "x.h5").string();
-  {
-    DatasetMeta m;
-    m.shape = {8, 8, 8};
-    m.spacing_mm = {0.1, 0.1, 0.1};
-    m.fov_mm = {0.8, 0.8, 0.8};
-    m.marker = "test";
-    DatasetWriter w(path, 2, m);
-    auto v = volume_bytes(512, 3);
-    w.write_volume(0, reinterpret_cast<const uint8_t*>(v.data()));
-    w.write_volume(1, reinterpret_cast<const uint8_t*>(v.data()));
-    w.set_poses(Eigen::MatrixXd::Zero(2, 6));
-    w.set_split("train", {0});
-    w.set_split("test", {1});
-    w.commit();
-  }
+  write_two_volumes(path);
   REQUIRE(open_error(path).empty());
   // Rewrite chunk 0 as stored: inflate, change bytes 1, 3, 5 by +1, -2, +1 (three
   // consecutive 16-bit words by +d, -2d, +d: both Fletcher sums unchanged), deflate,
@@ -373,20 +377,7 @@ TEST_CASE("hostile HDF5: /source_files of the wrong kind or count is refused", "
   auto d = octb_test::scratch_dir("hostile-h5-source-files");
   auto make = [&](const std::string& name) {
     const auto path = (d / name).string();
-    DatasetMeta m;
-    m.shape = {8, 8, 8};
-    m.spacing_mm = {0.1, 0.1, 0.1};
-    m.fov_mm = {0.8, 0.8, 0.8};
-    m.marker = "test";
-    DatasetWriter w(path, 2, m);
-    auto v = volume_bytes(512, 3);
-    w.write_volume(0, reinterpret_cast<const uint8_t*>(v.data()));
-    w.write_volume(1, reinterpret_cast<const uint8_t*>(v.data()));
-    w.set_poses(Eigen::MatrixXd::Zero(2, 6));
-    w.set_split("train", {0});
-    w.set_split("test", {1});
-    w.set_source_files({"a.npz", "b.npz"});
-    w.commit();
+    write_two_volumes(path, {"a.npz", "b.npz"});
     return path;
   };
   const auto good = make("good.h5");

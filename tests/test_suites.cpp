@@ -123,7 +123,7 @@ dataset = "b"
 
 TEST_CASE("a scale sets training and seeds over every cell's", "[suites]") {
   auto d = octb_test::scratch_dir("suite-scale-training");
-  auto p = write_suite(d, R"(name = "s"
+  const std::string suite = R"(name = "s"
 seeds = [1]
 training = { lr = 1e-4 }
 [datasets.b]
@@ -135,25 +135,12 @@ training = { batch = 7 }
 epochs = 12
 seeds = [4, 5, 6]
 training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true }
-[scales.other]
-training = { lr = -1 }
-)");
+)";
+  auto p = write_suite(d, suite + "[scales.other]\ntraining = { lr = -1 }\n");
   // a bad table in any scale is an error, with its line and column
   CHECK_THROWS_WITH(octb::load_suite(p.string(), "fast"),
                     Catch::Contains(p.string() + ":14:19: 'training.lr' = -1 is out of range"));
-  p = write_suite(d, R"(name = "s"
-seeds = [1]
-training = { lr = 1e-4 }
-[datasets.b]
-simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
-[[cells]]
-dataset = "b"
-training = { batch = 7 }
-[scales.fast]
-epochs = 12
-seeds = [4, 5, 6]
-training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true }
-)");
+  p = write_suite(d, suite);
   auto fast = octb::load_suite(p.string(), "fast");
   REQUIRE(fast.cells.size() == 3);
   std::vector<uint64_t> seeds;
