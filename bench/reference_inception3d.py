@@ -12,7 +12,9 @@ Prints one JSON object on stdout:
   eager_ms [mean, std]       single-volume inference, eager, no_grad
   frozen_ms [mean, std]      the same after torch.jit.freeze + optimize_for_inference
                              (null when TorchScript cannot freeze it)
-  train_samples_per_s        Adam training steps at --batch (0 steps: absent)
+  train_samples_per_s        batch / median step time of --train-steps Adam steps at --batch,
+                             after --train-warmup untimed ones (0 steps: absent)
+  train_step_s               each timed step's seconds
   max_abs_output_difference  with --weights: |ours - octbench| on octbench's input
 
 --weights DIR reads octbench's exported weights (manifest.json + weights.bin,
@@ -206,6 +208,7 @@ def main():
     p.add_argument("--width", type=float, default=1.0)
     p.add_argument("--passes", type=int, default=100)
     p.add_argument("--train-steps", type=int, default=0)
+    p.add_argument("--train-warmup", type=int, default=3)
     p.add_argument("--batch", type=int, default=15)
     p.add_argument("--weights", help="octbench's export folder")
     p.add_argument("--no-frozen", action="store_true")
@@ -248,11 +251,15 @@ def main():
             F.mse_loss(net(xb), yb).backward()
             opt.step()
 
-        step()  # warm-up
-        t0 = time.perf_counter()
-        for _ in range(a.train_steps):
+        for _ in range(a.train_warmup):  # untimed: allocations, oneDNN primitives
             step()
-        out["train_samples_per_s"] = a.train_steps * a.batch / (time.perf_counter() - t0)
+        times = []
+        for _ in range(a.train_steps):
+            t0 = time.perf_counter()
+            step()
+            times.append(time.perf_counter() - t0)
+        out["train_step_s"] = times
+        out["train_samples_per_s"] = a.batch / statistics.median(times)
     json.dump(out, sys.stdout)
     print()
 

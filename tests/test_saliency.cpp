@@ -6,6 +6,7 @@
 #include "octbench/error.h"
 #include "octbench/frozen_network.h"
 #include "octbench/layers.h"
+#include "octbench/trainer.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -145,6 +146,24 @@ TEST_CASE("a frozen network computes what the network computes, at its traced sh
       CHECK(torch::allclose(plain, fro, 1e-3, 1e-4));
       // the network keeps training: parameters still require gradients after the trace
       for (const auto& p : net->parameters()) REQUIRE(p.requires_grad());
+      if (octb::cpu_has_bf16_convolutions() && layout == octb::Layout::Volume) {
+        // bf16: its own trace; the network keeps its fp32 weights bit for bit
+        std::vector<torch::Tensor> before;
+        for (const auto& p : net->parameters()) before.push_back(p.detach().clone());
+        octb::FrozenNetwork fb(*net, sizes, /*bf16=*/true);
+        size_t i = 0;
+        for (const auto& p : net->parameters()) {
+          REQUIRE(p.scalar_type() == torch::kFloat32);
+          REQUIRE(p.requires_grad());
+          REQUIRE(torch::equal(p.detach(), before[i++]));
+        }
+        auto yb = fb.forward(x);
+        CHECK(yb.scalar_type() == torch::kFloat32);
+        const double rel =
+            (yb - plain).abs().max().item<double>() / plain.abs().max().item<double>();
+        CHECK(rel > 0);     // rounded to bf16 ...
+        CHECK(rel < 0.05);  // ... but the same function
+      }
       sizes[0] = 2;
       CHECK_THROWS_AS(frozen.forward(torch::rand(sizes)), octb::InputError);
     }
@@ -153,8 +172,8 @@ TEST_CASE("a frozen network computes what the network computes, at its traced sh
 TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]") {
   auto dir = octb_test::scratch_dir("bench");
   auto r = octb_test::octbench(
-      "--threads 1 bench --passes 3 --size 32 --width 0.25 --reference none --train-steps 1 "
-      "--json " +
+      "--threads 1 bench --passes 3 --size 32 --width 0.25 --reference none --train-steps 2 "
+      "--train-warmup 1 --json " +
       (dir / "b.json").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
@@ -162,7 +181,10 @@ TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]"
   REQUIRE_THAT(r.output, Catch::Contains("Inception2D (MD)"));
   REQUIRE_THAT(r.output, Catch::Contains("folded BN (ms)"));
   REQUIRE_THAT(r.output, Catch::Contains("20.95 ± 1.05"));
-  REQUIRE_THAT(r.output, Catch::Contains("training, Inception3D (Vol.), Adam, batch 15, 1 steps:"));
+  REQUIRE_THAT(
+      r.output,
+      Catch::Contains("training, Inception3D (Vol.), Adam, batch 15, median of 2 steps after "
+                      "1 untimed:"));
   REQUIRE_THAT(r.output, Catch::Contains("octbench fp32"));
   auto j = nlohmann::json::parse(octb_test::read_file(dir / "b.json"));
   REQUIRE(j["rows"].size() == 3);
@@ -173,6 +195,7 @@ TEST_CASE("octbench bench prints the inference table and writes JSON", "[bench]"
     REQUIRE(row["prepacked_convolutions"].get<int64_t>() > 10);
   }
   REQUIRE(j["training"]["octbench_samples_per_s"].get<double>() > 0);
+  REQUIRE(j["training"]["octbench_step_s"].size() == 2);
   REQUIRE((j["training"].contains("octbench_bf16_samples_per_s") ||
            j["training"].contains("bf16_error")));
   REQUIRE_FALSE(j.contains("reference"));
@@ -183,7 +206,7 @@ TEST_CASE("octbench bench runs the PyTorch reference with the same weights", "[b
   auto dir = octb_test::scratch_dir("bench_reference");
   auto r = octb_test::octbench(
       "--threads 1 bench --passes 2 --size 32 --width 0.25 --reference require "
-      "--train-steps 1 --json " +
+      "--train-steps 2 --train-warmup 1 --json " +
       (dir / "b.json").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
@@ -196,6 +219,7 @@ TEST_CASE("octbench bench runs the PyTorch reference with the same weights", "[b
   CHECK(ref["max_abs_output_difference"].get<double>() < 1e-4);
   CHECK(ref["eager_ms"][0].get<double>() > 0);
   CHECK(ref["train_samples_per_s"].get<double>() > 0);
+  CHECK(ref["train_step_s"].size() == 2);
   CHECK(j["training"]["ratio"].get<double>() > 0);
 
   SECTION("a Python without torch is refused with the fix") {

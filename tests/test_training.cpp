@@ -398,6 +398,31 @@ TEST_CASE("evaluate: the trained label maxima by default, and several models as 
   auto rows = octb_test::csv_rows(octb_test::read_file(d / "p12.csv"));
   REQUIRE(rows.size() == 10);
   CHECK(std::stod(rows[0][7]) == Approx(mean(0, 0)).margin(2e-6));
+  // the frozen paths, each compared with eager volume by volume: fp32 to rounding,
+  // bf16 (where the CPU has it) by a small, non-zero amount
+  e = octbench("evaluate --model " + (d / "1").string() + " --dataset " + data +
+               " --inference frozen --out " + (d / "ef.json").string());
+  INFO(e.output);
+  REQUIRE(e.rc == 0);
+  CHECK_THAT(e.output, Catch::Contains("inference frozen against eager, per volume"));
+  auto ef = nlohmann::json::parse(octb_test::read_file(d / "ef.json"));
+  CHECK(ef["inference"] == "frozen");
+  CHECK(ef["inference_difference"]["position_um"]["max"].get<double>() < 0.05);
+  CHECK(ef["metrics"]["nmse"].get<double>() == Approx(trained).epsilon(1e-4));
+  if (octb::cpu_has_bf16_convolutions()) {
+    e = octbench("evaluate --model " + (d / "1").string() + " --dataset " + data +
+                 " --inference frozen-bf16 --out " + (d / "eb.json").string());
+    INFO(e.output);
+    REQUIRE(e.rc == 0);
+    auto eb = nlohmann::json::parse(octb_test::read_file(d / "eb.json"));
+    const double pos = eb["inference_difference"]["position_um"]["max"].get<double>();
+    CHECK(pos > 0);
+    CHECK(pos < 500);  // bf16 rounding, not a different network
+  }
+  e = octbench("evaluate --model " + (d / "1").string() + " --dataset " + data +
+               " --inference fast");
+  CHECK(e.rc == 2);
+  CHECK_THAT(e.output, Catch::Contains("frozen-bf16"));
   // a missing model folder is named
   e = octbench("evaluate --model " + (d / "1").string() + " --model " + (d / "nope").string() +
                " --dataset " + data);

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "octbench/architecture.h"
+#include "octbench/op_profile.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -174,4 +175,80 @@ TEST_CASE("peak times every convolution of the architecture and a GEMM, in fp32 
   r = octb_test::octbench("peak --architecture nope");
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("nope"));
+}
+
+TEST_CASE("the operator profile attributes self time to the phase it ran in", "[cli]") {
+  using octb::operator_class;
+  CHECK(operator_class("aten::cat") == "concatenation");
+  CHECK(operator_class("aten::mkldnn_convolution") == "convolution");
+  CHECK(operator_class("aten::convolution_backward") == "convolution");
+  CHECK(operator_class("aten::native_batch_norm_backward") == "batch norm");
+  CHECK(operator_class("aten::max_pool3d_with_indices") == "pooling");
+  CHECK(operator_class("aten::constant_pad_nd") == "padding");
+  CHECK(operator_class("ConvolutionBackward0") == "autograd nodes");
+  auto a = torch::randn({256, 256}), b = torch::randn({256, 256});
+  std::vector<octb::OpProfile::Entry> e;
+  {
+    octb::OpProfile prof;
+    CHECK_THROWS_WITH(octb::OpProfile(), Catch::Contains("already active"));
+    prof.set_phase("joining");
+    for (int i = 0; i < 3; ++i) (void)torch::cat({a, b});
+    prof.set_phase("multiplying");
+    (void)torch::mm(a, b);
+    e = prof.entries();
+  }
+  auto find = [&](const std::string& phase, const std::string& op) {
+    for (const auto& x : e)
+      if (x.phase == phase && x.op == op) return x;
+    return octb::OpProfile::Entry{};
+  };
+  CHECK(find("joining", "aten::cat").calls == 3);
+  CHECK(find("joining", "aten::cat").self_s > 0);
+  CHECK(find("multiplying", "aten::mm").calls == 1);
+  CHECK(find("joining", "aten::mm").calls == 0);
+  {
+    octb::OpProfile again;  // the first one is gone: a new one may start, and starts empty
+    CHECK(again.entries().empty());
+  }
+}
+
+TEST_CASE("peak --profile-steps splits a whole training step by phase and operator class",
+          "[cli]") {
+  auto d = octb_test::scratch_dir("peak-profile");
+  auto r = octb_test::octbench(
+      "--threads 2 peak --gemm 64 --size 32 --width 0.1 --batch 2 --skip-convolutions "
+      "--profile-steps 3 --warmup-steps 1 --json " +
+      (d / "peak.json").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("training step, fp32 (batch 2, 3 steps after 1 untimed)"));
+  auto j = nlohmann::json::parse(octb_test::read_file(d / "peak.json"));
+  CHECK_FALSE(j.contains("convolutions"));
+  const auto& p = j["training_step"]["fp32"];
+  const auto& c = p["classes"];
+  CHECK(c["convolution"]["forward"].get<double>() > 0);
+  CHECK(c["convolution"]["backward"].get<double>() > 0);
+  CHECK(c["batch norm"]["forward"].get<double>() > 0);
+  CHECK(c["concatenation"]["forward"].get<double>() > 0);   // Inception's branches
+  CHECK(c["element-wise"]["optimizer"].get<double>() > 0);  // Adam's updates
+  CHECK(c["element-wise"]["ema"].get<double>() > 0);
+  // the classes, the part outside any operator included, add up to the step
+  double total = 0;
+  for (const auto& [k, v] : c.items()) total += v["total"].get<double>();
+  const double step = p["step_s"][0].get<double>();
+  CHECK(total == Approx(step).epsilon(0.05));
+  CHECK(p["convolution_gflops"]["forward"].get<double>() > 0);
+}
+
+TEST_CASE("a bad option or option value is bad input: exit 2, the option named", "[cli]") {
+  auto r = octb_test::octbench("evaluate --model m --dataset d.h5 --inference fast");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("--inference") && Catch::Contains("fast"));
+  r = octb_test::octbench("peak --reps many");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("--reps"));
+  r = octb_test::octbench("peak --no-such-option");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("--no-such-option"));
+  CHECK(octb_test::octbench("peak --help").rc == 0);
 }

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -103,18 +104,36 @@ std::string quote(const std::string& s) {
   return q + "'";
 }
 
-// Adam training steps at the given batch: samples per second after one warm-up step.
-double train_samples_per_s(Network& net, const torch::Tensor& x, const torch::Tensor& y,
-                           int64_t steps, bool bf16) {
+// Adam training steps at the given batch, as the trainer takes them: each
+// timed step's seconds, after `warmup` untimed ones (allocations, oneDNN
+// primitives for the backward passes).
+std::vector<double> train_step_seconds(Network& net, const torch::Tensor& x, const torch::Tensor& y,
+                                       int64_t steps, int64_t warmup, bool bf16) {
   net.train();
   torch::optim::Adam opt(net.parameters(), torch::optim::AdamOptions(1e-4));
   auto step = [&] { training_step(net, opt, x, y, bf16); };  // as the trainer takes it
-  step();
-  const auto t0 = std::chrono::steady_clock::now();
-  for (int64_t i = 0; i < steps; ++i) step();
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (int64_t i = 0; i < warmup; ++i) step();
+  std::vector<double> s;
+  for (int64_t i = 0; i < steps; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    step();
+    s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
   net.eval();
-  return static_cast<double>(steps * x.size(0)) / s;
+  return s;
+}
+
+// Samples per second from the median step, and the spread of the steps as
+// [fastest, slowest] in samples per second.
+struct Throughput {
+  double median = 0, low = 0, high = 0;
+};
+Throughput throughput(std::vector<double> step_s, int64_t batch) {
+  std::sort(step_s.begin(), step_s.end());
+  const size_t n = step_s.size();
+  const double med = n % 2 ? step_s[n / 2] : 0.5 * (step_s[n / 2 - 1] + step_s[n / 2]);
+  const double b = static_cast<double>(batch);
+  return {b / med, b / step_s.back(), b / step_s.front()};
 }
 
 }  // namespace
@@ -125,7 +144,7 @@ OCTB_CLI_COMMAND(bench,
                  "LibTorch eager and the PyTorch reference; training throughput")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
-    int64_t passes = 100, size = 64, train_steps = 5, batch = 15;
+    int64_t passes = 100, size = 64, train_steps = 10, train_warmup = 3, batch = 15;
     double width = 1.0;
     std::string json, reference = "auto", python = "/usr/bin/python3", script;
   };
@@ -147,8 +166,12 @@ OCTB_CLI_COMMAND(bench,
   sub.add_option("--reference-script", a->script,
                  "reference_inception3d.py (default: next to the octbench executable)");
   sub.add_option("--train-steps", a->train_steps,
-                 "timed Adam training steps of Inception3D, octbench and reference (0: none)")
+                 "timed Adam training steps of Inception3D, octbench and reference (0: none); "
+                 "samples/s from the median step")
       ->check(CLI::Range(int64_t{0}, int64_t{100000}));
+  sub.add_option("--train-warmup", a->train_warmup,
+                 "untimed training steps before the timed ones, each side")
+      ->check(CLI::Range(int64_t{1}, int64_t{100000}));
   sub.add_option("--batch", a->batch, "training batch (the paper: 15)")
       ->check(CLI::Range(int64_t{1}, int64_t{1024}));
   return [a] {
@@ -176,10 +199,11 @@ OCTB_CLI_COMMAND(bench,
         "single-sample inference, {} passes each, {} threads, width {}, batch 1 (paper: GTX 1080 "
         "Ti, TensorFlow)\n",
         a->passes, at::get_num_threads(), a->width);
-    fmt::print("  {:<27} {:<11} {:>17} {:>17} {:>20} {:>9} {:>16}\n", "network", "input",
-               "octbench (ms)", "folded BN (ms)", "LibTorch eager (ms)", "speed-up",
-               "paper GPU (ms)");
-    double worst_rel = 0;
+    fmt::print("  {:<27} {:<11} {:>17} {:>17} {:>17} {:>20} {:>9} {:>16}\n", "network", "input",
+               "octbench (ms)", "bf16 frozen (ms)", "folded BN (ms)", "LibTorch eager (ms)",
+               "speed-up", "paper GPU (ms)");
+    double worst_rel = 0, worst_bf16 = 0;
+    std::string bf16_not_measured;
     for (const auto& r : rows) {
       torch::manual_seed(1);
       auto net = make_network("inception", r.in, 3, {{"width", a->width}});
@@ -211,14 +235,35 @@ OCTB_CLI_COMMAND(bench,
       set_fast_inference(true);
       const Timing folded = time_passes(eager_fn, x, a->passes);
       const Timing ours = time_passes(frozen_fn, x, a->passes);
+      // the bf16 frozen path, where the CPU has oneDNN's bf16 kernels: its own
+      // output difference (not in worst_rel, which is about fp32 rounding)
+      Timing ours_bf16;
+      double rel_bf16 = -1;
+      std::string bf16_why;
+      if (cpu_has_bf16_convolutions()) {
+        try {
+          FrozenNetwork fb(*net, sizes, /*bf16=*/true);
+          torch::NoGradGuard ng;
+          rel_bf16 = (ref - fb.forward(x)).abs().max().item<double>() /
+                     std::max(1e-30, ref.abs().max().item<double>());
+          ours_bf16 =
+              time_passes([&](const torch::Tensor& v) { return fb.forward(v); }, x, a->passes);
+        } catch (const std::exception& e) {
+          bf16_why = std::string(e.what()).substr(0, 300);
+        }
+      } else {
+        bf16_why = "this CPU lacks AVX-512 BW/VL/DQ for oneDNN's bf16 convolutions";
+      }
+      worst_bf16 = std::max(worst_bf16, rel_bf16);
+      if (!bf16_why.empty()) bf16_not_measured = bf16_why;
       if (r.in.layout == Layout::Volume)
         vol_net = net, vol_x = x, vol_y = ref, vol_ours_ms = ours.mean_ms;
       fmt::print(
-          "  {:<27} {:<11} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>11.2f} ± {:<6.2f} {:>8.2f}x "
-          "{:>8.2f} ± {:.2f}\n",
+          "  {:<27} {:<11} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>11.2f} ± "
+          "{:<6.2f} {:>8.2f}x {:>8.2f} ± {:.2f}\n",
           r.label, r.in.str().substr(0, r.in.str().find(' ')), ours.mean_ms, ours.std_ms,
-          folded.mean_ms, folded.std_ms, eager.mean_ms, eager.std_ms, eager.mean_ms / ours.mean_ms,
-          r.paper_ms, r.paper_std);
+          ours_bf16.mean_ms, ours_bf16.std_ms, folded.mean_ms, folded.std_ms, eager.mean_ms,
+          eager.std_ms, eager.mean_ms / ours.mean_ms, r.paper_ms, r.paper_std);
       out["rows"].push_back({{"network", r.label},
                              {"input", r.in.str()},
                              {"octbench_ms", {ours.mean_ms, ours.std_ms}},
@@ -228,6 +273,11 @@ OCTB_CLI_COMMAND(bench,
                              {"frozen_prepare_s", frozen.prepare_seconds()},
                              {"prepacked_convolutions", frozen.prepacked_convolutions()},
                              {"max_relative_output_difference", rel},
+                             {"octbench_bf16_ms",
+                              bf16_why.empty() ? nlohmann::json{ours_bf16.mean_ms, ours_bf16.std_ms}
+                                               : nlohmann::json(nullptr)},
+                             {"bf16_max_relative_output_difference",
+                              rel_bf16 >= 0 ? nlohmann::json(rel_bf16) : nlohmann::json(nullptr)},
                              {"paper_gpu_ms", {r.paper_ms, r.paper_std}}});
     }
     set_fast_inference(before);
@@ -236,6 +286,14 @@ OCTB_CLI_COMMAND(bench,
         "BatchNorm folded, oneDNN per call.\n  Outputs of all three agree to {:.1e} of their "
         "largest value (BatchNorm statistics set trained-like).\n",
         worst_rel);
+    if (bf16_not_measured.empty())
+      fmt::print(
+          "  bf16 frozen: the same trace with bf16 weights (BatchNorm folded) and activations; "
+          "outputs within {:.1e} of the largest fp32 value (the error on trained models: "
+          "`evaluate --inference frozen-bf16`).\n",
+          worst_bf16);
+    else
+      fmt::print("  bf16 frozen not measured: {}\n", bf16_not_measured);
 
     // The PyTorch reference: the same Inception3D, weights and threads.
     nlohmann::json ref_json;
@@ -255,10 +313,11 @@ OCTB_CLI_COMMAND(bench,
       } else {
         export_for_reference(*vol_net, vol_x, vol_y, dir);
         const auto c = run_command(fmt::format(
-            "{} {} --threads {} --size {} --width {} --passes {} --train-steps {} --batch {} "
-            "--weights {}",
+            "{} {} --threads {} --size {} --width {} --passes {} --train-steps {} --train-warmup "
+            "{} "
+            "--batch {} --weights {}",
             quote(a->python), quote(script.string()), at::get_num_threads(), a->size, a->width,
-            a->passes, a->train_steps, a->batch, quote(dir.string())));
+            a->passes, a->train_steps, a->train_warmup, a->batch, quote(dir.string())));
         const auto brace = c.output.rfind("\n{");
         const std::string last = brace == std::string::npos ? c.output : c.output.substr(brace + 1);
         if (c.rc == 0) ref_json = nlohmann::json::parse(last, nullptr, false);
@@ -305,45 +364,60 @@ OCTB_CLI_COMMAND(bench,
       const int64_t d = std::max<int64_t>(1, a->size / 4);
       torch::manual_seed(2);
       auto xb = torch::rand({a->batch, 1, d, a->size, a->size}), yb = torch::rand({a->batch, 3});
-      const double ours = train_samples_per_s(*vol_net, xb, yb, a->train_steps, false);
-      double ours_bf16 = 0;
+      const auto ours_s =
+          train_step_seconds(*vol_net, xb, yb, a->train_steps, a->train_warmup, false);
+      const Throughput ours = throughput(ours_s, a->batch);
+      std::vector<double> bf16_s;
       std::string bf16_error;
       if (!cpu_has_bf16_convolutions()) {
         bf16_error = "this CPU lacks AVX-512 BW/VL/DQ for oneDNN's bf16 convolutions";
       } else {
         try {
-          ours_bf16 = train_samples_per_s(*vol_net, xb, yb, a->train_steps, true);
+          bf16_s = train_step_seconds(*vol_net, xb, yb, a->train_steps, a->train_warmup, true);
         } catch (const std::exception& e) {
           bf16_error = std::string(e.what()).substr(0, 300);
         }
       }
+      const Throughput bf16 = bf16_s.empty() ? Throughput{} : throughput(bf16_s, a->batch);
       nlohmann::json tr{{"network", "Inception3D (Vol.)"},
                         {"batch", a->batch},
                         {"steps", a->train_steps},
-                        {"octbench_samples_per_s", ours}};
-      if (bf16_error.empty())
-        tr["octbench_bf16_samples_per_s"] = ours_bf16;
-      else
+                        {"warmup_steps", a->train_warmup},
+                        {"octbench_samples_per_s", ours.median},
+                        {"octbench_step_s", ours_s}};
+      if (bf16_error.empty()) {
+        tr["octbench_bf16_samples_per_s"] = bf16.median;
+        tr["octbench_bf16_step_s"] = bf16_s;
+      } else {
         tr["bf16_error"] = bf16_error;
+      }
       const bool have_ref = ref_json.is_object() && ref_json.contains("train_samples_per_s");
-      const double theirs = have_ref ? ref_json["train_samples_per_s"].get<double>() : 0;
+      Throughput theirs;
+      if (have_ref) {
+        theirs.median = theirs.low = theirs.high = ref_json["train_samples_per_s"].get<double>();
+        if (ref_json.contains("train_step_s"))
+          theirs = throughput(ref_json["train_step_s"].get<std::vector<double>>(), a->batch);
+      }
       auto vs = [&](double v) {
-        return have_ref ? fmt::format(" ({:.2f}x the reference)", v / theirs) : std::string();
+        return have_ref ? fmt::format(" ({:.2f}x the reference)", v / theirs.median)
+                        : std::string();
+      };
+      auto spread = [](const Throughput& t) {
+        return fmt::format("{:.3f} samples/s (steps {:.3f} to {:.3f})", t.median, t.low, t.high);
       };
       if (have_ref) {
-        tr["reference_samples_per_s"] = theirs;
-        tr["ratio"] = ours / theirs;
-        if (bf16_error.empty()) tr["bf16_ratio"] = ours_bf16 / theirs;
+        tr["reference_samples_per_s"] = theirs.median;
+        tr["ratio"] = ours.median / theirs.median;
+        if (bf16_error.empty()) tr["bf16_ratio"] = bf16.median / theirs.median;
       }
       fmt::print(
-          "training, Inception3D (Vol.), Adam, batch {}, {} steps:{}\n", a->batch, a->train_steps,
-          have_ref ? fmt::format(" PyTorch eager fp32 {:.3f} samples/s", theirs) : std::string());
-      fmt::print("  octbench fp32 {:.3f} samples/s{}\n", ours, vs(ours));
+          "training, Inception3D (Vol.), Adam, batch {}, median of {} steps after {} untimed:\n",
+          a->batch, a->train_steps, a->train_warmup);
+      if (have_ref) fmt::print("  PyTorch eager fp32 {}\n", spread(theirs));
+      fmt::print("  octbench fp32 {}{}\n", spread(ours), vs(ours.median));
       if (bf16_error.empty())
-        fmt::print(
-            "  octbench bf16 {:.3f} samples/s{} (train --precision bf16; see README for "
-            "accuracy)\n",
-            ours_bf16, vs(ours_bf16));
+        fmt::print("  octbench bf16 {}{} (train --precision bf16; see README for accuracy)\n",
+                   spread(bf16), vs(bf16.median));
       else
         fmt::print("  octbench bf16 not measured: {}\n", bf16_error);
       out["training"] = tr;

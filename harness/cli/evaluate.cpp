@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -17,6 +18,7 @@
 #include "octbench/method.h"
 #include "octbench/provenance.h"
 #include "octbench/run_cell.h"
+#include "octbench/trainer.h"
 
 namespace octb {
 
@@ -49,7 +51,7 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
     std::vector<std::string> models;
-    std::string dataset, split = "test", label_max, out, predictions;
+    std::string dataset, split = "test", label_max, out, predictions, inference = "eager";
   };
   auto a = std::make_shared<Args>();
   sub.add_option("--model", a->models,
@@ -65,7 +67,16 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
   sub.add_option("--out", a->out, "write the metrics JSON here (default: print only)");
   sub.add_option("--predictions", a->predictions,
                  "write every volume's label, prediction and errors here (CSV)");
+  sub.add_option("--inference", a->inference,
+                 "how the networks run: eager (the modules), frozen (TorchScript, fp32) or "
+                 "frozen-bf16 (bf16 weights and activations); a frozen path is also compared "
+                 "with eager volume by volume, in µm and degrees")
+      ->check(CLI::IsMember({"eager", "frozen", "frozen-bf16"}));
   return [a, &g] {
+    if (a->inference == "frozen-bf16" && !cpu_has_bf16_convolutions())
+      throw InputError(
+          "--inference frozen-bf16 needs oneDNN's bf16 convolutions (AVX-512 BW/VL/DQ), which "
+          "this CPU lacks: use --inference frozen or eager");
     std::vector<std::unique_ptr<Method>> methods;
     for (const auto& m : a->models) methods.push_back(load_trained_method(m));
     auto data = Dataset::open(a->dataset);
@@ -83,19 +94,48 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
       label_max = label_maxima(data->poses());
       label_max_from = "the dataset's largest |label|";
     }
-    Eigen::MatrixXd poses;
     std::set<int64_t> failed;
     nlohmann::json configs = nlohmann::json::array();
-    for (size_t i = 0; i < methods.size(); ++i) {
-      Predictions pred = methods[i]->predict(*data, idx);
-      if (pred.poses.rows() != static_cast<Eigen::Index>(idx.size()) || pred.poses.cols() != 6)
-        throw InputError(fmt::format("'{}' returned {} x {} poses for {} volumes", a->models[i],
-                                     pred.poses.rows(), pred.poses.cols(), idx.size()));
-      poses = i == 0 ? pred.poses : Eigen::MatrixXd(poses + pred.poses);
-      for (const auto& f : pred.failures) failed.insert(f.index);
-      configs.push_back(methods[i]->config());
+    // every model's poses on one inference path, averaged
+    auto predict_all = [&](const std::string& path) {
+      set_inference_path(path);
+      Eigen::MatrixXd poses;
+      failed.clear();
+      configs = nlohmann::json::array();
+      for (size_t i = 0; i < methods.size(); ++i) {
+        Predictions pred = methods[i]->predict(*data, idx);
+        if (pred.poses.rows() != static_cast<Eigen::Index>(idx.size()) || pred.poses.cols() != 6)
+          throw InputError(fmt::format("'{}' returned {} x {} poses for {} volumes", a->models[i],
+                                       pred.poses.rows(), pred.poses.cols(), idx.size()));
+        poses = i == 0 ? pred.poses : Eigen::MatrixXd(poses + pred.poses);
+        for (const auto& f : pred.failures) failed.insert(f.index);
+        configs.push_back(methods[i]->config());
+      }
+      set_inference_path("eager");
+      return Eigen::MatrixXd(poses / static_cast<double>(methods.size()));
+    };
+    nlohmann::json path_difference;
+    Eigen::MatrixXd poses;
+    if (a->inference != "eager") {
+      const Eigen::MatrixXd eager = predict_all("eager");
+      poses = predict_all(a->inference);
+      std::vector<double> pos_um, ang_deg;
+      for (Eigen::Index i = 0; i < poses.rows(); ++i) {
+        pos_um.push_back((poses.row(i).head<3>() - eager.row(i).head<3>()).norm() * 1000);
+        ang_deg.push_back((poses.row(i).tail<3>() - eager.row(i).tail<3>()).cwiseAbs().maxCoeff());
+      }
+      auto stats = [](std::vector<double> v) {
+        std::sort(v.begin(), v.end());
+        return nlohmann::json{
+            {"median", v[v.size() / 2]}, {"p90", v[(v.size() * 9) / 10]}, {"max", v.back()}};
+      };
+      path_difference = {{"inference", a->inference},
+                         {"against", "eager"},
+                         {"position_um", stats(pos_um)},
+                         {"largest_angle_deg", stats(ang_deg)}};
+    } else {
+      poses = predict_all("eager");
     }
-    poses /= static_cast<double>(methods.size());
     const Eigen::MatrixXd truth = select_rows(data->poses(), idx);
     auto m = evaluate_poses(poses, truth, label_max);
     if (!failed.empty()) m["failures"] = failed.size();
@@ -106,7 +146,9 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
                        {"dataset", dataset_record(*data, a->dataset)},
                        {"split", a->split},
                        {"label_max_from", label_max_from},
+                       {"inference", a->inference},
                        {"metrics", m}};
+    if (!path_difference.is_null()) out["inference_difference"] = path_difference;
     if (methods.size() == 1) {
       out["method"] = configs.front();
     } else {
@@ -119,6 +161,15 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
       fmt::print("ensemble of {} models (poses averaged) on {} split '{}' ({} volumes):\n",
                  methods.size(), a->dataset, a->split, idx.size());
     print_metrics(m);
+    if (!path_difference.is_null()) {
+      const auto& p = path_difference["position_um"];
+      const auto& q = path_difference["largest_angle_deg"];
+      fmt::print(
+          "  inference {} against eager, per volume: position {:.3g} µm median, {:.3g} max; "
+          "largest angle {:.3g}° median, {:.3g} max\n",
+          a->inference, p["median"].get<double>(), p["max"].get<double>(),
+          q["median"].get<double>(), q["max"].get<double>());
+    }
     fmt::print("  label maxima ({}) {:.4g}\n", label_max_from, fmt::join(label_max, ", "));
     if (!a->predictions.empty()) {
       out["per_volume"] = write_predictions_csv(a->predictions, idx, poses, truth, failed);

@@ -58,7 +58,9 @@ int run_cli(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version exit 0; a bad option or value is bad input: exit 2
+    // like every other input error, after CLI11's message naming the option
+    return app.exit(e) == 0 ? 0 : 2;
   }
   try {
     apply_threads(g.threads);

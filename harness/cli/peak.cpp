@@ -8,6 +8,7 @@
 #include <torch/torch.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -18,6 +19,7 @@
 #include "octbench/cli.h"
 #include "octbench/error.h"
 #include "octbench/layers.h"
+#include "octbench/op_profile.h"
 #include "octbench/provenance.h"
 #include "octbench/trainer.h"
 
@@ -133,6 +135,142 @@ std::map<ConvShape, int> convolutions(Network& net, const std::vector<int64_t>& 
   return out;
 }
 
+using Clock = std::chrono::steady_clock;
+
+// Wall time per phase: `to(p)` ends the current phase and starts p.
+struct PhaseClock {
+  std::map<std::string, double> wall;
+  std::string current;
+  Clock::time_point since = Clock::now();
+  void to(const std::string& p) {
+    const auto now = Clock::now();
+    if (!current.empty()) wall[current] += std::chrono::duration<double>(now - since).count();
+    current = p;
+    since = now;
+  }
+};
+
+// `steps` whole training steps as the trainer takes them (a random batch drawn
+// from a pool, training_step with Adam, the EMA update), after `warmup`
+// untimed ones, with every operator's self time by phase and class.
+nlohmann::json profile_training(Network& net, std::vector<int64_t> sizes, int64_t batch,
+                                int64_t steps, int64_t warmup, bool bf16, double fwd_flops,
+                                double first_flops, double gemm_gflops) {
+  torch::AutoGradMode grad(true);
+  torch::manual_seed(2);
+  net.train();
+  sizes[0] = 2 * batch;
+  const auto pool_x = torch::randn(sizes);
+  const auto pool_y = 0.5 * torch::randn({2 * batch, 3});
+  torch::optim::Adam opt(net.parameters(), torch::optim::AdamOptions(1e-4));
+  WeightState ema = copy_weights(net);
+  auto step = [&](const std::function<void(const char*)>& phase) {
+    phase("batch");
+    const auto idx = torch::randperm(2 * batch, torch::kInt64).slice(0, 0, batch);
+    const auto xb = pool_x.index_select(0, idx), yb = pool_y.index_select(0, idx);
+    (void)training_step(net, opt, xb, yb, bf16, {}, phase);
+    phase("ema");
+    ema_update(ema, net, 0.99);
+  };
+  for (int64_t i = 0; i < warmup; ++i) step([](const char*) {});
+  PhaseClock clock;
+  std::vector<double> step_s;
+  std::vector<OpProfile::Entry> entries;
+  {
+    OpProfile prof;
+    for (int64_t i = 0; i < steps; ++i) {
+      const auto t0 = Clock::now();
+      step([&](const char* p) {
+        clock.to(p);
+        prof.set_phase(p);
+      });
+      clock.to("");
+      prof.set_phase("(none)");
+      step_s.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+    }
+    entries = prof.entries();
+  }
+  net.eval();
+  const double n = static_cast<double>(steps);
+  double mean = 0, sd = 0;
+  for (double v : step_s) mean += v / n;
+  for (double v : step_s) sd += (v - mean) * (v - mean);
+  sd = steps > 1 ? std::sqrt(sd / (n - 1)) : 0;
+  // columns: the phases that do the work; the rest (batch, zero_grad, loss) together
+  const std::vector<std::string> cols{"forward", "backward", "optimizer", "ema", "rest"};
+  auto column = [&](const std::string& phase) {
+    return std::find(cols.begin(), cols.end(), phase) != cols.end() ? phase : std::string("rest");
+  };
+  std::map<std::string, std::map<std::string, double>> by_class;
+  std::map<std::string, double> self_in;
+  for (const auto& e : entries) {
+    by_class[operator_class(e.op)][column(e.phase)] += e.self_s / n;
+    self_in[column(e.phase)] += e.self_s / n;
+  }
+  std::map<std::string, double> wall;
+  for (const auto& [p, w] : clock.wall) wall[column(p)] += w / n;
+  for (const auto& c : cols) by_class["outside operators"][c] = std::max(0.0, wall[c] - self_in[c]);
+  std::vector<std::pair<double, std::string>> order;
+  for (const auto& [k, v] : by_class) {
+    double tot = 0;
+    for (const auto& [c, x] : v) tot += x;
+    order.emplace_back(tot, k);
+  }
+  std::sort(order.rbegin(), order.rend());
+
+  const char* type = bf16 ? "bf16" : "fp32";
+  fmt::print(
+      "  training step, {} (batch {}, {} steps after {} untimed): {:.3f} ± {:.3f} s per step, "
+      "{:.2f} samples/s\n",
+      type, batch, steps, warmup, mean, sd, static_cast<double>(batch) / mean);
+  fmt::print("    {:<22}", "s per step");
+  for (const auto& c : cols) fmt::print(" {:>9}", c);
+  fmt::print(" {:>9} {:>7}\n", "total", "share");
+  nlohmann::json classes;
+  for (const auto& [tot, k] : order) {
+    fmt::print("    {:<22}", k);
+    for (const auto& c : cols) fmt::print(" {:9.4f}", by_class[k][c]);
+    fmt::print(" {:9.4f} {:6.1f}%\n", tot, 100 * tot / mean);
+    classes[k] = by_class[k];
+    classes[k]["total"] = tot;
+  }
+  fmt::print("    {:<22}", "phase wall time");
+  double wall_all = 0;
+  for (const auto& c : cols) fmt::print(" {:9.4f}", wall[c]), wall_all += wall[c];
+  fmt::print(" {:9.4f}\n", wall_all);
+  // convolution throughput inside the step: forward, and backward (data and
+  // weights, but no data gradient for the convolutions fed by the input)
+  const double conv_f = by_class["convolution"]["forward"],
+               conv_b = by_class["convolution"]["backward"];
+  const double gf_f = conv_f > 0 ? fwd_flops / conv_f / 1e9 : 0,
+               gf_b = conv_b > 0 ? (2 * fwd_flops - first_flops) / conv_b / 1e9 : 0;
+  fmt::print(
+      "    convolutions in the step: forward {:.1f} GFLOP/s, backward {:.1f} GFLOP/s "
+      "({:.0f} % / {:.0f} % of the {} GEMM)\n",
+      gf_f, gf_b, 100 * gf_f / gemm_gflops, 100 * gf_b / gemm_gflops, type);
+  nlohmann::json ops = nlohmann::json::array();
+  for (size_t i = 0; i < entries.size() && i < 40; ++i)
+    ops.push_back({{"op", entries[i].op},
+                   {"phase", entries[i].phase},
+                   {"class", operator_class(entries[i].op)},
+                   {"s_per_step", entries[i].self_s / n},
+                   {"calls_per_step", static_cast<double>(entries[i].calls) / n}});
+  fmt::print("    largest operators (self time per step):");
+  for (size_t i = 0; i < entries.size() && i < 6; ++i)
+    fmt::print("{} {} in {} {:.3f} s", i ? "," : "", entries[i].op, entries[i].phase,
+               entries[i].self_s / n);
+  fmt::print("\n");
+  return {{"steps", steps},
+          {"warmup_steps", warmup},
+          {"batch", batch},
+          {"step_s", {mean, sd}},
+          {"samples_per_s", static_cast<double>(batch) / mean},
+          {"phase_wall_s", wall},
+          {"classes", classes},
+          {"convolution_gflops", {{"forward", gf_f}, {"backward", gf_b}}},
+          {"operators", ops}};
+}
+
 }  // namespace
 
 OCTB_CLI_COMMAND(peak,
@@ -140,8 +278,9 @@ OCTB_CLI_COMMAND(peak,
                  "architecture's own convolutions (forward, backward data, backward weights)")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
-    int64_t gemm = 2048, size = 64, batch = 15, reps = 5;
+    int64_t gemm = 2048, size = 64, batch = 15, reps = 5, profile_steps = 0, warmup_steps = 2;
     double width = 1.0;
+    bool skip_convolutions = false;
     std::string architecture = "inception", json;
   };
   auto a = std::make_shared<Args>();
@@ -156,6 +295,14 @@ OCTB_CLI_COMMAND(peak,
       ->check(CLI::Range(int64_t{1}, int64_t{1024}));
   sub.add_option("--reps", a->reps, "timed repetitions of each operation (after one untimed)")
       ->check(CLI::Range(int64_t{2}, int64_t{100000}));
+  sub.add_option("--profile-steps", a->profile_steps,
+                 "then profile this many whole training steps (the trainer's step: Adam, EMA) by "
+                 "operator class (0: none)")
+      ->check(CLI::Range(int64_t{0}, int64_t{10000}));
+  sub.add_option("--warmup-steps", a->warmup_steps, "untimed training steps before the profile")
+      ->check(CLI::Range(int64_t{1}, int64_t{10000}));
+  sub.add_flag("--skip-convolutions", a->skip_convolutions,
+               "do not time the convolutions one by one (only the GEMM and the profile)");
   sub.add_option("--json", a->json, "also write the figures as JSON here");
   return [a] {
     torch::NoGradGuard ng;
@@ -203,11 +350,35 @@ OCTB_CLI_COMMAND(peak,
                       {"batch", a->batch},
                       {"convolutions", total},
                       {"shapes", convs.size()}};
-    for (auto t : types) {
+    // FLOPs of one forward pass at the batch, and of the first convolutions (fed
+    // by the network's input, so without a gradient to their input in training)
+    double step_flops = 0, first_flops = 0;
+    for (const auto& entry : convs) {
+      const auto& c = entry.first;
+      double per = 2.0 * static_cast<double>(a->batch);
+      const int64_t spatial = static_cast<int64_t>(c.input.size()) - 2;
+      for (int64_t i = 0; i < spatial; ++i) {
+        const int64_t k = c.weight[static_cast<size_t>(i + 2)],
+                      st = c.stride[static_cast<size_t>(i)], p = c.padding[static_cast<size_t>(i)],
+                      dl = c.dilation[static_cast<size_t>(i)];
+        per *= static_cast<double>(
+            (c.input[static_cast<size_t>(i + 2)] + 2 * p - dl * (k - 1) - 1) / st + 1);
+      }
+      for (size_t i = 0; i < c.weight.size(); ++i) per *= static_cast<double>(c.weight[i]);
+      step_flops += entry.second * per;
+      if (std::equal(c.input.begin() + 1, c.input.end(), sizes.begin() + 1, sizes.end()))
+        first_flops += entry.second * per;
+    }
+    const std::vector<torch::ScalarType> conv_types =
+        a->skip_convolutions ? std::vector<torch::ScalarType>{} : types;
+    for (auto t : conv_types) {
       std::map<std::string, double> seconds, var;
       double flops = 0;
       nlohmann::json rows = nlohmann::json::array();
-      for (const auto& [c, k] : convs) {
+      for (const auto& entry : convs) {
+        // Plain references, not a structured binding: C++17 lambdas cannot capture those.
+        const auto& c = entry.first;
+        const int k = entry.second;
         auto xs = c.input;
         xs[0] = a->batch;
         auto x = torch::randn(xs).to(t), w = (torch::randn(c.weight) * 0.05).to(t);
@@ -265,6 +436,13 @@ OCTB_CLI_COMMAND(peak,
       out["convolutions"][name(t)] = {
           {"gflop_per_pass", flops / 1e9}, {"passes", passes}, {"shapes", rows}};
     }
+    if (a->profile_steps > 0)
+      for (auto t : types) {
+        const bool bf16 = t == torch::kBFloat16;
+        out["training_step"][name(t)] =
+            profile_training(*net, sizes, a->batch, a->profile_steps, a->warmup_steps, bf16,
+                             step_flops, first_flops, gemm_gflops[name(t)]);
+      }
     if (!a->json.empty()) write_text_atomic(a->json, out.dump(2) + "\n");
     return 0;
   };

@@ -18,6 +18,7 @@ target_sources(octbench_core PRIVATE
   marker_geometry.cpp
   memory.cpp
   npz.cpp
+  op_profile.cpp
   paired_stats.cpp
   param.cpp
   plot.cpp

@@ -14,8 +14,8 @@ namespace {
 std::string sizes_str(c10::IntArrayRef s) { return fmt::format("[{}]", fmt::join(s, ", ")); }
 }  // namespace
 
-FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes)
-    : sizes_(std::move(input_sizes)) {
+FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes, bool bf16)
+    : sizes_(std::move(input_sizes)), bf16_(bf16) {
   const auto t0 = std::chrono::steady_clock::now();
   const bool was_training = net.is_training(), was_fast = fast_inference();
   net.eval();
@@ -25,7 +25,16 @@ FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes)
   std::vector<std::pair<torch::Tensor, bool>> params;
   for (auto& p : net.parameters())
     params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
+  // bf16: the network's own tensors are converted for the trace and given
+  // their fp32 values back afterwards (set_data keeps every reference valid)
+  std::vector<std::pair<torch::Tensor, torch::Tensor>> saved;
+  if (bf16_) {
+    for (auto& p : net.parameters()) saved.emplace_back(p, p.detach().clone());
+    for (auto& b : net.buffers()) saved.emplace_back(b, b.detach().clone());
+    net.to(torch::kBFloat16);
+  }
   auto restore = [&] {
+    for (auto& [t, v] : saved) t.set_data(v);
     for (auto& [p, rg] : params) p.requires_grad_(rg);
     set_fast_inference(was_fast);
     if (was_training) net.train();
@@ -33,7 +42,7 @@ FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes)
   try {
     torch::NoGradGuard ng;
     auto traced = torch::jit::tracer::trace(
-        {torch::zeros(sizes_)},
+        {torch::zeros(sizes_, bf16_ ? torch::kBFloat16 : torch::kFloat32)},
         [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
         [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
         /*force_outplace=*/false);
@@ -66,7 +75,8 @@ torch::Tensor FrozenNetwork::forward(const torch::Tensor& x) {
         "frozen network traced for a CPU float input of {}, given {} {} on {}", sizes_str(sizes_),
         c10::toString(x.scalar_type()), sizes_str(x.sizes()), x.device().str()));
   torch::NoGradGuard ng;
-  return module_.forward({x}).toTensor();
+  if (!bf16_) return module_.forward({x}).toTensor();
+  return module_.forward({x.to(torch::kBFloat16)}).toTensor().to(torch::kFloat32);
 }
 
 }  // namespace octb

@@ -10,12 +10,14 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <random>
 #include <set>
 #include <sstream>
 
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
+#include "octbench/frozen_network.h"
 #include "octbench/memory.h"
 #include "octbench/preemption.h"
 
@@ -103,15 +105,8 @@ double TrainOptions::cosine_lr(double epochs) const {
 
 namespace {
 
-using State = std::vector<std::pair<std::string, torch::Tensor>>;
-
-State copy_state(torch::nn::Module& m) {
-  State s;
-  torch::NoGradGuard ng;
-  for (const auto& p : m.named_parameters()) s.emplace_back(p.key(), p.value().detach().clone());
-  for (const auto& b : m.named_buffers()) s.emplace_back(b.key(), b.value().detach().clone());
-  return s;
-}
+using State = WeightState;
+State copy_state(torch::nn::Module& m) { return copy_weights(m); }
 
 void load_state(torch::nn::Module& m, const State& s) {
   torch::NoGradGuard ng;
@@ -194,32 +189,83 @@ double mse_loss(Network& net, const torch::Tensor& x, const torch::Tensor& y, in
 
 }  // namespace
 
+WeightState copy_weights(torch::nn::Module& m) {
+  WeightState s;
+  torch::NoGradGuard ng;
+  for (const auto& p : m.named_parameters()) s.emplace_back(p.key(), p.value().detach().clone());
+  for (const auto& b : m.named_buffers()) s.emplace_back(b.key(), b.value().detach().clone());
+  return s;
+}
+
+void ema_update(WeightState& ema, torch::nn::Module& net, double decay) {
+  torch::NoGradGuard ng;
+  auto params = net.named_parameters();
+  auto buffers = net.named_buffers();
+  for (auto& [k, v] : ema) {
+    if (auto* p = params.find(k))
+      v.mul_(decay).add_(p->detach().to(torch::kCPU), 1 - decay);
+    else if (auto* b = buffers.find(k))
+      v.copy_(*b);
+  }
+}
+
+namespace {
+std::string g_inference_path = "eager";
+}
+
+void set_inference_path(const std::string& path) {
+  if (path != "eager" && path != "frozen" && path != "frozen-bf16")
+    throw InputError(
+        fmt::format("unknown inference path '{}' (paths: eager, frozen, frozen-bf16)", path));
+  g_inference_path = path;
+}
+const std::string& inference_path() { return g_inference_path; }
+
 torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batch,
                               const std::string& device) {
   torch::NoGradGuard ng;
   const bool was_training = net.is_training();
   net.eval();
   std::vector<torch::Tensor> out;
+  const bool frozen = g_inference_path != "eager" && torch::Device(device).is_cpu();
+  std::map<int64_t, std::unique_ptr<FrozenNetwork>> traced;  // by batch rows
   for (int64_t i = 0; i < x.size(0); i += batch) {
     auto xb = x.slice(0, i, std::min(x.size(0), i + batch)).to(device);
-    out.push_back(net.forward(xb).to(torch::kCPU));
+    if (frozen) {
+      auto& f = traced[xb.size(0)];
+      if (!f)
+        f = std::make_unique<FrozenNetwork>(net, xb.sizes().vec(),
+                                            g_inference_path == "frozen-bf16");
+      out.push_back(f->forward(xb.to(torch::kFloat32).contiguous()));
+    } else {
+      out.push_back(net.forward(xb).to(torch::kCPU));
+    }
   }
   if (was_training) net.train();
   return out.empty() ? torch::empty({0}) : torch::cat(out, 0);
 }
 
 double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Tensor& x,
-                     const torch::Tensor& y, bool bf16, const std::function<void(double)>& check) {
+                     const torch::Tensor& y, bool bf16, const std::function<void(double)>& check,
+                     const std::function<void(const char*)>& on_phase) {
+  auto phase = [&](const char* p) {
+    if (on_phase) on_phase(p);
+  };
+  phase("zero_grad");
   opt.zero_grad();
   torch::Tensor out;
+  phase("forward");
   {
     LowPrecisionScope lp(bf16);
     out = net.forward(x);
   }
+  phase("loss");
   auto loss = torch::mse_loss(out.to(torch::kFloat32), y);
   const double l = loss.item<double>();
   if (check) check(l);
+  phase("backward");
   loss.backward();
+  phase("optimizer");
   opt.step();
   return l;
 }
@@ -367,17 +413,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
               fmt::format("non-finite training loss ({}) in epoch {} of network {}", loss,
                           sch.epoch + 1, network_index));
       });
-      if (o.ema) {
-        torch::NoGradGuard ng;
-        auto params = net.named_parameters();
-        auto buffers = net.named_buffers();
-        for (auto& [k, v] : ema) {
-          if (auto* p = params.find(k))
-            v.mul_(o.ema_decay).add_(p->detach().to(torch::kCPU), 1 - o.ema_decay);
-          else if (auto* b = buffers.find(k))
-            v.copy_(*b);
-        }
-      }
+      if (o.ema) ema_update(ema, net, o.ema_decay);
       loss_sum += l * static_cast<double>(m);
       seen += m;
       const auto now = std::chrono::steady_clock::now();

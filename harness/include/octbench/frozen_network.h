@@ -22,11 +22,19 @@ class FrozenNetwork {
   /// `net`'s forward must not branch on values, only on shapes (true of every
   /// built-in architecture); guided-backprop state is ignored. Throws Error
   /// when TorchScript cannot freeze the trace.
-  FrozenNetwork(Network& net, std::vector<int64_t> input_sizes);
+  ///
+  /// With `bf16`, the trace is taken of the network's weights rounded to
+  /// bfloat16 (BatchNorm folded in bf16) on a bf16 input, so every
+  /// convolution runs oneDNN's bf16 kernels; `net` itself keeps its fp32
+  /// weights. The error this costs is stated by `octbench evaluate
+  /// --inference bf16` in µm and degrees (docs/performance.md).
+  FrozenNetwork(Network& net, std::vector<int64_t> input_sizes, bool bf16 = false);
 
   /// Runs the frozen trace. `x` must be a CPU float tensor of exactly the
-  /// traced sizes (InputError otherwise).
+  /// traced sizes (InputError otherwise); the result is float32 either way.
   torch::Tensor forward(const torch::Tensor& x);
+
+  bool bf16() const { return bf16_; }
 
   const std::vector<int64_t>& input_sizes() const { return sizes_; }
   /// Seconds spent tracing, freezing and optimising.
@@ -39,6 +47,7 @@ class FrozenNetwork {
   torch::jit::Module module_;
   double prepare_s_ = 0;
   int64_t prepacked_ = 0;
+  bool bf16_ = false;
 };
 
 }  // namespace octb

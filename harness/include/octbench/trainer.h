@@ -103,12 +103,36 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
 /// the benchmarks take: zero the gradients, forward (under LowPrecisionScope
 /// when `bf16`), MSE loss in fp32, `check(loss)` (it may throw, before any
 /// weight changes), backward, optimiser step. Returns the loss.
+/// `on_phase`, when given, is called with "zero_grad", "forward", "loss",
+/// "backward" and "optimizer" as each part begins (for `octbench peak
+/// --profile-steps`).
 double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Tensor& x,
                      const torch::Tensor& y, bool bf16,
-                     const std::function<void(double)>& check = {});
+                     const std::function<void(double)>& check = {},
+                     const std::function<void(const char*)>& on_phase = {});
 
-/// Predicts [N, K] for inputs [N, C, ...] in batches, in eval mode.
+/// A network's parameters and buffers by name (copies), as the trainer keeps
+/// its best and EMA weights.
+using WeightState = std::vector<std::pair<std::string, torch::Tensor>>;
+WeightState copy_weights(torch::nn::Module& m);
+
+/// The trainer's exponential moving average of weights, after each step:
+/// every parameter v <- decay * v + (1 - decay) * p (on the CPU), every buffer
+/// copied (BatchNorm statistics).
+void ema_update(WeightState& ema, torch::nn::Module& net, double decay);
+
+/// Predicts [N, K] for inputs [N, C, ...] in batches, in eval mode, on the
+/// inference path set by `set_inference_path` (on the CPU).
 torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batch,
                               const std::string& device);
+
+/// How predict_batches runs a network on the CPU, process-wide: "eager" (the
+/// modules; the default), "frozen" (FrozenNetwork, fp32) or "frozen-bf16"
+/// (FrozenNetwork with bf16 weights and activations, the fast single-volume
+/// path of docs/performance.md). `octbench evaluate --inference` sets it, so
+/// the error of a path is measured on a trained model's test volumes.
+/// InputError for another name.
+void set_inference_path(const std::string& path);
+const std::string& inference_path();
 
 }  // namespace octb
