@@ -221,6 +221,13 @@ TEST_CASE("octbench bench runs the PyTorch reference with the same weights", "[b
   CHECK(ref["train_samples_per_s"].get<double>() > 0);
   CHECK(ref["train_step_s"].size() == 2);
   CHECK(j["training"]["ratio"].get<double>() > 0);
+  // octbench's steps: half before the reference, half after; the ratio's interval holds it
+  CHECK(j["training"]["octbench_step_s"].size() == 2);
+  const auto ci = j["training"]["ratio_ci95"];
+  REQUIRE(ci.size() == 2);
+  CHECK(ci[0].get<double>() <= j["training"]["ratio"].get<double>() * (1 + 1e-9));
+  CHECK(ci[1].get<double>() >= j["training"]["ratio"].get<double>() * (1 - 1e-9));
+  CHECK_THAT(r.output, Catch::Contains("95 % bootstrap interval"));
 
   SECTION("a Python without torch is refused with the fix") {
     auto bad = octb_test::octbench(

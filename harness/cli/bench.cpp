@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <random>
 
 #include "octbench/architecture.h"
 #include "octbench/atomic_file.h"
@@ -134,6 +135,31 @@ Throughput throughput(std::vector<double> step_s, int64_t batch) {
   const double med = n % 2 ? step_s[n / 2] : 0.5 * (step_s[n / 2 - 1] + step_s[n / 2]);
   const double b = static_cast<double>(batch);
   return {b / med, b / step_s.back(), b / step_s.front()};
+}
+
+double median_of(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// 95 % percentile-bootstrap interval of median(theirs) / median(ours), the
+// throughput ratio, from each side's step times resampled independently
+// (fixed seed: the same step times give the same interval).
+std::pair<double, double> ratio_interval(const std::vector<double>& ours,
+                                         const std::vector<double>& theirs) {
+  if (ours.size() < 2 || theirs.size() < 2) return {NAN, NAN};
+  std::mt19937_64 rng(12345);
+  auto resample = [&](const std::vector<double>& v) {
+    std::uniform_int_distribution<size_t> pick(0, v.size() - 1);
+    std::vector<double> r(v.size());
+    for (auto& x : r) x = v[pick(rng)];
+    return median_of(r);
+  };
+  std::vector<double> ratios(2000);
+  for (auto& r : ratios) r = resample(theirs) / resample(ours);
+  std::sort(ratios.begin(), ratios.end());
+  return {ratios[50], ratios[1949]};
 }
 
 }  // namespace
@@ -258,12 +284,15 @@ OCTB_CLI_COMMAND(bench,
       if (!bf16_why.empty()) bf16_not_measured = bf16_why;
       if (r.in.layout == Layout::Volume)
         vol_net = net, vol_x = x, vol_y = ref, vol_ours_ms = ours.mean_ms;
+      const std::string bf16_cell =
+          bf16_why.empty() ? fmt::format("{:>8.2f} ± {:<6.2f}", ours_bf16.mean_ms, ours_bf16.std_ms)
+                           : fmt::format("{:>17}", "not measured");
       fmt::print(
-          "  {:<27} {:<11} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>8.2f} ± {:<6.2f} {:>11.2f} ± "
+          "  {:<27} {:<11} {:>8.2f} ± {:<6.2f} {} {:>8.2f} ± {:<6.2f} {:>11.2f} ± "
           "{:<6.2f} {:>8.2f}x {:>8.2f} ± {:.2f}\n",
-          r.label, r.in.str().substr(0, r.in.str().find(' ')), ours.mean_ms, ours.std_ms,
-          ours_bf16.mean_ms, ours_bf16.std_ms, folded.mean_ms, folded.std_ms, eager.mean_ms,
-          eager.std_ms, eager.mean_ms / ours.mean_ms, r.paper_ms, r.paper_std);
+          r.label, r.in.str().substr(0, r.in.str().find(' ')), ours.mean_ms, ours.std_ms, bf16_cell,
+          folded.mean_ms, folded.std_ms, eager.mean_ms, eager.std_ms, eager.mean_ms / ours.mean_ms,
+          r.paper_ms, r.paper_std);
       out["rows"].push_back({{"network", r.label},
                              {"input", r.in.str()},
                              {"octbench_ms", {ours.mean_ms, ours.std_ms}},
@@ -295,6 +324,21 @@ OCTB_CLI_COMMAND(bench,
     else
       fmt::print("  bf16 frozen not measured: {}\n", bf16_not_measured);
 
+    // octbench's fp32 training steps come in two halves, one before the
+    // reference runs and one after, so that a slow drift of the shared
+    // machine weighs on both sides of the ratio alike.
+    const int64_t td = std::max<int64_t>(1, a->size / 4);
+    torch::manual_seed(2);
+    const auto xb = torch::rand({a->batch, 1, td, a->size, a->size}),
+               yb = torch::rand({a->batch, 3});
+    std::vector<double> ours_s;
+    bool first_half_done = false;
+    auto first_half = [&] {  // after the weights are exported: training changes them
+      if (first_half_done || a->train_steps == 0) return;
+      ours_s = train_step_seconds(*vol_net, xb, yb, a->train_steps / 2, a->train_warmup, false);
+      first_half_done = true;
+    };
+
     // The PyTorch reference: the same Inception3D, weights and threads.
     nlohmann::json ref_json;
     std::string ref_why;
@@ -312,6 +356,7 @@ OCTB_CLI_COMMAND(bench,
                   "--python";
       } else {
         export_for_reference(*vol_net, vol_x, vol_y, dir);
+        first_half();
         const auto c = run_command(fmt::format(
             "{} {} --threads {} --size {} --width {} --passes {} --train-steps {} --train-warmup "
             "{} "
@@ -360,12 +405,11 @@ OCTB_CLI_COMMAND(bench,
       out["reference"] = {{"error", ref_why}};
     }
 
+    first_half();
     if (a->train_steps > 0) {
-      const int64_t d = std::max<int64_t>(1, a->size / 4);
-      torch::manual_seed(2);
-      auto xb = torch::rand({a->batch, 1, d, a->size, a->size}), yb = torch::rand({a->batch, 3});
-      const auto ours_s =
-          train_step_seconds(*vol_net, xb, yb, a->train_steps, a->train_warmup, false);
+      for (double t : train_step_seconds(*vol_net, xb, yb, a->train_steps - a->train_steps / 2,
+                                         a->train_warmup, false))
+        ours_s.push_back(t);
       const Throughput ours = throughput(ours_s, a->batch);
       std::vector<double> bf16_s;
       std::string bf16_error;
@@ -398,9 +442,16 @@ OCTB_CLI_COMMAND(bench,
         if (ref_json.contains("train_step_s"))
           theirs = throughput(ref_json["train_step_s"].get<std::vector<double>>(), a->batch);
       }
-      auto vs = [&](double v) {
-        return have_ref ? fmt::format(" ({:.2f}x the reference)", v / theirs.median)
-                        : std::string();
+      std::vector<double> theirs_s;
+      if (have_ref && ref_json.contains("train_step_s"))
+        theirs_s = ref_json["train_step_s"].get<std::vector<double>>();
+      auto vs = [&](double v, const std::vector<double>& steps) {
+        if (!have_ref) return std::string();
+        const auto [lo, hi] = ratio_interval(steps, theirs_s);
+        return fmt::format(" ({:.2f}x the reference{})", v / theirs.median,
+                           std::isnan(lo)
+                               ? std::string()
+                               : fmt::format(", 95 % bootstrap interval {:.2f} to {:.2f}", lo, hi));
       };
       auto spread = [](const Throughput& t) {
         return fmt::format("{:.3f} samples/s (steps {:.3f} to {:.3f})", t.median, t.low, t.high);
@@ -408,16 +459,18 @@ OCTB_CLI_COMMAND(bench,
       if (have_ref) {
         tr["reference_samples_per_s"] = theirs.median;
         tr["ratio"] = ours.median / theirs.median;
+        const auto [lo, hi] = ratio_interval(ours_s, theirs_s);
+        if (!std::isnan(lo)) tr["ratio_ci95"] = {lo, hi};
         if (bf16_error.empty()) tr["bf16_ratio"] = bf16.median / theirs.median;
       }
       fmt::print(
           "training, Inception3D (Vol.), Adam, batch {}, median of {} steps after {} untimed:\n",
           a->batch, a->train_steps, a->train_warmup);
       if (have_ref) fmt::print("  PyTorch eager fp32 {}\n", spread(theirs));
-      fmt::print("  octbench fp32 {}{}\n", spread(ours), vs(ours.median));
+      fmt::print("  octbench fp32 {}{}\n", spread(ours), vs(ours.median, ours_s));
       if (bf16_error.empty())
         fmt::print("  octbench bf16 {}{} (train --precision bf16; see README for accuracy)\n",
-                   spread(bf16), vs(bf16.median));
+                   spread(bf16), vs(bf16.median, bf16_s));
       else
         fmt::print("  octbench bf16 not measured: {}\n", bf16_error);
       out["training"] = tr;

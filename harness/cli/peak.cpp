@@ -18,6 +18,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/cli.h"
 #include "octbench/error.h"
+#include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "octbench/op_profile.h"
 #include "octbench/provenance.h"
@@ -65,29 +66,13 @@ struct ConvShape {
 // Every convolution of `net` on an input of `sizes` (with its count), from a
 // trace: works for any registered architecture, plugins' included.
 std::map<ConvShape, int> convolutions(Network& net, const std::vector<int64_t>& sizes) {
-  const bool was_fast = fast_inference();
-  set_fast_inference(false);  // plain aten convolutions, BatchNorm unfolded
-  net.eval();
-  std::vector<std::pair<torch::Tensor, bool>> params;
-  for (auto& p : net.parameters())
-    params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
   std::shared_ptr<torch::jit::Graph> graph;
   try {
-    torch::NoGradGuard ng;
-    auto traced = torch::jit::tracer::trace(
-        {torch::zeros(sizes)},
-        [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
-        [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
-        /*force_outplace=*/false);
-    graph = traced.first->graph;
+    graph = trace_network(net, sizes);  // plain aten convolutions, BatchNorm unfolded
   } catch (const std::exception& e) {
-    for (auto& [p, rg] : params) p.requires_grad_(rg);
-    set_fast_inference(was_fast);
     throw Error(
         fmt::format("peak: cannot trace the network: {}", std::string(e.what()).substr(0, 300)));
   }
-  for (auto& [p, rg] : params) p.requires_grad_(rg);
-  set_fast_inference(was_fast);
   std::map<ConvShape, int> out;
   for (const auto* n : graph->nodes()) {
     const std::string kind = n->kind().toQualString();

@@ -14,39 +14,52 @@ namespace {
 std::string sizes_str(c10::IntArrayRef s) { return fmt::format("[{}]", fmt::join(s, ", ")); }
 }  // namespace
 
+std::shared_ptr<torch::jit::Graph> trace_network(Network& net,
+                                                 const std::vector<int64_t>& input_sizes,
+                                                 c10::ScalarType dtype) {
+  struct Restore {
+    explicit Restore(Network& n) : net(n) {}
+    Network& net;
+    bool was_training = net.is_training(), was_fast = fast_inference();
+    std::vector<std::pair<torch::Tensor, bool>> params;
+    ~Restore() {
+      for (auto& [p, rg] : params) p.requires_grad_(rg);
+      set_fast_inference(was_fast);
+      net.train(was_training);
+    }
+  } restore(net);
+  net.eval();
+  set_fast_inference(false);
+  for (auto& p : net.parameters())
+    restore.params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
+  torch::NoGradGuard ng;
+  auto traced = torch::jit::tracer::trace(
+      {torch::zeros(input_sizes, dtype)},
+      [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
+      [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
+      /*force_outplace=*/false);
+  return traced.first->graph;
+}
+
 FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes, bool bf16)
     : sizes_(std::move(input_sizes)), bf16_(bf16) {
   const auto t0 = std::chrono::steady_clock::now();
-  const bool was_training = net.is_training(), was_fast = fast_inference();
-  net.eval();
-  set_fast_inference(false);  // trace aten::conv + batch_norm, which freezing folds
-  // The tracer records tensors it did not see created as constants; it refuses
-  // ones that require gradients, so parameters are detached for the trace.
-  std::vector<std::pair<torch::Tensor, bool>> params;
-  for (auto& p : net.parameters())
-    params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
   // bf16: the network's own tensors are converted for the trace and given
   // their fp32 values back afterwards (set_data keeps every reference valid)
   std::vector<std::pair<torch::Tensor, torch::Tensor>> saved;
   if (bf16_) {
+    torch::NoGradGuard ng;
     for (auto& p : net.parameters()) saved.emplace_back(p, p.detach().clone());
     for (auto& b : net.buffers()) saved.emplace_back(b, b.detach().clone());
     net.to(torch::kBFloat16);
   }
   auto restore = [&] {
     for (auto& [t, v] : saved) t.set_data(v);
-    for (auto& [p, rg] : params) p.requires_grad_(rg);
-    set_fast_inference(was_fast);
-    if (was_training) net.train();
   };
   try {
+    // aten::conv + batch_norm in the trace, which freezing folds
+    auto graph = trace_network(net, sizes_, bf16_ ? torch::kBFloat16 : torch::kFloat32);
     torch::NoGradGuard ng;
-    auto traced = torch::jit::tracer::trace(
-        {torch::zeros(sizes_, bf16_ ? torch::kBFloat16 : torch::kFloat32)},
-        [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
-        [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
-        /*force_outplace=*/false);
-    auto graph = traced.first->graph;
     torch::jit::Module m("octbench_frozen");
     m.register_attribute("training", c10::BoolType::get(), false);
     graph->insertInput(0, "self")->setType(m._ivalue()->type());

@@ -14,6 +14,17 @@
 
 namespace octb {
 
+/// The TorchScript graph of `net.forward` on one zero input of `input_sizes`
+/// (batch dimension included) and `dtype`, traced in eval mode on the plain
+/// LibTorch path (fast inference off: aten convolutions and batch_norm), with
+/// the parameters detached for the trace (the tracer refuses tensors that
+/// require gradients). `net`'s mode, its parameters' requires_grad and the
+/// fast-inference switch are restored afterwards, also when the tracer throws
+/// (its exception is passed on). FrozenNetwork and `octbench peak` use it.
+std::shared_ptr<torch::jit::Graph> trace_network(Network& net,
+                                                 const std::vector<int64_t>& input_sizes,
+                                                 c10::ScalarType dtype = c10::kFloat);
+
 class FrozenNetwork {
  public:
   /// Traces `net` (in eval mode, on its plain LibTorch path) with one input of
