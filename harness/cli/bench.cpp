@@ -24,6 +24,7 @@
 #include "octbench/provenance.h"
 #include "octbench/subprocess.h"
 #include "octbench/trainer.h"
+#include "timing.h"
 
 namespace octb {
 namespace {
@@ -32,23 +33,18 @@ struct Timing {
   double mean_ms = 0, std_ms = 0;
 };
 
+// Single-sample passes after 3 untimed ones, in milliseconds; each pass waits
+// for its output.
 Timing time_passes(const std::function<torch::Tensor(const torch::Tensor&)>& forward,
                    const torch::Tensor& x, int64_t passes) {
   torch::NoGradGuard ng;
-  for (int i = 0; i < 3; ++i) forward(x);  // warm-up: allocations, oneDNN primitive cache
-  std::vector<double> ms;
-  for (int64_t i = 0; i < passes; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    auto y = forward(x);
-    (void)y.sum().item<float>();
-    ms.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-  }
-  Timing t;
-  for (double v : ms) t.mean_ms += v / static_cast<double>(ms.size());
-  for (double v : ms) t.std_ms += (v - t.mean_ms) * (v - t.mean_ms);
-  t.std_ms = ms.size() > 1 ? std::sqrt(t.std_ms / static_cast<double>(ms.size() - 1)) : 0;
-  return t;
+  const Spread s = time_calls(
+      [&] {
+        auto y = forward(x);
+        (void)y.sum().item<float>();
+      },
+      passes, /*warmup=*/3);
+  return {s.mean_s * 1e3, s.std_s * 1e3};
 }
 
 namespace fs = std::filesystem;

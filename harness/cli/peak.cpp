@@ -23,29 +23,10 @@
 #include "octbench/op_profile.h"
 #include "octbench/provenance.h"
 #include "octbench/trainer.h"
+#include "timing.h"
 
 namespace octb {
 namespace {
-
-struct Spread {
-  double mean_s = 0, std_s = 0;
-};
-
-// `reps` timed calls after one untimed call (oneDNN primitive creation).
-Spread time_calls(const std::function<void()>& f, int64_t reps) {
-  f();
-  std::vector<double> s;
-  for (int64_t i = 0; i < reps; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    f();
-    s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  }
-  Spread r;
-  for (double v : s) r.mean_s += v / static_cast<double>(s.size());
-  for (double v : s) r.std_s += (v - r.mean_s) * (v - r.mean_s);
-  r.std_s = s.size() > 1 ? std::sqrt(r.std_s / static_cast<double>(s.size() - 1)) : 0;
-  return r;
-}
 
 // One convolution of the network, as the tracer saw it (batch 1).
 struct ConvShape {
