@@ -22,6 +22,7 @@
 #include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "octbench/provenance.h"
+#include "octbench/quantile.h"
 #include "octbench/subprocess.h"
 #include "octbench/trainer.h"
 #include "timing.h"
@@ -108,14 +109,8 @@ std::vector<double> train_step_seconds(Network& net, const torch::Tensor& x, con
                                        int64_t steps, int64_t warmup, bool bf16) {
   net.train();
   torch::optim::Adam opt(net.parameters(), torch::optim::AdamOptions(1e-4));
-  auto step = [&] { training_step(net, opt, x, y, bf16); };  // as the trainer takes it
-  for (int64_t i = 0; i < warmup; ++i) step();
-  std::vector<double> s;
-  for (int64_t i = 0; i < steps; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    step();
-    s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  }
+  // as the trainer takes it
+  auto s = call_seconds([&] { training_step(net, opt, x, y, bf16); }, steps, warmup);
   net.eval();
   return s;
 }
@@ -125,18 +120,10 @@ std::vector<double> train_step_seconds(Network& net, const torch::Tensor& x, con
 struct Throughput {
   double median = 0, low = 0, high = 0;
 };
-Throughput throughput(std::vector<double> step_s, int64_t batch) {
-  std::sort(step_s.begin(), step_s.end());
-  const size_t n = step_s.size();
-  const double med = n % 2 ? step_s[n / 2] : 0.5 * (step_s[n / 2 - 1] + step_s[n / 2]);
+Throughput throughput(const std::vector<double>& step_s, int64_t batch) {
   const double b = static_cast<double>(batch);
-  return {b / med, b / step_s.back(), b / step_s.front()};
-}
-
-double median_of(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+  const auto [fastest, slowest] = std::minmax_element(step_s.begin(), step_s.end());
+  return {b / median(step_s), b / *slowest, b / *fastest};
 }
 
 // 95 % percentile-bootstrap interval of median(theirs) / median(ours), the
@@ -150,7 +137,7 @@ std::pair<double, double> ratio_interval(const std::vector<double>& ours,
     std::uniform_int_distribution<size_t> pick(0, v.size() - 1);
     std::vector<double> r(v.size());
     for (auto& x : r) x = v[pick(rng)];
-    return median_of(r);
+    return median(r);
   };
   std::vector<double> ratios(2000);
   for (auto& r : ratios) r = resample(theirs) / resample(ours);

@@ -158,10 +158,8 @@ nlohmann::json profile_training(Network& net, std::vector<int64_t> sizes, int64_
   }
   net.eval();
   const double n = static_cast<double>(steps);
-  double mean = 0, sd = 0;
-  for (double v : step_s) mean += v / n;
-  for (double v : step_s) sd += (v - mean) * (v - mean);
-  sd = steps > 1 ? std::sqrt(sd / (n - 1)) : 0;
+  const Spread per_step = spread_of(step_s);
+  const double mean = per_step.mean_s, sd = per_step.std_s;
   // columns: the phases that do the work; the rest (batch, zero_grad, loss) together
   const std::vector<std::string> cols{"forward", "backward", "optimizer", "ema", "rest"};
   auto column = [&](const std::string& phase) {
