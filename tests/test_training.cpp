@@ -408,6 +408,11 @@ TEST_CASE("evaluate: the trained label maxima by default, and several models as 
   auto ef = nlohmann::json::parse(octb_test::read_file(d / "ef.json"));
   CHECK(ef["inference"] == "frozen");
   CHECK(ef["inference_difference"]["position_um"]["max"].get<double>() < 0.05);
+  for (const char* g : {"position_um", "largest_angle_deg"}) {
+    const auto& q = ef["inference_difference"][g];
+    CHECK(q["median"].get<double>() <= q["p90"].get<double>());
+    CHECK(q["p90"].get<double>() <= q["max"].get<double>());
+  }
   CHECK(ef["metrics"]["nmse"].get<double>() == Approx(trained).epsilon(1e-4));
   if (octb::cpu_has_bf16_convolutions()) {
     e = octbench("evaluate --model " + (d / "1").string() + " --dataset " + data +

@@ -17,6 +17,7 @@
 #include "octbench/evaluation.h"
 #include "octbench/method.h"
 #include "octbench/provenance.h"
+#include "octbench/quantile.h"
 #include "octbench/run_cell.h"
 #include "octbench/trainer.h"
 
@@ -124,10 +125,12 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
         pos_um.push_back((poses.row(i).head<3>() - eager.row(i).head<3>()).norm() * 1000);
         ang_deg.push_back((poses.row(i).tail<3>() - eager.row(i).tail<3>()).cwiseAbs().maxCoeff());
       }
-      auto stats = [](std::vector<double> v) {
-        std::sort(v.begin(), v.end());
-        return nlohmann::json{
-            {"median", v[v.size() / 2]}, {"p90", v[(v.size() * 9) / 10]}, {"max", v.back()}};
+      // the rules of the per-volume errors (write_predictions_csv): linear median,
+      // nearest-rank 90th percentile
+      auto stats = [](const std::vector<double>& v) {
+        return nlohmann::json{{"median", median(v)},
+                              {"p90", quantile(v, 0.9, QuantileRule::InvertedCdf)},
+                              {"max", *std::max_element(v.begin(), v.end())}};
       };
       path_difference = {{"inference", a->inference},
                          {"against", "eager"},

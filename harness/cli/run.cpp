@@ -193,9 +193,11 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           fmt::print("{}: running in another process, left to it\n", tag);
           continue;
         }
-        if (a->resume && fs::exists(dir / "metrics.json") &&
-            load_json(dir / "metrics.json").value("status", "") == "ok") {
-          take_metrics(load_json(dir / "metrics.json"));
+        nlohmann::json earlier;
+        if (a->resume && fs::exists(dir / "metrics.json"))
+          earlier = load_json(dir / "metrics.json");
+        if (earlier.is_object() && earlier.value("status", "") == "ok") {
+          take_metrics(earlier);
           rec.skipped = true;
           fmt::print("{}: finished earlier, kept\n", tag);
         } else {
