@@ -1,6 +1,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 
+#include "octbench/evaluation.h"
 #include "octbench/metric.h"
 #include "octbench/metric_math.h"
 #include "octbench/quantile.h"
@@ -30,6 +31,30 @@ TEST_CASE("aCC is the mean Pearson correlation over outputs", "[metrics]") {
   auto m = metric_acc(pred(), truth());
   CHECK(m.mean == Approx(std::sqrt(3.0) / 2));
   CHECK(metric_acc(truth(), truth()).mean == Approx(1.0));
+}
+
+TEST_CASE("per axis: MAE and aCC of each component, a constant prediction at aCC 0", "[metrics]") {
+  Eigen::MatrixXd t(4, 6), p(4, 6);
+  t << 0, 1, 2, 3, 4, 5,  //
+      1, 2, 3, 4, 5, 6,   //
+      2, 3, 4, 5, 6, 7,   //
+      3, 5, 5, 6, 7, 9;
+  p = t;
+  p.col(5).setConstant(6);  // theta_z not learnt: the same prediction for every volume
+  p.col(0) = -t.col(0);     // t_x reversed
+  p(1, 4) += 1;             // theta_y imprecise
+  auto j = evaluate_poses(p, t, Eigen::VectorXd::Ones(6));
+  const auto pos = j["position"]["acc_per_component"];
+  const auto ang = j["orientation"]["acc_per_component"];
+  CHECK(pos[0].get<double>() == Approx(-1));
+  CHECK(pos[1].get<double>() == Approx(1));
+  CHECK(ang[0].get<double>() == Approx(1));
+  CHECK(ang[1].get<double>() < 1);
+  CHECK(ang[1].get<double>() > 0.5);
+  CHECK(ang[2].get<double>() == 0);
+  CHECK(j["orientation"]["mae_per_component"][2].get<double>() == Approx((1.0 + 0 + 1 + 3) / 4));
+  CHECK(j["orientation"]["acc"]["mean"].get<double>() ==
+        Approx((ang[0].get<double>() + ang[1].get<double>()) / 3));
 }
 
 TEST_CASE("RMSE and MSE", "[metrics]") {

@@ -1,8 +1,17 @@
 #include "octbench/evaluation.h"
 
+#include <cmath>
+
 #include "octbench/metric.h"
 
 namespace octb {
+
+double pearson(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  const Eigen::ArrayXd x = a.array() - a.mean();
+  const Eigen::ArrayXd y = b.array() - b.mean();
+  const double den = std::sqrt(x.square().sum() * y.square().sum());
+  return den > 0 ? (x * y).sum() / den : 0.0;
+}
 
 static nlohmann::json group(const Eigen::MatrixXd& p, const Eigen::MatrixXd& t, const char* unit) {
   nlohmann::json j{{"unit", unit}};
@@ -11,10 +20,15 @@ static nlohmann::json group(const Eigen::MatrixXd& p, const Eigen::MatrixXd& t, 
     auto v = m->compute(p, t);
     j[m->name] = {{"mean", v.mean}, {"std", v.std}};
   }
-  nlohmann::json per = nlohmann::json::array();
-  for (Eigen::Index k = 0; k < p.cols(); ++k)
-    per.push_back((p.col(k) - t.col(k)).cwiseAbs().mean());
-  j["mae_per_component"] = per;
+  // per axis: the MAE, and the correlation of prediction and label, which tells an axis the
+  // network has not learnt from a merely imprecise one
+  nlohmann::json mae = nlohmann::json::array(), acc = nlohmann::json::array();
+  for (Eigen::Index k = 0; k < p.cols(); ++k) {
+    mae.push_back((p.col(k) - t.col(k)).cwiseAbs().mean());
+    acc.push_back(pearson(p.col(k), t.col(k)));
+  }
+  j["mae_per_component"] = mae;
+  j["acc_per_component"] = acc;
   return j;
 }
 

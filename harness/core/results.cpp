@@ -142,8 +142,9 @@ MetricGroup metric_group(const nlohmann::json& j, const std::string& path) {
   MetricGroup g;
   g.unit = r.str("unit");
   g.mae_per_component = r.numbers("mae_per_component");
+  g.acc_per_component = r.numbers("acc_per_component");
   const nlohmann::json rest =
-      r.rest();  // the metrics: every field but unit and the per-component MAE
+      r.rest();  // the metrics: every field but unit and the per-component MAE and aCC
   for (const auto& [k, v] : rest.items()) {
     if (!v.is_object()) continue;
     g.values[k] = metric_value(v, r.at(k));
@@ -209,6 +210,7 @@ nlohmann::json to_json(const MetricGroup& g) {
   if (!g.unit.empty()) j["unit"] = g.unit;
   for (const auto& [k, v] : g.values) j[k] = {{"mean", v.mean}, {"std", v.std}};
   if (!g.mae_per_component.empty()) j["mae_per_component"] = g.mae_per_component;
+  if (!g.acc_per_component.empty()) j["acc_per_component"] = g.acc_per_component;
   return j;
 }
 

@@ -62,6 +62,17 @@ void print_metrics(const nlohmann::json& m) {
                x["mae"]["mean"].get<double>(), x["mae"]["std"].get<double>(),
                x["unit"].get<std::string>(), x["rmae"]["mean"].get<double>(),
                x["rmae"]["std"].get<double>(), x["acc"]["mean"].get<double>());
+    // per axis, so that an axis not learnt (aCC near 0) stands out from the mean
+    const auto per_mae = x.value("mae_per_component", nlohmann::json::array());
+    const auto per_acc = x.value("acc_per_component", nlohmann::json::array());
+    if (per_mae.size() == 3 && per_acc.size() == 3) {
+      const bool deg = x["unit"] == "deg";
+      std::string line = "    per axis";
+      for (size_t k = 0; k < 3; ++k)
+        line += fmt::format("  {}{} {:.4g} (aCC {:.3f})", deg ? "θ" : "", "xyz"[k],
+                            per_mae[k].get<double>(), per_acc[k].get<double>());
+      fmt::print("{}\n", line);
+    }
   }
   fmt::print("  normalised MSE {:.5g}\n", m.at("nmse").get<double>());
 }

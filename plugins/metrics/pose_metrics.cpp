@@ -6,6 +6,7 @@
 //  rmse  root mean squared error over all outputs and samples
 #include <cmath>
 
+#include "octbench/evaluation.h"
 #include "octbench/metric.h"
 #include "octbench/metric_math.h"
 
@@ -35,12 +36,7 @@ MetricValue metric_rmae(const Eigen::MatrixXd& pred, const Eigen::MatrixXd& trut
 
 MetricValue metric_acc(const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth) {
   double sum = 0;
-  for (Eigen::Index k = 0; k < truth.cols(); ++k) {
-    Eigen::ArrayXd p = pred.col(k).array() - pred.col(k).mean();
-    Eigen::ArrayXd t = truth.col(k).array() - truth.col(k).mean();
-    double den = std::sqrt(p.square().sum() * t.square().sum());
-    sum += den > 0 ? (p * t).sum() / den : 0.0;
-  }
+  for (Eigen::Index k = 0; k < truth.cols(); ++k) sum += pearson(pred.col(k), truth.col(k));
   MetricValue m;
   m.mean = truth.cols() ? sum / static_cast<double>(truth.cols()) : 0;
   return m;

@@ -23,6 +23,7 @@ struct MetricGroup {
   std::string unit;                           // "um" | "deg"
   std::map<std::string, MetricValue> values;  // metric name -> mean ± std over test volumes
   std::vector<double> mae_per_component;
+  std::vector<double> acc_per_component;  // Pearson per axis (optional: older files lack it)
   /// The metric, or nullptr when the cell has none of that name.
   const MetricValue* find(const std::string& metric) const;
 };
