@@ -155,6 +155,42 @@ TEST_CASE("findings: no difference is inconclusive, missing cells are 'not run'"
   CHECK(table.notes.front().rfind("0 of 1 reproduced, 0 reversed, 1 inconclusive", 0) == 0);
 }
 
+TEST_CASE("findings: a paired cell's axis not learnt is named, with its aCC", "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-unlearnt");
+  auto j = planted_run(d, 3.0, 1.0, 1);
+  // the "bad" cell predicts a constant t_z (aCC 0) and a weak t_y; "good" learnt all three
+  for (auto& c : j["cells"])
+    c["metrics"]["position"]["acc_per_component"] = c["key"]["architecture"] == "bad"
+                                                        ? nlohmann::json{0.99, 0.3, 0.0}
+                                                        : nlohmann::json{0.99, 0.98, 0.97};
+  auto f = compute_findings(run_from_json(j, ""), d.string());
+  REQUIRE(f.findings.size() == 1);
+  const auto& x = f.findings[0];
+  CHECK(x.verdict == "reproduced");  // the verdict itself is the statistics'
+  REQUIRE(x.unlearnt.size() == 2);
+  CHECK(x.unlearnt[0].cell == "b-bad-s1");
+  CHECK(x.unlearnt[0].axis == "t_y");
+  CHECK(x.unlearnt[0].acc == Approx(0.3));
+  CHECK(x.unlearnt[1].axis == "t_z");
+  CHECK(x.unlearnt[1].seed == 1);
+  // round trip through run.json, and the note every reporter prints
+  CHECK(to_json(findings_from_json(to_json(f), "")) == to_json(f));
+  const auto t = findings_table(f);
+  bool noted = false;
+  for (const auto& n : t.notes)
+    noted |= n.find(
+                 "good beats bad: axes not learnt (per-axis aCC below 0.5): b-bad-s1: y 0.30, "
+                 "z 0.00.") != std::string::npos;
+  CHECK(noted);
+  CHECK(f.summary_line() ==
+        "1 of 1 reproduced, 0 reversed, 0 inconclusive (1 of them on cells with an axis not "
+        "learnt)");
+  // a cell without per-axis aCC (written before it existed) flags nothing
+  auto plain = compute_findings(run_from_json(planted_run(d / "plain", 3.0, 1.0, 1), ""),
+                                (d / "plain").string());
+  CHECK(plain.findings[0].unlearnt.empty());
+}
+
 TEST_CASE("[[claims]] are validated with file, line and column", "[findings]") {
   const fs::path d = octb_test::scratch_dir("findings-suite");
   const fs::path f = d / "c.toml";

@@ -73,6 +73,32 @@ std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& par
   return errors;
 }
 
+// The axes of `part` whose per-axis aCC in `c` is below kLearntAxisAcc (none
+// for a cell written before acc_per_component existed).
+std::vector<UnlearntAxis> unlearnt_axes(const CellResult& c, const std::string& part) {
+  std::vector<UnlearntAxis> out;
+  if (!c.metrics) return out;
+  auto g = c.metrics->groups.find(part);
+  if (g == c.metrics->groups.end() || g->second.acc_per_component.size() != 3) return out;
+  const char* names[2][3] = {{"t_x", "t_y", "t_z"}, {"theta_x", "theta_y", "theta_z"}};
+  for (size_t k = 0; k < 3; ++k) {
+    const double acc = g->second.acc_per_component[k];
+    if (acc < kLearntAxisAcc) {
+      UnlearntAxis u;
+      u.cell = c.name;
+      u.axis = names[part == "position" ? 0 : 1][k];
+      u.acc = acc;
+      out.push_back(u);
+    }
+  }
+  return out;
+}
+
+// "θz" for "theta_z", "z" for "t_z"
+std::string axis_symbol(const std::string& axis) {
+  return axis.rfind("theta_", 0) == 0 ? "θ" + axis.substr(6) : axis.substr(2);
+}
+
 }  // namespace
 
 Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
@@ -154,6 +180,11 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
         sd.better_cell = bc[0]->name;
         sd.worse_cell = wc[0]->name;
         f.seeds.push_back(sd);
+        for (const CellResult* c : {bc[0], wc[0]})
+          for (auto& u : unlearnt_axes(*c, part)) {
+            u.seed = seed;
+            f.unlearnt.push_back(u);
+          }
       } catch (const std::exception& e) {
         why = e.what();
       }
@@ -215,6 +246,24 @@ ResultTable findings_table(const Findings& fs) {
     t.rows.push_back(r);
     t.bold.push_back(std::vector<bool>(r.size(), false));
     if (!f.why.empty()) t.notes.push_back(f.text + ": not run: " + f.why);
+    if (!f.unlearnt.empty()) {
+      // grouped by cell: "CELL: θy 0.20, θz 0.05; CELL2: ..."
+      std::string list, cell;
+      for (const auto& u : f.unlearnt) {
+        if (u.cell != cell) {
+          list += fmt::format("{}{}:", list.empty() ? "" : "; ", u.cell);
+          cell = u.cell;
+        } else {
+          list += ",";
+        }
+        list += fmt::format(" {} {:.2f}", axis_symbol(u.axis), u.acc);
+      }
+      t.notes.push_back(
+          fmt::format("{}: axes not learnt (per-axis aCC below {}): {}. Such a cell has not "
+                      "learnt that axis, so the verdict says more about training than about the "
+                      "claim",
+                      f.text, kLearntAxisAcc, list));
+    }
   }
   t.notes.insert(t.notes.begin(), fs.summary_line() +
                                       ". Difference: error of the worse minus the better "

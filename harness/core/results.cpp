@@ -200,6 +200,9 @@ std::string Findings::summary_line() const {
       fmt::format("{} of {} reproduced, {} reversed, {} inconclusive", n("reproduced"),
                   findings.size(), n("reversed"), n("inconclusive"));
   if (n("not run") > 0) line += fmt::format(", {} not run", n("not run"));
+  int64_t unlearnt = 0;
+  for (const auto& f : findings) unlearnt += f.unlearnt.empty() ? 0 : 1;
+  if (unlearnt > 0) line += fmt::format(" ({} of them on cells with an axis not learnt)", unlearnt);
   return line;
 }
 
@@ -278,6 +281,12 @@ nlohmann::json to_json(const Finding& f) {
     j["difference"] = {{"mean", f.difference->mean},
                        {"ci95", {f.difference->lo, f.difference->hi}},
                        {"p", f.difference->p}};
+  if (!f.unlearnt.empty()) {
+    j["unlearnt"] = nlohmann::json::array();
+    for (const auto& u : f.unlearnt)
+      j["unlearnt"].push_back(
+          {{"seed", u.seed}, {"cell", u.cell}, {"axis", u.axis}, {"acc", u.acc}});
+  }
   return j;
 }
 
@@ -415,6 +424,18 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     }
     x.p = d.num("p", 1);
     f.difference = x;
+  }
+  if (r.has("unlearnt")) {
+    const auto& list = r.array("unlearnt");
+    for (size_t i = 0; i < list.size(); ++i) {
+      Reader u(list[i], fmt::format("{}[{}]", r.at("unlearnt"), i));
+      UnlearntAxis a;
+      a.seed = u.integer("seed");
+      a.cell = u.str("cell");
+      a.axis = u.str("axis");
+      a.acc = u.num("acc");
+      f.unlearnt.push_back(a);
+    }
   }
   return f;
 }

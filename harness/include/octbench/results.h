@@ -92,6 +92,17 @@ struct SeedDifference {
   std::string better_cell, worse_cell;
 };
 
+/// An axis of the claim's label group that a paired cell has not learnt: its
+/// per-axis aCC is below kLearntAxisAcc, so that cell's errors on that axis are
+/// those of a constant guess and the verdict says more about training than
+/// about the claim (octbench/findings.h).
+struct UnlearntAxis {
+  int64_t seed = 0;
+  std::string cell, axis;  // axis: t_x … theta_z
+  double acc = 0;
+};
+constexpr double kLearntAxisAcc = 0.5;
+
 /// A claim of the suite checked on the run (octbench/findings.h).
 struct Finding {
   std::string text, metric, source;
@@ -106,6 +117,7 @@ struct Finding {
     double mean = 0, lo = 0, hi = 0, p = 1;
   };
   std::optional<Difference> difference;
+  std::vector<UnlearntAxis> unlearnt;  // the paired cells' axes not learnt, by seed
 };
 
 struct Findings {
