@@ -185,6 +185,11 @@ TEST_CASE("findings: a paired cell's axis not learnt is named, with its aCC", "[
   CHECK(f.summary_line() ==
         "1 of 1 reproduced, 0 reversed, 0 inconclusive (1 of them on cells with an axis not "
         "learnt)");
+  // an axis name from someone else's run.json is printed as it is
+  auto odd = to_json(f);
+  odd["findings"][0]["unlearnt"][0]["axis"] = "t";
+  const auto t2 = findings_table(findings_from_json(odd, ""));
+  CHECK_THAT(t2.notes.back(), Catch::Contains("b-bad-s1: t 0.30, z 0.00."));
   // a cell without per-axis aCC (written before it existed) flags nothing
   auto plain = compute_findings(run_from_json(planted_run(d / "plain", 3.0, 1.0, 1), ""),
                                 (d / "plain").string());

@@ -94,9 +94,11 @@ std::vector<UnlearntAxis> unlearnt_axes(const CellResult& c, const std::string& 
   return out;
 }
 
-// "θz" for "theta_z", "z" for "t_z"
+// "θz" for "theta_z", "z" for "t_z"; any other name (a run.json from elsewhere) as it is
 std::string axis_symbol(const std::string& axis) {
-  return axis.rfind("theta_", 0) == 0 ? "θ" + axis.substr(6) : axis.substr(2);
+  if (axis.rfind("theta_", 0) == 0) return "θ" + axis.substr(6);
+  if (axis.rfind("t_", 0) == 0) return axis.substr(2);
+  return axis;
 }
 
 }  // namespace
