@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "octbench/paired_stats.h"
+#include "octbench/pose.h"
 
 namespace fs = std::filesystem;
 
@@ -80,13 +81,13 @@ std::vector<UnlearntAxis> unlearnt_axes(const CellResult& c, const std::string& 
   if (!c.metrics) return out;
   auto g = c.metrics->groups.find(part);
   if (g == c.metrics->groups.end() || g->second.acc_per_component.size() != 3) return out;
-  const char* names[2][3] = {{"t_x", "t_y", "t_z"}, {"theta_x", "theta_y", "theta_z"}};
+  const size_t first = part == "position" ? 0 : 3;
   for (size_t k = 0; k < 3; ++k) {
     const double acc = g->second.acc_per_component[k];
     if (acc < kLearntAxisAcc) {
       UnlearntAxis u;
       u.cell = c.name;
-      u.axis = names[part == "position" ? 0 : 1][k];
+      u.axis = kPoseComponents[first + k];
       u.acc = acc;
       out.push_back(u);
     }
@@ -94,10 +95,10 @@ std::vector<UnlearntAxis> unlearnt_axes(const CellResult& c, const std::string& 
   return out;
 }
 
-// "θz" for "theta_z", "z" for "t_z"; any other name (a run.json from elsewhere) as it is
+// "θz" for "theta_z"; any other name (a run.json from elsewhere) as it is
 std::string axis_symbol(const std::string& axis) {
-  if (axis.rfind("theta_", 0) == 0) return "θ" + axis.substr(6);
-  if (axis.rfind("t_", 0) == 0) return axis.substr(2);
+  for (size_t k = 0; k < 6; ++k)
+    if (axis == kPoseComponents[k]) return kPoseSymbols[k];
   return axis;
 }
 

@@ -95,6 +95,12 @@ class Reader {
     if (!v.is_array()) fail(k, "must be an array");
     return v;
   }
+  /// f(element, its path "FIELD[i]") for each element of array k (none when absent).
+  template <class F>
+  void each(const char* k, F&& f) {
+    const auto& list = array(k);
+    for (size_t i = 0; i < list.size(); ++i) f(list[i], fmt::format("{}[{}]", at(k), i));
+  }
   const nlohmann::json& object(const char* k) {
     const auto& v = raw(k);
     if (!v.is_object()) fail(k, "must be an object");
@@ -393,9 +399,8 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
   f.source = r.str("source");
   f.paper = r.pair("paper");
   f.paired = r.boolean("paired", true);
-  const auto& seeds = r.array("seeds");
-  for (size_t i = 0; i < seeds.size(); ++i) {
-    Reader s(seeds[i], fmt::format("{}[{}]", r.at("seeds"), i));
+  r.each("seeds", [&](const nlohmann::json& e, const std::string& path) {
+    Reader s(e, path);
     SeedDifference d;
     d.seed = s.integer("seed");
     d.volumes = s.integer("volumes");
@@ -409,7 +414,7 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     d.better_cell = s.str("better_cell");
     d.worse_cell = s.str("worse_cell");
     f.seeds.push_back(d);
-  }
+  });
   f.verdict = r.str("verdict");
   f.why = r.str("why");
   f.test = r.str("test");
@@ -425,18 +430,15 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     x.p = d.num("p", 1);
     f.difference = x;
   }
-  if (r.has("unlearnt")) {
-    const auto& list = r.array("unlearnt");
-    for (size_t i = 0; i < list.size(); ++i) {
-      Reader u(list[i], fmt::format("{}[{}]", r.at("unlearnt"), i));
-      UnlearntAxis a;
-      a.seed = u.integer("seed");
-      a.cell = u.str("cell");
-      a.axis = u.str("axis");
-      a.acc = u.num("acc");
-      f.unlearnt.push_back(a);
-    }
-  }
+  r.each("unlearnt", [&](const nlohmann::json& e, const std::string& path) {
+    Reader u(e, path);
+    UnlearntAxis a;
+    a.seed = u.integer("seed");
+    a.cell = u.str("cell");
+    a.axis = u.str("axis");
+    a.acc = u.num("acc");
+    f.unlearnt.push_back(a);
+  });
   return f;
 }
 
@@ -520,9 +522,9 @@ void check_declarations(const RunRecord& run, const std::string& root) {
 Findings findings_from_json(const nlohmann::json& j, const std::string& where) {
   Reader r(j, where);
   Findings f;
-  const auto& list = r.array("findings");
-  for (size_t i = 0; i < list.size(); ++i)
-    f.findings.push_back(finding_from_json(list[i], fmt::format("{}[{}]", r.at("findings"), i)));
+  r.each("findings", [&](const nlohmann::json& e, const std::string& path) {
+    f.findings.push_back(finding_from_json(e, path));
+  });
   if (r.has("summary")) {
     for (const auto& [k, v] : r.object("summary").items()) {
       if (k == "claims") continue;
@@ -551,13 +553,13 @@ RunRecord run_from_json(const nlohmann::json& j, const std::string& where) {
                                       : run.claims) = v;
   }
   if (!r.has("cells")) r.fail("cells", "is missing: not a run.json");
-  const auto& cells = r.array("cells");
-  for (size_t i = 0; i < cells.size(); ++i)
-    run.cells.push_back(cell_from_json(cells[i], fmt::format("{}[{}]", r.at("cells"), i)));
+  r.each("cells", [&](const nlohmann::json& e, const std::string& path) {
+    run.cells.push_back(cell_from_json(e, path));
+  });
   if (r.has("datasets")) run.datasets = r.object("datasets");
-  const auto& groups = r.array("groups");
-  for (size_t i = 0; i < groups.size(); ++i)
-    run.groups.push_back(group_from_json(groups[i], fmt::format("{}[{}]", r.at("groups"), i)));
+  r.each("groups", [&](const nlohmann::json& e, const std::string& path) {
+    run.groups.push_back(group_from_json(e, path));
+  });
   if (r.has("findings")) run.findings = findings_from_json(r.object("findings"), r.at("findings"));
   run.extra = r.rest();
   check_declarations(run, where.empty() ? where : where + ":");

@@ -16,6 +16,7 @@
 #include "octbench/evaluation.h"
 #include "octbench/method.h"
 #include "octbench/plot.h"
+#include "octbench/pose.h"
 #include "octbench/provenance.h"
 #include "octbench/quantile.h"
 #include "octbench/stable_hash.h"
@@ -66,10 +67,10 @@ void print_metrics(const nlohmann::json& m) {
     const auto per_mae = x.value("mae_per_component", nlohmann::json::array());
     const auto per_acc = x.value("acc_per_component", nlohmann::json::array());
     if (per_mae.size() == 3 && per_acc.size() == 3) {
-      const bool deg = x["unit"] == "deg";
+      const size_t first = std::string(g) == "position" ? 0 : 3;
       std::string line = "    per axis";
       for (size_t k = 0; k < 3; ++k)
-        line += fmt::format("  {}{} {:.4g} (aCC {:.3f})", deg ? "θ" : "", "xyz"[k],
+        line += fmt::format("  {} {:.4g} (aCC {:.3f})", kPoseSymbols[first + k],
                             per_mae[k].get<double>(), per_acc[k].get<double>());
       fmt::print("{}\n", line);
     }

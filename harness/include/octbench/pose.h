@@ -7,6 +7,12 @@
 
 namespace octb {
 
+/// The six label components in /poses order, as JSON names them, and their
+/// short symbols for printed lines.
+inline constexpr const char* kPoseComponents[6] = {"t_x",     "t_y",     "t_z",
+                                                   "theta_x", "theta_y", "theta_z"};
+inline constexpr const char* kPoseSymbols[6] = {"x", "y", "z", "θx", "θy", "θz"};
+
 /// R_x(θ_x)·R_y(θ_y)·R_z(θ_z) for angles in degrees.
 Eigen::Matrix3d rotation_xyz_deg(const Eigen::Vector3d& theta_deg);
 

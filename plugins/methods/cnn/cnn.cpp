@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 #include "octbench/architecture.h"
@@ -16,6 +17,7 @@
 #include "octbench/evaluation.h"
 #include "octbench/layers.h"
 #include "octbench/method.h"
+#include "octbench/pose.h"
 #include "octbench/representation.h"
 #include "octbench/stable_hash.h"
 #include "octbench/trainer.h"
@@ -86,7 +88,7 @@ class CnnMethod : public Method {
   std::vector<std::string> network_names() const override {
     if (split_ == "6d") return {"pose"};
     if (split_ == "3d") return {"position", "orientation"};
-    return {"t_x", "t_y", "t_z", "theta_x", "theta_y", "theta_z"};
+    return {std::begin(kPoseComponents), std::end(kPoseComponents)};
   }
 
   void fit(const FitContext& ctx) override {
