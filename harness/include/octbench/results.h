@@ -93,9 +93,9 @@ struct SeedDifference {
 };
 
 /// An axis of the claim's label group that a paired cell has not learnt: its
-/// per-axis aCC is below kLearntAxisAcc, so that cell's errors on that axis are
-/// those of a constant guess and the verdict says more about training than
-/// about the claim (octbench/findings.h).
+/// per-axis aCC is below kLearntAxisAcc (its predictions on that axis barely
+/// follow the labels), so the verdict says more about training than about the
+/// claim (octbench/findings.h).
 struct UnlearntAxis {
   int64_t seed = 0;
   std::string cell, axis;  // axis: t_x … theta_z
