@@ -134,7 +134,7 @@ training = { batch = 7 }
 [scales.fast]
 epochs = 12
 seeds = [4, 5, 6]
-training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true }
+training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true, augment_gain = 0.1, augment_noise = 0.05 }
 )";
   auto p = write_suite(d, suite + "[scales.other]\ntraining = { lr = -1 }\n");
   // a bad table in any scale is an error, with its line and column
@@ -151,12 +151,20 @@ training = { schedule = "cosine", lr = 3e-3, warmup_epochs = 1, ema = true }
     CHECK(c.train.ema);
     CHECK(c.train.max_epochs == 12);
     CHECK(c.train.batch == 7);  // the cell's own, where the scale says nothing
+    CHECK(c.train.augment_gain == 0.1);
+    CHECK(c.train.augment_noise == 0.05);
+    CHECK(c.key["training"]["augment_gain"] == 0.1);  // another augmentation is another cell
   }
   CHECK(seeds == std::vector<uint64_t>{4, 5, 6});
   auto paper = octb::load_suite(p.string(), "paper");
   REQUIRE(paper.cells.size() == 1);
   CHECK(paper.cells.front().train.lr == 1e-4);
   CHECK(paper.cells.front().train.schedule == "plateau");
+  CHECK(paper.cells.front().train.augment_gain == 0);
+  p = write_suite(d, suite + "[scales.other]\ntraining = { augment_gain = 1 }\n");
+  CHECK_THROWS_WITH(
+      octb::load_suite(p.string(), "other"),
+      Catch::Contains(":14:29: 'training.augment_gain' = 1 is out of range [0, 0.99]"));
   // seeds must be integers
   p = write_suite(d, R"(name = "s"
 [datasets.b]

@@ -102,6 +102,38 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
   }
 }
 
+// Starts `octbench ARGS OUT`, sends SIGTERM once its first checkpoint exists
+// (inside an epoch: the checkpoint is written at a step), checks that it
+// exits 75 with the resume message, then resumes it to the end.
+static void stop_and_resume(const std::string& args, const fs::path& stopped) {
+  const fs::path log = stopped.string() + ".log";
+  pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c",
+          ("exec " + std::string(OCTB_BINARY) + " " + args + stopped.string() + " > " +
+           log.string() + " 2>&1")
+              .c_str(),
+          nullptr);
+    _exit(127);
+  }
+  for (int i = 0; i < 1200 && !fs::exists(stopped / "checkpoint-0.pt"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  std::ifstream f(log);
+  const std::string out((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  INFO(out);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 75);
+  CHECK_THAT(out, Catch::Contains("resumes here") && Catch::Contains("exiting with 75"));
+  CHECK_FALSE(fs::exists(stopped / "metrics.json"));
+
+  auto resumed = octbench(args + stopped.string() + " --resume");
+  INFO(resumed.output);
+  REQUIRE(resumed.rc == 0);
+}
+
 TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterrupted run",
           "[training]") {
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
@@ -158,32 +190,7 @@ TEST_CASE(
   REQUIRE(octbench(args + full.string()).rc == 0);
 
   auto stopped = octb_test::scratch_dir("preempt-stopped");
-  const fs::path log = stopped.string() + ".log";
-  pid_t pid = fork();
-  if (pid == 0) {
-    execl("/bin/sh", "sh", "-c",
-          ("exec " + std::string(OCTB_BINARY) + " " + args + stopped.string() + " > " +
-           log.string() + " 2>&1")
-              .c_str(),
-          nullptr);
-    _exit(127);
-  }
-  for (int i = 0; i < 1200 && !fs::exists(stopped / "checkpoint-0.pt"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  kill(pid, SIGTERM);
-  int status = 0;
-  waitpid(pid, &status, 0);
-  std::ifstream f(log);
-  const std::string out((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-  INFO(out);
-  REQUIRE(WIFEXITED(status));
-  CHECK(WEXITSTATUS(status) == 75);
-  CHECK_THAT(out, Catch::Contains("resumes here") && Catch::Contains("exiting with 75"));
-  CHECK_FALSE(fs::exists(stopped / "metrics.json"));
-
-  auto resumed = octbench(args + stopped.string() + " --resume");
-  INFO(resumed.output);
-  REQUIRE(resumed.rc == 0);
+  stop_and_resume(args, stopped);
   CHECK(metrics_of(full)["metrics"].dump() == metrics_of(stopped)["metrics"].dump());
 }
 
@@ -433,4 +440,47 @@ TEST_CASE("evaluate: the trained label maxima by default, and several models as 
                " --dataset " + data);
   CHECK(e.rc == 2);
   CHECK_THAT(e.output, Catch::Contains("nope' holds no trained model"));
+}
+
+TEST_CASE("intensity augmentation: per-volume gain and noise, seeded, labels untouched",
+          "[training]") {
+  const auto x = torch::randn({6, 1, 4, 5, 5});
+  CHECK(octb::augment_intensity(x, 0, 0, 7).data_ptr() == x.data_ptr());  // off: the input itself
+
+  const auto g = octb::augment_intensity(x, 0.2, 0, 7);
+  CHECK(torch::equal(g, octb::augment_intensity(x, 0.2, 0, 7)));
+  CHECK_FALSE(torch::equal(g, octb::augment_intensity(x, 0.2, 0, 8)));
+  // gain alone: one factor per volume, within [0.8, 1.2], not the same for all
+  const auto ratio = (g / x).reshape({6, -1});
+  const auto lo = std::get<0>(ratio.min(1)), hi = std::get<0>(ratio.max(1));
+  CHECK((hi - lo).abs().max().item<double>() < 1e-5);
+  CHECK(lo.min().item<double>() >= 0.8 - 1e-6);
+  CHECK(hi.max().item<double>() <= 1.2 + 1e-6);
+  CHECK(hi.max().item<double>() - lo.min().item<double>() > 0.01);
+
+  const auto big = torch::zeros({8, 1, 16, 32, 32});
+  const double sd = (octb::augment_intensity(big, 0, 0.5, 3) - big).std().item<double>();
+  CHECK(sd == Approx(0.5).epsilon(0.02));
+
+  // through `train`: recorded, deterministic, not the unaugmented run, and a
+  // run stopped inside an epoch resumes to the same metrics
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  const std::string base = std::string("--threads 1 train --dataset ") + data + kSmallNet +
+                           " --split 3d --epochs 3 --lr 1e-3 --seed 3 --batch 4";
+  const std::string args = base + " --augment-gain 0.2 --augment-noise 0.3 --out ";
+  auto a = octb_test::scratch_dir("augment-a"), b = octb_test::scratch_dir("augment-b"),
+       plain = octb_test::scratch_dir("augment-off");
+  REQUIRE(octbench(args + a.string()).rc == 0);
+  REQUIRE(octbench(base + " --out " + plain.string()).rc == 0);
+  const auto m = metrics_of(a);
+  CHECK(m["training"]["augment_gain"] == 0.2);
+  CHECK(m["training"]["augment_noise"] == 0.3);
+  CHECK_FALSE(metrics_of(plain)["training"].contains("augment_gain"));  // old config hashes hold
+  CHECK(m["metrics"].dump() != metrics_of(plain)["metrics"].dump());
+  stop_and_resume(args, b);
+  CHECK(m["metrics"].dump() == metrics_of(b)["metrics"].dump());
+
+  auto r = octbench(base + " --augment-gain 1.5 --out " + (a / "x").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("--augment-gain"));
 }

@@ -56,7 +56,7 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     uint64_t seed = 1;
     bool resume = false, ema = false;
     std::string precision = "fp32", schedule = "plateau";
-    double warmup_epochs = -1, final_lr_factor = -1;
+    double warmup_epochs = -1, final_lr_factor = -1, augment_gain = 0, augment_noise = 0;
   };
   auto a = std::make_shared<Args>();
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
@@ -90,6 +90,14 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--final-lr-factor", a->final_lr_factor,
                  "cosine: the last learning rate as a share of --lr (default 0.01)")
       ->check(CLI::Range(0.0, 1.0));
+  sub.add_option("--augment-gain", a->augment_gain,
+                 "intensity augmentation: each training volume's input times a factor in "
+                 "[1 - G, 1 + G] (default 0, off; labels unchanged)")
+      ->check(CLI::Range(0.0, 0.99));
+  sub.add_option("--augment-noise", a->augment_noise,
+                 "intensity augmentation: Gaussian noise of S x the training inputs' standard "
+                 "deviation added to each training input (default 0, off)")
+      ->check(CLI::Range(0.0, 10.0));
   sub.add_option("--variant", a->variant,
                  "paper | code (the authors' code: lr 5e-4, eps 1e-6, halving after 150, EMA)")
       ->check(CLI::IsMember({"paper", "code"}));
@@ -159,6 +167,8 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     if (a->schedule == "cosine" && a->epochs <= 0)
       throw InputError("--schedule cosine decays to the last epoch: give --epochs N");
     req.train.precision = a->precision;
+    req.train.augment_gain = a->augment_gain;
+    req.train.augment_noise = a->augment_noise;
     req.resume = a->resume;
     req.require_test = false;
     if (!a->label_max.empty())

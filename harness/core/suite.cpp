@@ -117,7 +117,8 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   }
   c.keys(*t,
          {"epochs", "lr", "batch", "patience", "max_drops", "variant", "ema", "time_budget_s",
-          "precision", "schedule", "warmup_epochs", "final_lr_factor"},
+          "precision", "schedule", "warmup_epochs", "final_lr_factor", "augment_gain",
+          "augment_noise"},
          "training");
   if (auto v = (*t)["variant"].value<std::string>()) {
     try {
@@ -152,6 +153,8 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
   num("time_budget_s", 0, 1e9, [&](double v) { o.time_budget_s = v; });
   num("warmup_epochs", 0, 1e6, [&](double v) { o.warmup_epochs = v; });
   num("final_lr_factor", 0, 1, [&](double v) { o.final_lr_factor = v; });
+  num("augment_gain", 0, 0.99, [&](double v) { o.augment_gain = v; });
+  num("augment_noise", 0, 10, [&](double v) { o.augment_noise = v; });
   // a string that must be one of two
   auto either = [&](const char* k, const char* a, const char* b, std::string& out) {
     const toml::node* p = t->get(k);

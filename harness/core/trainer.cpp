@@ -1,5 +1,6 @@
 #include "octbench/trainer.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <ATen/autocast_mode.h>
 #include <fmt/format.h>
 #include <unistd.h>
@@ -20,6 +21,7 @@
 #include "octbench/frozen_network.h"
 #include "octbench/memory.h"
 #include "octbench/preemption.h"
+#include "octbench/stable_hash.h"
 
 namespace octb {
 
@@ -49,6 +51,23 @@ LowPrecisionScope::~LowPrecisionScope() {
   if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
   at::autocast::set_cpu_enabled(was_enabled_);
   at::autocast::set_autocast_cpu_dtype(was_dtype_);
+}
+
+torch::Tensor augment_intensity(const torch::Tensor& x, double gain, double noise_sd,
+                                uint64_t seed) {
+  if (gain <= 0 && noise_sd <= 0) return x;
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
+  const auto cpu = torch::TensorOptions().dtype(torch::kFloat32);
+  auto y = x;
+  if (gain > 0) {
+    std::vector<int64_t> shape(static_cast<size_t>(x.dim()), 1);
+    shape[0] = x.size(0);
+    const auto u = torch::rand(shape, gen, cpu) * 2 - 1;  // [-1, 1)
+    y = y * (1 + gain * u).to(x.device(), x.scalar_type());
+  }
+  if (noise_sd > 0)
+    y = y + (torch::randn(x.sizes(), gen, cpu) * noise_sd).to(x.device(), x.scalar_type());
+  return y;
 }
 
 bool cpu_has_bf16_convolutions() {
@@ -85,6 +104,10 @@ nlohmann::json TrainOptions::to_json() const {
   // "precision" and the schedule join only when not the default, so earlier
   // runs' config hashes still match
   if (precision != "fp32") j["precision"] = precision;
+  if (augment_gain > 0 || augment_noise > 0) {
+    j["augment_gain"] = augment_gain;
+    j["augment_noise"] = augment_noise;
+  }
   if (schedule != "plateau") {
     j["schedule"] = schedule;
     j["warmup_epochs"] = warmup_epochs;
@@ -363,6 +386,13 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
   };
   const bool bf16 = o.precision == "bf16";
+  if (!(o.augment_gain >= 0 && o.augment_gain < 1) || !(o.augment_noise >= 0))
+    throw InputError(fmt::format("augmentation gain {} must be in [0, 1) and noise {} at least 0",
+                                 o.augment_gain, o.augment_noise));
+  const bool augment = o.augment_gain > 0 || o.augment_noise > 0;
+  // the noise is relative to the spread of the training inputs (one number for the run)
+  const double noise_sd =
+      augment && o.augment_noise > 0 ? o.augment_noise * data.x_train.std().item<double>() : 0;
   if (bf16 && !dev.is_cpu())
     throw InputError(
         fmt::format("precision bf16 is CPU autocast; on device '{}' use fp32", o.device));
@@ -405,8 +435,13 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
         set_lr(o.cosine_lr(static_cast<double>(sch.epoch) +
                            static_cast<double>(i) / static_cast<double>(n)));
       auto idx = torch::from_blob(order.data() + i, {m}, torch::kInt64);
-      auto xb = data.x_train.index_select(0, idx).to(dev),
-           yb = data.y_train.index_select(0, idx).to(dev);
+      auto xb = data.x_train.index_select(0, idx), yb = data.y_train.index_select(0, idx).to(dev);
+      if (augment) {  // seeded by position, not by a running generator: resuming draws the same
+        const uint64_t batch_seed =
+            stable_hash(fmt::format("augment {} {} {} {}", o.seed, network_index, sch.epoch, i));
+        xb = augment_intensity(xb, o.augment_gain, noise_sd, batch_seed);
+      }
+      xb = xb.to(dev);
       const double l = training_step(net, opt, xb, yb, bf16, [&](double loss) {
         if (!std::isfinite(loss))
           throw TrainingDiverged(

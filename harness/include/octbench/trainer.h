@@ -54,6 +54,14 @@ struct TrainOptions {
   /// "fp32", or "bf16": training forward passes under CPU autocast to bfloat16
   /// (weights, gradients, optimiser and validation stay fp32). CPU only.
   std::string precision = "fp32";
+  /// Intensity augmentation of the training inputs (labels unchanged; off
+  /// when both are 0): each training volume's input is multiplied by a factor
+  /// drawn uniformly from [1 - augment_gain, 1 + augment_gain], then Gaussian
+  /// noise of standard deviation augment_noise x (the standard deviation of
+  /// all training inputs) is added. Drawn per batch from (seed, network,
+  /// epoch, batch), so a resumed run draws the same. Validation and test
+  /// inputs are never augmented. See augment_intensity.
+  double augment_gain = 0, augment_noise = 0;
   /// "paper" (defaults above) or "code": lr 5e-4, eps 1e-6, halving after 150 stale epochs, EMA
   /// 0.99.
   void variant(const std::string& v);
@@ -80,6 +88,13 @@ class TrainingDiverged : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+/// The trainer's intensity augmentation of one batch x [M, C, ...]: sample m
+/// is multiplied by 1 + gain * u_m (u_m uniform in [-1, 1]) and gets Gaussian
+/// noise of standard deviation `noise_sd` (absolute, in input units) added;
+/// the same `seed` gives the same result. Returns x itself when both are 0.
+torch::Tensor augment_intensity(const torch::Tensor& x, double gain, double noise_sd,
+                                uint64_t seed);
 
 /// Trains `net` on `data`. Writes an atomic checkpoint to `checkpoint_path`
 /// after every epoch (model, optimizer, schedule, EMA, best weights, RNG,
