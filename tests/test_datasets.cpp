@@ -252,6 +252,26 @@ TEST_CASE("simulate CLI writes a dataset and show writes a PNG", "[simulator][cl
   CHECK(r.rc == 2);
   CHECK_THAT(r.output, Catch::Contains("must be whole numbers summing to --count 6"));
   CHECK_FALSE(fs::exists(d / "b.h5"));
+
+  // a smaller task: field of view, hexapod ranges and the rendered acquisition
+  r = octb_test::octbench(
+      "simulate --marker B --count 6 --split 4,1,1 --size 16x16x16 --acquisition 32x32x128 "
+      "--lateral-fov 4 --t-xy 0.5 --t-z 0.2 --theta 3 --out " +
+      (d / "c.h5").string());
+  REQUIRE(r.rc == 0);
+  const auto c = Dataset::open((d / "c.h5").string());
+  CHECK(c->meta().fov_mm[1] == Approx(4.0));
+  CHECK(c->meta().spacing_mm[2] == Approx(0.25));
+  CHECK(c->poses().leftCols(2).cwiseAbs().maxCoeff() <= 0.5 + 0.021);
+  CHECK(c->poses().col(2).cwiseAbs().maxCoeff() <= 0.2 + 0.021);
+  CHECK(c->poses().rightCols(3).cwiseAbs().maxCoeff() <= 3 + 0.012);
+  r = octb_test::octbench(
+      "simulate --marker B --count 6 --size 32x32x32 --acquisition 48x48x128 "
+      "--out " +
+      (d / "e.h5").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("stored size 32 must divide the acquisition size 48"));
+  CHECK_FALSE(fs::exists(d / "e.h5"));
 }
 
 TEST_CASE("marker B's inner cavity shows as dark air between bright interfaces", "[simulator]") {

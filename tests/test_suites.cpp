@@ -3,6 +3,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/run_folder.h"
 #include "octbench/run_plan.h"
@@ -44,6 +45,66 @@ representation = "vol"
   CHECK_THAT(r.output, Catch::Contains("s.toml:3:36: 'count' = -5 is outside [0, 16777216]") &&
                            Catch::Contains("s.toml:3:77: 'seed' = -3 is outside"));
   CHECK_FALSE(fs::exists(d / "out"));
+}
+
+TEST_CASE(
+    "the demo suite's simulated task: field of view, hexapod ranges and acquisition reach the "
+    "simulator, and are checked",
+    "[suites]") {
+  const auto quick =
+      octb::load_suite(std::string(OCTB_TEST_SOURCE_DIR) + "/suites/quick.toml", "paper");
+  const auto& b = quick.datasets.at("markerB").settings;
+  CHECK(b.at("acquisition") == nlohmann::json::array({256, 64, 64}));  // Z, Y, X
+  CHECK(b.at("lateral_fov_mm") == 6.0);
+  CHECK(b.at("t_xy_mm") == 1.0);
+  CHECK(b.at("t_z_mm") == 0.6);
+  CHECK_FALSE(b.contains("theta_deg"));  // the paper's ±10°: not in the cache key
+  REQUIRE(quick.cells.size() == 3);
+  CHECK(quick.cells[0].train.schedule == "cosine");
+
+  // written into the dataset: the field of view sets the voxel spacing
+  auto d = octb_test::scratch_dir("suite-fov");
+  auto small = quick.datasets.at("markerB");
+  small.settings["count"] = 6;
+  small.settings["split"] = {4, 1, 1};
+  const auto file = octb::materialize_dataset(small, d.string());
+  const auto ds = octb::Dataset::open(file);
+  CHECK(ds->meta().fov_mm[2] == Approx(6.0));
+  CHECK(ds->meta().spacing_mm[2] == Approx(6.0 / 32));
+  const auto poses = ds->poses();
+  CHECK(poses.leftCols(2).cwiseAbs().maxCoeff() <= 1.0 + 0.021);  // ± t_xy, plus repeatability
+  CHECK(poses.col(2).cwiseAbs().maxCoeff() <= 0.6 + 0.021);
+
+  // the demo end to end at its smoke scale: three cells, the findings line
+  auto r = octbench("--threads 2 run " + std::string(OCTB_TEST_SOURCE_DIR) +
+                    "/suites/quick.toml --scale smoke --out " + (d / "run").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("suite quick (3 cells)") &&
+                           Catch::Contains("markerB  zhang_woern") &&
+                           Catch::Contains("findings: ") && Catch::Contains(" of 3 reproduced"));
+
+  // the paper's settings leave the cache key as it was
+  auto p = write_suite(d, R"(name = "s"
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32, acquisition = "128x128x512", theta_deg = 10 }
+[[cells]]
+dataset = "b"
+)");
+  const auto paper = octb::load_suite(p.string(), "paper").datasets.at("b").settings;
+  CHECK_FALSE(paper.contains("acquisition"));
+  CHECK_FALSE(paper.contains("theta_deg"));
+
+  p = write_suite(d, R"(name = "s"
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 48, acquisition = "64x64", lateral_fov_mm = 0.1 }
+[[cells]]
+dataset = "b"
+)");
+  CHECK_THROWS_WITH(octb::load_suite(p.string(), "paper"),
+                    Catch::Contains("s.toml:3:84: 'acquisition' '64x64' must be written XxYxZ") &&
+                        Catch::Contains("'size' 48 must divide the acquisition 128x128x512") &&
+                        Catch::Contains("'lateral_fov_mm' = 0.1 is outside [0.5, 50]"));
 }
 
 TEST_CASE("suite validation reports every problem with line and column", "[suites]") {

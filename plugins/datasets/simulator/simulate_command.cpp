@@ -35,7 +35,9 @@ std::array<int64_t, 3> parse_split(const std::string& s, int64_t count) {
 OCTB_CLI_COMMAND(simulate, "simulate OCT acquisitions of marker A or B into an HDF5 dataset")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
-    std::string marker = "A", split = "0.8,0.1,0.1", out, size = "64x64x64", preset;
+    std::string marker = "A", split = "0.8,0.1,0.1", out, size = "64x64x64", preset,
+                acquisition = "128x128x512";
+    double lateral_fov_mm = 10, t_xy_mm = 5, t_z_mm = 1.2, theta_deg = 10;
     bool occlusion = false, no_speckle = false;
     int64_t count = 0;
     uint64_t seed = 1;
@@ -55,6 +57,18 @@ OCTB_CLI_COMMAND(simulate, "simulate OCT acquisitions of marker A or B into an H
   sub.add_option("--size", a->size, "stored size XxYxZ (divides 128x128x512)");
   sub.add_option("--out", a->out, "output .h5 file")->required();
   sub.add_flag("--no-speckle", a->no_speckle, "noise-free mean intensity (for tests)");
+  sub.add_option("--acquisition", a->acquisition,
+                 "rendered A-scans XxY and depth samples Z (the Telesto's 128x128x512; --size "
+                 "must divide it)");
+  sub.add_option("--lateral-fov", a->lateral_fov_mm,
+                 "lateral field of view in mm, both axes (the paper's 10)")
+      ->check(CLI::Range(0.5, 50.0));
+  sub.add_option("--t-xy", a->t_xy_mm, "lateral hexapod range: t_x, t_y uniform in ± this, mm (5)")
+      ->check(CLI::Range(0.0, 25.0));
+  sub.add_option("--t-z", a->t_z_mm, "axial hexapod range: t_z uniform in ± this, mm (1.2)")
+      ->check(CLI::Range(0.0, 5.0));
+  sub.add_option("--theta", a->theta_deg, "each angle uniform in ± this, degrees (10)")
+      ->check(CLI::Range(0.0, 45.0));
   return [a] {
     SimulatorOptions o(a->marker);
     int64_t count = a->count;
@@ -79,6 +93,11 @@ OCTB_CLI_COMMAND(simulate, "simulate OCT acquisitions of marker A or B into an H
     o.occlusion = o.occlusion || a->occlusion;
     o.seed = a->seed;
     o.stored = parse_size(a->size, "--size");
+    o.acquisition = parse_size(a->acquisition, "--acquisition");
+    o.fov_mm[1] = o.fov_mm[2] = a->lateral_fov_mm;
+    o.t_xy_mm = a->t_xy_mm;
+    o.t_z_mm = a->t_z_mm;
+    o.theta_deg = a->theta_deg;
     o.speckle = !a->no_speckle;
     Progress bar("simulate", count);
     const auto t0 = std::chrono::steady_clock::now();

@@ -5,7 +5,9 @@
 #include <array>
 #include <cstdio>
 
+#include "octbench/cli.h"
 #include "octbench/dataset_source.h"
+#include "octbench/error.h"
 #include "octbench/source_table.h"
 #include "simulator.h"
 
@@ -48,14 +50,36 @@ nlohmann::json resolve_simulate(const nlohmann::json& table, const DatasetSource
     count = total;
   }
   if (ctx.scale_size) size = *ctx.scale_size;
-  if (size <= 0 || 128 % size != 0) t.issue("size", fmt::format("'size' {} must divide 128", size));
+  const SimulatorOptions defaults("B");
+  std::array<int64_t, 3> acq = defaults.acquisition;  // Z, Y, X
+  const std::string acq_text = t.string("acquisition", "128x128x512");
+  try {
+    acq = parse_size(acq_text, "'acquisition'");
+  } catch (const InputError& e) {
+    t.issue("acquisition", e.what());
+  }
+  if (size <= 0 || acq[0] % size != 0 || acq[1] % size != 0 || acq[2] % size != 0)
+    t.issue("size", fmt::format("'size' {} must divide the acquisition {}x{}x{} (X, Y and Z)", size,
+                                acq[2], acq[1], acq[0]));
   volume_size = size;
-  return {{"marker", marker},
-          {"count", count},
-          {"split", split},
-          {"size", size},
-          {"seed", t.integer("seed", 1)},
-          {"occlusion", t.boolean("occlusion", false)}};
+  nlohmann::json r{{"marker", marker},
+                   {"count", count},
+                   {"split", split},
+                   {"size", size},
+                   {"seed", t.integer("seed", 1)},
+                   {"occlusion", t.boolean("occlusion", false)}};
+  // the field of view and the hexapod's ranges join only when not the paper's,
+  // so earlier suites' cache keys hold
+  if (acq != defaults.acquisition) r["acquisition"] = acq;
+  const auto real = [&](const char* key, double def) {
+    const double v = t.real(key, def);
+    if (v != def) r[key] = v;
+  };
+  real("lateral_fov_mm", defaults.fov_mm[2]);
+  real("t_xy_mm", defaults.t_xy_mm);
+  real("t_z_mm", defaults.t_z_mm);
+  real("theta_deg", defaults.theta_deg);
+  return r;
 }
 
 void write_simulate(const std::string& dataset, const nlohmann::json& s, const std::string& path) {
@@ -64,6 +88,11 @@ void write_simulate(const std::string& dataset, const nlohmann::json& s, const s
   o.seed = s.at("seed");
   const int64_t size = s.at("size");
   o.stored = {size, size, size};
+  if (s.contains("acquisition")) o.acquisition = s.at("acquisition").get<std::array<int64_t, 3>>();
+  o.fov_mm[1] = o.fov_mm[2] = s.value("lateral_fov_mm", o.fov_mm[2]);
+  o.t_xy_mm = s.value("t_xy_mm", o.t_xy_mm);
+  o.t_z_mm = s.value("t_z_mm", o.t_z_mm);
+  o.theta_deg = s.value("theta_deg", o.theta_deg);
   auto split = s.at("split").get<std::array<int64_t, 3>>();
   fmt::print("simulating dataset '{}' ({} volumes, marker {}, {}^3) into {}\n", dataset,
              s.at("count").get<int64_t>(), o.marker, size, path);
@@ -76,14 +105,24 @@ DatasetSourceEntry simulate_source() {
   e.name = "simulate";
   e.help = "render a dataset of marker A or B with the OCT simulator (docs/simulator.md)";
   e.what = "a simulated dataset";
-  e.params = {ParamSpec::choice("marker", "B", {"A", "B"}, "the marker"),
-              ParamSpec::integer("count", 0, 0, int64_t{1} << 24, "volumes (0: the sum of split)"),
-              ParamSpec::string("split", "", "[train, val, test] counts (required)"),
-              ParamSpec::integer("size", 64, 1, 128,
-                                 "stored edge length (divides 128; a scale may override it)"),
-              ParamSpec::integer("seed", 1, 0, int64_t{1} << 31, "simulator seed"),
-              ParamSpec::boolean("occlusion", false,
-                                 "occluding objects (held-out types in the test split)")};
+  e.params = {
+      ParamSpec::choice("marker", "B", {"A", "B"}, "the marker"),
+      ParamSpec::integer("count", 0, 0, int64_t{1} << 24, "volumes (0: the sum of split)"),
+      ParamSpec::string("split", "", "[train, val, test] counts (required)"),
+      ParamSpec::integer("size", 64, 1, 128,
+                         "stored edge length (divides the acquisition; a scale may "
+                         "override it)"),
+      ParamSpec::string("acquisition", "128x128x512",
+                        "rendered A-scans XxY and depth samples Z; the Telesto's 128x128x512"),
+      ParamSpec::real("lateral_fov_mm", 10, 0.5, 50,
+                      "lateral field of view in mm, both axes; the paper's 10"),
+      ParamSpec::real("t_xy_mm", 5, 0, 25, "t_x, t_y uniform in ± this, mm; the paper's 5"),
+      ParamSpec::real("t_z_mm", 1.2, 0, 5, "t_z uniform in ± this, mm; the paper's 1.2"),
+      ParamSpec::real("theta_deg", 10, 0, 45,
+                      "each angle uniform in ± this, degrees; the paper's 10"),
+      ParamSpec::integer("seed", 1, 0, int64_t{1} << 31, "simulator seed"),
+      ParamSpec::boolean("occlusion", false,
+                         "occluding objects (held-out types in the test split)")};
   e.resolve = resolve_simulate;
   e.write = write_simulate;
   return e;
