@@ -2,7 +2,7 @@
 # Opens a run's report.html in headless Chromium (Debian's package), prints
 # the page's own layout check ("layout-check: ok, N charts, M tables" or the
 # problems) and, with a second argument, writes a screenshot PNG.
-#   scripts/browser-check.sh RUN_DIR [SCREENSHOT.png]
+#   [BROWSER_WIDTH=1280] scripts/browser-check.sh RUN_DIR [SCREENSHOT.png]  (window width, default 1400 px)
 set -euo pipefail
 run=$(cd "$1" && pwd)
 [ -f "$run/report.html" ] || { echo "browser-check: '$run/report.html' does not exist" >&2; exit 2; }
@@ -11,7 +11,7 @@ browser=$(command -v chromium || command -v chromium-browser || true)
 profile=$(mktemp -d)
 trap 'rm -rf "$profile"' EXIT
 flags=(--headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking
-       --disable-component-update --disable-sync --user-data-dir="$profile" --window-size=1400,1800)
+       --disable-component-update --disable-sync --user-data-dir="$profile" --window-size="${BROWSER_WIDTH:-1400}",1800)
 "$browser" "${flags[@]}" --virtual-time-budget=5000 --dump-dom "file://$run/report.html#layout-check" 2>/dev/null |
   grep -o 'id="layout-check">[^<]*' | sed 's/^id="layout-check">//' || { echo "browser-check: the page wrote no layout check" >&2; exit 1; }
 if [ $# -ge 2 ]; then

@@ -75,15 +75,6 @@ TEST_CASE(
   CHECK(poses.leftCols(2).cwiseAbs().maxCoeff() <= 1.0 + 0.021);  // ± t_xy, plus repeatability
   CHECK(poses.col(2).cwiseAbs().maxCoeff() <= 0.6 + 0.021);
 
-  // the demo end to end at its smoke scale: three cells, the findings line
-  auto r = octbench("--threads 2 run " + std::string(OCTB_TEST_SOURCE_DIR) +
-                    "/suites/quick.toml --scale smoke --out " + (d / "run").string());
-  INFO(r.output);
-  REQUIRE(r.rc == 0);
-  CHECK_THAT(r.output, Catch::Contains("suite quick (3 cells)") &&
-                           Catch::Contains("markerB  zhang_woern") &&
-                           Catch::Contains("findings: ") && Catch::Contains(" of 3 reproduced"));
-
   // the paper's settings leave the cache key as it was
   auto p = write_suite(d, R"(name = "s"
 [datasets.b]

@@ -145,6 +145,26 @@ TEST_CASE("report.html keeps a 3-seed per-configuration table within a 1400 px p
   CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 0 charts, 1 tables"));
 }
 
+// The demo's findings table (a claim's text is 76 characters) was wider than
+// a 1,366 px window (a common laptop screen); a long text now wraps.
+TEST_CASE(
+    "the demo at its smoke scale: three cells, the findings, a report within a 1366 px window",
+    "[browser]") {
+  auto d = octb_test::scratch_dir("user-demo");
+  auto r = octb_test::octbench("--threads 2 run " + std::string(OCTB_TEST_SOURCE_DIR) +
+                               "/suites/quick.toml --scale smoke --out " + (d / "run").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("suite quick (3 cells)") &&
+                           Catch::Contains("markerB  zhang_woern") &&
+                           Catch::Contains("findings: ") && Catch::Contains(" of 3 reproduced"));
+  r = octb_test::run("BROWSER_WIDTH=1366 bash " + std::string(OCTB_TEST_SOURCE_DIR) +
+                     "/scripts/browser-check.sh " + (d / "run").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 2 charts, 2 tables"));
+}
+
 TEST_CASE("peak times every convolution of the architecture and a GEMM, in fp32 (and bf16)",
           "[cli]") {
   auto d = octb_test::scratch_dir("peak");

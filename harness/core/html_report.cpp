@@ -49,6 +49,8 @@ std::string cell_html(const std::string& text) {
              : e.substr(0, at) + "<br><span class=\"ci\">" + e.substr(at + 1) + "</span>";
 }
 
+constexpr size_t kWrapAbove = 40;  // characters
+
 std::string table_html(const ResultTable& t) {
   std::string h = "<h2>" + esc(t.title) + "</h2>\n<div class=\"table-wrap\"><table>\n";
   if (!t.spans.empty()) {
@@ -62,8 +64,13 @@ std::string table_html(const ResultTable& t) {
   h += "</tr>\n";
   for (size_t i = 0; i < t.rows.size(); ++i) {
     h += "<tr>";
-    for (size_t j = 0; j < t.rows[i].size(); ++j)
-      h += (t.bold[i][j] ? "<td class=\"best\">" : "<td>") + cell_html(t.rows[i][j]) + "</td>";
+    for (size_t j = 0; j < t.rows[i].size(); ++j) {
+      // a long text (a finding's claim) wraps, so the columns after it stay on the page
+      std::string cls = t.bold[i][j] ? "best" : "";
+      if (t.rows[i][j].size() > kWrapAbove) cls += cls.empty() ? "text" : " text";
+      h += (cls.empty() ? std::string("<td>") : "<td class=\"" + cls + "\">") +
+           cell_html(t.rows[i][j]) + "</td>";
+    }
     h += "</tr>\n";
   }
   h += "</table></div>\n";
@@ -92,6 +99,7 @@ table { border-collapse: collapse; margin: 0.5em 0 0.3em; font-size: 14px; }
 th, td { border-bottom: 1px solid #ccc; padding: 3px 9px; text-align: left; white-space: nowrap; }
 th { white-space: normal; vertical-align: bottom; }
 td { vertical-align: top; }
+td.text { white-space: normal; min-width: 16em; }
 span.ci { color: #666; font-size: 12px; }
 th.span { text-align: center; border-bottom: 2px solid #888; }
 td.best { font-weight: bold; }
