@@ -190,6 +190,11 @@ TEST_CASE("findings: a paired cell's axis not learnt is named, with its aCC", "[
   odd["findings"][0]["unlearnt"][0]["axis"] = "t";
   const auto t2 = findings_table(findings_from_json(odd, ""));
   CHECK_THAT(t2.notes.back(), Catch::Contains("b-bad-s1: t 0.30, z 0.00."));
+  // an aCC just below the line is rounded down, never printed as the line itself
+  odd["findings"][0]["unlearnt"][0]["acc"] = 0.4996;
+  odd["findings"][0]["unlearnt"][1]["acc"] = 0.29;
+  CHECK_THAT(findings_table(findings_from_json(odd, "")).notes.back(),
+             Catch::Contains("b-bad-s1: t 0.49, z 0.29."));
   // a cell without per-axis aCC (written before it existed) flags nothing
   auto plain = compute_findings(run_from_json(planted_run(d / "plain", 3.0, 1.0, 1), ""),
                                 (d / "plain").string());

@@ -259,7 +259,9 @@ ResultTable findings_table(const Findings& fs) {
         } else {
           list += ",";
         }
-        list += fmt::format(" {} {:.2f}", axis_symbol(u.axis), u.acc);
+        // rounded down when positive, so an aCC just below the line never prints as the line
+        const double shown = u.acc > 0 ? std::floor(u.acc * 100 + 1e-9) / 100 : u.acc;
+        list += fmt::format(" {} {:.2f}", axis_symbol(u.axis), shown);
       }
       t.notes.push_back(
           fmt::format("{}: axes not learnt (per-axis aCC below {}): {}. Such a cell has not "
