@@ -80,6 +80,13 @@ class Reader {
     if (v.size() != 2) fail(k, "must be two numbers");
     return std::array<double, 2>{v[0], v[1]};
   }
+  /// A [lo, hi] pair at `k` into lo and hi; both left as they are when absent.
+  void interval(const char* k, double& lo, double& hi) {
+    if (auto v = pair(k)) {
+      lo = (*v)[0];
+      hi = (*v)[1];
+    }
+  }
   /// An object or array kept as it is, or `def`.
   nlohmann::json json(const char* k, const nlohmann::json& def) {
     if (!has(k)) return take(k, def);
@@ -405,10 +412,7 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     d.seed = s.integer("seed");
     d.volumes = s.integer("volumes");
     d.difference = s.num("difference");
-    if (auto ci = s.pair("ci95")) {
-      d.lo = (*ci)[0];
-      d.hi = (*ci)[1];
-    }
+    s.interval("ci95", d.lo, d.hi);
     d.paired = !s.has("welch_p");
     d.p = d.paired ? s.num("wilcoxon_p", 1) : s.num("welch_p", 1);
     d.better_cell = s.str("better_cell");
@@ -423,10 +427,7 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     Reader d(r.object("difference"), r.at("difference"));
     Finding::Difference x;
     x.mean = d.num("mean");
-    if (auto ci = d.pair("ci95")) {
-      x.lo = (*ci)[0];
-      x.hi = (*ci)[1];
-    }
+    d.interval("ci95", x.lo, x.hi);
     x.p = d.num("p", 1);
     f.difference = x;
   }

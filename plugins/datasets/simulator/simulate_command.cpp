@@ -37,7 +37,10 @@ OCTB_CLI_COMMAND(simulate, "simulate OCT acquisitions of marker A or B into an H
   struct Args {
     std::string marker = "A", split = "0.8,0.1,0.1", out, size = "64x64x64", preset,
                 acquisition = "128x128x512";
-    double lateral_fov_mm = 10, t_xy_mm = 5, t_z_mm = 1.2, theta_deg = 10;
+    // the paper's task unless a flag says otherwise
+    const SimulatorOptions paper{"A"};
+    double lateral_fov_mm = paper.fov_mm[2], t_xy_mm = paper.t_xy_mm, t_z_mm = paper.t_z_mm,
+           theta_deg = paper.theta_deg;
     bool occlusion = false, no_speckle = false;
     int64_t count = 0;
     uint64_t seed = 1;
@@ -93,11 +96,11 @@ OCTB_CLI_COMMAND(simulate, "simulate OCT acquisitions of marker A or B into an H
     o.occlusion = o.occlusion || a->occlusion;
     o.seed = a->seed;
     o.stored = parse_size(a->size, "--size");
-    o.acquisition = parse_size(a->acquisition, "--acquisition");
-    o.fov_mm[1] = o.fov_mm[2] = a->lateral_fov_mm;
-    o.t_xy_mm = a->t_xy_mm;
-    o.t_z_mm = a->t_z_mm;
-    o.theta_deg = a->theta_deg;
+    apply_task_settings(o, {{"acquisition", parse_size(a->acquisition, "--acquisition")},
+                            {"lateral_fov_mm", a->lateral_fov_mm},
+                            {"t_xy_mm", a->t_xy_mm},
+                            {"t_z_mm", a->t_z_mm},
+                            {"theta_deg", a->theta_deg}});
     o.speckle = !a->no_speckle;
     Progress bar("simulate", count);
     const auto t0 = std::chrono::steady_clock::now();

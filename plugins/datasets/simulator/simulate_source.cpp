@@ -88,11 +88,7 @@ void write_simulate(const std::string& dataset, const nlohmann::json& s, const s
   o.seed = s.at("seed");
   const int64_t size = s.at("size");
   o.stored = {size, size, size};
-  if (s.contains("acquisition")) o.acquisition = s.at("acquisition").get<std::array<int64_t, 3>>();
-  o.fov_mm[1] = o.fov_mm[2] = s.value("lateral_fov_mm", o.fov_mm[2]);
-  o.t_xy_mm = s.value("t_xy_mm", o.t_xy_mm);
-  o.t_z_mm = s.value("t_z_mm", o.t_z_mm);
-  o.theta_deg = s.value("theta_deg", o.theta_deg);
+  apply_task_settings(o, s);
   auto split = s.at("split").get<std::array<int64_t, 3>>();
   fmt::print("simulating dataset '{}' ({} volumes, marker {}, {}^3) into {}\n", dataset,
              s.at("count").get<int64_t>(), o.marker, size, path);
@@ -105,6 +101,7 @@ DatasetSourceEntry simulate_source() {
   e.name = "simulate";
   e.help = "render a dataset of marker A or B with the OCT simulator (docs/simulator.md)";
   e.what = "a simulated dataset";
+  const SimulatorOptions paper("B");
   e.params = {
       ParamSpec::choice("marker", "B", {"A", "B"}, "the marker"),
       ParamSpec::integer("count", 0, 0, int64_t{1} << 24, "volumes (0: the sum of split)"),
@@ -114,11 +111,12 @@ DatasetSourceEntry simulate_source() {
                          "override it)"),
       ParamSpec::string("acquisition", "128x128x512",
                         "rendered A-scans XxY and depth samples Z; the Telesto's 128x128x512"),
-      ParamSpec::real("lateral_fov_mm", 10, 0.5, 50,
+      ParamSpec::real("lateral_fov_mm", paper.fov_mm[2], 0.5, 50,
                       "lateral field of view in mm, both axes; the paper's 10"),
-      ParamSpec::real("t_xy_mm", 5, 0, 25, "t_x, t_y uniform in ± this, mm; the paper's 5"),
-      ParamSpec::real("t_z_mm", 1.2, 0, 5, "t_z uniform in ± this, mm; the paper's 1.2"),
-      ParamSpec::real("theta_deg", 10, 0, 45,
+      ParamSpec::real("t_xy_mm", paper.t_xy_mm, 0, 25,
+                      "t_x, t_y uniform in ± this, mm; the paper's 5"),
+      ParamSpec::real("t_z_mm", paper.t_z_mm, 0, 5, "t_z uniform in ± this, mm; the paper's 1.2"),
+      ParamSpec::real("theta_deg", paper.theta_deg, 0, 45,
                       "each angle uniform in ± this, degrees; the paper's 10"),
       ParamSpec::integer("seed", 1, 0, int64_t{1} << 31, "simulator seed"),
       ParamSpec::boolean("occlusion", false,

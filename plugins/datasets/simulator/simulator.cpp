@@ -292,6 +292,14 @@ struct Event {
 
 }  // namespace
 
+void apply_task_settings(SimulatorOptions& o, const nlohmann::json& s) {
+  if (s.contains("acquisition")) o.acquisition = s.at("acquisition").get<std::array<int64_t, 3>>();
+  o.fov_mm[1] = o.fov_mm[2] = s.value("lateral_fov_mm", o.fov_mm[2]);
+  o.t_xy_mm = s.value("t_xy_mm", o.t_xy_mm);
+  o.t_z_mm = s.value("t_z_mm", o.t_z_mm);
+  o.theta_deg = s.value("theta_deg", o.theta_deg);
+}
+
 // ---- poses -------------------------------------------------------------------
 
 nlohmann::json SimulatorOptions::to_json() const {

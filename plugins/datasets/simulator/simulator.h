@@ -39,6 +39,12 @@ struct SimulatorOptions {
   nlohmann::json to_json() const;
 };
 
+/// The task settings a suite's `simulate` table and `octbench simulate` may
+/// change (docs/simulator.md, "A smaller task than the paper's"), by key:
+/// lateral_fov_mm, t_xy_mm, t_z_mm, theta_deg, acquisition ([Z, Y, X]). A key
+/// absent from `s` leaves o's value (the paper's by default).
+void apply_task_settings(SimulatorOptions& o, const nlohmann::json& s);
+
 /// What the simulator knows about one acquisition (for tests and provenance).
 struct SceneInfo {
   Pose commanded, rendered;
