@@ -2,6 +2,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "octbench/dataset.h"
 #include "octbench/error.h"
@@ -230,6 +231,47 @@ seeds = ["one"]
                     Catch::Contains(":7:10: 'scales.fast.seeds' entries must be integers"));
 }
 
+TEST_CASE("lite's built-in schedule is the base under the suite's own training", "[suites]") {
+  auto d = octb_test::scratch_dir("suite-lite-preset");
+  const std::string head = R"(name = "s"
+[datasets.b]
+simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
+[[cells]]
+dataset = "b"
+)";
+  auto p = write_suite(d, head);
+  const auto lite = octb::load_suite(p.string(), "lite").cells.at(0).train;
+  CHECK(lite.schedule == "cosine");
+  CHECK(lite.lr == 3e-3);
+  CHECK(lite.ema);
+  CHECK(lite.warmup_epochs == 1);
+  const auto paper = octb::load_suite(p.string(), "paper").cells.at(0).train;
+  CHECK(paper.schedule == "plateau");  // the published protocol stays the default at paper
+  CHECK(paper.lr == 1e-4);
+  CHECK_FALSE(paper.ema);
+  CHECK(octb::load_suite(p.string(), "smoke").cells.at(0).train.schedule == "plateau");
+  // the suite's own settings win over the preset, key by key
+  p = write_suite(d, "training = { lr = 1e-3 }\n" + head + "training = { ema = false }\n");
+  const auto own = octb::load_suite(p.string(), "lite").cells.at(0).train;
+  CHECK(own.lr == 1e-3);
+  CHECK_FALSE(own.ema);
+  CHECK(own.schedule == "cosine");
+  // and so does the suite's [scales.lite.training]
+  p = write_suite(d, head + "[scales.lite]\ntraining = { schedule = \"plateau\" }\n");
+  CHECK(octb::load_suite(p.string(), "lite").cells.at(0).train.schedule == "plateau");
+  // every paper suite runs three seeds at lite, one at paper scale
+  for (const char* name : {"architectures", "baseline", "label_split", "links", "markers",
+                           "occlusion", "representations"}) {
+    const std::string path = std::string(OCTB_TEST_SOURCE_DIR) + "/suites/paper/" + name + ".toml";
+    INFO(path);
+    std::set<uint64_t> at_lite, at_paper;
+    for (const auto& c : octb::load_suite(path, "lite").cells) at_lite.insert(c.train.seed);
+    for (const auto& c : octb::load_suite(path, "paper").cells) at_paper.insert(c.train.seed);
+    CHECK(at_lite == std::set<uint64_t>{1, 2, 3});
+    CHECK(at_paper == std::set<uint64_t>{1});
+  }
+}
+
 TEST_CASE("a TOML syntax error names the line and column", "[suites]") {
   auto d = octb_test::scratch_dir("suite-syntax");
   auto p = write_suite(d, "name = \"x\"\n[datasets\n");
@@ -295,6 +337,13 @@ training = { lr = 1000.0 }
   CHECK(again.rc == 0);
   CHECK_THAT(again.output, Catch::Contains("b-inception-vol-3d-s1: finished earlier, kept"));
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
+  // --cells that match nothing: exit 2, naming the suite's cells and writing nothing
+  auto none = octbench("--threads 2 run " + p.string() + " --out " + (d / "none").string() +
+                       " --cells 'b-resnet*'");
+  CHECK(none.rc == 2);
+  CHECK_THAT(none.output, Catch::Contains("matches --cells 'b-resnet*'; its 3 cells: "
+                                          "b-inception-vol-3d-s1, b-inception-md-3d-s1"));
+  CHECK_FALSE(fs::exists(d / "none"));
 }
 
 TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains, status counts",

@@ -91,11 +91,17 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       if (static_cast<int64_t>(i % static_cast<size_t>(shard_n)) != shard_i - 1) continue;
       cells.push_back(s.cells[i]);
     }
-    if (cells.empty())
-      throw InputError(
-          fmt::format("no cell of '{}' matches --cells '{}' (its cells: `octbench "
-                      "show {}`, or run without --cells)",
-                      a->suite, a->cells, a->suite));
+    if (cells.empty()) {
+      std::vector<std::string> names;
+      for (const auto& c : s.cells) names.push_back(c.name);
+      const size_t shown = std::min<size_t>(names.size(), 12);
+      throw InputError(fmt::format(
+          "no cell of '{}' at scale '{}' matches --cells '{}'{}; its {} cells: {}{} (give "
+          "names or globs of these, or run without --cells)",
+          a->suite, a->scale, a->cells, shard_n > 1 ? fmt::format(" in shard {}", a->shard) : "",
+          names.size(), fmt::join(names.begin(), names.begin() + static_cast<long>(shown), ", "),
+          shown < names.size() ? ", ..." : ""));
+    }
     fs::path out = a->out;
     if (out.empty()) {
       const fs::path base = fs::path("results") / s.name;

@@ -180,12 +180,29 @@ struct Scale {
   std::optional<double> width;
   const toml::node* training = nullptr;  // [scales.X.training]: over every cell's training
   std::optional<std::vector<int64_t>> seeds;
+  // A built-in scale's own training settings: the base under the suite's
+  // [training], each cell's and [scales.X.training], which can undo any of them.
+  void (*preset)(TrainOptions&) = nullptr;
 };
+
+// lite's schedule, chosen by measurement with its count, epochs and width
+// (docs/training.md, "The lite preset"): a linear warm-up over one epoch, then
+// cosine decay from lr 3e-3 to 3e-5, with EMA weights.
+void lite_training(TrainOptions& o) {
+  o.schedule = "cosine";
+  o.lr = 3e-3;
+  o.warmup_epochs = 1;
+  o.final_lr_factor = 0.01;
+  o.ema = true;
+}
 
 Scale builtin_scale(const std::string& s) {
   Scale sc;
   if (s == "smoke") sc.count = 60, sc.size = 32, sc.epochs = 2, sc.width = 0.25;
-  if (s == "lite") sc.count = 600, sc.size = 32, sc.epochs = 30, sc.width = 0.5;
+  if (s == "lite") {
+    sc.count = 2000, sc.size = 32, sc.epochs = 18, sc.width = 0.25;
+    sc.preset = lite_training;
+  }
   return sc;
 }
 
@@ -715,6 +732,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
 
   // defaults
   TrainOptions defaults;
+  if (sc.preset) sc.preset(defaults);  // under the suite's own [training] and each cell's
   apply_training(c, root.get("training"), defaults);
   std::vector<int64_t> seeds{1};
   if (auto a = root["seeds"].as_array()) {
