@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 
 #include "octbench/error.h"
@@ -199,6 +200,33 @@ TEST_CASE("findings: a paired cell's axis not learnt is named, with its aCC", "[
   auto plain = compute_findings(run_from_json(planted_run(d / "plain", 3.0, 1.0, 1), ""),
                                 (d / "plain").string());
   CHECK(plain.findings[0].unlearnt.empty());
+}
+
+TEST_CASE("scripts/paper-findings.py gathers the suites' findings into one table", "[findings]") {
+  const fs::path out = octb_test::scratch_dir("findings-gather");
+  auto write = [&](const std::string& suite, double shift, int seeds) {
+    auto run = planted_run(out / "planted" / suite, shift, 1.0, seeds);
+    auto f = compute_findings(run_from_json(run, ""), (out / "planted" / suite).string());
+    fs::create_directories(out / suite);
+    std::ofstream(out / suite / "run.json")
+        << nlohmann::json{{"cells", run["cells"]}, {"findings", to_json(f)}}.dump();
+  };
+  write("markers", 3.0, 3);
+  write("links", -3.0, 1);
+  const std::string script = std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/paper-findings.py";
+  auto r = octb_test::run("python3 " + script + " " + out.string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("| links | good beats bad | 10.00 / 15.00 |"));
+  CHECK_THAT(r.output, Catch::Contains("| 3 | reproduced |"));
+  CHECK_THAT(r.output, Catch::Contains("| 1 | reversed |"));
+  // a partial run says which suites it lacks
+  CHECK_THAT(r.output, Catch::Contains("1 of 2 reproduced, 1 reversed, 0 inconclusive; suites not "
+                                       "run: label_split, representations, architectures, "
+                                       "occlusion, baseline"));
+  auto bad = octb_test::run("python3 " + script + " " + (out / "nowhere").string());
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("nowhere: no such folder"));
 }
 
 TEST_CASE("[[claims]] are validated with file, line and column", "[findings]") {
