@@ -66,7 +66,9 @@ namespace {
 
 // A run folder with two cells per seed on the same test volumes: "better" with
 // position errors e and "worse" with e + shift (+ noise), as predictions.csv.
-nlohmann::json planted_run(const fs::path& dir, double shift, double noise, int seeds) {
+// The first `outliers` volumes of "bad" get 1,000 µm more.
+nlohmann::json planted_run(const fs::path& dir, double shift, double noise, int seeds,
+                           int outliers = 0) {
   nlohmann::json run{{"cells", nlohmann::json::array()}};
   std::mt19937 rng(7);
   std::normal_distribution<double> g(0.0, 1.0);
@@ -83,7 +85,7 @@ nlohmann::json planted_run(const fs::path& dir, double shift, double noise, int 
       for (int i = 0; i < n; ++i) {
         // error in µm per component; the same base error per volume on both sides
         double e = 10 + 5 * std::sin(i);
-        if (std::string(arch) == "bad") e += shift + noise * g(rng);
+        if (std::string(arch) == "bad") e += shift + noise * g(rng) + (i < outliers ? 1000 : 0);
         e = std::max(e, 0.0);
         sum += e;
         csv << fmt::format("{},0,0,0,0,0,0,{:.6f},{:.6f},{:.6f},0,0,0,0,0,0\n", 100 + i, e / 1000,
@@ -200,6 +202,35 @@ TEST_CASE("findings: a paired cell's axis not learnt is named, with its aCC", "[
   auto plain = compute_findings(run_from_json(planted_run(d / "plain", 3.0, 1.0, 1), ""),
                                 (d / "plain").string());
   CHECK(plain.findings[0].unlearnt.empty());
+}
+
+TEST_CASE("findings: a mean carried by a few volumes is said, with the median and the wins",
+          "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-outliers");
+  // "bad" is 2 µm better on 57 of 60 volumes and 1,000 µm worse on 3: mean +48 µm
+  auto f = compute_findings(run_from_json(planted_run(d, -2.0, 0.0, 1, 3), ""), d.string());
+  REQUIRE(f.findings.at(0).seeds.size() == 1);
+  const auto& s = f.findings[0].seeds[0];
+  CHECK(s.better_wins == 3);
+  CHECK(s.median == Approx(-2.0).margin(0.01));
+  CHECK(f.findings[0].difference->mean == Approx(48.1).margin(0.5));
+  const auto t = findings_table(f);
+  bool noted = false;
+  for (const auto& n : t.notes)
+    noted |= n.find(
+                 "good beats bad: seed 1: the median per-volume difference is -2.00 µm and "
+                 "the better side has the lower error on 3 of 60 volumes, against a mean of "
+                 "48.") != std::string::npos;
+  CHECK(noted);
+  // kept in run.json and read back; a planted difference without outliers says nothing
+  const auto back = findings_from_json(to_json(f), "");
+  CHECK(back.findings[0].seeds[0].better_wins == 3);
+  CHECK(to_json(back) == to_json(f));
+  const auto plain = compute_findings(run_from_json(planted_run(d / "plain", 3.0, 1.0, 1), ""),
+                                      (d / "plain").string());
+  CHECK(plain.findings[0].seeds[0].better_wins == 60);
+  for (const auto& n : findings_table(plain).notes)
+    CHECK_THAT(n, !Catch::Contains("carry the mean"));
 }
 
 TEST_CASE("scripts/paper-findings.py gathers the suites' findings into one table", "[findings]") {

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -182,6 +183,13 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
         sd.paired = f.paired;
         sd.better_cell = bc[0]->name;
         sd.worse_cell = wc[0]->name;
+        if (f.paired) {
+          std::vector<double> sorted = d;
+          std::sort(sorted.begin(), sorted.end());
+          const size_t n = sorted.size();
+          sd.median = n % 2 ? sorted[n / 2] : (sorted[n / 2 - 1] + sorted[n / 2]) / 2;
+          sd.better_wins = std::count_if(d.begin(), d.end(), [](double x) { return x > 0; });
+        }
         f.seeds.push_back(sd);
         for (const CellResult* c : {bc[0], wc[0]})
           for (auto& u : unlearnt_axes(*c, part)) {
@@ -249,6 +257,17 @@ ResultTable findings_table(const Findings& fs) {
     t.rows.push_back(r);
     t.bold.push_back(std::vector<bool>(r.size(), false));
     if (!f.why.empty()) t.notes.push_back(f.text + ": not run: " + f.why);
+    // the mean and most volumes disagree: a few volumes carry the mean
+    if (f.difference)
+      for (const auto& s : f.seeds)
+        if (s.better_wins >= 0 && s.median != 0 && f.difference->mean != 0 &&
+            (s.median > 0) != (f.difference->mean > 0))
+          t.notes.push_back(fmt::format(
+              "{}: seed {}: the median per-volume difference is {} {} and the better side has "
+              "the lower error on {} of {} volumes, against a mean of {} {}: a few volumes "
+              "carry the mean (the signed-rank p is about the ranks, not the mean)",
+              f.text, s.seed, num(s.median), unit, s.better_wins, s.volumes, num(s.difference),
+              unit));
     if (!f.unlearnt.empty()) {
       // grouped by cell: "CELL: θy 0.20, θz 0.05; CELL2: ..."
       std::string list, cell;

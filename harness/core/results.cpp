@@ -279,14 +279,20 @@ nlohmann::json to_json(const Finding& f) {
                    {"seeds", nlohmann::json::array()}};
   if (!f.source.empty()) j["source"] = f.source;
   if (f.paper) j["paper"] = *f.paper;
-  for (const auto& s : f.seeds)
-    j["seeds"].push_back({{"seed", s.seed},
-                          {"volumes", s.volumes},
-                          {"difference", s.difference},
-                          {"ci95", {s.lo, s.hi}},
-                          {s.paired ? "wilcoxon_p" : "welch_p", s.p},
-                          {"better_cell", s.better_cell},
-                          {"worse_cell", s.worse_cell}});
+  for (const auto& s : f.seeds) {
+    nlohmann::json e{{"seed", s.seed},
+                     {"volumes", s.volumes},
+                     {"difference", s.difference},
+                     {"ci95", {s.lo, s.hi}},
+                     {s.paired ? "wilcoxon_p" : "welch_p", s.p},
+                     {"better_cell", s.better_cell},
+                     {"worse_cell", s.worse_cell}};
+    if (s.better_wins >= 0) {
+      e["median_difference"] = s.median;
+      e["better_wins"] = s.better_wins;
+    }
+    j["seeds"].push_back(std::move(e));
+  }
   if (!f.why.empty()) j["why"] = f.why;
   if (!f.test.empty()) j["test"] = f.test;
   if (f.ours) j["ours"] = *f.ours;
@@ -417,6 +423,10 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     d.p = d.paired ? s.num("wilcoxon_p", 1) : s.num("welch_p", 1);
     d.better_cell = s.str("better_cell");
     d.worse_cell = s.str("worse_cell");
+    if (s.has("better_wins")) {
+      d.better_wins = s.integer("better_wins");
+      d.median = s.num("median_difference");
+    }
     f.seeds.push_back(d);
   });
   f.verdict = r.str("verdict");

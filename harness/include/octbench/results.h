@@ -90,6 +90,12 @@ struct SeedDifference {
   double difference = 0, lo = 0, hi = 0, p = 1;
   bool paired = true;  // p: Wilcoxon signed-rank when paired, Welch t otherwise
   std::string better_cell, worse_cell;
+  // Paired only: the median of the per-volume differences and on how many
+  // volumes the better side's error is lower (-1: not known, e.g. unpaired or
+  // a run.json written before these existed). A median of the other sign
+  // than the mean says a few volumes carry the mean.
+  double median = 0;
+  int64_t better_wins = -1;
 };
 
 /// An axis of the claim's label group that a paired cell has not learnt: its
