@@ -74,6 +74,14 @@ def main(argv):
                 f"{num(paper[1], digits)} | {num(ours[0], digits)} / {num(ours[1], digits)} | "
                 f"{num(d.get('mean'), digits)} {unit} [{num(ci[0], digits)}, {num(ci[1], digits)}]"
                 f" | {'–' if p is None else f'{p:.2g}'} | {seeds} | {verdict} |")
+            for sd in fd.get("seeds", []):
+                mean, med = d.get("mean"), sd.get("median_difference")
+                if sd.get("better_wins", -1) >= 0 and mean and med and (med > 0) != (mean > 0):
+                    notes.append(
+                        f"{fd.get('text', '')}: seed {sd.get('seed')}: median per-volume "
+                        f"difference {med:.{digits}f} {unit}, the better side lower on "
+                        f"{sd['better_wins']} of {sd.get('volumes')} volumes: a few volumes "
+                        "carry the mean")
             unlearnt = {}
             for u in fd.get("unlearnt", []):
                 axis = AXES.get(u["axis"], u["axis"])
