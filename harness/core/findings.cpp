@@ -289,10 +289,17 @@ ResultTable findings_table(const Findings& fs) {
                       f.text, kLearntAxisAcc, list));
     }
   }
-  t.notes.insert(t.notes.begin(), fs.summary_line() +
-                                      ". Difference: error of the worse minus the better "
-                                      "configuration on the same test volumes (positive: the "
-                                      "claim holds).");
+  bool paired = false, unpaired = false;
+  for (const auto& f : fs.findings) (f.paired ? paired : unpaired) = true;
+  const char* on = paired && unpaired
+                       ? "on the same test volumes, or between the means of two datasets' test "
+                         "volumes where a claim compares datasets"
+                   : unpaired ? "between the means of the two datasets' test volumes"
+                              : "on the same test volumes";
+  t.notes.insert(t.notes.begin(),
+                 fmt::format("{}. Difference: error of the worse minus the better configuration "
+                             "{} (positive: the claim holds).",
+                             fs.summary_line(), on));
   return t;
 }
 
