@@ -366,6 +366,11 @@ TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains
                  Catch::Contains("b-inception-vol-3d-s1: in the cell cache") &&
                  Catch::Contains("2 from the cell cache"));
   CHECK(fs::exists(d / "second" / "cells" / "b-inception-md-3d-s1" / "cached.json"));
+  // report.html says where a cached cell came from instead of the 0 s it took here
+  const auto html = octb_test::read_file(d / "second" / "report.html");
+  CHECK_THAT(html, Catch::Contains("°, from the cell cache</p>"));
+  CHECK_THAT(octb_test::read_file(d / "first" / "report.html"),
+             !Catch::Contains("from the cell cache"));
   CHECK(octb_test::read_file(d / "first" / "table.txt") ==
         octb_test::read_file(d / "second" / "table.txt"));
   auto a = nlohmann::json::parse(octb_test::read_file(d / "first" / "run.json"));

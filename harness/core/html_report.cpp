@@ -130,8 +130,11 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
         const MetricValue* v = c.metrics->find(part, "mae");
         return v ? v->mean : std::nan("");
       };
-      h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {:.0f} s{}</p>\n",
-                       mae("position"), mae("orientation"), c.seconds,
+      // a cell restored from the cell cache took no time in this run
+      const std::string took =
+          c.cached_from.empty() ? fmt::format("{:.0f} s", c.seconds) : "from the cell cache";
+      h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {}{}</p>\n",
+                       mae("position"), mae("orientation"), took,
                        c.metrics->failures
                            ? fmt::format(", {} volumes failed to register", *c.metrics->failures)
                            : "");
