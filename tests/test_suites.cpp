@@ -21,6 +21,14 @@ static fs::path write_suite(const fs::path& dir, const std::string& text) {
   return p;
 }
 
+// A suite with one dataset of 10 simulated marker-B volumes and the start of
+// one cell on it ("[[cells]]\ndataset = \"b\"\n"); callers add the cell's keys.
+static std::string one_cell_head(const std::string& name) {
+  return "name = \"" + name +
+         "\"\n[datasets.b]\nsimulate = { marker = \"B\", count = 10, split = [8, 1, 1], size = "
+         "32 }\n[[cells]]\ndataset = \"b\"\n";
+}
+
 // A small suite: Inception (width 0.25) on two representations of 40 simulated marker-B volumes.
 static std::string two_cell_suite(const std::string& name, int epochs, int seed,
                                   const std::string& representations) {
@@ -233,12 +241,7 @@ seeds = ["one"]
 
 TEST_CASE("lite's built-in schedule is the base under the suite's own training", "[suites]") {
   auto d = octb_test::scratch_dir("suite-lite-preset");
-  const std::string head = R"(name = "s"
-[datasets.b]
-simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
-[[cells]]
-dataset = "b"
-)";
+  const std::string head = one_cell_head("s");
   auto p = write_suite(d, head);
   const auto lite = octb::load_suite(p.string(), "lite").cells.at(0).train;
   CHECK(lite.schedule == "cosine");
@@ -613,12 +616,7 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
 
 TEST_CASE("a component is one resolved tree however the suite spells it", "[suites][params]") {
   auto d = octb_test::scratch_dir("suite-components");
-  const std::string head = R"(name = "c"
-[datasets.b]
-simulate = { marker = "B", count = 10, split = [8, 1, 1], size = 32 }
-[[cells]]
-dataset = "b"
-)";
+  const std::string head = one_cell_head("c");
   std::ofstream(d / "a.toml") << head
                               << "architecture = \"inception\"\narchitecture_params = { link = "
                                  "\"concat\", width = 0.25 }\n";

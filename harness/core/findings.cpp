@@ -12,6 +12,7 @@
 
 #include "octbench/paired_stats.h"
 #include "octbench/pose.h"
+#include "octbench/quantile.h"
 
 namespace fs = std::filesystem;
 
@@ -184,10 +185,7 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
         sd.better_cell = bc[0]->name;
         sd.worse_cell = wc[0]->name;
         if (f.paired) {
-          std::vector<double> sorted = d;
-          std::sort(sorted.begin(), sorted.end());
-          const size_t n = sorted.size();
-          sd.median = n % 2 ? sorted[n / 2] : (sorted[n / 2 - 1] + sorted[n / 2]) / 2;
+          sd.median = median(d);
           sd.better_wins = std::count_if(d.begin(), d.end(), [](double x) { return x > 0; });
         }
         f.seeds.push_back(sd);
