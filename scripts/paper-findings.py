@@ -75,7 +75,7 @@ def main(argv):
                 f"{num(d.get('mean'), digits)} {unit} [{num(ci[0], digits)}, {num(ci[1], digits)}]"
                 f" | {'–' if p is None else f'{p:.2g}'} | {seeds} | {verdict} |")
             for sd in fd.get("seeds", []):
-                mean, med = d.get("mean"), sd.get("median_difference")
+                mean, med = sd.get("difference"), sd.get("median_difference")
                 if sd.get("better_wins", -1) >= 0 and mean and med and (med > 0) != (mean > 0):
                     notes.append(
                         f"{fd.get('text', '')}: seed {sd.get('seed')}: median per-volume "

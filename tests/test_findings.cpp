@@ -231,6 +231,13 @@ TEST_CASE("findings: a mean carried by a few volumes is said, with the median an
   CHECK(plain.findings[0].seeds[0].better_wins == 60);
   for (const auto& n : findings_table(plain).notes)
     CHECK_THAT(n, !Catch::Contains("carry the mean"));
+  // with several seeds each seed's median is held against that seed's own mean
+  const auto three = compute_findings(run_from_json(planted_run(d / "three", -2.0, 0.0, 3, 3), ""),
+                                      (d / "three").string());
+  int carried = 0;
+  for (const auto& n : findings_table(three).notes)
+    carried += n.find("carry the mean") != std::string::npos;
+  CHECK(carried == 3);
 }
 
 TEST_CASE("scripts/paper-findings.py gathers the suites' findings into one table", "[findings]") {

@@ -256,16 +256,15 @@ ResultTable findings_table(const Findings& fs) {
     t.bold.push_back(std::vector<bool>(r.size(), false));
     if (!f.why.empty()) t.notes.push_back(f.text + ": not run: " + f.why);
     // the mean and most volumes disagree: a few volumes carry the mean
-    if (f.difference)
-      for (const auto& s : f.seeds)
-        if (s.better_wins >= 0 && s.median != 0 && f.difference->mean != 0 &&
-            (s.median > 0) != (f.difference->mean > 0))
-          t.notes.push_back(fmt::format(
-              "{}: seed {}: the median per-volume difference is {} {} and the better side has "
-              "the lower error on {} of {} volumes, against a mean of {} {}: a few volumes "
-              "carry the mean (the signed-rank p is about the ranks, not the mean)",
-              f.text, s.seed, num(s.median), unit, s.better_wins, s.volumes, num(s.difference),
-              unit));
+    for (const auto& s : f.seeds)  // each seed's median against that seed's own mean
+      if (s.better_wins >= 0 && s.median != 0 && s.difference != 0 &&
+          (s.median > 0) != (s.difference > 0))
+        t.notes.push_back(fmt::format(
+            "{}: seed {}: the median per-volume difference is {} {} and the better side has "
+            "the lower error on {} of {} volumes, against a mean of {} {}: a few volumes "
+            "carry the mean (the signed-rank p is about the ranks, not the mean)",
+            f.text, s.seed, num(s.median), unit, s.better_wins, s.volumes, num(s.difference),
+            unit));
     if (!f.unlearnt.empty()) {
       // grouped by cell: "CELL: θy 0.20, θz 0.05; CELL2: ..."
       std::string list, cell;
