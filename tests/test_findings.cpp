@@ -11,6 +11,7 @@
 #include "octbench/error.h"
 #include "octbench/findings.h"
 #include "octbench/paired_stats.h"
+#include "octbench/run_plan.h"
 #include "octbench/suite.h"
 #include "test_util.h"
 
@@ -240,31 +241,74 @@ TEST_CASE("findings: a mean carried by a few volumes is said, with the median an
   CHECK(carried == 3);
 }
 
-TEST_CASE("scripts/paper-findings.py gathers the suites' findings into one table", "[findings]") {
+TEST_CASE("octbench findings gathers several runs' findings into one table", "[findings][cli]") {
   const fs::path out = octb_test::scratch_dir("findings-gather");
-  auto write = [&](const std::string& suite, double shift, int seeds) {
-    auto run = planted_run(out / "planted" / suite, shift, 1.0, seeds);
-    auto f = compute_findings(run_from_json(run, ""), (out / "planted" / suite).string());
-    fs::create_directories(out / suite);
-    std::ofstream(out / suite / "run.json")
-        << nlohmann::json{{"cells", run["cells"]}, {"findings", to_json(f)}}.dump();
+  // a run folder as `octbench run` leaves it: cells with predictions.csv, run.json, plan.json
+  auto write = [&](const std::string& suite, double shift, int seeds, size_t planned,
+                   bool failed_cell = false) {
+    auto run = planted_run(out / suite, shift, 1.0, seeds);
+    run["suite"] = "paper-" + suite;
+    RunPlan plan;
+    plan.suite = run["suite"];
+    for (const auto& c : run["cells"]) plan.cells.push_back(c["name"]);
+    if (failed_cell)
+      run["cells"].push_back({{"name", "b-odd-s1"},
+                              {"seed", 1},
+                              {"status", "failed"},
+                              {"key", {{"dataset", "b"}, {"architecture", "odd"}}}});
+    while (plan.cells.size() < planned) plan.cells.push_back(fmt::format("later-{}", planned));
+    std::ofstream(out / suite / "run.json") << run.dump();
+    write_run_plan((out / suite).string(), plan);
   };
-  write("markers", 3.0, 3);
-  write("links", -3.0, 1);
-  const std::string script = std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/paper-findings.py";
-  auto r = octb_test::run("python3 " + script + " " + out.string());
+  write("markers", 3.0, 3, 6, /*failed_cell=*/true);
+  write("links", -3.0, 1, 3);                           // one cell still to run
+  fs::create_directories(out / "occlusion" / "cells");  // started, nothing finished
+  const std::string dirs = (out / "markers").string() + " " + (out / "links").string() + " " +
+                           (out / "occlusion").string();
+  auto r = octb_test::octbench("findings " + dirs + " --reporter markdown");
   INFO(r.output);
   REQUIRE(r.rc == 0);
-  CHECK_THAT(r.output, Catch::Contains("| links | good beats bad | 10.00 / 15.00 |"));
-  CHECK_THAT(r.output, Catch::Contains("| 3 | reproduced |"));
-  CHECK_THAT(r.output, Catch::Contains("| 1 | reversed |"));
-  // a partial run says which suites it lacks
-  CHECK_THAT(r.output, Catch::Contains("1 of 2 reproduced, 1 reversed, 0 inconclusive; suites not "
-                                       "run: label_split, representations, architectures, "
-                                       "occlusion, baseline"));
-  auto bad = octb_test::run("python3 " + script + " " + (out / "nowhere").string());
+  CHECK_THAT(r.output, Catch::Contains("| suite | finding | metric |"));
+  // ours: the per-seed mean errors read again from predictions.csv, not from run.json
+  CHECK_THAT(r.output,
+             Catch::Contains("| paper-links | good beats bad | position.mae | 10.00 / 15.00 |"));
+  CHECK_THAT(r.output, Catch::Contains("| reproduced |"));
+  CHECK_THAT(r.output, Catch::Contains("| reversed |"));
+  CHECK_THAT(r.output, Catch::Contains("1 of 2 reproduced, 1 reversed, 0 inconclusive; not "
+                                       "finished: paper-links (2 of 3 cells), " +
+                                       (out / "occlusion").string() + " (no run.json)"));
+  CHECK_THAT(r.output, Catch::Contains("paper-markers: 1 cell not ok, so not in its findings: "
+                                       "b-odd-s1"));
+  // every reporter renders it; JSON as tables
+  auto j = octb_test::octbench("findings " + dirs + " --reporter json");
+  REQUIRE(j.rc == 0);
+  const auto doc = nlohmann::json::parse(j.output);
+  CHECK(doc["kind"] == "octbench.tables");
+  REQUIRE(doc["tables"].size() == 1);
+  CHECK(doc["tables"][0]["rows"].size() == 2);
+  CHECK(doc["tables"][0]["header"][0] == "suite");
+  auto csv = octb_test::octbench("findings " + dirs + " --reporter csv");
+  CHECK(csv.rc == 0);
+  CHECK_THAT(csv.output, Catch::StartsWith("suite,finding,metric,"));
+  for (const char* rep : {"console", "latex"})
+    CHECK(octb_test::octbench("findings " + dirs + " --reporter " + rep).rc == 0);
+  // it reads only
+  CHECK_FALSE(fs::exists(out / "occlusion" / "run.json"));
+  CHECK_FALSE(fs::exists(out / "links" / "table.md"));
+  // a folder that is not there is an error that names it, exit 2
+  auto bad = octb_test::octbench("findings " + (out / "nowhere").string());
   CHECK(bad.rc == 2);
-  CHECK_THAT(bad.output, Catch::Contains("nowhere: no such folder"));
+  CHECK_THAT(bad.output, Catch::Contains("nowhere': no such run folder"));
+  // scripts/paper-findings.sh: the suite folders of OUT, then the suites not started
+  const std::string script = std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/paper-findings.sh";
+  auto g = octb_test::run("OCTBENCH=" + std::string(OCTB_BINARY) + " bash " + script + " " +
+                          out.string() + " markdown");
+  INFO(g.output);
+  REQUIRE(g.rc == 0);
+  CHECK_THAT(g.output, Catch::Contains("1 of 2 reproduced, 1 reversed"));
+  CHECK_THAT(g.output, Catch::Contains("suites not started: label_split representations "
+                                       "architectures baseline"));
+  CHECK(octb_test::run("bash " + script + " " + (out / "nowhere").string()).rc == 2);
 }
 
 TEST_CASE("[[claims]] are validated with file, line and column", "[findings]") {

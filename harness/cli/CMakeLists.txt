@@ -9,6 +9,7 @@ add_library(octb_cli OBJECT
   check_plugin.cpp
   compare.cpp
   evaluate.cpp
+  findings.cpp
   import.cpp
   label_max.cpp
   merge.cpp

@@ -104,6 +104,21 @@ std::string axis_symbol(const std::string& axis) {
   return axis;
 }
 
+// What a findings table's difference is, for the claims it has.
+std::string difference_note(const Findings& fs) {
+  bool paired = false, unpaired = false;
+  for (const auto& f : fs.findings) (f.paired ? paired : unpaired) = true;
+  const char* on = paired && unpaired
+                       ? "on the same test volumes, or between the means of two datasets' test "
+                         "volumes where a claim compares datasets"
+                   : unpaired ? "between the means of the two datasets' test volumes"
+                              : "on the same test volumes";
+  return fmt::format(
+      "Difference: error of the worse minus the better configuration {} (positive: the claim "
+      "holds).",
+      on);
+}
+
 }  // namespace
 
 Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
@@ -286,17 +301,47 @@ ResultTable findings_table(const Findings& fs) {
                       f.text, kLearntAxisAcc, list));
     }
   }
-  bool paired = false, unpaired = false;
-  for (const auto& f : fs.findings) (f.paired ? paired : unpaired) = true;
-  const char* on = paired && unpaired
-                       ? "on the same test volumes, or between the means of two datasets' test "
-                         "volumes where a claim compares datasets"
-                   : unpaired ? "between the means of the two datasets' test volumes"
-                              : "on the same test volumes";
-  t.notes.insert(t.notes.begin(),
-                 fmt::format("{}. Difference: error of the worse minus the better configuration "
-                             "{} (positive: the claim holds).",
-                             fs.summary_line(), on));
+  t.notes.insert(t.notes.begin(), fmt::format("{}. {}", fs.summary_line(), difference_note(fs)));
+  return t;
+}
+
+ResultTable findings_table(const std::vector<RunFindings>& runs,
+                           const std::vector<std::string>& unfinished) {
+  ResultTable t;
+  t.title = fmt::format("Findings: the paper's claims checked on {} run{}", runs.size(),
+                        runs.size() == 1 ? "" : "s");
+  Findings all;
+  std::vector<std::string> not_finished;
+  for (const auto& r : runs)
+    if (r.planned > r.cells)
+      not_finished.push_back(fmt::format("{} ({} of {} cells)", r.suite, r.cells, r.planned));
+  for (const auto& u : unfinished) not_finished.push_back(u + " (no run.json)");
+  for (const auto& r : runs) {
+    if (r.findings.findings.empty()) t.notes.push_back(r.suite + ": no [[claims]]");
+    const ResultTable one = findings_table(r.findings);
+    if (t.header.empty()) t.header = one.header;
+    for (const auto& row : one.rows) {
+      t.rows.push_back(row);
+      t.rows.back().insert(t.rows.back().begin(), r.suite);
+      t.bold.push_back(std::vector<bool>(t.rows.back().size(), false));
+    }
+    if (!r.failed_cells.empty())
+      t.notes.push_back(fmt::format("{}: {} cell{} not ok, so not in its findings: {}", r.suite,
+                                    r.failed_cells.size(), r.failed_cells.size() == 1 ? "" : "s",
+                                    fmt::join(r.failed_cells, ", ")));
+    for (size_t i = 1; i < one.notes.size(); ++i)  // the first is the run's own summary
+      t.notes.push_back(r.suite + ": " + one.notes[i]);
+    for (const auto& f : r.findings.findings) {
+      all.findings.push_back(f);
+      ++all.counts[f.verdict];
+    }
+  }
+  if (t.header.empty()) t.header = findings_table(Findings{}).header;
+  t.header.insert(t.header.begin(), "suite");
+  std::string line = all.summary_line();
+  if (!not_finished.empty())
+    line += fmt::format("; not finished: {}", fmt::join(not_finished, ", "));
+  t.notes.insert(t.notes.begin(), fmt::format("{}. {}", line, difference_note(all)));
   return t;
 }
 

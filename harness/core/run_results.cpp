@@ -396,6 +396,12 @@ std::vector<ResultTable> all_tables(const RunRecord& run) {
   return t;
 }
 
+void Reporter::tables(const std::vector<ResultTable>&, std::ostream&) {
+  throw InputError(
+      "this reporter renders whole runs only (it does not override Reporter::tables); give "
+      "--reporter console, markdown, csv, latex or json");
+}
+
 RunRecord write_run_reports(const std::string& dir, RunRecord run) {
   aggregate_run(run);
   run.findings = compute_findings(run, dir);

@@ -30,7 +30,10 @@ struct Console : Reporter {
   void report(const RunRecord& run, std::ostream& out) override {
     out << fmt::format("suite {} ({} cells)\n", run.suite.empty() ? "?" : run.suite,
                        run.cells.size());
-    for (const auto& t : all_tables(run)) {
+    tables(all_tables(run), out);
+  }
+  void tables(const std::vector<ResultTable>& ts, std::ostream& out) override {
+    for (const auto& t : ts) {
       std::vector<std::vector<std::string>> cells;
       for (size_t i = 0; i < t.rows.size(); ++i) {
         std::vector<std::string> r = t.rows[i];
@@ -77,9 +80,10 @@ struct Console : Reporter {
 
 struct Markdown : Reporter {
   static std::string help() { return "GitHub Markdown tables"; }
-  void report(const RunRecord& run, std::ostream& out) override {
+  void report(const RunRecord& run, std::ostream& out) override { tables(all_tables(run), out); }
+  void tables(const std::vector<ResultTable>& ts, std::ostream& out) override {
     bool first = true;
-    for (const auto& t : all_tables(run)) {
+    for (const auto& t : ts) {
       if (!first) out << "\n";
       first = false;
       out << "**" << t.title << "**\n\n";
@@ -106,11 +110,30 @@ struct Csv : Reporter {
     return "comma-separated values, one row per configuration (the paper layouts are in the other "
            "formats)";
   }
+  static std::string q(const std::string& s) {
+    if (s.find_first_of(",\"\n") == std::string::npos) return s;
+    std::string o = "\"";
+    for (char c : s) o += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return o + "\"";
+  }
+  // Each table as its header and rows, a blank line between tables (notes are not data).
+  void tables(const std::vector<ResultTable>& ts, std::ostream& out) override {
+    bool first = true;
+    for (const auto& t : ts) {
+      if (!first) out << "\n";
+      first = false;
+      std::string line;
+      for (const auto& x : flat_header(t)) line += (line.empty() ? "" : ",") + q(x);
+      out << line << "\n";
+      for (const auto& r : t.rows) {
+        line.clear();
+        for (size_t j = 0; j < r.size(); ++j) line += (j ? "," : "") + q(r[j]);
+        out << line << "\n";
+      }
+    }
+  }
   void report(const RunRecord& run, std::ostream& out) override {
     auto t = result_table(run);
-    auto q = [](const std::string& s) {
-      return s.find(',') == std::string::npos ? s : "\"" + s + "\"";
-    };
     std::vector<std::string> h = t.header;
     h.push_back("best");
     const size_t pos_mae = static_cast<size_t>(
@@ -130,25 +153,24 @@ struct Latex : Reporter {
   static std::string help() {
     return "LaTeX tabulars (booktabs), spanning Position / Orientation headers";
   }
-  void report(const RunRecord& run, std::ostream& out) override {
-    auto esc = [](std::string s) {
-      std::string o;
-      for (char c : s) {
-        if (c == '_' || c == '%' || c == '&' || c == '#') o += '\\';
-        o += c;
-      }
-      size_t p;
-      while ((p = o.find("±")) != std::string::npos)
-        o.replace(p, std::string("±").size(), "$\\pm$");
-      while ((p = o.find("µ")) != std::string::npos)
-        o.replace(p, std::string("µ").size(), "$\\mu$");
-      while ((p = o.find("°")) != std::string::npos)
-        o.replace(p, std::string("°").size(), "$^\\circ$");
-      while ((p = o.find("–")) != std::string::npos) o.replace(p, std::string("–").size(), "--");
-      return o;
-    };
+  static std::string esc(const std::string& s) {
+    std::string o;
+    for (char c : s) {
+      if (c == '_' || c == '%' || c == '&' || c == '#') o += '\\';
+      o += c;
+    }
+    size_t p;
+    while ((p = o.find("±")) != std::string::npos) o.replace(p, std::string("±").size(), "$\\pm$");
+    while ((p = o.find("µ")) != std::string::npos) o.replace(p, std::string("µ").size(), "$\\mu$");
+    while ((p = o.find("°")) != std::string::npos)
+      o.replace(p, std::string("°").size(), "$^\\circ$");
+    while ((p = o.find("–")) != std::string::npos) o.replace(p, std::string("–").size(), "--");
+    return o;
+  }
+  void report(const RunRecord& run, std::ostream& out) override { tables(all_tables(run), out); }
+  void tables(const std::vector<ResultTable>& ts, std::ostream& out) override {
     bool first = true;
-    for (const auto& t : all_tables(run)) {
+    for (const auto& t : ts) {
       if (!first) out << "\n";
       first = false;
       out << "% " << esc(t.title) << "\n";
@@ -181,6 +203,13 @@ struct Json : Reporter {
   static std::string help() { return "the canonical run JSON (schema_version 2)"; }
   void report(const RunRecord& run, std::ostream& out) override {
     out << to_json(run).dump(2) << "\n";
+  }
+  void tables(const std::vector<ResultTable>& ts, std::ostream& out) override {
+    nlohmann::json a = nlohmann::json::array();
+    for (const auto& t : ts)
+      a.push_back({{"title", t.title}, {"header", t.header}, {"rows", t.rows}, {"notes", t.notes}});
+    out << nlohmann::json{{"kind", "octbench.tables"}, {"schema_version", 2}, {"tables", a}}.dump(2)
+        << "\n";
   }
 };
 

@@ -29,4 +29,23 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir);
 /// its 95 % interval, p, verdict; the summary line as its note.
 ResultTable findings_table(const Findings& findings);
 
+/// One run's share of a findings table over several runs.
+struct RunFindings {
+  std::string suite;                      // the run's suite name, the table's first column
+  Findings findings;                      // compute_findings() of that run
+  std::vector<std::string> failed_cells;  // cells whose status is not "ok"
+  size_t cells = 0;                       // cells in its run.json (finished, ok or not)
+  size_t planned = 0;  // cells of its plan.json (0: no plan); more than `cells`: still running
+};
+
+/// Several runs' findings as one table (`octbench findings RUN...`): a "suite"
+/// column before findings_table()'s columns, findings_table()'s notes of each
+/// run prefixed with its suite, a note per run with failed cells or without
+/// claims, and first one summary line over all the runs' findings. The
+/// summary line names the runs not finished: those of `unfinished` (folders
+/// without a run.json yet) and those with fewer cells than planned, so a
+/// partial collection never reads as a whole one.
+ResultTable findings_table(const std::vector<RunFindings>& runs,
+                           const std::vector<std::string>& unfinished);
+
 }  // namespace octb

@@ -9,7 +9,8 @@
 #pragma once
 #include <cstdint>
 
-#define OCTB_PLUGIN_API_VERSION 2  // 2: parameter trees, Predictions, reporters take a RunRecord
+#define OCTB_PLUGIN_API_VERSION \
+  3  // 2: parameter trees, Predictions, reporters take a RunRecord; 3: Reporter::tables
 #define OCTB_PLUGIN_ENTRY_POINT "octbench_plugin_info"
 #define OCTB_PLUGIN_EXPORT __attribute__((visibility("default")))
 

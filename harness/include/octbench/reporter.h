@@ -6,6 +6,7 @@
 
 #include "octbench/registry.h"
 #include "octbench/results.h"
+#include "octbench/run_results.h"
 
 namespace octb {
 
@@ -13,10 +14,15 @@ namespace octb {
 /// run.findings set when the suite has claims; docs/results-format.md) and
 /// writes one complete document to `out`. all_tables() (run_results.h) gives
 /// the tables every built-in reporter renders.
+///
+/// tables() writes one complete document of the given tables alone, no run
+/// around them: what `octbench findings` prints over several runs. A reporter
+/// that does not override it throws InputError, which the command line shows.
 class Reporter {
  public:
   virtual ~Reporter() = default;
   virtual void report(const RunRecord& run, std::ostream& out) = 0;
+  virtual void tables(const std::vector<ResultTable>& tables, std::ostream& out);
 };
 
 struct ReporterEntry : EntryBase {

@@ -1,0 +1,67 @@
+// `octbench findings RUN...`: the paper's claims of several runs (one per suite
+// of suites/paper, say) checked again from their cells and printed as one
+// table with one summary line. Reads only; writes nothing.
+#include "octbench/findings.h"
+
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <iostream>
+
+#include "octbench/cli.h"
+#include "octbench/error.h"
+#include "octbench/reporter.h"
+#include "octbench/run_plan.h"
+#include "octbench/run_results.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+
+OCTB_CLI_COMMAND(findings,
+                 "the findings of several runs as one table, with one summary line (reads only)")
+(CLI::App& sub, const GlobalOptions&) {
+  struct Args {
+    std::vector<std::string> runs;
+    std::string reporter = "console";
+  };
+  auto a = std::make_shared<Args>();
+  sub.add_option("runs", a->runs,
+                 "run folders written by `octbench run`; one without run.json yet is named as "
+                 "not finished")
+      ->required();
+  sub.add_option("--reporter", a->reporter, "table format (console, markdown, csv, latex, json)");
+  return [a] {
+    const auto& rep = reporters().at(a->reporter);  // an unknown name fails before any reading
+    std::vector<RunFindings> runs;
+    std::vector<std::string> unfinished;
+    for (const auto& dir : a->runs) {
+      std::error_code ec;
+      if (!fs::is_directory(dir, ec))
+        throw InputError(
+            fmt::format("'{}': no such run folder (give folders written by "
+                        "`octbench run --out`)",
+                        dir));
+      if (!fs::exists(fs::path(dir) / "run.json", ec)) {
+        unfinished.push_back(dir);
+        continue;
+      }
+      const RunRecord run = read_run(dir);
+      RunFindings r;
+      r.suite = run.suite.empty() ? fs::path(dir).filename().string() : run.suite;
+      // again from the cells' predictions.csv, so that every run is checked by this
+      // build's statistics, whatever wrote its run.json
+      r.findings = compute_findings(run, dir);
+      for (const auto& c : run.cells)
+        if (c.status != "ok") r.failed_cells.push_back(c.name);
+      r.cells = run.cells.size();
+      if (fs::exists(fs::path(dir) / "plan.json", ec)) r.planned = read_run_plan(dir).cells.size();
+      runs.push_back(std::move(r));
+    }
+    rep.create()->tables({findings_table(runs, unfinished)}, std::cout);
+    return 0;
+  };
+}
+
+}  // namespace octb
