@@ -83,6 +83,8 @@ if(OCTB_USE_PCH)
   target_precompile_headers(octbench_core PRIVATE <torch/torch.h>)
 endif()
 add_subdirectory(harness/core)
+include(cmake/octb_pch.cmake)
+octb_skip_pch_without_torch(octbench_core)
 
 # The built-in plugins.
 add_library(octbench_builtins SHARED)

@@ -19,6 +19,7 @@ function(octb_add_plugin name)
   if(OCTB_USE_PCH)
     target_precompile_headers(octb_plugin_${name} REUSE_FROM octb_plugin_pch)
   endif()
+  octb_skip_pch_without_torch(octb_plugin_${name})
   target_sources(octbench_builtins PRIVATE $<TARGET_OBJECTS:octb_plugin_${name}>)
 endfunction()
 

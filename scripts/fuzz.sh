@@ -9,7 +9,9 @@
 #                                     SECONDS (default 60; FUZZ_RUNS=N stops
 #                                     after N executions) from its seed corpus;
 #                                     prints "fuzz TARGET: N executions in S s"
-#   scripts/fuzz.sh tests [SPEC]      the fast Catch2 tests under the sanitizers
+#   scripts/fuzz.sh tests [SPEC]      the fast Catch2 tests under the sanitizers (the readers',
+#                                     parameters', registries', metrics' and tables'); a SPEC
+#                                     builds every test file and runs what it selects
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${FUZZ_BUILD:-build-fuzz}
@@ -29,7 +31,10 @@ build() {
       -DCMAKE_C_FLAGS_FUZZ="-O1 -gline-tables-only" -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
       -DOCTB_FUZZ=ON -DOCTB_SANITIZE=ON -DOCTB_BUILD_BENCH=OFF
   fi
-  cmake --build "$B" -j "$JOBS" --target npz_fuzzer h5_fuzzer suite_fuzzer model_fuzzer run_json_fuzzer octbench octbench_tests
+  # octbench_sanitize_tests: the test files with the tags `tests` runs (tests/CMakeLists.txt),
+  # not all of them, to keep this second build short.
+  cmake --build "$B" -j "$JOBS" --target npz_fuzzer h5_fuzzer suite_fuzzer model_fuzzer run_json_fuzzer octbench \
+    octbench_sanitize_tests
 }
 
 # The working corpus of a target: the committed seeds (fuzz/corpus/TARGET),
@@ -79,8 +84,13 @@ run() {
 }
 
 tests() {
-  local spec=${1:-"[security],[datasets],[import],[params],[registry],[metrics],[tables]"}
-  (cd "$B" && ./tests/octbench_tests "$spec")
+  if [ $# -eq 0 ]; then
+    (cd "$B" && ./tests/octbench_sanitize_tests "[security],[datasets],[import],[params],[registry],[metrics],[tables]")
+  else
+    # any other test spec: every test file, built under the sanitizers on first use
+    cmake --build "$B" -j "$JOBS" --target octbench_tests
+    (cd "$B" && ./tests/octbench_tests "$1")
+  fi
 }
 
 cmd=${1:-build}; shift || true

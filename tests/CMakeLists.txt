@@ -1,47 +1,60 @@
 find_package(Catch2 REQUIRED)
 include(Catch)
 
-add_executable(octbench_tests
-  main.cpp
+# The test files with the tags `make sanitize` runs under ASan + UBSan
+# (scripts/fuzz.sh tests): the readers, parameters, registries, metrics and
+# tables. A sanitizer build compiles only these into octbench_sanitize_tests.
+set(OCTB_SANITIZE_TEST_SOURCES
   test_params.cpp
   test_registry.cpp
-  test_plugins.cpp
-  test_architectures.cpp
   test_metrics.cpp
-  test_representations.cpp
   test_datasets.cpp
   test_import.cpp
-  test_training.cpp
-  test_baseline.cpp
   test_tables.cpp
-  test_tracking.cpp
-  test_saliency.cpp
   test_suites.cpp
   test_hostile_inputs.cpp
   test_user_facing.cpp
+)
+set(OCTB_OTHER_TEST_SOURCES
+  test_plugins.cpp
+  test_architectures.cpp
+  test_representations.cpp
+  test_training.cpp
+  test_baseline.cpp
+  test_tracking.cpp
+  test_saliency.cpp
   test_findings.cpp
   test_conformance.cpp
 )
-# The tests see the core, the built-ins and the built-ins' own headers.
-target_link_libraries(octbench_tests PRIVATE octbench::core octbench_builtins octb_plugin_headers Catch2::Catch2)
-target_link_options(octbench_tests PRIVATE LINKER:--no-as-needed)
-target_compile_definitions(octbench_tests PRIVATE
-  OCTB_BINARY="$<TARGET_FILE:octbench>"
-  OCTB_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-  OCTB_TEST_BUILD_DIR="${CMAKE_BINARY_DIR}"
-  OCTB_BAD_NO_ENTRY_SO="$<TARGET_FILE:octb_bad_no_entry>"
-  OCTB_BAD_API_SO="$<TARGET_FILE:octb_bad_api>"
-  OCTB_BAD_COLLISION_SO="$<TARGET_FILE:octb_bad_collision>"
-  OCTB_EXAMPLE_PLUGIN_SO="${CMAKE_BINARY_DIR}/example-plugin/octbench_plain_cnn.so"
-  OCTB_DENSENET3D_SO="${CMAKE_BINARY_DIR}/densenet3d-plugin/octbench_densenet3d.so")
-target_include_directories(octbench_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_C_INCLUDE_DIRS})
+
+# A Catch2 test executable: the core, the built-ins and the built-ins' own headers.
+function(octb_add_test_executable name)
+  add_executable(${name} main.cpp ${ARGN})
+  target_link_libraries(${name} PRIVATE octbench::core octbench_builtins octb_plugin_headers Catch2::Catch2)
+  target_link_options(${name} PRIVATE LINKER:--no-as-needed)
+  target_compile_definitions(${name} PRIVATE
+    OCTB_BINARY="$<TARGET_FILE:octbench>"
+    OCTB_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+    OCTB_TEST_BUILD_DIR="${CMAKE_BINARY_DIR}"
+    OCTB_BAD_NO_ENTRY_SO="$<TARGET_FILE:octb_bad_no_entry>"
+    OCTB_BAD_API_SO="$<TARGET_FILE:octb_bad_api>"
+    OCTB_BAD_COLLISION_SO="$<TARGET_FILE:octb_bad_collision>"
+    OCTB_EXAMPLE_PLUGIN_SO="${CMAKE_BINARY_DIR}/example-plugin/octbench_plain_cnn.so"
+    OCTB_DENSENET3D_SO="${CMAKE_BINARY_DIR}/densenet3d-plugin/octbench_densenet3d.so")
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_C_INCLUDE_DIRS})
+  target_link_libraries(${name} PRIVATE ${HDF5_C_LIBRARIES} PkgConfig::LIBZIP ZLIB::ZLIB)
+  if(OCTB_USE_PCH)
+    target_precompile_headers(${name} PRIVATE <torch/torch.h> <catch2/catch.hpp>)
+  endif()
+  add_dependencies(${name} octbench)
+  octb_skip_pch_without_torch(${name})  # main.cpp among them
+endfunction()
+
 find_package(ZLIB REQUIRED)
-target_link_libraries(octbench_tests PRIVATE ${HDF5_C_LIBRARIES} PkgConfig::LIBZIP ZLIB::ZLIB)
-if(OCTB_USE_PCH)
-  target_precompile_headers(octbench_tests PRIVATE <torch/torch.h> <catch2/catch.hpp>)
+octb_add_test_executable(octbench_tests ${OCTB_SANITIZE_TEST_SOURCES} ${OCTB_OTHER_TEST_SOURCES})
+if(OCTB_SANITIZE)
+  octb_add_test_executable(octbench_sanitize_tests ${OCTB_SANITIZE_TEST_SOURCES})
 endif()
-add_dependencies(octbench_tests octbench)
-set_source_files_properties(main.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # Broken plugins for the loader's refusal tests.
 foreach(kind NO_ENTRY API COLLISION)
@@ -53,6 +66,9 @@ foreach(kind NO_ENTRY API COLLISION)
     target_link_libraries(octb_bad_${lower} PRIVATE octbench_core)
   endif()
   add_dependencies(octbench_tests octb_bad_${lower})
+  if(OCTB_SANITIZE)
+    add_dependencies(octbench_sanitize_tests octb_bad_${lower})
+  endif()
 endforeach()
 
 # [heavy]: tests that train with every core (--threads 0 or 2); ctest gives each
