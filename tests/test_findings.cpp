@@ -284,6 +284,7 @@ TEST_CASE("octbench findings gathers several runs' findings into one table", "[f
   REQUIRE(j.rc == 0);
   const auto doc = nlohmann::json::parse(j.output);
   CHECK(doc["kind"] == "octbench.tables");
+  CHECK(doc["schema_version"] == 1);
   REQUIRE(doc["tables"].size() == 1);
   CHECK(doc["tables"][0]["rows"].size() == 2);
   CHECK(doc["tables"][0]["header"][0] == "suite");

@@ -208,7 +208,7 @@ struct Json : Reporter {
     nlohmann::json a = nlohmann::json::array();
     for (const auto& t : ts)
       a.push_back({{"title", t.title}, {"header", t.header}, {"rows", t.rows}, {"notes", t.notes}});
-    out << nlohmann::json{{"kind", "octbench.tables"}, {"schema_version", 2}, {"tables", a}}.dump(2)
+    out << nlohmann::json{{"kind", "octbench.tables"}, {"schema_version", 1}, {"tables", a}}.dump(2)
         << "\n";
   }
 };
