@@ -1,7 +1,7 @@
 # The precompiled LibTorch header helps only the sources that include LibTorch.
-# For the others it about doubles the compile time (gcc 12, one core:
-# harness/core/results.cpp 21.9 s with it, 11.7 s without; harness/cli/compare.cpp
-# 27.1 s / 11.3 s), and a third of the sources include no LibTorch header.
+# For the others it about doubles the compile time (gcc 12: the 38 core, plugin
+# and cli sources without LibTorch, 516.9 s of CPU with it, 247.0 s without;
+# scripts/time-pch.py), and a third of the sources include no LibTorch header.
 #
 #   octb_skip_pch_without_torch(TARGET)
 #
