@@ -296,6 +296,12 @@ TEST_CASE("octbench findings gathers several runs' findings into one table", "[f
   // it reads only
   CHECK_FALSE(fs::exists(out / "occlusion" / "run.json"));
   CHECK_FALSE(fs::exists(out / "links" / "table.md"));
+  // octbench report on a run still going says so
+  auto rep = octb_test::octbench("report " + (out / "links").string());
+  CHECK(rep.rc == 0);
+  CHECK_THAT(rep.output, Catch::Contains("not finished: 2 of 3 cells"));
+  CHECK_THAT(octb_test::octbench("report " + (out / "markers").string()).output,
+             !Catch::Contains("not finished"));
   // a folder that is not there is an error that names it, exit 2
   auto bad = octb_test::octbench("findings " + (out / "nowhere").string());
   CHECK(bad.rc == 2);
