@@ -54,9 +54,9 @@ OCTB_CLI_COMMAND(findings,
       // build's statistics, whatever wrote its run.json
       r.findings = compute_findings(run, dir);
       for (const auto& c : run.cells)
-        if (c.status != "ok") r.failed_cells.push_back(c.name);
+        if (!c.ok()) r.failed_cells.push_back(c.name);
       r.cells = run.cells.size();
-      if (fs::exists(fs::path(dir) / "plan.json", ec)) r.planned = read_run_plan(dir).cells.size();
+      r.planned = planned_cells(dir);
       runs.push_back(std::move(r));
     }
     rep.create()->tables({findings_table(runs, unfinished)}, std::cout);

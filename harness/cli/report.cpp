@@ -2,7 +2,6 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
-#include <filesystem>
 #include <iostream>
 
 #include "octbench/cli.h"
@@ -29,15 +28,12 @@ OCTB_CLI_COMMAND(report, "re-render a run's tables from its run.json")
     if (run.findings && !run.findings->findings.empty())
       std::cout << "\nfindings: " << run.findings->summary_line() << "\n";
     // run.json is written after every cell: say when the run has not finished
-    std::error_code ec;
-    if (std::filesystem::exists(std::filesystem::path(a->dir) / "plan.json", ec)) {
-      const size_t planned = read_run_plan(a->dir).cells.size();
-      if (run.cells.size() < planned)
-        std::cout << fmt::format(
-            "not finished: {} of {} cells (`octbench status {}` says which are running or "
-            "pending)\n",
-            run.cells.size(), planned, a->dir);
-    }
+    const size_t planned = planned_cells(a->dir);
+    if (run.cells.size() < planned)
+      std::cout << fmt::format(
+          "not finished: {} of {} cells (`octbench status {}` says which are running or "
+          "pending)\n",
+          run.cells.size(), planned, a->dir);
     return 0;
   };
 }

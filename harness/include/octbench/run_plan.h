@@ -41,6 +41,9 @@ std::map<std::string, std::string> parse_dataset_dirs(const std::vector<std::str
 void write_run_plan(const std::string& dir, const RunPlan& plan);
 /// InputError naming the file when it is missing or damaged.
 RunPlan read_run_plan(const std::string& dir);
+/// How many cells DIR/plan.json lists; 0 when the folder has none. A run.json
+/// with fewer cells belongs to a run not finished (it is written after every cell).
+size_t planned_cells(const std::string& dir);
 
 enum class CellStatus { done, failed, running, pending };
 const char* to_string(CellStatus s);
