@@ -310,6 +310,8 @@ ResultTable findings_table(const std::vector<RunFindings>& runs,
   ResultTable t;
   t.title = fmt::format("Findings: the paper's claims checked on {} run{}", runs.size(),
                         runs.size() == 1 ? "" : "s");
+  t.header = findings_table(Findings{}).header;
+  t.header.insert(t.header.begin(), "suite");
   Findings all;
   std::vector<std::string> not_finished;
   for (const auto& r : runs)
@@ -319,7 +321,6 @@ ResultTable findings_table(const std::vector<RunFindings>& runs,
   for (const auto& r : runs) {
     if (r.findings.findings.empty()) t.notes.push_back(r.suite + ": no [[claims]]");
     const ResultTable one = findings_table(r.findings);
-    if (t.header.empty()) t.header = one.header;
     for (const auto& row : one.rows) {
       t.rows.push_back(row);
       t.rows.back().insert(t.rows.back().begin(), r.suite);
@@ -336,8 +337,6 @@ ResultTable findings_table(const std::vector<RunFindings>& runs,
       ++all.counts[f.verdict];
     }
   }
-  if (t.header.empty()) t.header = findings_table(Findings{}).header;
-  t.header.insert(t.header.begin(), "suite");
   std::string line = all.summary_line();
   if (!not_finished.empty())
     line += fmt::format("; not finished: {}", fmt::join(not_finished, ", "));
