@@ -1,3 +1,5 @@
+#include <fmt/format.h>
+
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
@@ -690,4 +692,31 @@ TEST_CASE("file is a registered dataset source; file = PATH is its short form", 
   CHECK_FALSE(fs::exists(d / "cache"));  // nothing written: the file is used where it is
   REQUIRE(s.cells.size() == 2);
   CHECK(s.cells[0].key["params"]["representation"]["params"]["size"] == 32);
+}
+
+TEST_CASE("a suite in a log prints a progress line between epochs when one is due (--log-every)",
+          "[suites][cli]") {
+  auto d = octb_test::scratch_dir("suite-log-every");
+  auto p = write_suite(d, one_cell_head("t") +
+                              "representation = \"md\"\narchitecture_params = { width = 0.25 }\n"
+                              "training = { epochs = 3 }\nsplit = \"6d\"\n");
+  // Every chance: each epoch gets its line (test output is a pipe, not a terminal).
+  auto r =
+      octbench("--threads 1 --log-every 0 run " + p.string() + " --out " + (d / "every").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  for (int e = 1; e <= 3; ++e)
+    CHECK_THAT(r.output, Catch::Contains(fmt::format("    network 0 (pose) epoch {} of at most 3: "
+                                                     "train ",
+                                                     e)));
+  CHECK_THAT(r.output, Catch::Contains("network 0 epoch 1: batch 1/1"));  // inside the epoch too
+  // The default, 30 s: a run this short prints none.
+  auto q = octbench("--threads 1 run " + p.string() + " --out " + (d / "default").string());
+  CHECK(q.rc == 0);
+  CHECK_THAT(q.output, !Catch::Contains("of at most 3"));
+  CHECK_THAT(q.output, !Catch::Contains("batch 1/1"));
+  auto bad = octbench("--log-every -1 run " + p.string() + " --out " + (d / "bad").string());
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("--log-every"));
+  CHECK_FALSE(fs::exists(d / "bad"));
 }

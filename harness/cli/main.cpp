@@ -12,6 +12,7 @@
 #include "octbench/error.h"
 #include "octbench/plugin_loader.h"
 #include "octbench/preemption.h"
+#include "octbench/progress.h"
 #include "octbench/provenance.h"
 #include "octbench/registry.h"
 
@@ -31,6 +32,11 @@ int run_cli(int argc, char** argv) {
   app.add_option("--threads", g.threads, "compute threads (0 = all cores)")
       ->check(CLI::Range(0, 1024));
   app.add_option("--device", g.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+  app.add_option("--log-every", g.log_every,
+                 "seconds between progress lines when stdout is not a terminal (a log); 0: "
+                 "every batch and epoch")
+      ->type_name("S")
+      ->check(CLI::Range(0.0, 86400.0));
 
   std::function<int()> runner;
   {
@@ -64,6 +70,7 @@ int run_cli(int argc, char** argv) {
   }
   try {
     apply_threads(g.threads);
+    set_log_every_s(g.log_every);
     if (const char* env = std::getenv("OCTBENCH_PLUGIN_PATH"); env && *env) load_plugin_dirs(env);
     for (const auto& p : g.plugins) load_plugin(p);
     return runner ? runner() : 0;
@@ -98,7 +105,9 @@ bool wants_passive_wait(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a.empty() || a[0] == '-') {
-      if ((a == "--threads" || a == "--device" || a == "--plugin") && i + 1 < argc) ++i;
+      if ((a == "--threads" || a == "--device" || a == "--plugin" || a == "--log-every") &&
+          i + 1 < argc)
+        ++i;
       continue;
     }
     for (const char* h : heavy)

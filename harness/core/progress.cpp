@@ -6,6 +6,23 @@
 #include <cstdio>
 
 namespace octb {
+namespace {
+double g_log_every_s = 30;
+// The last periodic log line; the clock starts when the library is loaded.
+std::chrono::steady_clock::time_point g_last_log_line = std::chrono::steady_clock::now();
+}  // namespace
+
+void set_log_every_s(double seconds) { g_log_every_s = seconds > 0 ? seconds : 0; }
+double log_every_s() { return g_log_every_s; }
+
+bool log_line_due() {
+  static const bool tty = isatty(STDOUT_FILENO) != 0;
+  if (tty) return false;
+  const auto now = std::chrono::steady_clock::now();
+  if (std::chrono::duration<double>(now - g_last_log_line).count() < g_log_every_s) return false;
+  g_last_log_line = now;
+  return true;
+}
 
 Progress::Progress(std::string label, int64_t total)
     : label_(std::move(label)),

@@ -17,6 +17,7 @@
 #include "octbench/method.h"
 #include "octbench/plot.h"
 #include "octbench/pose.h"
+#include "octbench/progress.h"
 #include "octbench/provenance.h"
 #include "octbench/quantile.h"
 #include "octbench/stable_hash.h"
@@ -189,6 +190,21 @@ nlohmann::json run_cell(const CellRequest& r) {
       fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s{})\n",
                  e.network, e.epoch, e.train_loss, e.val_loss, e.lr, e.seconds,
                  e.rss_mib > 0 ? fmt::format(", RSS {:.0f} MiB", e.rss_mib) : std::string());
+      std::fflush(stdout);
+    } else if (log_line_due()) {
+      // A suite's cell in a log: a line between epochs too, when one is due,
+      // so that short epochs (no line inside them) still show progress.
+      double best = e.val_loss;
+      int64_t best_epoch = e.epoch;
+      for (const auto& c : curve)
+        if (c.network == e.network && c.val_loss < best) best = c.val_loss, best_epoch = c.epoch;
+      fmt::print(
+          "    network {} ({}) epoch {} of at most {}: train {:.5g}, val {:.5g} (best {:.5g}, "
+          "epoch {}), lr {:.3g}, {:.1f} s per epoch\n",
+          e.network,
+          e.network < static_cast<int64_t>(names.size()) ? names[static_cast<size_t>(e.network)]
+                                                         : "?",
+          e.epoch, r.train.max_epochs, e.train_loss, e.val_loss, best, best_epoch, e.lr, e.seconds);
       std::fflush(stdout);
     }
     write_curves(r.out_dir, curve, names);

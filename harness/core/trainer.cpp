@@ -21,6 +21,7 @@
 #include "octbench/frozen_network.h"
 #include "octbench/memory.h"
 #include "octbench/preemption.h"
+#include "octbench/progress.h"
 #include "octbench/stable_hash.h"
 
 namespace octb {
@@ -401,10 +402,9 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
         "precision bf16 needs a CPU with AVX-512 (avx512bw, avx512vl, avx512dq) for oneDNN's "
         "bf16 convolutions; this CPU lacks them: use fp32");
 
-  // Progress inside long epochs: a line every 30 s in a log (stdout not a
-  // terminal), a status line every second on a terminal.
+  // Progress inside long epochs: a status line every second on a terminal; in
+  // a log (stdout not a terminal) a line when log_line_due() (progress.h).
   const bool tty = ::isatty(STDOUT_FILENO);
-  const double progress_every_s = tty ? 1.0 : 30.0;
   bool status_shown = false;
   while (!sch.done && sch.epoch < o.max_epochs) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -463,7 +463,8 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
             "resumes here",
             preemption_signal(), sch.epoch + 1, network_index, i / o.batch + 1, ckpt));
       }
-      if (std::chrono::duration<double>(now - last_progress).count() >= progress_every_s) {
+      if (tty ? std::chrono::duration<double>(now - last_progress).count() >= 1.0
+              : log_line_due()) {
         last_progress = now;
         const double el = std::chrono::duration<double>(now - t0).count(),
                      rate = static_cast<double>(seen) / el;

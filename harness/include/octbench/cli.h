@@ -21,6 +21,7 @@ struct GlobalOptions {
   std::vector<std::string> plugins;  // --plugin PATH (repeatable)
   int threads = 0;                   // --threads N (0 = all cores)
   std::string device = "cpu";        // --device cpu|cuda
+  double log_every = 30;             // --log-every S (progress.h)
 };
 
 /// setup(sub, globals) adds the subcommand's options to `sub` and returns the

@@ -6,6 +6,19 @@
 
 namespace octb {
 
+/// How often long work writes a line when stdout is not a terminal (a log, a
+/// SLURM job's output): at most once every `log_every_s()` seconds, 30 by
+/// default, set by `octbench --log-every S` (0: every chance). A terminal gets
+/// a status line instead, redrawn every second.
+void set_log_every_s(double seconds);
+double log_every_s();
+
+/// True when stdout is not a terminal and log_every_s() has passed since the
+/// last time this returned true (process-wide, so the trainer's lines inside an
+/// epoch and a suite's lines between epochs share one clock; it starts when the
+/// process does). Every caller that writes a periodic log line asks it first.
+bool log_line_due();
+
 class Progress {
  public:
   Progress(std::string label, int64_t total);
