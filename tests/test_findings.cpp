@@ -291,8 +291,12 @@ TEST_CASE("octbench findings gathers several runs' findings into one table", "[f
   auto csv = octb_test::octbench("findings " + dirs + " --reporter csv");
   CHECK(csv.rc == 0);
   CHECK_THAT(csv.output, Catch::StartsWith("suite,finding,metric,"));
-  for (const char* rep : {"console", "latex"})
-    CHECK(octb_test::octbench("findings " + dirs + " --reporter " + rep).rc == 0);
+  CHECK(octb_test::octbench("findings " + dirs + " --reporter console").rc == 0);
+  auto tex = octb_test::octbench("findings " + dirs + " --reporter latex");
+  CHECK(tex.rc == 0);
+  // the summary line and the notes as comments after the tabular
+  CHECK_THAT(tex.output, Catch::Contains("\\end{tabular}\n% 1 of 2 reproduced"));
+  CHECK_THAT(tex.output, Catch::Contains("\n% paper-markers: 1 cell not ok"));
   // it reads only
   CHECK_FALSE(fs::exists(out / "occlusion" / "run.json"));
   CHECK_FALSE(fs::exists(out / "links" / "table.md"));

@@ -195,6 +195,13 @@ struct Latex : Reporter {
         out << " \\\\\n";
       }
       out << "\\bottomrule\n\\end{tabular}\n";
+      // Notes (a findings table's summary line among them) as comments, like
+      // the title: the tabular stays one to \input, the file keeps them.
+      for (const auto& n : t.notes) {
+        std::string line = n;
+        std::replace(line.begin(), line.end(), '\n', ' ');
+        out << "% " << line << "\n";
+      }
     }
   }
 };
