@@ -10,6 +10,7 @@
 #include "octbench/error.h"
 #include "octbench/run_folder.h"
 #include "octbench/run_plan.h"
+#include "octbench/run_progress.h"
 #include "octbench/run_results.h"
 #include "octbench/suite.h"
 #include "test_util.h"
@@ -719,4 +720,65 @@ TEST_CASE("a suite in a log prints a progress line between epochs when one is du
   CHECK(bad.rc == 2);
   CHECK_THAT(bad.output, Catch::Contains("--log-every"));
   CHECK_FALSE(fs::exists(d / "bad"));
+}
+
+TEST_CASE("status estimates the training left from the epoch times measured in the run",
+          "[suites][cli]") {
+  auto d = octb_test::scratch_dir("status-time-left");
+  auto p = write_suite(d, one_cell_head("t") +
+                              "representation = \"vol\"\ntraining = { epochs = 3, schedule = "
+                              "\"cosine\" }\nseeds = [1, 2]\n[[cells]]\ndataset = \"b\"\n"
+                              "representation = \"md\"\ntraining = { epochs = 3, schedule = "
+                              "\"cosine\" }\n");
+  const auto suite = octb::load_suite(p.string(), "paper");
+  REQUIRE(suite.cells.size() == 3);
+  const auto out = d / "run";
+  { octb::RunFolder folder(out.string(), octb::run_identity(suite, "paper")); }
+  octb::write_run_plan(out.string(), octb::make_run_plan(suite, p.string(), "paper", {}));
+  auto cell = [&](size_t i, const std::string& curves, bool done) {
+    const auto c = out / "cells" / suite.cells[i].name;
+    fs::create_directories(c);
+    std::ofstream(c / "curves.csv") << "network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n"
+                                    << curves;
+    if (done) std::ofstream(c / "metrics.json") << R"({"status": "ok"})";
+  };
+  // vol, seed 1: done; 6 epochs of 10 s, and one of 100 s (a pause) the median ignores
+  cell(0,
+       "0,1,1,1,1,10,1\n0,2,1,1,1,10,1\n0,3,1,1,1,100,1\n1,1,1,1,1,10,1\n1,2,1,1,1,10,1\n"
+       "1,3,1,1,1,10,1\n",
+       true);
+  // vol, seed 2: 2 of its 6 epochs done (12 s each); md: nothing yet
+  cell(1, "0,1,1,1,1,12,1\n0,2,1,1,1,12,1\n", false);
+  std::vector<octb::CellState> states;
+  for (const auto& c : suite.cells) states.push_back(octb::cell_state(out.string(), c.name));
+  CHECK(states[0].status == octb::CellStatus::done);
+  const auto t = octb::estimate_time_left(out.string(), suite, states);
+  CHECK(t.cells == 2);
+  CHECK(t.epochs == 4 + 6);
+  CHECK(t.guessed_cells == 1);  // md has no epoch of its own: the run's median
+  CHECK_FALSE(t.at_most);       // cosine: exactly its epochs
+  CHECK(t.seconds == Approx(4 * 10.0 + 6 * 10.0));
+  const auto pr = octb::read_cell_progress((out / "cells" / suite.cells[1].name).string());
+  CHECK(pr.epochs == 2);
+  CHECK(pr.network == 0);
+  CHECK(pr.epoch == 2);
+  auto r = octbench("status " + out.string());
+  INFO(r.output);
+  CHECK(r.rc == 1);  // not all done
+  CHECK_THAT(r.output, Catch::Contains("training left: about 2 min (10 epochs in 2 cells, at the "
+                                       "median epoch time of their configuration here; 1 at the "
+                                       "whole run's median epoch"));
+  CHECK_THAT(r.output, Catch::Contains("checkpointed, resumes") ||
+                           Catch::Contains("network 0, epoch 2 done"));
+  auto j = nlohmann::json::parse(octbench("status --json " + out.string()).output);
+  CHECK(j["time_left"]["epochs"] == 10);
+  CHECK(j["time_left"]["seconds"].get<double>() == Approx(100));
+  CHECK(j["cells"][1]["progress"]["epochs"] == 2);
+  // the suite file changed since the run started: no estimate, and why
+  std::ofstream(p, std::ios::app) << "[[cells]]\ndataset = \"b\"\nrepresentation = \"m1\"\n";
+  CHECK_THAT(octbench("status " + out.string()).output,
+             Catch::Contains("training left: not estimated (" + p.string() +
+                             " has changed since this run started)"));
+  CHECK(octb::format_duration(7530) == "2 h 06 min");
+  CHECK(octb::format_duration(40) == "40 s");
 }

@@ -5,11 +5,15 @@
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include "octbench/cli.h"
 #include "octbench/error.h"
 #include "octbench/run_plan.h"
+#include "octbench/run_progress.h"
+#include "octbench/safe_path.h"
 #include "octbench/subprocess.h"
+#include "octbench/suite.h"
 
 namespace fs = std::filesystem;
 
@@ -42,6 +46,32 @@ OCTB_CLI_COMMAND(
       if (!st.task.is_null()) j["task"] = st.task;
       cells.push_back(j);
     }
+    // The training left, when the suite file still describes this run.
+    std::optional<TimeLeft> left;
+    std::string no_estimate;
+    try {
+      const Suite suite = load_suite(plan.suite_file, plan.scale, plan.dataset_dirs);
+      nlohmann::json owner;
+      if (std::ifstream f(fs::path(a->dir) / "owner.json"); f)
+        owner = nlohmann::json::parse(f, nullptr, false);
+      if (owner.is_object() &&
+          owner.value("suite_hash", "") != run_identity(suite, plan.scale).value("suite_hash", ""))
+        no_estimate = fmt::format("{} has changed since this run started", plan.suite_file);
+      else
+        left = estimate_time_left(a->dir, suite, states);
+    } catch (const std::exception& e) {
+      no_estimate = fmt::format("{} cannot be read ({})", plan.suite_file,
+                                std::string(e.what()).substr(0, 120));
+    }
+    for (size_t i = 0; i < states.size(); ++i) {
+      const auto p = read_cell_progress(
+          join_inside(fs::path(a->dir) / "cells", states[i].name, "cell name").string());
+      if (p.epochs > 0 && states[i].status != CellStatus::done)
+        cells[i]["progress"] = {{"epochs", p.epochs},
+                                {"seconds", p.seconds},
+                                {"network", p.network},
+                                {"epoch", p.epoch}};
+    }
     nlohmann::json jobs;
     if (std::ifstream f(fs::path(a->dir) / "slurm" / "jobs.json"); f)
       jobs = nlohmann::json::parse(f, nullptr, false);
@@ -53,12 +83,38 @@ OCTB_CLI_COMMAND(
                          {"counts", counts},
                          {"cells", cells}};
       if (jobs.is_object()) out["slurm"] = jobs;
+      if (left)
+        out["time_left"] = {{"seconds", left->measured ? nlohmann::json(left->seconds) : nullptr},
+                            {"epochs", left->epochs},
+                            {"cells", left->cells},
+                            {"guessed_cells", left->guessed_cells},
+                            {"at_most", left->at_most}};
+      else
+        out["time_left"] = {{"unknown", no_estimate}};
       fmt::print("{}\n", out.dump(2));
       return all_done ? 0 : 1;
     }
     fmt::print("{}: suite {} at scale {}, {} cells: {} done, {} running, {} failed, {} pending\n",
                a->dir, plan.suite, plan.scale, plan.cells.size(), counts["done"], counts["running"],
                counts["failed"], counts["pending"]);
+    if (!left) {
+      fmt::print("training left: not estimated ({})\n", no_estimate);
+    } else if (left->cells > 0) {
+      std::string how = fmt::format(
+          "{} epochs in {} cell{}, at the median epoch time of their configuration here",
+          left->epochs, left->cells, left->cells == 1 ? "" : "s");
+      if (left->guessed_cells > 0)
+        how += fmt::format(
+            "; {} at the whole run's median epoch, as {} no epoch done yet",
+            left->guessed_cells == left->cells ? std::string("all")
+                                               : std::to_string(left->guessed_cells),
+            left->guessed_cells == 1 ? "its configuration has" : "their configurations have");
+      if (left->at_most) how += "; at most: the plateau schedule may stop earlier";
+      fmt::print("training left: {} ({}; cells the cell cache holds take none)\n",
+                 left->measured ? "about " + format_duration(left->seconds)
+                                : std::string("not yet timed (no epoch done)"),
+                 how);
+    }
     if (jobs.is_object() && jobs.contains("submissions")) {
       std::string ids;
       for (const auto& s : jobs["submissions"]) {
@@ -91,6 +147,10 @@ OCTB_CLI_COMMAND(
                                                  st.task.value("pid", 0))
                                    : "starting";
       if (st.status == CellStatus::pending && st.checkpointed) note = "checkpointed, resumes";
+      if (const auto& j = cells[static_cast<size_t>(&st - states.data())]; j.contains("progress"))
+        note += fmt::format("{}network {}, epoch {} done", note.empty() ? "" : "; ",
+                            j["progress"]["network"].get<int64_t>(),
+                            j["progress"]["epoch"].get<int64_t>());
       if (st.cached) note = "from the cell cache";
       if (note.size() > 160) note = note.substr(0, 157) + "...";
       fmt::print("  {:<{}}  {:<8}  {:<12}  {}\n", st.name, w, to_string(st.status), job, note);

@@ -34,6 +34,7 @@ target_sources(octbench_core PRIVATE
   run_cell.cpp
   run_folder.cpp
   run_plan.cpp
+  run_progress.cpp
   results.cpp
   run_results.cpp
   saliency_file.cpp

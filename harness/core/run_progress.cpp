@@ -1,0 +1,109 @@
+#include "octbench/run_progress.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "octbench/method.h"
+#include "octbench/safe_path.h"
+#include "octbench/suite.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+// The median, not the mean: an epoch that shared the cores with another job,
+// or spanned a pause, takes several times the others.
+double median(std::vector<double> v) {
+  const size_t h = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h), v.end());
+  const double hi = v[h];
+  if (v.size() % 2) return hi;
+  return (*std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h)) + hi) / 2;
+}
+}  // namespace
+
+CellProgress read_cell_progress(const std::string& cell_dir) {
+  CellProgress p;
+  std::ifstream f(fs::path(cell_dir) / "curves.csv");
+  std::string line;
+  if (!f || !std::getline(f, line)) return p;  // no file, or no header
+  // network,epoch,train_loss,val_loss,lr,seconds[,rss_mib] (run_cell.cpp)
+  while (std::getline(f, line)) {
+    std::vector<std::string> v;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) v.push_back(x);
+    if (v.size() < 6) continue;  // a damaged row counts for nothing
+    try {
+      const int64_t net = std::stoll(v[0]), epoch = std::stoll(v[1]);
+      const double s = std::stod(v[5]);
+      if (!std::isfinite(s) || s < 0) continue;
+      ++p.epochs;
+      p.seconds += s;
+      p.epoch_seconds.push_back(s);
+      p.network = net;
+      p.epoch = epoch;
+    } catch (const std::exception&) {
+    }
+  }
+  return p;
+}
+
+TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
+                            const std::vector<CellState>& states) {
+  std::map<std::string, const CellState*> state_of;
+  for (const auto& s : states) state_of[s.name] = &s;
+  // Epoch seconds by configuration, and of the whole run.
+  std::map<std::string, std::vector<double>> by_config;
+  std::vector<double> all;
+  std::map<std::string, CellProgress> progress;
+  for (const auto& c : suite.cells) {
+    auto p =
+        read_cell_progress(join_inside(fs::path(run_dir) / "cells", c.name, "cell name").string());
+    auto& b = by_config[c.key.dump()];
+    b.insert(b.end(), p.epoch_seconds.begin(), p.epoch_seconds.end());
+    all.insert(all.end(), p.epoch_seconds.begin(), p.epoch_seconds.end());
+    progress[c.name] = std::move(p);
+  }
+  TimeLeft t;
+  t.measured = !all.empty();
+  for (const auto& c : suite.cells) {
+    const auto it = state_of.find(c.name);
+    if (it == state_of.end()) continue;
+    const CellStatus st = it->second->status;
+    if (st != CellStatus::pending && st != CellStatus::running) continue;
+    const auto networks =
+        static_cast<int64_t>(make_method(c.method, c.method_params)->network_names().size());
+    if (networks == 0) continue;  // a method without training epochs (a registration)
+    const int64_t left =
+        std::max<int64_t>(0, networks * c.train.max_epochs - progress[c.name].epochs);
+    ++t.cells;
+    t.epochs += left;
+    if (c.train.schedule != "cosine") t.at_most = true;
+    const auto& b = by_config[c.key.dump()];
+    double per_epoch = 0;
+    if (!b.empty()) {
+      per_epoch = median(b);
+    } else {
+      ++t.guessed_cells;
+      if (!all.empty()) per_epoch = median(all);
+    }
+    t.seconds += per_epoch * static_cast<double>(left);
+  }
+  return t;
+}
+
+std::string format_duration(double seconds) {
+  const auto s = static_cast<int64_t>(std::llround(std::max(0.0, seconds)));
+  if (s < 60) return fmt::format("{} s", s);
+  if (s < 3600) return fmt::format("{} min", (s + 30) / 60);
+  const int64_t m = (s + 30) / 60;
+  return fmt::format("{} h {:02} min", m / 60, m % 60);
+}
+
+}  // namespace octb

@@ -1,0 +1,54 @@
+// How far a run's training has got and how long the rest should take, read
+// from the run folder alone (curves.csv of every cell) and the suite: what
+// `octbench status` prints for a long run (docs/cluster.md).
+//
+// Contract: reads only. A cell's epoch time is measured in this run folder:
+// the median seconds per epoch of the cells with the same configuration (the
+// suite cell's key: everything but the seed), else, for a configuration with
+// no epoch done yet, the median over every cell of the run (such cells are
+// counted in TimeLeft::guessed_cells). The median, because an epoch that
+// shared the cores or spanned a pause takes several times the others. A cell's epochs are its
+// method's networks × its max_epochs: exact for the cosine schedule, at most for the plateau
+// schedule, which may stop earlier (TimeLeft::at_most). Cells that the cell cache will supply are
+// counted as trained (the cache is not consulted).
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "octbench/run_plan.h"
+
+namespace octb {
+
+struct Suite;
+
+/// What CELL_DIR/curves.csv says of a cell's training (all zero when the
+/// file is missing or has no rows).
+struct CellProgress {
+  int64_t epochs = 0;    // epoch rows, every network together
+  double seconds = 0;    // their training seconds
+  int64_t network = -1;  // the last row's network index, and its epoch
+  int64_t epoch = 0;
+  std::vector<double> epoch_seconds;  // each row's
+};
+CellProgress read_cell_progress(const std::string& cell_dir);
+
+struct TimeLeft {
+  double seconds = 0;  // training seconds left, estimated
+  int64_t epochs = 0;  // epochs left
+  int64_t cells = 0;   // cells not done that train networks
+  int64_t guessed_cells =
+      0;                  // of them, timed by the run's mean epoch, not their own configuration's
+  bool at_most = false;   // a cell not done has the plateau schedule: its epochs are a bound
+  bool measured = false;  // some epoch of the run has been timed (else seconds is 0)
+};
+
+/// The training left of `suite` in `run_dir`, given the states of its cells
+/// (cell_state, in the suite's order or any other).
+TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
+                            const std::vector<CellState>& states);
+
+/// "2 h 05 min", "14 min", "40 s".
+std::string format_duration(double seconds);
+
+}  // namespace octb
