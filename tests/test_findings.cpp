@@ -304,8 +304,14 @@ TEST_CASE("octbench findings gathers several runs' findings into one table", "[f
   auto rep = octb_test::octbench("report " + (out / "links").string());
   CHECK(rep.rc == 0);
   CHECK_THAT(rep.output, Catch::Contains("not finished: 2 of 3 cells"));
+  // and so does its report.html, naming the cells to come
+  const auto page = octb_test::read_file(out / "links" / "report.html");
+  CHECK_THAT(page, Catch::Contains("<b>Not finished: 2 of 3 cells.</b>"));
+  CHECK_THAT(page, Catch::Contains("still to come: later-3."));
   CHECK_THAT(octb_test::octbench("report " + (out / "markers").string()).output,
              !Catch::Contains("not finished"));
+  CHECK_THAT(octb_test::read_file(out / "markers" / "report.html"),
+             !Catch::Contains("Not finished"));
   // a folder that is not there is an error that names it, exit 2
   auto bad = octb_test::octbench("findings " + (out / "nowhere").string());
   CHECK(bad.rc == 2);

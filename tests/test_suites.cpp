@@ -343,6 +343,11 @@ training = { lr = 1000.0 }
   CHECK(again.rc == 0);
   CHECK_THAT(again.output, Catch::Contains("b-inception-vol-3d-s1: finished earlier, kept"));
   CHECK_THAT(again.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
+  // a kept cell keeps the seconds it took when it ran, not the moment of reading it back
+  auto kept = nlohmann::json::parse(octb_test::read_file(out / "run.json"));
+  CHECK(kept["cells"][0]["skipped"] == true);
+  CHECK(kept["cells"][0]["seconds"].get<double>() == run["cells"][0]["seconds"].get<double>());
+  CHECK(kept["cells"][0]["seconds"].get<double>() > 0.1);
   // --cells that match nothing: exit 2, naming the suite's cells and writing nothing
   auto none = octbench("--threads 2 run " + p.string() + " --out " + (d / "none").string() +
                        " --cells 'b-resnet*'");
@@ -383,6 +388,19 @@ TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains
   auto b = nlohmann::json::parse(octb_test::read_file(d / "second" / "run.json"));
   CHECK(a["cells"][0]["metrics"] == b["cells"][0]["metrics"]);
   CHECK(b["cells"][0].contains("cached_from"));
+  // resumed, the cached cells are kept and still say where they came from
+  auto resumed = octbench(run + " --out " + (d / "second").string() + " --resume");
+  CHECK(resumed.rc == 0);
+  auto c = nlohmann::json::parse(octb_test::read_file(d / "second" / "run.json"));
+  CHECK(c["cells"][0]["skipped"] == true);
+  CHECK(c["cells"][0]["cached_from"] == b["cells"][0]["cached_from"]);
+  CHECK_THAT(octb_test::read_file(d / "second" / "report.html"),
+             Catch::Contains("°, from the cell cache</p>"));
+  // without the earlier run.json, the cell's cached.json says it
+  fs::remove(d / "second" / "run.json");
+  CHECK(octbench(run + " --out " + (d / "second").string() + " --resume").rc == 0);
+  auto e = nlohmann::json::parse(octb_test::read_file(d / "second" / "run.json"));
+  CHECK(e["cells"][0]["cached_from"] == b["cells"][0]["cached_from"]);
 
   // another seed of the dataset is other content: a new key, trained
   fs::create_directories(d / "other");

@@ -132,6 +132,19 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     run.claims = s.claims;
     fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
                out.string(), a->gather ? " (gathering)" : "");
+    // A cell --resume keeps carries over what the earlier run.json says of it: the
+    // seconds it took when it ran, and the cache entry it came from.
+    std::map<std::string, CellResult> earlier_cells;
+    if (a->resume && !a->gather && fs::exists(out / "run.json")) {
+      try {
+        for (auto& c : read_run(out.string()).cells) earlier_cells[c.name] = std::move(c);
+      } catch (const std::exception& e) {
+        fmt::print(
+            "note: the earlier {} cannot be read ({}); kept cells get their networks' "
+            "training seconds\n",
+            (out / "run.json").string(), std::string(e.what()).substr(0, 160));
+      }
+    }
     std::map<std::string, std::string> dataset_paths, dataset_hashes;
     std::optional<RunRecord> reported;  // the aggregated run, with findings, as last written
     int failed = 0, trained = 0, reused = 0;
@@ -147,6 +160,15 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       rec.key = c.key;
       rec.seed = static_cast<int64_t>(c.train.seed);
       const auto t0 = std::chrono::steady_clock::now();
+      std::optional<double> seconds;  // set for a cell that took its time in an earlier run
+      // The training seconds of a cell's networks (its metrics.json summary).
+      auto training_seconds = [](const nlohmann::json& summary) {
+        double secs = 0;
+        if (summary.is_object())
+          for (const auto& n : summary.value("networks", nlohmann::json::array()))
+            secs += n.value("seconds", 0.0);
+        return secs;
+      };
       // the cell's metrics.json (as run_cell returned it, or read back)
       auto take_metrics = [&](const nlohmann::json& m) {
         rec.status = m.value("status", "failed");
@@ -173,11 +195,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           if (st.status == CellStatus::done) {
             take_metrics(load_json(dir / "metrics.json"));
             // the training time the cell's task spent (the gather itself took none)
-            double secs = 0;
-            if (rec.summary.is_object())
-              for (const auto& n : rec.summary.value("networks", nlohmann::json::array()))
-                secs += n.value("seconds", 0.0);
-            rec.seconds = secs;
+            rec.seconds = training_seconds(rec.summary);
           } else if (st.status == CellStatus::failed) {
             rec.status = "failed";
             rec.error = st.reason;
@@ -205,6 +223,16 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
         if (earlier.is_object() && earlier.value("status", "") == "ok") {
           take_metrics(earlier);
           rec.skipped = true;
+          if (auto e = earlier_cells.find(c.name);
+              e != earlier_cells.end() && e->second.ok() && e->second.summary == rec.summary) {
+            seconds = e->second.seconds;
+            rec.cached_from = e->second.cached_from;
+          } else {  // no earlier record of it: what its own folder says
+            const auto cached =
+                fs::exists(dir / "cached.json") ? load_json(dir / "cached.json") : nlohmann::json();
+            rec.cached_from = cached.is_object() ? cached.value("entry", "") : "";
+            seconds = rec.cached_from.empty() ? training_seconds(rec.summary) : 0.0;
+          }
           fmt::print("{}: finished earlier, kept\n", tag);
         } else {
           if (!dataset_paths.count(c.dataset))
@@ -276,7 +304,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
         ++failed;
         fmt::print("    FAILED: {}\n", rec.error);
       }
-      rec.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      rec.seconds =
+          seconds ? *seconds
+                  : std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       run.cells.push_back(rec);
       // after every cell: a crash keeps what is done (the tasks of an array leave it to --gather)
       if (!a->cells_only) reported = write_run_reports(out.string(), run);

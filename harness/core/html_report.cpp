@@ -1,13 +1,16 @@
 #include "octbench/html_report.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "octbench/plot.h"
+#include "octbench/run_plan.h"
 #include "octbench/run_results.h"
 
 namespace fs = std::filesystem;
@@ -105,6 +108,7 @@ th.span { text-align: center; border-bottom: 2px solid #888; }
 td.best { font-weight: bold; }
 td.failed { color: #b00; }
 p.note { color: #555; font-size: 13px; margin: 0.2em 0; }
+p.unfinished { background: #fff4d6; border-left: 4px solid #d9a400; padding: 0.4em 0.8em; }
 .cells { display: flex; flex-wrap: wrap; gap: 1.2em; }
 .cell { border: 1px solid #ddd; padding: 0.6em; width: 440px; }
 .cell svg { width: 100%; height: auto; }
@@ -117,6 +121,19 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
   h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n",
                    esc(run.scale.empty() ? "?" : run.scale),
                    esc(run.shard.empty() ? "1/1" : run.shard), run.cells.size());
+  // run.json and this page are written after every cell: say when cells are to come
+  if (const size_t planned = planned_cells(run_dir); run.cells.size() < planned) {
+    std::set<std::string> have;
+    for (const auto& c : run.cells) have.insert(c.name);
+    std::vector<std::string> rest;
+    for (const auto& c : read_run_plan(run_dir).cells)
+      if (!have.count(c)) rest.push_back(esc(c));
+    h += fmt::format(
+        "<p class=\"unfinished\"><b>Not finished: {} of {} cells.</b> The tables and findings "
+        "below cover those {} only; still to come: {}. <code>octbench status {}</code> says which "
+        "are running.</p>\n",
+        run.cells.size(), planned, run.cells.size(), fmt::join(rest, ", "), esc(run_dir));
+  }
   for (const auto& t : all_tables(run)) {
     h += table_html(t);
     if (!t.figure.empty())
