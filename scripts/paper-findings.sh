@@ -4,7 +4,8 @@
 #                                                REPORTER: console (default), markdown, csv, latex, json)
 # Prints `octbench findings` over every suite folder of OUT: each claim with the
 # paper's two numbers, ours, the paired difference with its 95 % CI, p and the
-# verdict, one summary line over all of them, and the suites still running.
+# verdict, one summary line over all of them, the suites still running and
+# the training each of them has left (`octbench status`).
 # Then names the suites of suites/paper/ that have no folder in OUT yet, so a
 # partial run is never read as a whole one. Reads only.
 set -euo pipefail
@@ -24,4 +25,11 @@ if [ ${#dirs[@]} -eq 0 ]; then
   exit 2
 fi
 "$bin" findings "${dirs[@]}" --reporter "$reporter"
+# The training left of each suite started but not finished (`octbench status`).
+for d in "${dirs[@]}"; do
+  if ! "$bin" status "$d" > /dev/null 2>&1; then
+    left=$("$bin" status "$d" 2>/dev/null | grep '^training left:' || true)
+    [ -n "$left" ] && echo "$(basename "$d"): $left"
+  fi
+done
 if [ ${#missing[@]} -gt 0 ]; then echo "suites not started: ${missing[*]}"; fi

@@ -325,6 +325,10 @@ TEST_CASE("octbench findings gathers several runs' findings into one table", "[f
   CHECK_THAT(g.output, Catch::Contains("1 of 2 reproduced, 1 reversed"));
   CHECK_THAT(g.output, Catch::Contains("suites not started: label_split representations "
                                        "architectures baseline"));
+  // the training left of the suites not finished (these planted plans name no suite file)
+  CHECK_THAT(g.output, Catch::Contains("\nlinks: training left: not estimated (plan.json names "
+                                       "no suite file)"));
+  CHECK_THAT(g.output, !Catch::Contains("\nocclusion: training left"));  // no plan.json
   CHECK(octb_test::run("bash " + script + " " + (out / "nowhere").string()).rc == 2);
 }
 

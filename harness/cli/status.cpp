@@ -50,6 +50,7 @@ OCTB_CLI_COMMAND(
     std::optional<TimeLeft> left;
     std::string no_estimate;
     try {
+      if (plan.suite_file.empty()) throw InputError("plan.json names no suite file");
       const Suite suite = load_suite(plan.suite_file, plan.scale, plan.dataset_dirs);
       nlohmann::json owner;
       if (std::ifstream f(fs::path(a->dir) / "owner.json"); f)
@@ -60,8 +61,9 @@ OCTB_CLI_COMMAND(
       else
         left = estimate_time_left(a->dir, suite, states);
     } catch (const std::exception& e) {
-      no_estimate = fmt::format("{} cannot be read ({})", plan.suite_file,
-                                std::string(e.what()).substr(0, 120));
+      no_estimate = plan.suite_file.empty() ? std::string(e.what())
+                                            : fmt::format("{} cannot be read ({})", plan.suite_file,
+                                                          std::string(e.what()).substr(0, 120));
     }
     for (size_t i = 0; i < states.size(); ++i) {
       const auto p = read_cell_progress(
