@@ -111,7 +111,7 @@ OCTB_CLI_COMMAND(
             left->guessed_cells == left->cells ? std::string("all")
                                                : std::to_string(left->guessed_cells),
             left->guessed_cells == 1 ? "its configuration has" : "their configurations have");
-      if (left->at_most) how += "; at most: the plateau schedule may stop earlier";
+      if (left->at_most) how += "; at most: the plateau schedule or a time budget may stop earlier";
       fmt::print("training left: {} ({}; cells the cell cache holds take none)\n",
                  left->measured ? "about " + format_duration(left->seconds)
                                 : std::string("not yet timed (no epoch done)"),
@@ -135,7 +135,8 @@ OCTB_CLI_COMMAND(
     size_t w = 4;
     for (const auto& c : plan.cells) w = std::max(w, c.size());
     fmt::print("\n  {:<{}}  {:<8}  {:<12}  {}\n", "cell", w, "state", "slurm job", "note");
-    for (const auto& st : states) {
+    for (size_t i = 0; i < states.size(); ++i) {
+      const CellState& st = states[i];
       std::string job = "-";
       if (st.task.contains("SLURM_ARRAY_JOB_ID"))
         job = st.task.value("SLURM_ARRAY_JOB_ID", "") + "_" +
@@ -149,7 +150,7 @@ OCTB_CLI_COMMAND(
                                                  st.task.value("pid", 0))
                                    : "starting";
       if (st.status == CellStatus::pending && st.checkpointed) note = "checkpointed, resumes";
-      if (const auto& j = cells[static_cast<size_t>(&st - states.data())]; j.contains("progress"))
+      if (const auto& j = cells[i]; j.contains("progress"))
         note += fmt::format("{}network {}, epoch {} done", note.empty() ? "" : "; ",
                             j["progress"]["network"].get<int64_t>(),
                             j["progress"]["epoch"].get<int64_t>());

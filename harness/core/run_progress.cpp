@@ -84,7 +84,7 @@ TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
         std::max<int64_t>(0, networks * c.train.max_epochs - progress[c.name].epochs);
     ++t.cells;
     t.epochs += left;
-    if (c.train.schedule != "cosine") t.at_most = true;
+    if (c.train.schedule != "cosine" || c.train.time_budget_s > 0) t.at_most = true;
     const auto& b = by_config[c.key.dump()];
     double per_epoch = 0;
     if (!b.empty()) {

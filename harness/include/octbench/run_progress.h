@@ -9,8 +9,8 @@
 // counted in TimeLeft::guessed_cells). The median, because an epoch that
 // shared the cores or spanned a pause takes several times the others. A cell's epochs are its
 // method's networks × its max_epochs: exact for the cosine schedule, at most for the plateau
-// schedule, which may stop earlier (TimeLeft::at_most). Cells that the cell cache will supply are
-// counted as trained (the cache is not consulted).
+// schedule or a time budget, either of which may stop earlier (TimeLeft::at_most). Cells that the
+// cell cache will supply are counted as trained (the cache is not consulted).
 #pragma once
 #include <cstdint>
 #include <string>
@@ -39,7 +39,7 @@ struct TimeLeft {
   int64_t cells = 0;   // cells not done that train networks
   int64_t guessed_cells =
       0;                  // of them, timed by the run's mean epoch, not their own configuration's
-  bool at_most = false;   // a cell not done has the plateau schedule: its epochs are a bound
+  bool at_most = false;   // a cell not done has the plateau schedule or a time budget: a bound
   bool measured = false;  // some epoch of the run has been timed (else seconds is 0)
 };
 
