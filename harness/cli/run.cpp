@@ -40,6 +40,14 @@ nlohmann::json load_json(const fs::path& p) {
   return j;
 }
 
+// The training seconds of a cell's networks (its metrics.json summary).
+double training_seconds(const nlohmann::json& summary) {
+  double secs = 0;
+  if (summary.is_object())
+    for (const auto& n : summary.value("networks", nlohmann::json::array()))
+      secs += n.value("seconds", 0.0);
+  return secs;
+}
 }  // namespace
 
 OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.json and tables")
@@ -161,14 +169,6 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       rec.seed = static_cast<int64_t>(c.train.seed);
       const auto t0 = std::chrono::steady_clock::now();
       std::optional<double> seconds;  // set for a cell that took its time in an earlier run
-      // The training seconds of a cell's networks (its metrics.json summary).
-      auto training_seconds = [](const nlohmann::json& summary) {
-        double secs = 0;
-        if (summary.is_object())
-          for (const auto& n : summary.value("networks", nlohmann::json::array()))
-            secs += n.value("seconds", 0.0);
-        return secs;
-      };
       // the cell's metrics.json (as run_cell returned it, or read back)
       auto take_metrics = [&](const nlohmann::json& m) {
         rec.status = m.value("status", "failed");

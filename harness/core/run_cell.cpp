@@ -200,7 +200,7 @@ nlohmann::json run_cell(const CellRequest& r) {
         if (c.network == e.network && c.val_loss < best) best = c.val_loss, best_epoch = c.epoch;
       fmt::print(
           "    network {} ({}) epoch {} of at most {}: train {:.5g}, val {:.5g} (best {:.5g}, "
-          "epoch {}), lr {:.3g}, {:.1f} s per epoch\n",
+          "epoch {}), lr {:.3g}, {:.1f} s this epoch\n",
           e.network,
           e.network < static_cast<int64_t>(names.size()) ? names[static_cast<size_t>(e.network)]
                                                          : "?",
