@@ -797,6 +797,14 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
   CHECK_THAT(octbench("status " + out.string()).output,
              Catch::Contains("training left: not estimated (" + p.string() +
                              " has changed since this run started)"));
+  // the pace now: the last 20 epochs timed, not an early stretch that shared the cores
+  std::string slow_then_fast;
+  for (int i = 0; i < 30; ++i)
+    slow_then_fast += fmt::format("0,{},1,1,1,{},1\n", i + 1, i < 20 ? 100 : 10);
+  cell(0, slow_then_fast, true);
+  const auto now = octb::estimate_time_left(out.string(), suite, states);
+  // the configuration's last 20: eight of 100 s, ten of 10 s, cell 1's two of 12 s: median 11 s
+  CHECK(now.seconds == Approx(4 * 11.0 + 6 * 11.0));
   CHECK(octb::format_duration(7530) == "2 h 06 min");
   CHECK(octb::format_duration(40) == "40 s");
 }

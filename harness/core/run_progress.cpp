@@ -20,11 +20,20 @@ namespace {
 // The median, not the mean: an epoch that shared the cores with another job,
 // or spanned a pause, takes several times the others.
 double median(std::vector<double> v) {
+  if (v.empty()) return 0;
   const size_t h = v.size() / 2;
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h), v.end());
   const double hi = v[h];
   if (v.size() % 2) return hi;
   return (*std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h)) + hi) / 2;
+}
+// The pace now: the median of the last kRecent epochs timed (suite order,
+// which a run follows), so that a machine busier or quieter earlier in the run
+// weighs less.
+constexpr size_t kRecent = 20;
+double recent_median(const std::vector<double>& v) {
+  return median(std::vector<double>(
+      v.end() - static_cast<std::ptrdiff_t>(std::min(v.size(), kRecent)), v.end()));
 }
 }  // namespace
 
@@ -88,10 +97,10 @@ TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
     const auto& b = by_config[c.key.dump()];
     double per_epoch = 0;
     if (!b.empty()) {
-      per_epoch = median(b);
+      per_epoch = recent_median(b);
     } else {
       ++t.guessed_cells;
-      if (!all.empty()) per_epoch = median(all);
+      if (!all.empty()) per_epoch = recent_median(all);
     }
     t.seconds += per_epoch * static_cast<double>(left);
   }

@@ -3,9 +3,9 @@
 // `octbench status` prints for a long run (docs/cluster.md).
 //
 // Contract: reads only. A cell's epoch time is measured in this run folder:
-// the median seconds per epoch of the cells with the same configuration (the
+// the median seconds of the last 20 epochs timed in cells with the same configuration (the
 // suite cell's key: everything but the seed), else, for a configuration with
-// no epoch done yet, the median over every cell of the run (such cells are
+// no epoch done yet, of the last 20 over every cell of the run (such cells are
 // counted in TimeLeft::guessed_cells). The median, because an epoch that
 // shared the cores or spanned a pause takes several times the others. A cell's epochs are its
 // method's networks × its max_epochs: exact for the cosine schedule, at most for the plateau
