@@ -241,6 +241,53 @@ TEST_CASE("findings: a mean carried by a few volumes is said, with the median an
   CHECK(carried == 3);
 }
 
+TEST_CASE("findings: unequal training budgets are noted, in network-epochs", "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-budget");
+  // "good": 2 networks x 18 epochs per seed; "bad": 6 x 18 (as 3D against 1D)
+  auto planted = [](nlohmann::json run, int bad_networks) {
+    for (auto& c : run["cells"]) {
+      const bool bad = c["key"]["architecture"] == "bad";
+      nlohmann::json nets = nlohmann::json::array();
+      for (int k = 0; k < (bad ? bad_networks : 2); ++k)
+        nets.push_back({{"epochs", 18}, {"seconds", 100.0}});
+      c["summary"] = {{"networks", nets}};
+    }
+    return run;
+  };
+  auto f = compute_findings(run_from_json(planted(planted_run(d, 3.0, 1.0, 3), 6), ""), d.string());
+  REQUIRE(f.findings.at(0).verdict == "reproduced");
+  CHECK(f.findings[0].seeds[0].better_epochs == 36);
+  CHECK(f.findings[0].seeds[0].worse_epochs == 108);
+  CHECK(f.findings[0].seeds[0].worse_seconds == Approx(600));
+  const auto notes = findings_table(f).notes;
+  CHECK(std::count(notes.begin(), notes.end(),
+                   "good beats bad: unequal training: the better configuration trained 36 "
+                   "network-epochs per seed, the worse 108, 3.0x as many for the worse; the one "
+                   "with less training came out ahead") == 1);
+  // kept in run.json and read back
+  const auto back = findings_from_json(to_json(f), "");
+  CHECK(back.findings[0].seeds[0].worse_epochs == 108);
+  CHECK(to_json(back) == to_json(f));
+  // reversed, the side with more training wins
+  const fs::path r = d / "rev";
+  auto g =
+      compute_findings(run_from_json(planted(planted_run(r, -3.0, 1.0, 3), 6), ""), r.string());
+  REQUIRE(g.findings.at(0).verdict == "reversed");
+  bool more = false;
+  for (const auto& n : findings_table(g).notes)
+    more |= n.find("3.0x as many for the worse; the one with more training came out ahead") !=
+            std::string::npos;
+  CHECK(more);
+  // equal budgets (or within 1.5x), or none known: no note
+  const fs::path e = d / "equal";
+  auto h = compute_findings(run_from_json(planted(planted_run(e, 3.0, 1.0, 3), 2), ""), e.string());
+  for (const auto& n : findings_table(h).notes) CHECK_THAT(n, !Catch::Contains("unequal training"));
+  const fs::path u = d / "unknown";
+  auto k = compute_findings(run_from_json(planted_run(u, 3.0, 1.0, 3), ""), u.string());
+  CHECK(k.findings[0].seeds[0].better_epochs == 0);
+  for (const auto& n : findings_table(k).notes) CHECK_THAT(n, !Catch::Contains("unequal training"));
+}
+
 TEST_CASE("octbench findings gathers several runs' findings into one table", "[findings][cli]") {
   const fs::path out = octb_test::scratch_dir("findings-gather");
   // a run folder as `octbench run` leaves it: cells with predictions.csv, run.json, plan.json

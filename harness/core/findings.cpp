@@ -104,6 +104,46 @@ std::string axis_symbol(const std::string& axis) {
   return axis;
 }
 
+// A cell's training budget from its summary: the networks' epochs added up,
+// and their training seconds (0, 0 for a method that trains no network).
+std::pair<int64_t, double> training_budget(const CellResult& c) {
+  int64_t epochs = 0;
+  double seconds = 0;
+  if (c.summary.is_object())
+    for (const auto& n : c.summary.value("networks", nlohmann::json::array()))
+      if (n.is_object()) {
+        epochs += n.value("epochs", int64_t{0});
+        seconds += n.value("seconds", 0.0);
+      }
+  return {epochs, seconds};
+}
+
+// When the two sides of a finding trained for budgets 1.5x apart or more
+// (network-epochs, mean over the paired seeds), a note says so: where the
+// networks are still learning, the budget can decide the verdict.
+std::string budget_note(const Finding& f) {
+  double be = 0, we = 0;
+  int n = 0;
+  for (const auto& s : f.seeds) {
+    if (s.better_epochs <= 0 || s.worse_epochs <= 0) return "";
+    be += static_cast<double>(s.better_epochs);
+    we += static_cast<double>(s.worse_epochs);
+    ++n;
+  }
+  if (n == 0 || std::max(be, we) < 1.5 * std::min(be, we)) return "";
+  const bool better_more = be > we;
+  std::string outcome;
+  if (f.verdict == "reproduced" || f.verdict == "reversed")
+    outcome = fmt::format("; the one with {} training came out ahead",
+                          (f.verdict == "reproduced") == better_more ? "more" : "less");
+  // Epochs, not seconds: seconds also measure whatever shared the machine.
+  return fmt::format(
+      "{}: unequal training: the better configuration trained {:.0f} network-epochs per seed, "
+      "the worse {:.0f}, {:.1f}x as many for the {}{}",
+      f.text, be / n, we / n, std::max(be, we) / std::min(be, we), better_more ? "better" : "worse",
+      outcome);
+}
+
 // What a findings table's difference is, for the claims it has.
 std::string difference_note(const Findings& fs) {
   bool paired = false, unpaired = false;
@@ -203,6 +243,8 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
           sd.median = median(d);
           sd.better_wins = std::count_if(d.begin(), d.end(), [](double x) { return x > 0; });
         }
+        std::tie(sd.better_epochs, sd.better_seconds) = training_budget(*bc[0]);
+        std::tie(sd.worse_epochs, sd.worse_seconds) = training_budget(*wc[0]);
         f.seeds.push_back(sd);
         for (const CellResult* c : {bc[0], wc[0]})
           for (auto& u : unlearnt_axes(*c, part)) {
@@ -280,6 +322,7 @@ ResultTable findings_table(const Findings& fs) {
             "carry the mean (the signed-rank p is about the ranks, not the mean)",
             f.text, s.seed, num(s.median), unit, s.better_wins, s.volumes, num(s.difference),
             unit));
+    if (const auto note = budget_note(f); !note.empty()) t.notes.push_back(note);
     if (!f.unlearnt.empty()) {
       // grouped by cell: "CELL: θy 0.20, θz 0.05; CELL2: ..."
       std::string list, cell;

@@ -291,6 +291,10 @@ nlohmann::json to_json(const Finding& f) {
       e["median_difference"] = s.median;
       e["better_wins"] = s.better_wins;
     }
+    if (s.better_epochs > 0 && s.worse_epochs > 0)
+      e["training"] = {
+          {"better", {{"network_epochs", s.better_epochs}, {"seconds", s.better_seconds}}},
+          {"worse", {{"network_epochs", s.worse_epochs}, {"seconds", s.worse_seconds}}}};
     j["seeds"].push_back(std::move(e));
   }
   if (!f.why.empty()) j["why"] = f.why;
@@ -426,6 +430,14 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     if (s.has("better_wins")) {
       d.better_wins = s.integer("better_wins");
       d.median = s.num("median_difference");
+    }
+    if (s.has("training")) {
+      Reader t(s.object("training"), s.at("training"));
+      Reader b(t.object("better"), t.at("better")), w(t.object("worse"), t.at("worse"));
+      d.better_epochs = b.integer("network_epochs");
+      d.better_seconds = b.num("seconds");
+      d.worse_epochs = w.integer("network_epochs");
+      d.worse_seconds = w.num("seconds");
     }
     f.seeds.push_back(d);
   });

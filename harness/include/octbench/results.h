@@ -96,6 +96,11 @@ struct SeedDifference {
   // than the mean says a few volumes carry the mean.
   double median = 0;
   int64_t better_wins = -1;
+  // Each side's training budget, from its cell's summary: network-epochs
+  // (the networks' epochs added up) and training seconds; 0: not known (a
+  // method that trains no network, or a run.json written before these existed).
+  int64_t better_epochs = 0, worse_epochs = 0;
+  double better_seconds = 0, worse_seconds = 0;
 };
 
 /// An axis of the claim's label group that a paired cell has not learnt: its
