@@ -103,8 +103,8 @@ OCTB_CLI_COMMAND(
       fmt::print("training left: not estimated ({})\n", no_estimate);
     } else if (left->cells > 0) {
       std::string how = fmt::format(
-          "{} epochs in {} cell{}, at the median epoch time of their configuration here",
-          left->epochs, left->cells, left->cells == 1 ? "" : "s");
+          "{} epochs in {} cell{}, at the median epoch time of {} configuration here", left->epochs,
+          left->cells, left->cells == 1 ? "" : "s", left->cells == 1 ? "its" : "their");
       if (left->guessed_cells > 0)
         how += fmt::format(
             "; {} at the whole run's median epoch, as {} no epoch done yet",
