@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "octbench/method.h"
+#include "octbench/quantile.h"
 #include "octbench/safe_path.h"
 #include "octbench/suite.h"
 
@@ -17,21 +18,13 @@ namespace fs = std::filesystem;
 
 namespace octb {
 namespace {
-// The median, not the mean: an epoch that shared the cores with another job,
-// or spanned a pause, takes several times the others.
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t h = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h), v.end());
-  const double hi = v[h];
-  if (v.size() % 2) return hi;
-  return (*std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(h)) + hi) / 2;
-}
 // The pace now: the median of the last kRecent epochs timed (suite order,
 // which a run follows), so that a machine busier or quieter earlier in the run
-// weighs less.
+// weighs less. The median, not the mean: an epoch that shared the cores with
+// another job, or spanned a pause, takes several times the others. 0 when none.
 constexpr size_t kRecent = 20;
 double recent_median(const std::vector<double>& v) {
+  if (v.empty()) return 0;
   return median(std::vector<double>(
       v.end() - static_cast<std::ptrdiff_t>(std::min(v.size(), kRecent)), v.end()));
 }
