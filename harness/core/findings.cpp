@@ -111,9 +111,10 @@ std::pair<int64_t, double> training_budget(const CellResult& c) {
   double seconds = 0;
   if (c.summary.is_object())
     for (const auto& n : c.summary.value("networks", nlohmann::json::array()))
-      if (n.is_object()) {
-        epochs += n.value("epochs", int64_t{0});
-        seconds += n.value("seconds", 0.0);
+      if (n.is_object()) {  // a field of another type (a damaged run.json) counts as unknown
+        if (auto e = n.find("epochs"); e != n.end() && e->is_number_integer())
+          epochs += std::max<int64_t>(0, e->get<int64_t>());
+        if (auto x = n.find("seconds"); x != n.end() && x->is_number()) seconds += x->get<double>();
       }
   return {epochs, seconds};
 }
