@@ -728,7 +728,8 @@ TEST_CASE("a suite in a log prints a progress line between epochs when one is du
     CHECK_THAT(r.output, Catch::Contains(fmt::format("    network 0 (pose) epoch {} of at most 3: "
                                                      "train ",
                                                      e)));
-  CHECK_THAT(r.output, Catch::Contains("network 0 epoch 1: batch 1/1"));  // inside the epoch too
+  // inside the epoch too, indented under the cell as the other lines are
+  CHECK_THAT(r.output, Catch::Contains("\n    network 0 epoch 1: batch 1/1"));
   // The default, 30 s: a run this short prints none.
   auto q = octbench("--threads 1 run " + p.string() + " --out " + (d / "default").string());
   CHECK(q.rc == 0);

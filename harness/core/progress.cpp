@@ -15,6 +15,18 @@ std::chrono::steady_clock::time_point g_last_log_line = std::chrono::steady_cloc
 void set_log_every_s(double seconds) { g_log_every_s = seconds > 0 ? seconds : 0; }
 double log_every_s() { return g_log_every_s; }
 
+namespace {
+std::string& prefix_storage() {
+  static std::string p;
+  return p;
+}
+}  // namespace
+const std::string& log_prefix() { return prefix_storage(); }
+LogPrefix::LogPrefix(std::string prefix) : previous_(std::move(prefix_storage())) {
+  prefix_storage() = std::move(prefix);
+}
+LogPrefix::~LogPrefix() { prefix_storage() = std::move(previous_); }
+
 bool log_line_due() {
   static const bool tty = isatty(STDOUT_FILENO) != 0;
   if (tty) return false;

@@ -223,6 +223,8 @@ nlohmann::json run_cell(const CellRequest& r) {
   out["dataset"]["files"] = write_files_csv(*data, r.out_dir);
   const std::string metrics_path = (fs::path(r.out_dir) / "metrics.json").string();
   try {
+    // a suite's cell: the trainer's lines indented under the cell's name, as ctx.log's are
+    const LogPrefix indent(r.print_epochs ? "" : "    ");
     method->fit(ctx);
   } catch (const TrainingDiverged& e) {
     out["status"] = "failed";

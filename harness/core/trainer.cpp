@@ -469,9 +469,10 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
         const double el = std::chrono::duration<double>(now - t0).count(),
                      rate = static_cast<double>(seen) / el;
         const double eta = rate > 0 ? static_cast<double>(n - i - m) / rate : 0;
-        const std::string line = fmt::format(
-            "network {} epoch {}: batch {}/{}, {:.1f} samples/s, epoch ETA {:.0f} s", network_index,
-            sch.epoch + 1, i / o.batch + 1, (n + o.batch - 1) / o.batch, rate, eta);
+        const std::string line =
+            fmt::format("{}network {} epoch {}: batch {}/{}, {:.1f} samples/s, epoch ETA {:.0f} s",
+                        log_prefix(), network_index, sch.epoch + 1, i / o.batch + 1,
+                        (n + o.batch - 1) / o.batch, rate, eta);
         if (tty)
           fmt::print("\r\033[K{}", line);
         else

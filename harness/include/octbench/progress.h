@@ -19,6 +19,21 @@ double log_every_s();
 /// process does). Every caller that writes a periodic log line asks it first.
 bool log_line_due();
 
+/// What the trainer's progress lines start with (process-wide; empty by
+/// default). A suite's cell indents them as it does its other lines under the
+/// cell's name; LogPrefix sets it for a scope.
+const std::string& log_prefix();
+class LogPrefix {
+ public:
+  explicit LogPrefix(std::string prefix);
+  ~LogPrefix();
+  LogPrefix(const LogPrefix&) = delete;
+  LogPrefix& operator=(const LogPrefix&) = delete;
+
+ private:
+  std::string previous_;
+};
+
 class Progress {
  public:
   Progress(std::string label, int64_t total);
