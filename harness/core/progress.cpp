@@ -10,22 +10,17 @@ namespace {
 double g_log_every_s = 30;
 // The last periodic log line; the clock starts when the library is loaded.
 std::chrono::steady_clock::time_point g_last_log_line = std::chrono::steady_clock::now();
+std::string g_log_prefix;
 }  // namespace
 
 void set_log_every_s(double seconds) { g_log_every_s = seconds > 0 ? seconds : 0; }
 double log_every_s() { return g_log_every_s; }
 
-namespace {
-std::string& prefix_storage() {
-  static std::string p;
-  return p;
+const std::string& log_prefix() { return g_log_prefix; }
+LogPrefix::LogPrefix(std::string prefix) : previous_(std::move(g_log_prefix)) {
+  g_log_prefix = std::move(prefix);
 }
-}  // namespace
-const std::string& log_prefix() { return prefix_storage(); }
-LogPrefix::LogPrefix(std::string prefix) : previous_(std::move(prefix_storage())) {
-  prefix_storage() = std::move(prefix);
-}
-LogPrefix::~LogPrefix() { prefix_storage() = std::move(previous_); }
+LogPrefix::~LogPrefix() { g_log_prefix = std::move(previous_); }
 
 bool log_line_due() {
   static const bool tty = isatty(STDOUT_FILENO) != 0;
