@@ -122,17 +122,17 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
                    esc(run.scale.empty() ? "?" : run.scale),
                    esc(run.shard.empty() ? "1/1" : run.shard), run.cells.size());
   // run.json and this page are written after every cell: say when cells are to come
-  if (const size_t planned = planned_cells(run_dir); run.cells.size() < planned) {
+  if (const auto planned = planned_cell_names(run_dir); run.cells.size() < planned.size()) {
     std::set<std::string> have;
     for (const auto& c : run.cells) have.insert(c.name);
     std::vector<std::string> rest;
-    for (const auto& c : read_run_plan(run_dir).cells)
+    for (const auto& c : planned)
       if (!have.count(c)) rest.push_back(esc(c));
     h += fmt::format(
         "<p class=\"unfinished\"><b>Not finished: {} of {} cells.</b> The tables and findings "
         "below cover those {} only; still to come: {}. <code>octbench status {}</code> says which "
         "are running.</p>\n",
-        run.cells.size(), planned, run.cells.size(), fmt::join(rest, ", "), esc(run_dir));
+        run.cells.size(), planned.size(), run.cells.size(), fmt::join(rest, ", "), esc(run_dir));
   }
   for (const auto& t : all_tables(run)) {
     h += table_html(t);

@@ -76,10 +76,13 @@ void write_run_plan(const std::string& dir, const RunPlan& plan) {
   write_text_atomic(p.string(), j.dump(2) + "\n");
 }
 
-size_t planned_cells(const std::string& dir) {
+std::vector<std::string> planned_cell_names(const std::string& dir) {
   std::error_code ec;
-  return fs::exists(fs::path(dir) / "plan.json", ec) ? read_run_plan(dir).cells.size() : 0;
+  return fs::exists(fs::path(dir) / "plan.json", ec) ? read_run_plan(dir).cells
+                                                     : std::vector<std::string>{};
 }
+
+size_t planned_cells(const std::string& dir) { return planned_cell_names(dir).size(); }
 
 RunPlan read_run_plan(const std::string& dir) {
   const fs::path p = fs::path(dir) / "plan.json";

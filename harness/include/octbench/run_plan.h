@@ -41,8 +41,11 @@ std::map<std::string, std::string> parse_dataset_dirs(const std::vector<std::str
 void write_run_plan(const std::string& dir, const RunPlan& plan);
 /// InputError naming the file when it is missing or damaged.
 RunPlan read_run_plan(const std::string& dir);
-/// How many cells DIR/plan.json lists; 0 when the folder has none. A run.json
-/// with fewer cells belongs to a run not finished (it is written after every cell).
+/// The cells DIR/plan.json lists; none when the folder has no plan.json. A
+/// run.json with fewer cells belongs to a run not finished (it is written
+/// after every cell).
+std::vector<std::string> planned_cell_names(const std::string& dir);
+/// planned_cell_names(dir).size().
 size_t planned_cells(const std::string& dir);
 
 enum class CellStatus { done, failed, running, pending };
