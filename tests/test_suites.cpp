@@ -771,14 +771,17 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
   std::vector<octb::CellState> states;
   for (const auto& c : suite.cells) states.push_back(octb::cell_state(out.string(), c.name));
   CHECK(states[0].status == octb::CellStatus::done);
-  const auto t = octb::estimate_time_left(out.string(), suite, states);
+  std::vector<std::string> names;
+  for (const auto& c : suite.cells) names.push_back(c.name);
+  const auto t =
+      octb::estimate_time_left(suite, states, octb::read_run_progress(out.string(), names));
   CHECK(t.cells == 2);
   CHECK(t.epochs == 4 + 6);
   CHECK(t.guessed_cells == 1);  // md has no epoch of its own: the run's median
   CHECK_FALSE(t.at_most);       // cosine: exactly its epochs
   CHECK(t.seconds == Approx(4 * 10.0 + 6 * 10.0));
   const auto pr = octb::read_cell_progress((out / "cells" / suite.cells[1].name).string());
-  CHECK(pr.epochs == 2);
+  CHECK(pr.epochs() == 2);
   CHECK(pr.network == 0);
   CHECK(pr.epoch == 2);
   auto r = octbench("status " + out.string());
@@ -803,7 +806,8 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
   for (int i = 0; i < 30; ++i)
     slow_then_fast += fmt::format("0,{},1,1,1,{},1\n", i + 1, i < 20 ? 100 : 10);
   cell(0, slow_then_fast, true);
-  const auto now = octb::estimate_time_left(out.string(), suite, states);
+  const auto now =
+      octb::estimate_time_left(suite, states, octb::read_run_progress(out.string(), names));
   // the configuration's last 20: eight of 100 s, ten of 10 s, cell 1's two of 12 s: median 11 s
   CHECK(now.seconds == Approx(4 * 11.0 + 6 * 11.0));
   CHECK(octb::format_duration(7530) == "2 h 06 min");

@@ -11,7 +11,6 @@
 #include "octbench/error.h"
 #include "octbench/run_plan.h"
 #include "octbench/run_progress.h"
-#include "octbench/safe_path.h"
 #include "octbench/subprocess.h"
 #include "octbench/suite.h"
 
@@ -46,6 +45,7 @@ OCTB_CLI_COMMAND(
       if (!st.task.is_null()) j["task"] = st.task;
       cells.push_back(j);
     }
+    const auto progress = read_run_progress(a->dir, plan.cells);
     // The training left, when the suite file still describes this run.
     std::optional<TimeLeft> left;
     std::string no_estimate;
@@ -59,18 +59,17 @@ OCTB_CLI_COMMAND(
           owner.value("suite_hash", "") != run_identity(suite, plan.scale).value("suite_hash", ""))
         no_estimate = fmt::format("{} has changed since this run started", plan.suite_file);
       else
-        left = estimate_time_left(a->dir, suite, states);
+        left = estimate_time_left(suite, states, progress);
     } catch (const std::exception& e) {
       no_estimate = plan.suite_file.empty() ? std::string(e.what())
                                             : fmt::format("{} cannot be read ({})", plan.suite_file,
                                                           std::string(e.what()).substr(0, 120));
     }
     for (size_t i = 0; i < states.size(); ++i) {
-      const auto p = read_cell_progress(
-          join_inside(fs::path(a->dir) / "cells", states[i].name, "cell name").string());
-      if (p.epochs > 0 && states[i].status != CellStatus::done)
-        cells[i]["progress"] = {{"epochs", p.epochs},
-                                {"seconds", p.seconds},
+      const auto& p = progress.at(states[i].name);
+      if (p.epochs() > 0 && states[i].status != CellStatus::done)
+        cells[i]["progress"] = {{"epochs", p.epochs()},
+                                {"seconds", p.seconds()},
                                 {"network", p.network},
                                 {"epoch", p.epoch}};
     }

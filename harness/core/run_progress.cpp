@@ -45,8 +45,6 @@ CellProgress read_cell_progress(const std::string& cell_dir) {
       const int64_t net = std::stoll(v[0]), epoch = std::stoll(v[1]);
       const double s = std::stod(v[5]);
       if (!std::isfinite(s) || s < 0) continue;
-      ++p.epochs;
-      p.seconds += s;
       p.epoch_seconds.push_back(s);
       p.network = net;
       p.epoch = epoch;
@@ -56,21 +54,37 @@ CellProgress read_cell_progress(const std::string& cell_dir) {
   return p;
 }
 
-TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
-                            const std::vector<CellState>& states) {
+double CellProgress::seconds() const {
+  double s = 0;
+  for (double x : epoch_seconds) s += x;
+  return s;
+}
+
+std::map<std::string, CellProgress> read_run_progress(const std::string& run_dir,
+                                                      const std::vector<std::string>& cells) {
+  std::map<std::string, CellProgress> out;
+  for (const auto& c : cells)
+    out[c] = read_cell_progress(join_inside(fs::path(run_dir) / "cells", c, "cell name").string());
+  return out;
+}
+
+TimeLeft estimate_time_left(const Suite& suite, const std::vector<CellState>& states,
+                            const std::map<std::string, CellProgress>& progress) {
   std::map<std::string, const CellState*> state_of;
   for (const auto& s : states) state_of[s.name] = &s;
   // Epoch seconds by configuration, and of the whole run.
   std::map<std::string, std::vector<double>> by_config;
   std::vector<double> all;
-  std::map<std::string, CellProgress> progress;
+  const CellProgress none;
+  auto progress_of = [&](const std::string& cell) -> const CellProgress& {
+    const auto it = progress.find(cell);
+    return it == progress.end() ? none : it->second;
+  };
   for (const auto& c : suite.cells) {
-    auto p =
-        read_cell_progress(join_inside(fs::path(run_dir) / "cells", c.name, "cell name").string());
+    const auto& p = progress_of(c.name).epoch_seconds;
     auto& b = by_config[c.key.dump()];
-    b.insert(b.end(), p.epoch_seconds.begin(), p.epoch_seconds.end());
-    all.insert(all.end(), p.epoch_seconds.begin(), p.epoch_seconds.end());
-    progress[c.name] = std::move(p);
+    b.insert(b.end(), p.begin(), p.end());
+    all.insert(all.end(), p.begin(), p.end());
   }
   TimeLeft t;
   t.measured = !all.empty();
@@ -83,7 +97,7 @@ TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
         static_cast<int64_t>(make_method(c.method, c.method_params)->network_names().size());
     if (networks == 0) continue;  // a method without training epochs (a registration)
     const int64_t left =
-        std::max<int64_t>(0, networks * c.train.max_epochs - progress[c.name].epochs);
+        std::max<int64_t>(0, networks * c.train.max_epochs - progress_of(c.name).epochs());
     ++t.cells;
     t.epochs += left;
     if (c.train.schedule != "cosine" || c.train.time_budget_s > 0) t.at_most = true;

@@ -13,6 +13,7 @@
 // cell cache will supply are counted as trained (the cache is not consulted).
 #pragma once
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -25,13 +26,16 @@ struct Suite;
 /// What CELL_DIR/curves.csv says of a cell's training (all zero when the
 /// file is missing or has no rows).
 struct CellProgress {
-  int64_t epochs = 0;    // epoch rows, every network together
-  double seconds = 0;    // their training seconds
-  int64_t network = -1;  // the last row's network index, and its epoch
+  std::vector<double> epoch_seconds;  // each epoch row's, every network together
+  int64_t network = -1;               // the last row's network index, and its epoch
   int64_t epoch = 0;
-  std::vector<double> epoch_seconds;  // each row's
+  int64_t epochs() const { return static_cast<int64_t>(epoch_seconds.size()); }
+  double seconds() const;  // the rows' training seconds added up
 };
 CellProgress read_cell_progress(const std::string& cell_dir);
+/// read_cell_progress of each of `cells` in RUN_DIR/cells, by name.
+std::map<std::string, CellProgress> read_run_progress(const std::string& run_dir,
+                                                      const std::vector<std::string>& cells);
 
 struct TimeLeft {
   double seconds = 0;  // training seconds left, estimated
@@ -43,10 +47,11 @@ struct TimeLeft {
   bool measured = false;  // some epoch of the run has been timed (else seconds is 0)
 };
 
-/// The training left of `suite` in `run_dir`, given the states of its cells
-/// (cell_state, in the suite's order or any other).
-TimeLeft estimate_time_left(const std::string& run_dir, const Suite& suite,
-                            const std::vector<CellState>& states);
+/// The training left of `suite`, given the states of its cells (cell_state,
+/// in the suite's order or any other) and their progress (read_run_progress;
+/// a cell missing from it has none).
+TimeLeft estimate_time_left(const Suite& suite, const std::vector<CellState>& states,
+                            const std::map<std::string, CellProgress>& progress);
 
 /// "2 h 05 min", "14 min", "40 s".
 std::string format_duration(double seconds);
