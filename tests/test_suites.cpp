@@ -357,6 +357,46 @@ training = { lr = 1000.0 }
   CHECK_FALSE(fs::exists(d / "none"));
 }
 
+TEST_CASE("a crash in a cell names it, records it as failed, keeps the cells before it",
+          "[suites]") {
+  auto d = octb_test::scratch_dir("suite-crash");
+  auto p = write_suite(d, two_cell_suite("c", 1, 4, "\"md\", \"m1\""));
+  const auto out = d / "run";
+  // OCTBENCH_INJECT_CRASH raises SIGSEGV where the cell would start training
+  auto r = octb_test::run("env -u OCTBENCH_PLUGIN_PATH OCTBENCH_INJECT_CRASH='*-m1-*' " +
+                          std::string(OCTB_BINARY) + " --threads 1 run " + p.string() + " --out " +
+                          out.string());
+  INFO(r.output);
+  CHECK(r.rc == 128 + 11);  // the process still dies of the signal
+  CHECK_THAT(r.output, Catch::Contains("octbench: crashed with signal 11 (SIGSEGV, invalid memory "
+                                       "access) in cell b-inception-m1-3d-s1 of suite c"));
+  CHECK_THAT(r.output, Catch::Contains("s.toml --out " + out.string() + " --resume` goes on"));
+  CHECK_THAT(r.output, Catch::Contains("octbench: backtrace"));
+  CHECK_THAT(r.output, Catch::Contains("liboctbench.so(+0x"));
+  // the first cell's results are on disk, in run.json too
+  CHECK(fs::exists(out / "cells" / "b-inception-md-3d-s1" / "metrics.json"));
+  auto partial = nlohmann::json::parse(octb_test::read_file(out / "run.json"));
+  REQUIRE(partial["cells"].size() == 1);
+  CHECK(partial["cells"][0]["status"] == "ok");
+  // the crashed cell is failed, with the signal, for status and --retry-failed
+  const auto failed = nlohmann::json::parse(
+      octb_test::read_file(out / "cells" / "b-inception-m1-3d-s1" / "failed.json"));
+  CHECK_THAT(failed["error"].get<std::string>(),
+             Catch::StartsWith("crashed with signal 11 (SIGSEGV"));
+  CHECK(failed["task"].contains("pid"));
+  auto st = octbench("status " + out.string());
+  CHECK(st.rc == 1);
+  CHECK_THAT(st.output, Catch::Contains("1 done, 0 running, 1 failed"));
+  CHECK_THAT(st.output, Catch::Contains("crashed with signal 11"));
+  // --resume keeps the first cell and runs the crashed one
+  auto resumed = octbench("--threads 1 run " + p.string() + " --out " + out.string() + " --resume");
+  INFO(resumed.output);
+  CHECK(resumed.rc == 0);
+  CHECK_THAT(resumed.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
+  CHECK_FALSE(fs::exists(out / "cells" / "b-inception-m1-3d-s1" / "failed.json"));
+  CHECK(octbench("status " + out.string()).rc == 0);
+}
+
 TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains, status counts",
           "[suites][cache]") {
   auto d = octb_test::scratch_dir("suite-cache");

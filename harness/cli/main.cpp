@@ -9,6 +9,7 @@
 
 #include "list.h"
 #include "octbench/cli.h"
+#include "octbench/crash_report.h"
 #include "octbench/error.h"
 #include "octbench/plugin_loader.h"
 #include "octbench/preemption.h"
@@ -124,5 +125,6 @@ int main(int argc, char** argv) {
     setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     execv("/proc/self/exe", argv);  // returns only on failure: go on as we are
   }
+  octb::install_crash_report();  // a crash names what was running and prints a backtrace
   return octb::run_cli(argc, argv);
 }

@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +13,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/cell_cache.h"
 #include "octbench/cli.h"
+#include "octbench/crash_report.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/findings.h"
@@ -275,6 +277,23 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
             req.print_epochs = false;
             const auto& lm = s.datasets.at(c.dataset).label_max;
             if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
+            // a crash (a plugin's bug, say) names this cell, records it as failed and
+            // says how to go on; the cells finished before it are on disk already
+            const nlohmann::json task = current_task();
+            const CrashContext crash(
+                fmt::format("cell {} of suite {}", c.name, s.name),
+                a->cells_only
+                    ? fmt::format("`octbench submit --retry-failed {}` runs it again", out.string())
+                    : fmt::format("`octbench run {}{} --out {} --resume` goes on from this cell",
+                                  a->suite, a->scale == "paper" ? "" : " --scale " + a->scale,
+                                  out.string()),
+                (dir / "failed.json").string(), "{\n  \"error\": \"crashed with ",
+                ": a bug in octbench, a plugin or a library; the backtrace is in the run's "
+                "log\",\n  \"task\": " +
+                    task.dump() + "\n}\n");
+            if (const char* f = std::getenv("OCTBENCH_INJECT_CRASH");
+                f && *f && cells_match(f, c.name))
+              std::raise(SIGSEGV);
             auto m = run_cell(req);
             take_metrics(m);
             ++trained;

@@ -5,6 +5,7 @@ target_sources(octbench_core PRIVATE
   cell_cache.cpp
   cli.cpp
   conformance.cpp
+  crash_report.cpp
   dataset.cpp
   evaluation.cpp
   file_source.cpp

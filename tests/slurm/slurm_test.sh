@@ -13,7 +13,16 @@ SUITE=$SRC/tests/slurm/suite.toml
 export SLURM_CONF=${SLURM_CONF:-${OCTB_SLURM_DIR:-/tmp/octbench-slurm}/slurm.conf}
 MARK=${OCTB_SLURM_DIR:-/tmp/octbench-slurm}/started-by-ctest
 
-fail() { echo "FAIL: $*" >&2; exit 1; }
+# On a failure, the scenario's job logs go to the test's output: a flaky
+# failure in CI can be read afterwards (a crash prints its backtrace there).
+fail() {
+  echo "FAIL: $*" >&2
+  local f
+  for f in "${WORK:-/nonexistent}"/*/slurm/logs/*.out; do
+    [ -f "$f" ] && { echo "--- $f" >&2; tail -n 40 "$f" >&2; }
+  done
+  exit 1
+}
 
 case ${1:-} in
   up)
