@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -395,6 +396,59 @@ TEST_CASE("a crash in a cell names it, records it as failed, keeps the cells bef
   CHECK_THAT(resumed.output, Catch::Contains("b-inception-md-3d-s1: finished earlier, kept"));
   CHECK_FALSE(fs::exists(out / "cells" / "b-inception-m1-3d-s1" / "failed.json"));
   CHECK(octbench("status " + out.string()).rc == 0);
+}
+
+TEST_CASE(
+    "run --jobs: cells in processes of their own give a 1-thread run's numbers; a crash "
+    "fails one cell only",
+    "[suites]") {
+  auto d = octb_test::scratch_dir("suite-jobs");
+  auto p = write_suite(d, two_cell_suite("j", 1, 4, "\"md\", \"m1\", \"vol\""));
+  auto seq =
+      octbench("--threads 1 run " + p.string() + " --no-cache --out " + (d / "seq").string());
+  REQUIRE(seq.rc == 0);
+  const auto out = d / "jobs";
+  auto r = octb_test::run("env -u OCTBENCH_PLUGIN_PATH OCTBENCH_INJECT_CRASH='*-m1-*' " +
+                          std::string(OCTB_BINARY) + " --threads 2 run " + p.string() +
+                          " --no-cache --jobs 2 --out " + out.string());
+  INFO(r.output);
+  CHECK(r.rc == 1);  // one cell failed; the others ran
+  CHECK_THAT(r.output, Catch::Contains("2 at a time, 1 thread each"));
+  CHECK_THAT(r.output, Catch::Contains("[2/3] b-inception-m1-3d-s1: FAILED after"));
+  CHECK_THAT(r.output, Catch::Contains("crashed with signal 11 (SIGSEGV"));
+  CHECK_THAT(r.output, Catch::Contains("[3/3] b-inception-vol-3d-s1: position MAE"));
+  CHECK_THAT(r.output, Catch::Contains("3 cells: 2 done, 1 failed"));
+  CHECK_THAT(r.output, Catch::Contains("--jobs 2 --resume"));
+  for (const char* c : {"b-inception-md-3d-s1", "b-inception-m1-3d-s1", "b-inception-vol-3d-s1"})
+    CHECK(fs::exists(out / "logs" / (std::string(c) + ".log")));
+  CHECK_THAT(octb_test::read_file(out / "logs" / "b-inception-m1-3d-s1.log"),
+             Catch::Contains("octbench: backtrace"));
+  auto metrics_of = [](const fs::path& run) {
+    std::map<std::string, nlohmann::json> m;
+    const auto j = nlohmann::json::parse(octb_test::read_file(run / "run.json"));
+    for (const auto& c : j["cells"]) m[c["name"].get<std::string>()] = c;
+    return m;
+  };
+  auto want = metrics_of(d / "seq");
+  auto got = metrics_of(out);
+  REQUIRE(got.size() == 3);
+  CHECK(got["b-inception-m1-3d-s1"]["status"] == "failed");
+  for (const char* c : {"b-inception-md-3d-s1", "b-inception-vol-3d-s1"}) {
+    CHECK(got[c]["status"] == "ok");
+    CHECK(got[c]["metrics"] == want[c]["metrics"]);  // bit for bit
+  }
+  // --resume keeps the two and runs the crashed one, to the 1-thread run's numbers
+  auto again = octbench("--threads 2 run " + p.string() + " --no-cache --jobs 2 --resume --out " +
+                        out.string());
+  INFO(again.output);
+  CHECK(again.rc == 0);
+  CHECK_THAT(again.output, Catch::Contains("[1/3] b-inception-md-3d-s1: finished earlier, kept"));
+  got = metrics_of(out);
+  for (const auto& [name, cell] : want) CHECK(got[name]["metrics"] == cell["metrics"]);
+  // refused with the options it cannot go with
+  auto bad = octbench("run " + p.string() + " --jobs 2 --cells-only --out " + out.string());
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("--jobs runs each cell in a process of its own"));
 }
 
 TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains, status counts",

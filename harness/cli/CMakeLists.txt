@@ -14,8 +14,10 @@ add_library(octb_cli OBJECT
   label_max.cpp
   merge.cpp
   peak.cpp
+  process.cpp
   report.cpp
   run.cpp
+  run_jobs.cpp
   saliency.cpp
   show.cpp
   status.cpp

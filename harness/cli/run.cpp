@@ -1,5 +1,6 @@
 // `octbench run SUITE.toml` and `octbench report RUN_DIR`.
 #include <fmt/format.h>
+#include <sys/wait.h>
 
 #include <CLI/CLI.hpp>
 #include <csignal>
@@ -9,6 +10,7 @@
 #include <iostream>
 #include <optional>
 #include <sstream>
+#include <thread>
 
 #include "octbench/atomic_file.h"
 #include "octbench/cell_cache.h"
@@ -28,6 +30,8 @@
 #include "octbench/safe_path.h"
 #include "octbench/suite.h"
 #include "octbench/version.h"
+#include "process.h"
+#include "run_jobs.h"
 
 namespace fs = std::filesystem;
 
@@ -50,17 +54,84 @@ double training_seconds(const nlohmann::json& summary) {
       secs += n.value("seconds", 0.0);
   return secs;
 }
+// What `run` was given.
+struct RunArgs {
+  std::string suite, scale = "paper", out, cells, shard, reporter = "console";
+  std::string cache = default_cell_cache();
+  std::vector<std::string> dataset_dirs;
+  bool resume = false, cells_only = false, gather = false, no_cache = false;
+  bool gather_finished = false;
+  int jobs = 1;
+};
+
+// The arguments of `octbench run` for the same suite, scale, folder, datasets
+// and globals (--plugin, --device, --log-every), with `threads` threads.
+std::vector<std::string> run_command_for(const RunArgs& a, const GlobalOptions& g, int threads,
+                                         const fs::path& out) {
+  std::vector<std::string> c{self_exe()};
+  for (const auto& p : g.plugins) c.insert(c.end(), {"--plugin", fs::absolute(p).string()});
+  if (g.device != "cpu") c.insert(c.end(), {"--device", g.device});
+  if (g.log_every != 30) c.insert(c.end(), {"--log-every", fmt::format("{}", g.log_every)});
+  c.insert(c.end(), {"--threads", std::to_string(threads), "run", a.suite, "--scale", a.scale,
+                     "--out", out.string()});
+  for (const auto& d : a.dataset_dirs) c.insert(c.end(), {"--dataset-dir", d});
+  return c;
+}
+
+// `run --jobs N`: every cell in a process of its own (`--cells NAME
+// --cells-only`), N at a time, run.json and the reports gathered after each;
+// at the end the whole run is gathered, as the merge job of a SLURM array does.
+int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const std::vector<SuiteCell>& cells,
+                const fs::path& out) {
+  const int cores = g.threads > 0
+                        ? g.threads
+                        : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int per_job = std::max(1, cores / a.jobs);
+  CellJobs j;
+  j.out = out.string();
+  j.jobs = a.jobs;
+  j.resume = a.resume;
+  for (const auto& c : cells) j.cells.push_back(c.name);
+  j.command = run_command_for(a, g, per_job, out);
+  j.command.push_back("--cells-only");
+  if (a.resume) j.command.push_back("--resume");
+  if (a.no_cache)
+    j.command.push_back("--no-cache");
+  else
+    j.command.insert(j.command.end(), {"--cache", a.cache});
+  auto gather = run_command_for(a, g, 1, out);
+  gather.insert(gather.end(), {"--gather", "--reporter", a.reporter});
+  if (!a.cells.empty()) gather.insert(gather.end(), {"--cells", a.cells});
+  if (!a.shard.empty()) gather.insert(gather.end(), {"--shard", a.shard});
+  auto wait_for = [](pid_t pid) {
+    int status = 0;
+    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  };
+  fmt::print("{} at a time, {} thread{} each; each cell's output in {}\n", a.jobs, per_job,
+             per_job == 1 ? "" : "s", (out / "logs" / "CELL.log").string());
+  std::fflush(stdout);
+  auto partial = gather;
+  partial.push_back("--gather-finished");
+  const auto outcome =
+      run_cell_jobs(j, [&] { (void)wait_for(spawn_process(partial, "/dev/null")); });
+  fmt::print("\n{} cells: {} done, {} failed; gathering them\n", cells.size(), outcome.done,
+             outcome.failed);
+  std::fflush(stdout);
+  const int rc = wait_for(spawn_process(gather, ""));
+  if (outcome.failed)
+    fmt::print(
+        "run the cells not done again: octbench run {} --scale {} --out {} --jobs {} --resume\n",
+        a.suite, a.scale, out.string(), a.jobs);
+  return rc;
+}
+
 }  // namespace
 
 OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.json and tables")
 (CLI::App& sub, const GlobalOptions& g) {
-  struct Args {
-    std::string suite, scale = "paper", out, cells, shard, reporter = "console";
-    std::string cache = default_cell_cache();
-    std::vector<std::string> dataset_dirs;
-    bool resume = false, cells_only = false, gather = false, no_cache = false;
-  };
-  auto a = std::make_shared<Args>();
+  auto a = std::make_shared<RunArgs>();
   sub.add_option("suite", a->suite, "suite .toml")->required();
   sub.add_option("--scale", a->scale, "paper | lite | smoke, or a scale the suite defines");
   sub.add_option("--out", a->out, "run folder (default results/<suite>/<timestamp>-<gitsha>)");
@@ -82,7 +153,18 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
   sub.add_flag("--gather", a->gather,
                "train nothing: collect the finished cells into run.json, tables and "
                "report.html, naming every cell that is missing; what the merge job runs");
+  sub.add_option("--jobs", a->jobs,
+                 "run this many cells at a time, each in its own process with --threads / N "
+                 "threads (docs/suites.md)")
+      ->check(CLI::Range(1, 256));
+  // what --jobs runs after each cell: a gather of the cells that ended, none called missing
+  sub.add_flag("--gather-finished", a->gather_finished)->group("");
   return [a, &g] {
+    if (a->jobs > 1 && (a->cells_only || a->gather))
+      throw InputError(
+          "--jobs runs each cell in a process of its own; it does not go with --cells-only or "
+          "--gather");
+    if (a->gather_finished) a->gather = true;
     if (a->cells_only && a->gather)
       throw InputError(
           "--cells-only and --gather exclude each other (a task runs cells; the "
@@ -124,7 +206,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       if (out.empty()) out = base / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
     }
-    const RunFolder folder(out.string(), run_identity(s, a->scale), a->cells_only || a->gather);
+    const RunFolder folder(out.string(), run_identity(s, a->scale),
+                           a->cells_only || a->gather || a->jobs > 1);
     fs::create_directories(out / "cells");
     write_run_plan(out.string(), make_run_plan(s, a->suite, a->scale, dirs));
     const std::string cache = (fs::path("results") / "cache").string();
@@ -142,6 +225,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     run.claims = s.claims;
     fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
                out.string(), a->gather ? " (gathering)" : "");
+    if (a->jobs > 1) return run_in_jobs(*a, g, cells, out);
     // A cell --resume keeps carries over what the earlier run.json says of it: the
     // seconds it took when it ran, and the cache entry it came from.
     std::map<std::string, CellResult> earlier_cells;
@@ -194,6 +278,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       try {
         if (a->gather) {
           const CellState st = cell_state(out.string(), c.name);
+          if (a->gather_finished &&
+              (st.status == CellStatus::pending || st.status == CellStatus::running))
+            continue;
           if (st.status == CellStatus::done) {
             take_metrics(load_json(dir / "metrics.json"));
             // the training time the cell's task spent (the gather itself took none)

@@ -21,27 +21,12 @@
 #include "octbench/safe_path.h"
 #include "octbench/subprocess.h"
 #include "octbench/suite.h"
+#include "process.h"
 
 namespace fs = std::filesystem;
 
 namespace octb {
 namespace {
-
-std::string shell_quote(const std::string& s) {
-  if (!s.empty() && s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
-                                        "0123456789_-./=:,+@%") == std::string::npos)
-    return s;
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-std::string self_exe() {
-  std::error_code ec;
-  auto p = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) throw Error("cannot find the octbench executable (/proc/self/exe)");
-  return p.string();
-}
 
 // What `submit` was given, kept in DIR/slurm/submit.json for --retry-failed.
 struct SlurmOptions {
