@@ -367,13 +367,15 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
             // a crash (a plugin's bug, say) names this cell, records it as failed and
             // says how to go on; the cells finished before it are on disk already
             const nlohmann::json task = current_task();
+            const std::string resume =
+                fmt::format("`octbench run {}{} --out {} --resume`", a->suite,
+                            a->scale == "paper" ? "" : " --scale " + a->scale, out.string());
             const CrashContext crash(
                 fmt::format("cell {} of suite {}", c.name, s.name),
-                a->cells_only
-                    ? fmt::format("`octbench submit --retry-failed {}` runs it again", out.string())
-                    : fmt::format("`octbench run {}{} --out {} --resume` goes on from this cell",
-                                  a->suite, a->scale == "paper" ? "" : " --scale " + a->scale,
-                                  out.string()),
+                a->cells_only ? fmt::format("`octbench submit --retry-failed {}` (a SLURM run) "
+                                            "or {} runs it again",
+                                            out.string(), resume)
+                              : resume + " goes on from this cell",
                 (dir / "failed.json").string(), "{\n  \"error\": \"crashed with ",
                 ": a bug in octbench, a plugin or a library; the backtrace is in the run's "
                 "log\",\n  \"task\": " +
