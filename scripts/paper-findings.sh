@@ -17,7 +17,9 @@ if [ -z "$out" ] || [ ! -d "$out" ]; then
   exit 2
 fi
 dirs=() missing=()
-for s in label_split representations markers architectures links occlusion baseline; do
+# every suite of suites/paper/, as the repository has them
+paper=$(cd "$(dirname "$0")/../suites/paper" && ls ./*.toml | sed 's|^\./||; s|\.toml$||')
+for s in $paper; do
   if [ -d "$out/$s" ]; then dirs+=("$out/$s"); else missing+=("$s"); fi
 done
 if [ ${#dirs[@]} -eq 0 ]; then
