@@ -890,6 +890,21 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
   CHECK(j["time_left"]["epochs"] == 10);
   CHECK(j["time_left"]["seconds"].get<double>() == Approx(100));
   CHECK(j["cells"][1]["progress"]["epochs"] == 2);
+  CHECK(j["time_left"]["wall_seconds"].is_null());  // nothing runs now
+  {  // two cells running side by side (run --jobs 2, or two array tasks) share the rest
+    octb::CellLock l1((out / "cells" / suite.cells[1].name).string()),
+        l2((out / "cells" / suite.cells[2].name).string());
+    REQUIRE(l1.try_lock());
+    REQUIRE(l2.try_lock());
+    auto side = octbench("status " + out.string());
+    INFO(side.output);
+    CHECK_THAT(side.output, Catch::Contains("1 done, 2 running") &&
+                                Catch::Contains("2 cells run at a time now, so about 50 s of wall "
+                                                "time"));
+    auto js = nlohmann::json::parse(octbench("status --json " + out.string()).output);
+    CHECK(js["time_left"]["running_at_once"] == 2);
+    CHECK(js["time_left"]["wall_seconds"].get<double>() == Approx(50));
+  }
   // the suite file changed since the run started: no estimate, and why
   std::ofstream(p, std::ios::app) << "[[cells]]\ndataset = \"b\"\nrepresentation = \"m1\"\n";
   CHECK_THAT(octbench("status " + out.string()).output,
