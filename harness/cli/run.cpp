@@ -9,6 +9,7 @@
 #include <fstream>
 #include <iostream>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -81,8 +82,17 @@ std::vector<std::string> run_command_for(const RunArgs& a, const GlobalOptions& 
 // `run --jobs N`: every cell in a process of its own (`--cells NAME
 // --cells-only`), N at a time, run.json and the reports gathered after each;
 // at the end the whole run is gathered, as the merge job of a SLURM array does.
-int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const std::vector<SuiteCell>& cells,
-                const fs::path& out) {
+int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const Suite& s,
+                const std::vector<SuiteCell>& cells, const fs::path& out) {
+  // the datasets first, here, with their progress on this terminal (the cells'
+  // processes would each wait on the first one's, with their output in a log)
+  std::set<std::string> made;
+  for (const auto& c : cells)
+    if (!made.count(c.dataset) &&
+        !(a.resume && cell_state(out.string(), c.name).status == CellStatus::done)) {
+      (void)materialize_dataset(s.datasets.at(c.dataset), (fs::path("results") / "cache").string());
+      made.insert(c.dataset);
+    }
   const int cores = g.threads > 0
                         ? g.threads
                         : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -225,7 +235,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     run.claims = s.claims;
     fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
                out.string(), a->gather ? " (gathering)" : "");
-    if (a->jobs > 1) return run_in_jobs(*a, g, cells, out);
+    if (a->jobs > 1) return run_in_jobs(*a, g, s, cells, out);
     // A cell --resume keeps carries over what the earlier run.json says of it: the
     // seconds it took when it ran, and the cache entry it came from.
     std::map<std::string, CellResult> earlier_cells;
