@@ -370,8 +370,9 @@ TEST_CASE("octbench findings gathers several runs' findings into one table", "[f
   INFO(g.output);
   REQUIRE(g.rc == 0);
   CHECK_THAT(g.output, Catch::Contains("1 of 2 reproduced, 1 reversed"));
-  CHECK_THAT(g.output, Catch::Contains("suites not started: label_split representations "
-                                       "architectures baseline"));
+  // every suite of suites/paper/ without a folder in OUT, in the order of their file names
+  CHECK_THAT(g.output, Catch::Contains("suites not started: architectures baseline label_split "
+                                       "representations\n"));
   // the training left of the suites not finished (these planted plans name no suite file)
   CHECK_THAT(g.output, Catch::Contains("\nlinks: training left: not estimated (plan.json names "
                                        "no suite file)"));
