@@ -32,6 +32,15 @@ std::string shell_quote(const std::string& s) {
   return q + "'";
 }
 
+std::vector<std::string> child_global_args(const GlobalOptions& g) {
+  std::vector<std::string> args;
+  for (const auto& p : g.plugins) args.insert(args.end(), {"--plugin", fs::absolute(p).string()});
+  if (g.device != GlobalOptions{}.device) args.insert(args.end(), {"--device", g.device});
+  if (g.log_every != GlobalOptions{}.log_every)  // the children's logs as often
+    args.insert(args.end(), {"--log-every", fmt::format("{}", g.log_every)});
+  return args;
+}
+
 pid_t spawn_process(const std::vector<std::string>& argv, const std::string& log) {
   if (argv.empty()) throw Error("spawn_process: no program");
   std::vector<char*> args;

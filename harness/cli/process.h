@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "octbench/cli.h"
+
 namespace octb {
 
 /// The running octbench executable (from /proc/self/exe); throws Error if unknown.
@@ -13,6 +15,11 @@ std::string self_exe();
 
 /// `s` quoted for a POSIX shell when it needs to be.
 std::string shell_quote(const std::string& s);
+
+/// The global options a child octbench needs to act as this one: --plugin
+/// (absolute paths), --device, --log-every when not the default. Not
+/// --threads: each child is given its own.
+std::vector<std::string> child_global_args(const GlobalOptions& g);
 
 /// Starts argv[0] with these arguments (no shell), its stdout and stderr
 /// appended to `log` ("" keeps this process's). Returns the child's pid;

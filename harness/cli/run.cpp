@@ -70,9 +70,8 @@ struct RunArgs {
 std::vector<std::string> run_command_for(const RunArgs& a, const GlobalOptions& g, int threads,
                                          const fs::path& out) {
   std::vector<std::string> c{self_exe()};
-  for (const auto& p : g.plugins) c.insert(c.end(), {"--plugin", fs::absolute(p).string()});
-  if (g.device != "cpu") c.insert(c.end(), {"--device", g.device});
-  if (g.log_every != 30) c.insert(c.end(), {"--log-every", fmt::format("{}", g.log_every)});
+  const auto globals = child_global_args(g);
+  c.insert(c.end(), globals.begin(), globals.end());
   c.insert(c.end(), {"--threads", std::to_string(threads), "run", a.suite, "--scale", a.scale,
                      "--out", out.string()});
   for (const auto& d : a.dataset_dirs) c.insert(c.end(), {"--dataset-dir", d});

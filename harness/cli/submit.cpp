@@ -267,18 +267,7 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
           "a suite here");
     Submission s;
     s.dry_run = a->dry_run;
-    for (const auto& p : g.plugins) {
-      s.global_args.push_back("--plugin");
-      s.global_args.push_back(fs::absolute(p).string());
-    }
-    if (g.device != "cpu") {
-      s.global_args.push_back("--device");
-      s.global_args.push_back(g.device);
-    }
-    if (g.log_every != 30) {  // the jobs' logs get their progress lines as often
-      s.global_args.push_back("--log-every");
-      s.global_args.push_back(fmt::format("{}", g.log_every));
-    }
+    s.global_args = child_global_args(g);
     std::map<std::string, std::string> dirs;
     for (const auto& [name, dir] : parse_dataset_dirs(a->dataset_dirs))
       dirs[name] = fs::absolute(dir).string();
