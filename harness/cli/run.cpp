@@ -11,7 +11,6 @@
 #include <optional>
 #include <set>
 #include <sstream>
-#include <thread>
 
 #include "octbench/atomic_file.h"
 #include "octbench/cell_cache.h"
@@ -92,10 +91,8 @@ int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const Suite& s,
       (void)materialize_dataset(s.datasets.at(c.dataset), (fs::path("results") / "cache").string());
       made.insert(c.dataset);
     }
-  const int cores = g.threads > 0
-                        ? g.threads
-                        : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const int per_job = std::max(1, cores / a.jobs);
+  // the thread count apply_threads set (0, all cores, is resolved there)
+  const int per_job = std::max(1, at::get_num_threads() / a.jobs);
   CellJobs j;
   j.out = out.string();
   j.jobs = a.jobs;
