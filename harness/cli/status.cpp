@@ -81,6 +81,9 @@ OCTB_CLI_COMMAND(
     // training seconds left over them is about the wall time left. Their epoch times,
     // measured side by side, already count the sharing.
     const int64_t at_once = left ? std::min<int64_t>(counts["running"], left->cells) : int64_t{0};
+    // the wall time left, when known (0: not)
+    const double wall =
+        left && left->measured && at_once >= 2 ? left->seconds / static_cast<double>(at_once) : 0.0;
     if (a->json) {
       nlohmann::json out{{"run_dir", fs::absolute(a->dir).string()},
                          {"suite", plan.suite},
@@ -89,16 +92,13 @@ OCTB_CLI_COMMAND(
                          {"cells", cells}};
       if (jobs.is_object()) out["slurm"] = jobs;
       if (left)
-        out["time_left"] = {
-            {"seconds", left->measured ? nlohmann::json(left->seconds) : nullptr},
-            {"epochs", left->epochs},
-            {"cells", left->cells},
-            {"guessed_cells", left->guessed_cells},
-            {"at_most", left->at_most},
-            {"running_at_once", at_once},
-            {"wall_seconds", left->measured && at_once >= 2
-                                 ? nlohmann::json(left->seconds / static_cast<double>(at_once))
-                                 : nullptr}};
+        out["time_left"] = {{"seconds", left->measured ? nlohmann::json(left->seconds) : nullptr},
+                            {"epochs", left->epochs},
+                            {"cells", left->cells},
+                            {"guessed_cells", left->guessed_cells},
+                            {"at_most", left->at_most},
+                            {"running_at_once", at_once},
+                            {"wall_seconds", wall > 0 ? nlohmann::json(wall) : nullptr}};
       else
         out["time_left"] = {{"unknown", no_estimate}};
       fmt::print("{}\n", out.dump(2));
@@ -120,9 +120,9 @@ OCTB_CLI_COMMAND(
                                                : std::to_string(left->guessed_cells),
             left->guessed_cells == 1 ? "its configuration has" : "their configurations have");
       if (left->at_most) how += "; at most: the plateau schedule or a time budget may stop earlier";
-      if (left->measured && at_once >= 2)
+      if (wall > 0)
         how += fmt::format("; {} cells run at a time now, so about {} of wall time", at_once,
-                           format_duration(left->seconds / static_cast<double>(at_once)));
+                           format_duration(wall));
       fmt::print("training left: {} ({}; cells the cell cache holds take none)\n",
                  left->measured ? "about " + format_duration(left->seconds)
                                 : std::string("not yet timed (no epoch done)"),
