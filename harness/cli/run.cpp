@@ -355,7 +355,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
             std::fflush(stdout);
             std::error_code ec;
             fs::remove(dir / "failed.json", ec);
-            write_text_atomic((dir / "task.json").string(), current_task().dump(2) + "\n");
+            const nlohmann::json task = current_task();
+            write_text_atomic((dir / "task.json").string(), task.dump(2) + "\n");
             // For trying a cluster setup's failure path (docs/cluster.md).
             if (const char* f = std::getenv("OCTBENCH_INJECT_FAILURE");
                 f && *f && cells_match(f, c.name))
@@ -372,7 +373,6 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
             if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
             // a crash (a plugin's bug, say) names this cell, records it as failed and
             // says how to go on; the cells finished before it are on disk already
-            const nlohmann::json task = current_task();
             const std::string resume =
                 fmt::format("`octbench run {}{} --out {} --resume`", a->suite,
                             a->scale == "paper" ? "" : " --scale " + a->scale, out.string());
