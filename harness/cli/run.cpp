@@ -105,7 +105,8 @@ int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const Suite& s,
     j.command.push_back("--no-cache");
   else
     j.command.insert(j.command.end(), {"--cache", a.cache});
-  auto gather = run_command_for(a, g, 1, out);
+  // with the cells' thread count, which run.json's provenance then records
+  auto gather = run_command_for(a, g, per_job, out);
   gather.insert(gather.end(), {"--gather", "--reporter", a.reporter});
   if (!a.cells.empty()) gather.insert(gather.end(), {"--cells", a.cells});
   if (!a.shard.empty()) gather.insert(gather.end(), {"--shard", a.shard});
