@@ -676,6 +676,20 @@ TEST_CASE(
        "run.json: claims[0].better.a must be a string"},
       {[](nlohmann::json& x) { x["cells"][0]["name"] = "../../elsewhere"; },
        "'../../elsewhere' is not a cell name"},
+      // found by the run_json fuzzer: an object field left out was read with json::at,
+      // whose out_of_range ended octbench report with std::terminate
+      {[](nlohmann::json& x) {
+         x["findings"] = {
+             {"findings",
+              {{{"text", "t"},
+                {"seeds", {{{"training", {{"better", nlohmann::json::object()}}}}}}}}}};
+       },
+       "run.json: findings.findings[0].seeds[0].training.worse is missing (it must be an object)"},
+      {[](nlohmann::json& x) {
+         x["findings"] = {{"findings", nlohmann::json::array()},
+                          {"summary", {{"reproduced", 1e300}}}};
+       },
+       "run.json: findings.summary.reproduced must be a count"},
   };
   for (const auto& [tamper, message] : cases) {
     bad = j;

@@ -109,6 +109,7 @@ class Reader {
     for (size_t i = 0; i < list.size(); ++i) f(list[i], fmt::format("{}[{}]", at(k), i));
   }
   const nlohmann::json& object(const char* k) {
+    if (!has(k)) fail(k, "is missing (it must be an object)");
     const auto& v = raw(k);
     if (!v.is_object()) fail(k, "must be an object");
     return v;
@@ -551,7 +552,9 @@ Findings findings_from_json(const nlohmann::json& j, const std::string& where) {
   if (r.has("summary")) {
     for (const auto& [k, v] : r.object("summary").items()) {
       if (k == "claims") continue;
-      if (!v.is_number()) r.fail("summary." + k, "must be a count");
+      if (!v.is_number_integer() ||
+          (v.is_number_unsigned() && v.get<uint64_t>() > static_cast<uint64_t>(INT64_MAX)))
+        r.fail("summary." + k, "must be a count");
       f.counts[k] = v.get<int64_t>();
     }
   }
