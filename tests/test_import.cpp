@@ -93,7 +93,8 @@ TEST_CASE("the .npy header parser is strict", "[import]") {
   auto npy = [](const std::string& header, size_t data) {
     std::vector<uint8_t> b = {
         0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<uint8_t>(header.size()), 0};
-    b.insert(b.end(), header.begin(), header.end());
+    // byte by byte: gcc 12's -Wstringop-overread misreads vector::insert from a string here
+    for (const char c : header) b.push_back(static_cast<uint8_t>(c));
     b.resize(b.size() + data, 7);
     return b;
   };
