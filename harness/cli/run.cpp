@@ -134,6 +134,203 @@ int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const Suite& s,
   return rc;
 }
 
+// One process's pass over cells of a suite (`run`, `run --cells-only`, `run
+// --gather`): each cell's record, which is gathered from its folder, kept from
+// an earlier run (--resume), restored from the cell cache, or trained.
+class CellsRun {
+ public:
+  CellsRun(const RunArgs& a, const GlobalOptions& g, const Suite& s, fs::path out, RunRecord& run)
+      : a_(a),
+        g_(g),
+        s_(s),
+        out_(std::move(out)),
+        run_(run),
+        cell_cache_(a.cache),
+        use_cache_(!a.no_cache && !a.gather && a.cache != "off") {
+    // A cell --resume keeps carries over what the earlier run.json says of it: the
+    // seconds it took when it ran, and the cache entry it came from.
+    if (a.resume && !a.gather && fs::exists(out_ / "run.json")) {
+      try {
+        for (auto& c : read_run(out_.string()).cells) earlier_cells_[c.name] = std::move(c);
+      } catch (const std::exception& e) {
+        fmt::print(
+            "note: the earlier {} cannot be read ({}); kept cells get their networks' "
+            "training seconds\n",
+            (out_ / "run.json").string(), std::string(e.what()).substr(0, 160));
+      }
+    }
+  }
+
+  /// --gather: the record of a cell from its folder (done, failed or missing);
+  /// false for a cell not ended yet when only finished cells are gathered.
+  bool gather(const SuiteCell& c, const fs::path& dir, CellResult& rec) {
+    const CellState st = cell_state(out_.string(), c.name);
+    if (a_.gather_finished &&
+        (st.status == CellStatus::pending || st.status == CellStatus::running))
+      return false;
+    if (st.status == CellStatus::done) {
+      take_metrics(c, dir, load_json(dir / "metrics.json"), rec);
+      // the training time the cell's task spent (the gather itself took none)
+      rec.seconds = training_seconds(rec.summary);
+    } else if (st.status == CellStatus::failed) {
+      rec.status = "failed";
+      rec.error = st.reason;
+    } else {
+      rec.status = "missing";
+      rec.error = st.status == CellStatus::running
+                      ? fmt::format("still running ({}): gather again when it ends", st.task.dump())
+                      : fmt::format(
+                            "not run: no metrics.json in '{}' (`octbench submit --retry-failed {}` "
+                            "runs it)",
+                            dir.string(), out_.string());
+    }
+    return true;
+  }
+
+  /// --resume: a cell that finished in an earlier run is kept (true), with the
+  /// seconds it took then.
+  bool keep_earlier(const SuiteCell& c, const fs::path& dir, const std::string& tag,
+                    CellResult& rec, std::optional<double>& seconds) {
+    if (!a_.resume || !fs::exists(dir / "metrics.json")) return false;
+    const nlohmann::json earlier = load_json(dir / "metrics.json");
+    if (!earlier.is_object() || earlier.value("status", "") != "ok") return false;
+    take_metrics(c, dir, earlier, rec);
+    rec.skipped = true;
+    if (auto e = earlier_cells_.find(c.name);
+        e != earlier_cells_.end() && e->second.ok() && e->second.summary == rec.summary) {
+      seconds = e->second.seconds;
+      rec.cached_from = e->second.cached_from;
+    } else {  // no earlier record of it: what its own folder says
+      const auto cached =
+          fs::exists(dir / "cached.json") ? load_json(dir / "cached.json") : nlohmann::json();
+      rec.cached_from = cached.is_object() ? cached.value("entry", "") : "";
+      seconds = rec.cached_from.empty() ? training_seconds(rec.summary) : 0.0;
+    }
+    fmt::print("{}: finished earlier, kept\n", tag);
+    return true;
+  }
+
+  /// The cell from the cell cache when it holds the cell's key, else trained
+  /// (and stored in the cache when it ends ok).
+  void restore_or_train(const SuiteCell& c, const fs::path& dir, const std::string& tag,
+                        CellResult& rec) {
+    if (!dataset_paths_.count(c.dataset))
+      dataset_paths_[c.dataset] =
+          materialize_dataset(s_.datasets.at(c.dataset), (fs::path("results") / "cache").string());
+    std::optional<CellKey> key;
+    if (use_cache_ && c.train.time_budget_s <= 0) {  // a wall-clock budget is not repeatable
+      if (!dataset_hashes_.count(c.dataset))
+        dataset_hashes_[c.dataset] =
+            dataset_content_hash(*Dataset::open(dataset_paths_[c.dataset]));
+      TrainOptions t = c.train;
+      t.device = g_.device;
+      key = cell_cache_key(make_method(c.method, c.method_params)->config(),
+                           dataset_hashes_[c.dataset], s_.datasets.at(c.dataset).label_max,
+                           t.to_json(), at::get_num_threads());
+    }
+    if (const auto entry = key ? cell_cache_.find(key->hex) : std::nullopt) {
+      cell_cache_.restore(key->hex, dir.string());
+      take_metrics(c, dir, load_json(dir / "metrics.json"), rec);
+      rec.cached_from = fs::absolute(*entry).string();
+      ++reused;
+      fmt::print("{}: in the cell cache, not trained ({})\n", tag, rec.cached_from);
+      return;
+    }
+    fmt::print("{}\n", tag);
+    std::fflush(stdout);
+    std::error_code ec;
+    fs::remove(dir / "failed.json", ec);
+    const nlohmann::json task = current_task();
+    write_text_atomic((dir / "task.json").string(), task.dump(2) + "\n");
+    // For trying a cluster setup's failure path (docs/cluster.md).
+    if (const char* f = std::getenv("OCTBENCH_INJECT_FAILURE"); f && *f && cells_match(f, c.name))
+      throw Error(
+          fmt::format("injected failure (OCTBENCH_INJECT_FAILURE={}): the cell was not run", f));
+    CellRequest req(dataset_paths_[c.dataset], dir.string());
+    req.method = c.method;
+    req.method_params = c.method_params;
+    req.train = c.train;
+    req.train.device = g_.device;
+    req.resume = a_.resume;
+    req.print_epochs = false;
+    const auto& lm = s_.datasets.at(c.dataset).label_max;
+    if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
+    // a crash (a plugin's bug, say) names this cell, records it as failed and
+    // says how to go on; the cells finished before it are on disk already
+    const std::string resume =
+        fmt::format("`octbench run {}{} --out {} --resume`", a_.suite,
+                    a_.scale == "paper" ? "" : " --scale " + a_.scale, out_.string());
+    const CrashContext crash(
+        fmt::format("cell {} of suite {}", c.name, s_.name),
+        a_.cells_only ? fmt::format("`octbench submit --retry-failed {}` (a SLURM run) or {} runs "
+                                    "it again",
+                                    out_.string(), resume)
+                      : resume + " goes on from this cell",
+        (dir / "failed.json").string(), "{\n  \"error\": \"crashed with ",
+        ": a bug in octbench, a plugin or a library; the backtrace is in the run's "
+        "log\",\n  \"task\": " +
+            task.dump() + "\n}\n");
+    if (const char* f = std::getenv("OCTBENCH_INJECT_CRASH"); f && *f && cells_match(f, c.name))
+      std::raise(SIGSEGV);
+    auto m = run_cell(req);
+    take_metrics(c, dir, m, rec);
+    ++trained;
+    if (m["status"] == "ok") {
+      fmt::print("    position MAE {:.2f} µm, orientation MAE {:.3f}°\n",
+                 m["metrics"]["position"]["mae"]["mean"].get<double>(),
+                 m["metrics"]["orientation"]["mae"]["mean"].get<double>());
+      if (key) cell_cache_.store(*key, dir.string(), s_.name, c.name);
+    }
+  }
+
+  /// A cell that threw: failed, with its error in CELL_DIR/failed.json.
+  static void record_failure(const fs::path& dir, const std::exception& e, CellResult& rec) {
+    rec.status = "failed";
+    rec.error = e.what();
+    try {
+      write_text_atomic(
+          (dir / "failed.json").string(),
+          nlohmann::json{{"error", e.what()}, {"task", current_task()}, {"time", iso_time_now()}}
+                  .dump(2) +
+              "\n");
+    } catch (const std::exception&) {
+    }
+  }
+
+  int trained = 0, reused = 0;  // cells trained, and restored from the cell cache
+
+ private:
+  // the cell's metrics.json (as run_cell returned it, or read back) into its record
+  void take_metrics(const SuiteCell& c, const fs::path& dir, const nlohmann::json& m,
+                    CellResult& rec) {
+    rec.status = m.value("status", "failed");
+    if (!run_.datasets.contains(c.dataset) && m.contains("dataset") && m["dataset"].is_object()) {
+      nlohmann::json d = m["dataset"];
+      if (d.contains("files") && d["files"].is_object())
+        d["files"]["file"] = (fs::path("cells") / c.name / "files.csv").generic_string();
+      run_.datasets[c.dataset] = d;
+    }
+    if (rec.ok()) {
+      if (m.contains("metrics"))
+        rec.metrics =
+            cell_metrics_from_json(m.at("metrics"), (dir / "metrics.json").string() + ": metrics");
+      rec.summary = m.value("summary", nlohmann::json());
+    } else {
+      rec.error = m.value("error", "failed");
+    }
+  }
+
+  const RunArgs& a_;
+  const GlobalOptions& g_;
+  const Suite& s_;
+  const fs::path out_;
+  RunRecord& run_;  // its datasets are filled in from the cells' metrics
+  const CellCache cell_cache_;
+  const bool use_cache_;
+  std::map<std::string, CellResult> earlier_cells_;
+  std::map<std::string, std::string> dataset_paths_, dataset_hashes_;
+};
+
 }  // namespace
 
 OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.json and tables")
@@ -217,9 +414,6 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                            a->cells_only || a->gather || a->jobs > 1);
     fs::create_directories(out / "cells");
     write_run_plan(out.string(), make_run_plan(s, a->suite, a->scale, dirs));
-    const std::string cache = (fs::path("results") / "cache").string();
-    const bool use_cache = !a->no_cache && !a->gather && a->cache != "off";
-    const CellCache cell_cache(a->cache);
     RunRecord run;
     run.suite = s.name;
     run.suite_file = fs::absolute(a->suite).string();
@@ -233,22 +427,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
                out.string(), a->gather ? " (gathering)" : "");
     if (a->jobs > 1) return run_in_jobs(*a, g, s, cells, out);
-    // A cell --resume keeps carries over what the earlier run.json says of it: the
-    // seconds it took when it ran, and the cache entry it came from.
-    std::map<std::string, CellResult> earlier_cells;
-    if (a->resume && !a->gather && fs::exists(out / "run.json")) {
-      try {
-        for (auto& c : read_run(out.string()).cells) earlier_cells[c.name] = std::move(c);
-      } catch (const std::exception& e) {
-        fmt::print(
-            "note: the earlier {} cannot be read ({}); kept cells get their networks' "
-            "training seconds\n",
-            (out / "run.json").string(), std::string(e.what()).substr(0, 160));
-      }
-    }
-    std::map<std::string, std::string> dataset_paths, dataset_hashes;
+    CellsRun cells_run(*a, g, s, out, run);
     std::optional<RunRecord> reported;  // the aggregated run, with findings, as last written
-    int failed = 0, trained = 0, reused = 0;
+    int failed = 0;
     for (size_t i = 0; i < cells.size(); ++i) {
       const auto& c = cells[i];
       if (preemption_requested())
@@ -262,163 +443,29 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       rec.seed = static_cast<int64_t>(c.train.seed);
       const auto t0 = std::chrono::steady_clock::now();
       std::optional<double> seconds;  // set for a cell that took its time in an earlier run
-      // the cell's metrics.json (as run_cell returned it, or read back)
-      auto take_metrics = [&](const nlohmann::json& m) {
-        rec.status = m.value("status", "failed");
-        if (!run.datasets.contains(c.dataset) && m.contains("dataset") &&
-            m["dataset"].is_object()) {
-          nlohmann::json d = m["dataset"];
-          if (d.contains("files") && d["files"].is_object())
-            d["files"]["file"] = (fs::path("cells") / c.name / "files.csv").generic_string();
-          run.datasets[c.dataset] = d;
-        }
-        if (rec.ok()) {
-          if (m.contains("metrics"))
-            rec.metrics = cell_metrics_from_json(m.at("metrics"),
-                                                 (dir / "metrics.json").string() + ": metrics");
-          rec.summary = m.value("summary", nlohmann::json());
-        } else {
-          rec.error = m.value("error", "failed");
-        }
-      };
+      bool gathered = false;
       CellLock lock(dir.string());
       try {
         if (a->gather) {
-          const CellState st = cell_state(out.string(), c.name);
-          if (a->gather_finished &&
-              (st.status == CellStatus::pending || st.status == CellStatus::running))
-            continue;
-          if (st.status == CellStatus::done) {
-            take_metrics(load_json(dir / "metrics.json"));
-            // the training time the cell's task spent (the gather itself took none)
-            rec.seconds = training_seconds(rec.summary);
-          } else if (st.status == CellStatus::failed) {
-            rec.status = "failed";
-            rec.error = st.reason;
-          } else {
-            rec.status = "missing";
-            rec.error =
-                st.status == CellStatus::running
-                    ? fmt::format("still running ({}): gather again when it ends", st.task.dump())
-                    : fmt::format(
-                          "not run: no metrics.json in '{}' (`octbench submit "
-                          "--retry-failed {}` runs it)",
-                          dir.string(), out.string());
-          }
-          if (!rec.ok()) ++failed;
-          run.cells.push_back(rec);
-          continue;
-        }
-        if (!lock.try_lock()) {
+          if (!cells_run.gather(c, dir, rec)) continue;  // not ended yet (--gather-finished)
+          gathered = true;
+        } else if (!lock.try_lock()) {
           fmt::print("{}: running in another process, left to it\n", tag);
           continue;
-        }
-        nlohmann::json earlier;
-        if (a->resume && fs::exists(dir / "metrics.json"))
-          earlier = load_json(dir / "metrics.json");
-        if (earlier.is_object() && earlier.value("status", "") == "ok") {
-          take_metrics(earlier);
-          rec.skipped = true;
-          if (auto e = earlier_cells.find(c.name);
-              e != earlier_cells.end() && e->second.ok() && e->second.summary == rec.summary) {
-            seconds = e->second.seconds;
-            rec.cached_from = e->second.cached_from;
-          } else {  // no earlier record of it: what its own folder says
-            const auto cached =
-                fs::exists(dir / "cached.json") ? load_json(dir / "cached.json") : nlohmann::json();
-            rec.cached_from = cached.is_object() ? cached.value("entry", "") : "";
-            seconds = rec.cached_from.empty() ? training_seconds(rec.summary) : 0.0;
-          }
-          fmt::print("{}: finished earlier, kept\n", tag);
-        } else {
-          if (!dataset_paths.count(c.dataset))
-            dataset_paths[c.dataset] = materialize_dataset(s.datasets.at(c.dataset), cache);
-          std::optional<CellKey> key;
-          if (use_cache && c.train.time_budget_s <= 0) {  // a wall-clock budget is not repeatable
-            if (!dataset_hashes.count(c.dataset))
-              dataset_hashes[c.dataset] =
-                  dataset_content_hash(*Dataset::open(dataset_paths[c.dataset]));
-            TrainOptions t = c.train;
-            t.device = g.device;
-            key = cell_cache_key(make_method(c.method, c.method_params)->config(),
-                                 dataset_hashes[c.dataset], s.datasets.at(c.dataset).label_max,
-                                 t.to_json(), at::get_num_threads());
-          }
-          const auto entry = key ? cell_cache.find(key->hex) : std::nullopt;
-          if (entry) {
-            cell_cache.restore(key->hex, dir.string());
-            take_metrics(load_json(dir / "metrics.json"));
-            rec.cached_from = fs::absolute(*entry).string();
-            ++reused;
-            fmt::print("{}: in the cell cache, not trained ({})\n", tag, rec.cached_from);
-          } else {
-            fmt::print("{}\n", tag);
-            std::fflush(stdout);
-            std::error_code ec;
-            fs::remove(dir / "failed.json", ec);
-            const nlohmann::json task = current_task();
-            write_text_atomic((dir / "task.json").string(), task.dump(2) + "\n");
-            // For trying a cluster setup's failure path (docs/cluster.md).
-            if (const char* f = std::getenv("OCTBENCH_INJECT_FAILURE");
-                f && *f && cells_match(f, c.name))
-              throw Error(fmt::format(
-                  "injected failure (OCTBENCH_INJECT_FAILURE={}): the cell was not run", f));
-            CellRequest req(dataset_paths[c.dataset], dir.string());
-            req.method = c.method;
-            req.method_params = c.method_params;
-            req.train = c.train;
-            req.train.device = g.device;
-            req.resume = a->resume;
-            req.print_epochs = false;
-            const auto& lm = s.datasets.at(c.dataset).label_max;
-            if (lm.size() == 6) req.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
-            // a crash (a plugin's bug, say) names this cell, records it as failed and
-            // says how to go on; the cells finished before it are on disk already
-            const std::string resume =
-                fmt::format("`octbench run {}{} --out {} --resume`", a->suite,
-                            a->scale == "paper" ? "" : " --scale " + a->scale, out.string());
-            const CrashContext crash(
-                fmt::format("cell {} of suite {}", c.name, s.name),
-                a->cells_only ? fmt::format("`octbench submit --retry-failed {}` (a SLURM run) "
-                                            "or {} runs it again",
-                                            out.string(), resume)
-                              : resume + " goes on from this cell",
-                (dir / "failed.json").string(), "{\n  \"error\": \"crashed with ",
-                ": a bug in octbench, a plugin or a library; the backtrace is in the run's "
-                "log\",\n  \"task\": " +
-                    task.dump() + "\n}\n");
-            if (const char* f = std::getenv("OCTBENCH_INJECT_CRASH");
-                f && *f && cells_match(f, c.name))
-              std::raise(SIGSEGV);
-            auto m = run_cell(req);
-            take_metrics(m);
-            ++trained;
-            if (m["status"] == "ok") {
-              fmt::print("    position MAE {:.2f} µm, orientation MAE {:.3f}°\n",
-                         m["metrics"]["position"]["mae"]["mean"].get<double>(),
-                         m["metrics"]["orientation"]["mae"]["mean"].get<double>());
-              if (key) cell_cache.store(*key, dir.string(), s.name, c.name);
-            }
-          }
+        } else if (!cells_run.keep_earlier(c, dir, tag, rec, seconds)) {
+          cells_run.restore_or_train(c, dir, tag, rec);
         }
       } catch (const Preempted&) {
         throw;  // the checkpoint is written; the cell resumes when the task runs again
       } catch (const std::exception& e) {  // one cell's failure never loses the others
-        rec.status = "failed";
-        rec.error = e.what();
-        try {
-          write_text_atomic((dir / "failed.json").string(), nlohmann::json{{"error", e.what()},
-                                                                           {"task", current_task()},
-                                                                           {"time", iso_time_now()}}
-                                                                    .dump(2) +
-                                                                "\n");
-        } catch (const std::exception&) {
-        }
+        CellsRun::record_failure(dir, e, rec);
       }
-      if (!rec.ok()) {
-        ++failed;
-        fmt::print("    FAILED: {}\n", rec.error);
+      if (!rec.ok()) ++failed;
+      if (gathered) {  // the reports are written once, when all are gathered
+        run.cells.push_back(rec);
+        continue;
       }
+      if (!rec.ok()) fmt::print("    FAILED: {}\n", rec.error);
       rec.seconds =
           seconds ? *seconds
                   : std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -430,7 +477,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       fmt::print(
           "\n{} cells: {} trained, {} from the cell cache, {} failed; run.json is written "
           "by `octbench run {} --gather --out {}`\n",
-          cells.size(), trained, reused, failed, a->suite, out.string());
+          cells.size(), cells_run.trained, cells_run.reused, failed, a->suite, out.string());
       return failed ? 1 : 0;
     }
     run = a->gather || !reported ? write_run_reports(out.string(), run) : *reported;
@@ -440,7 +487,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     if (run.findings && !run.findings->findings.empty())
       fmt::print("\nfindings: {}\n", run.findings->summary_line());
     fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
-               failed, reused ? fmt::format(", {} from the cell cache", reused) : std::string());
+               failed,
+               cells_run.reused ? fmt::format(", {} from the cell cache", cells_run.reused)
+                                : std::string());
     return failed ? 1 : 0;
   };
 }
