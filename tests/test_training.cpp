@@ -194,6 +194,77 @@ TEST_CASE(
   CHECK(metrics_of(full)["metrics"].dump() == metrics_of(stopped)["metrics"].dump());
 }
 
+// The bits of SIGTERM and SIGUSR1 in a /proc/PID/task/TID/status mask line.
+static bool blocks_preemption_signals(const fs::path& status_file) {
+  std::ifstream f(status_file);
+  for (std::string line; std::getline(f, line);)
+    if (line.rfind("SigBlk:", 0) == 0) {
+      const unsigned long long m = std::stoull(line.substr(7), nullptr, 16);
+      const unsigned long long both = (1ULL << (SIGTERM - 1)) | (1ULL << (SIGUSR1 - 1));
+      return (m & both) == both;
+    }
+  return false;
+}
+
+TEST_CASE(
+    "SIGTERM and SIGUSR1 go to a thread of their own, never to a training thread; a command that "
+    "does not checkpoint still ends by SIGTERM",
+    "[training]") {
+  // A signal that interrupted a training step crashed inside the allocator about one
+  // time in twelve (LibTorch 1.13, oneDNN): the threads that compute block both.
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("signal-thread");
+  pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c",
+          ("exec " + std::string(OCTB_BINARY) + " --threads 2 train --dataset " + data + kSmallNet +
+           " --split 3d --epochs 20 --batch 4 --out " + d.string() + " > " + (d.string() + ".log") +
+           " 2>&1")
+              .c_str(),
+          nullptr);
+    _exit(127);
+  }
+  for (int i = 0; i < 1200 && !fs::exists(d / "checkpoint-0.pt"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  const fs::path tasks = fs::path("/proc") / std::to_string(pid) / "task";
+  int threads = 0, blocking = 0;
+  for (const auto& t : fs::directory_iterator(tasks)) {
+    ++threads;
+    if (blocks_preemption_signals(t.path() / "status")) ++blocking;
+  }
+  CHECK(blocks_preemption_signals(tasks / std::to_string(pid) / "status"));  // the main thread
+  CHECK(threads >= 2);  // the main thread and the watcher at least
+  // every thread but the watcher (whose mask sigwait opens while it waits)
+  CHECK(blocking >= threads - 1);
+  kill(pid, SIGUSR1);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 75);
+
+  // `simulate` does not checkpoint: SIGTERM ends it as it ends any program, and the
+  // dataset it was writing is not left behind
+  const fs::path out = d / "big.h5";
+  pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c",
+          ("exec " + std::string(OCTB_BINARY) +
+           " --threads 1 simulate --marker B --size 64x64x64 --count 100000 --split 99998,1,1 "
+           "--out " +
+           out.string() + " > /dev/null 2>&1")
+              .c_str(),
+          nullptr);
+    _exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  kill(pid, SIGTERM);
+  status = 0;
+  waitpid(pid, &status, 0);
+  REQUIRE(WIFSIGNALED(status));
+  CHECK(WTERMSIG(status) == SIGTERM);
+  CHECK_FALSE(fs::exists(out));
+}
+
 TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training][heavy]") {
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("train-bf16");

@@ -126,5 +126,7 @@ int main(int argc, char** argv) {
     execv("/proc/self/exe", argv);  // returns only on failure: go on as we are
   }
   octb::install_crash_report();  // a crash names what was running and prints a backtrace
+  // SIGTERM and SIGUSR1 go to one thread of their own, never to a computing one
+  octb::start_signal_watcher();
   return octb::run_cli(argc, argv);
 }

@@ -9,6 +9,7 @@
 #include <filesystem>
 
 #include "octbench/error.h"
+#include "octbench/subprocess.h"
 
 extern char** environ;
 
@@ -59,7 +60,8 @@ pid_t spawn_process(const std::vector<std::string>& argv, const std::string& log
     posix_spawn_file_actions_adddup2(&fa, fd, 2);
   }
   pid_t pid = -1;
-  const int rc = posix_spawn(&pid, args[0], &fa, nullptr, args.data(), environ);
+  const SpawnAttr attr;  // SIGTERM and SIGUSR1 as any program has them
+  const int rc = posix_spawn(&pid, args[0], &fa, attr.get(), args.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
   if (fd >= 0) ::close(fd);
   if (rc != 0) throw Error(fmt::format("cannot start '{}': {}", argv[0], std::strerror(rc)));

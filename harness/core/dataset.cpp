@@ -22,6 +22,7 @@
 
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
+#include "octbench/preemption.h"
 #include "octbench/provenance.h"
 #include "octbench/utf8.h"
 
@@ -419,6 +420,7 @@ void Dataset::preflight_in_child(const std::string& path) {
     // a crash must end the child by its signal, whatever handlers the process
     // installed (a fuzzer's or a sanitizer's would turn it into an exit code)
     for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT, SIGALRM}) ::signal(sig, SIG_DFL);
+    reset_preemption_signals_in_child();  // no watcher thread here: SIGTERM ends the child
     ::alarm(60);
     limit_address_space_growth(kPreflightGrowthBytes);
     // fault injection for the tests: the library crashing on this file

@@ -1,5 +1,8 @@
-// Running a shell command line and collecting what it printed.
+// Running a shell command line and collecting what it printed; how a child
+// process is started.
 #pragma once
+#include <spawn.h>
+
 #include <string>
 
 namespace octb {
@@ -11,5 +14,20 @@ struct CommandResult {
 
 /// Runs `cmd` with /bin/sh, stderr merged into stdout, and waits for it.
 CommandResult run_command(const std::string& cmd);
+
+/// posix_spawn attributes every child of octbench starts with: SIGTERM and
+/// SIGUSR1 unblocked and at their default action (octbench's own threads block
+/// them; preemption.h), so that the child can be stopped as any program can.
+class SpawnAttr {
+ public:
+  SpawnAttr();
+  ~SpawnAttr();
+  SpawnAttr(const SpawnAttr&) = delete;
+  SpawnAttr& operator=(const SpawnAttr&) = delete;
+  const posix_spawnattr_t* get() const { return &attr_; }
+
+ private:
+  posix_spawnattr_t attr_;
+};
 
 }  // namespace octb
