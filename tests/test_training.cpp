@@ -102,20 +102,24 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
   }
 }
 
+// Starts `octbench ARGS` in the background with its output to `log`; its pid.
+static pid_t start_octbench(const std::string& args, const std::string& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c",
+          ("exec " + std::string(OCTB_BINARY) + " " + args + " > " + log + " 2>&1").c_str(),
+          nullptr);
+    _exit(127);
+  }
+  return pid;
+}
+
 // Starts `octbench ARGS OUT`, sends SIGTERM once its first checkpoint exists
 // (inside an epoch: the checkpoint is written at a step), checks that it
 // exits 75 with the resume message, then resumes it to the end.
 static void stop_and_resume(const std::string& args, const fs::path& stopped) {
   const fs::path log = stopped.string() + ".log";
-  pid_t pid = fork();
-  if (pid == 0) {
-    execl("/bin/sh", "sh", "-c",
-          ("exec " + std::string(OCTB_BINARY) + " " + args + stopped.string() + " > " +
-           log.string() + " 2>&1")
-              .c_str(),
-          nullptr);
-    _exit(127);
-  }
+  const pid_t pid = start_octbench(args + stopped.string(), log.string());
   for (int i = 0; i < 1200 && !fs::exists(stopped / "checkpoint-0.pt"); ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   kill(pid, SIGTERM);
@@ -214,16 +218,9 @@ TEST_CASE(
   // time in twelve (LibTorch 1.13, oneDNN): the threads that compute block both.
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("signal-thread");
-  pid_t pid = fork();
-  if (pid == 0) {
-    execl("/bin/sh", "sh", "-c",
-          ("exec " + std::string(OCTB_BINARY) + " --threads 2 train --dataset " + data + kSmallNet +
-           " --split 3d --epochs 20 --batch 4 --out " + d.string() + " > " + (d.string() + ".log") +
-           " 2>&1")
-              .c_str(),
-          nullptr);
-    _exit(127);
-  }
+  pid_t pid = start_octbench("--threads 2 train --dataset " + data + kSmallNet +
+                                 " --split 3d --epochs 20 --batch 4 --out " + d.string(),
+                             d.string() + ".log");
   for (int i = 0; i < 1200 && !fs::exists(d / "checkpoint-0.pt"); ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   const fs::path tasks = fs::path("/proc") / std::to_string(pid) / "task";
@@ -245,17 +242,10 @@ TEST_CASE(
   // `simulate` does not checkpoint: SIGTERM ends it as it ends any program, and the
   // dataset it was writing is not left behind
   const fs::path out = d / "big.h5";
-  pid = fork();
-  if (pid == 0) {
-    execl("/bin/sh", "sh", "-c",
-          ("exec " + std::string(OCTB_BINARY) +
-           " --threads 1 simulate --marker B --size 64x64x64 --count 100000 --split 99998,1,1 "
-           "--out " +
-           out.string() + " > /dev/null 2>&1")
-              .c_str(),
-          nullptr);
-    _exit(127);
-  }
+  pid = start_octbench(
+      "--threads 1 simulate --marker B --size 64x64x64 --count 100000 --split 99998,1,1 --out " +
+          out.string(),
+      "/dev/null");
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   kill(pid, SIGTERM);
   status = 0;
