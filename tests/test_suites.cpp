@@ -922,3 +922,49 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
   CHECK(octb::format_duration(7530) == "2 h 06 min");
   CHECK(octb::format_duration(40) == "40 s");
 }
+
+TEST_CASE(
+    "status times a configuration with no epoch done by the same configuration on another "
+    "dataset of the same size",
+    "[suites][cli]") {
+  auto d = octb_test::scratch_dir("status-similar");
+  // markers A and B of the same size, and a larger marker B: A's epochs time B's cell,
+  // not the larger one's
+  auto p = write_suite(
+      d,
+      "name = \"t\"\ntraining = { epochs = 3, schedule = \"cosine\" }\n"
+      "[datasets.a]\nsimulate = { marker = \"A\", count = 10, split = [8, 1, 1], size = 32 }\n"
+      "[datasets.b]\nsimulate = { marker = \"B\", count = 10, split = [8, 1, 1], size = 32, seed = "
+      "2 }\n"
+      "[datasets.big]\nsimulate = { marker = \"B\", count = 20, split = [16, 2, 2], size = 32 }\n"
+      "[[cells]]\ndataset = [\"a\", \"b\", \"big\"]\n");
+  const auto suite = octb::load_suite(p.string(), "paper");
+  REQUIRE(suite.cells.size() == 3);
+  const auto out = d / "run";
+  { octb::RunFolder folder(out.string(), octb::run_identity(suite, "paper")); }
+  octb::write_run_plan(out.string(), octb::make_run_plan(suite, p.string(), "paper", {}));
+  const auto a = out / "cells" / suite.cells[0].name;
+  fs::create_directories(a);
+  std::ofstream(a / "curves.csv") << "network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n"
+                                  << "0,1,1,1,1,10,1\n0,2,1,1,1,10,1\n0,3,1,1,1,10,1\n";
+  std::vector<octb::CellState> states;
+  std::vector<std::string> names;
+  for (const auto& c : suite.cells) {
+    states.push_back(octb::cell_state(out.string(), c.name));
+    names.push_back(c.name);
+  }
+  const auto t =
+      octb::estimate_time_left(suite, states, octb::read_run_progress(out.string(), names));
+  CHECK(t.cells == 3);
+  CHECK(t.similar_cells == 1);  // b, from a's epochs
+  CHECK(t.guessed_cells == 1);  // big: another size, the run's median
+  CHECK(t.epochs == 3 + 6 + 6);
+  CHECK(t.seconds == Approx(15 * 10.0));
+  auto r = octbench("status " + out.string());
+  INFO(r.output);
+  CHECK_THAT(r.output, Catch::Contains("1 at the epoch time of their configuration on another "
+                                       "dataset of the same size; 1 at the whole run's median "
+                                       "epoch"));
+  auto j = nlohmann::json::parse(octbench("status --json " + out.string()).output);
+  CHECK(j["time_left"]["similar_cells"] == 1);
+}

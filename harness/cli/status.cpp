@@ -95,6 +95,7 @@ OCTB_CLI_COMMAND(
         out["time_left"] = {{"seconds", left->measured ? nlohmann::json(left->seconds) : nullptr},
                             {"epochs", left->epochs},
                             {"cells", left->cells},
+                            {"similar_cells", left->similar_cells},
                             {"guessed_cells", left->guessed_cells},
                             {"at_most", left->at_most},
                             {"running_at_once", at_once},
@@ -113,6 +114,10 @@ OCTB_CLI_COMMAND(
       std::string how = fmt::format(
           "{} epochs in {} cell{}, at the median epoch time of {} configuration here", left->epochs,
           left->cells, left->cells == 1 ? "" : "s", left->cells == 1 ? "its" : "their");
+      if (left->similar_cells > 0)
+        how += fmt::format(
+            "; {} at the epoch time of their configuration on another dataset of the same size",
+            left->similar_cells);
       if (left->guessed_cells > 0)
         how += fmt::format(
             "; {} at the whole run's median epoch, as {} no epoch done yet",

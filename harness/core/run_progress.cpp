@@ -80,11 +80,28 @@ TimeLeft estimate_time_left(const Suite& suite, const std::vector<CellState>& st
     const auto it = progress.find(cell);
     return it == progress.end() ? none : it->second;
   };
+  // The same configuration on another dataset of the same size: the key without
+  // its dataset, with the dataset's training count and volume size where its
+  // settings state them (empty when they do not: no such match).
+  std::map<std::string, std::vector<double>> by_size;
+  auto size_key = [&](const SuiteCell& c) -> std::string {
+    const auto d = suite.datasets.find(c.dataset);
+    if (d == suite.datasets.end() || !d->second.settings.is_object()) return {};
+    const auto& st = d->second.settings;
+    if (!st.contains("split") || !st.contains("size")) return {};
+    nlohmann::json k = c.key;
+    k.erase("dataset");
+    return nlohmann::json{{"config", k}, {"split", st["split"]}, {"size", st["size"]}}.dump();
+  };
   for (const auto& c : suite.cells) {
     const auto& p = progress_of(c.name).epoch_seconds;
     auto& b = by_config[c.key.dump()];
     b.insert(b.end(), p.begin(), p.end());
     all.insert(all.end(), p.begin(), p.end());
+    if (const auto k = size_key(c); !k.empty()) {
+      auto& s = by_size[k];
+      s.insert(s.end(), p.begin(), p.end());
+    }
   }
   TimeLeft t;
   t.measured = !all.empty();
@@ -103,8 +120,13 @@ TimeLeft estimate_time_left(const Suite& suite, const std::vector<CellState>& st
     if (c.train.schedule != "cosine" || c.train.time_budget_s > 0) t.at_most = true;
     const auto& b = by_config[c.key.dump()];
     double per_epoch = 0;
+    const auto k = size_key(c);
+    const auto similar = k.empty() ? by_size.end() : by_size.find(k);
     if (!b.empty()) {
       per_epoch = recent_median(b);
+    } else if (similar != by_size.end() && !similar->second.empty()) {
+      ++t.similar_cells;
+      per_epoch = recent_median(similar->second);
     } else {
       ++t.guessed_cells;
       if (!all.empty()) per_epoch = recent_median(all);

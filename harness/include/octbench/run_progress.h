@@ -4,9 +4,11 @@
 //
 // Contract: reads only. A cell's epoch time is measured in this run folder:
 // the median seconds of the last 20 epochs timed in cells with the same configuration (the
-// suite cell's key: everything but the seed), else, for a configuration with
-// no epoch done yet, of the last 20 over every cell of the run (such cells are
-// counted in TimeLeft::guessed_cells). The median, because an epoch that
+// suite cell's key: everything but the seed), else of the same configuration on
+// another dataset with the same training, validation and test counts and volume
+// size (a simulated marker B against marker A; TimeLeft::similar_cells), else,
+// for a configuration with no epoch done yet, of the last 20 over every cell of
+// the run (TimeLeft::guessed_cells). The median, because an epoch that
 // shared the cores or spanned a pause takes several times the others. A cell's epochs are its
 // method's networks × its max_epochs: exact for the cosine schedule, at most for the plateau
 // schedule or a time budget, either of which may stop earlier (TimeLeft::at_most). Cells that the
@@ -38,11 +40,12 @@ std::map<std::string, CellProgress> read_run_progress(const std::string& run_dir
                                                       const std::vector<std::string>& cells);
 
 struct TimeLeft {
-  double seconds = 0;  // training seconds left, estimated
-  int64_t epochs = 0;  // epochs left
-  int64_t cells = 0;   // cells not done that train networks
+  double seconds = 0;         // training seconds left, estimated
+  int64_t epochs = 0;         // epochs left
+  int64_t cells = 0;          // cells not done that train networks
+  int64_t similar_cells = 0;  // of them, timed by their configuration on a dataset of their size
   int64_t guessed_cells =
-      0;                  // of them, timed by the run's mean epoch, not their own configuration's
+      0;                  // of them, timed by the run's median epoch, not their own configuration's
   bool at_most = false;   // a cell not done has the plateau schedule or a time budget: a bound
   bool measured = false;  // some epoch of the run has been timed (else seconds is 0)
 };
