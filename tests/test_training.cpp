@@ -255,6 +255,31 @@ TEST_CASE(
   CHECK_FALSE(fs::exists(out));
 }
 
+TEST_CASE(
+    "a crash in `octbench train` names the run, records it in metrics.json, and --resume "
+    "goes on",
+    "[training]") {
+  auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
+  auto d = octb_test::scratch_dir("train-crash");
+  const std::string args = std::string("--threads 1 train --dataset ") + data + kSmallNet +
+                           " --split 3d --epochs 1 --out " + d.string();
+  auto r = octb_test::run("OCTBENCH_INJECT_CRASH=train " + std::string(OCTB_BINARY) + " " + args);
+  INFO(r.output);
+  CHECK(r.rc == 139);
+  CHECK_THAT(r.output, Catch::Contains("crashed with signal 11 (SIGSEGV, invalid memory access) "
+                                       "in the training run " +
+                                       d.string()) &&
+                           Catch::Contains("with --resume goes on from its last checkpoint") &&
+                           Catch::Contains("backtrace"));
+  const auto m = metrics_of(d);
+  CHECK(m["status"] == "failed");
+  CHECK_THAT(m["error"].get<std::string>(), Catch::StartsWith("crashed with signal 11 (SIGSEGV"));
+  auto resumed = octbench(args + " --resume");
+  INFO(resumed.output);
+  CHECK(resumed.rc == 0);
+  CHECK(metrics_of(d)["status"] == "ok");
+}
+
 TEST_CASE("bf16 training runs under CPU autocast and is recorded", "[training][heavy]") {
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("train-bf16");

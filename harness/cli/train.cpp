@@ -2,12 +2,15 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 
 #include "label_max.h"
 #include "octbench/atomic_file.h"
 #include "octbench/cli.h"
+#include "octbench/crash_report.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/evaluation.h"
@@ -173,6 +176,18 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     req.require_test = false;
     if (!a->label_max.empty())
       req.label_max = parse_label_max(a->label_max, *Dataset::open(a->dataset));
+    // a crash names this run, records it in metrics.json as a failure would be, and
+    // says how to go on from the last checkpoint
+    const CrashContext crash(
+        fmt::format("the training run {}", a->out),
+        fmt::format("the same `octbench train ... --out {}` with --resume goes on from its last "
+                    "checkpoint",
+                    a->out),
+        (fs::path(a->out) / "metrics.json").string(),
+        "{\n  \"status\": \"failed\",\n  \"error\": \"crashed with ",
+        ": a bug in octbench, a plugin or a library; the backtrace is on the terminal\"\n}\n");
+    if (const char* f = std::getenv("OCTBENCH_INJECT_CRASH"); f && std::string(f) == "train")
+      std::raise(SIGSEGV);
     auto out = run_cell(req);
     if (out.at("status") != "ok") {
       std::cerr << "octbench: training failed: " << out.at("error").get<std::string>()
