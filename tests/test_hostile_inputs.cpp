@@ -690,6 +690,10 @@ TEST_CASE(
                           {"summary", {{"reproduced", 1e300}}}};
        },
        "run.json: findings.summary.reproduced must be a count"},
+      // found by the run_json fuzzer too: the schema upgrade read the version with
+      // json::value, whose type_error ended octbench report with std::terminate
+      {[](nlohmann::json& x) { x["schema_version"] = "2"; },
+       "run.json: schema_version must be an integer"},
   };
   for (const auto& [tamper, message] : cases) {
     bad = j;

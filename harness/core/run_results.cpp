@@ -137,6 +137,9 @@ nlohmann::json upgrade_cell_key(const nlohmann::json& key) {
     return out;
   } catch (const InputError&) {
     return key;
+  } catch (
+      const nlohmann::json::exception&) {  // a field of the wrong type: run_from_json says which
+    return key;
   }
 }
 
@@ -157,7 +160,10 @@ RunRecord read_run(const std::string& dir_or_file) {
 }
 
 void upgrade_run(nlohmann::json& run) {
-  if (run.value("schema_version", 1) >= 2) return;
+  // a version that is not a whole number is left for run_from_json to refuse, with its path
+  if (const auto v = run.find("schema_version");
+      v != run.end() && !v->is_null() && (!v->is_number_integer() || v->get<int64_t>() >= 2))
+    return;
   for (const char* list : {"cells", "groups"})
     if (run.contains(list) && run[list].is_array())
       for (auto& c : run[list])

@@ -33,7 +33,9 @@ nlohmann::json upgrade_cell_key(const nlohmann::json& key);
 RunRecord read_run(const std::string& dir_or_file);
 
 /// Upgrades a schema-1 run.json in place (cell and group keys), so that
-/// report, compare and merge read version-1 run folders.
+/// report, compare and merge read version-1 run folders. Throws nothing: what
+/// it cannot read (a version or key field of the wrong type) is left as it is,
+/// for run_from_json to refuse with the field's path.
 void upgrade_run(nlohmann::json& run);
 
 /// A table as reporters render it: an optional spanning header row (label,
