@@ -214,8 +214,8 @@ TEST_CASE(
     "SIGTERM and SIGUSR1 go to a thread of their own, never to a training thread; a command that "
     "does not checkpoint still ends by SIGTERM",
     "[training]") {
-  // A signal that interrupted a training step crashed inside the allocator about one
-  // time in twelve (LibTorch 1.13, oneDNN): the threads that compute block both.
+  // Signals that interrupted a training step corrupted the heap in 3 of 42 tries
+  // (LibTorch 1.13, oneDNN; scripts/signal-stress.sh): the threads that compute block both.
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("signal-thread");
   pid_t pid = start_octbench("--threads 2 train --dataset " + data + kSmallNet +

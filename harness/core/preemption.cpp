@@ -33,8 +33,8 @@ void note_signal(int sig) {
 extern "C" void on_preemption_signal(int sig) { note_signal(sig); }
 
 // The one thread that takes SIGTERM and SIGUSR1. Every other thread blocks them,
-// so no signal interrupts a training step: an interrupted step crashed in the
-// allocator about one time in twelve (LibTorch 1.13 with oneDNN), see README.
+// so no signal interrupts a training step: interrupted steps corrupted the heap
+// in 3 of 42 tries (LibTorch 1.13 with oneDNN; scripts/signal-stress.sh, README).
 [[noreturn]] void watch() {
   const sigset_t set = preemption_signals();
   for (;;) {
