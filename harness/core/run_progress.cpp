@@ -93,12 +93,13 @@ TimeLeft estimate_time_left(const Suite& suite, const std::vector<CellState>& st
     k.erase("dataset");
     return nlohmann::json{{"config", k}, {"split", st["split"]}, {"size", st["size"]}}.dump();
   };
+  std::map<std::string, std::string> size_key_of;  // by cell name, computed once
   for (const auto& c : suite.cells) {
     const auto& p = progress_of(c.name).epoch_seconds;
     auto& b = by_config[c.key.dump()];
     b.insert(b.end(), p.begin(), p.end());
     all.insert(all.end(), p.begin(), p.end());
-    if (const auto k = size_key(c); !k.empty()) {
+    if (const auto& k = size_key_of[c.name] = size_key(c); !k.empty()) {
       auto& s = by_size[k];
       s.insert(s.end(), p.begin(), p.end());
     }
@@ -120,7 +121,7 @@ TimeLeft estimate_time_left(const Suite& suite, const std::vector<CellState>& st
     if (c.train.schedule != "cosine" || c.train.time_budget_s > 0) t.at_most = true;
     const auto& b = by_config[c.key.dump()];
     double per_epoch = 0;
-    const auto k = size_key(c);
+    const auto& k = size_key_of[c.name];
     const auto similar = k.empty() ? by_size.end() : by_size.find(k);
     if (!b.empty()) {
       per_epoch = recent_median(b);
