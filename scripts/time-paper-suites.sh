@@ -7,22 +7,26 @@
 # SUITES="markers baseline" picks suites and their order (default: all seven).
 # OCTB_JOBS=2 runs each suite's cells two at a time (octbench run --jobs), with
 # OCTB_THREADS (default 2) shared among them.
+# OCTB_CELLS='markerB-*' runs only the matching cells of each suite
+# (octbench run --cells; a suite with none that match fails with the list of its cells).
 set -euo pipefail
 scale=${1:-lite}
 out=${2:-results/paper-$scale}
 bin=${OCTBENCH:-build/octbench}
 threads=${OCTB_THREADS:-2}
 jobs=${OCTB_JOBS:-1}
+cells=()
+[ -n "${OCTB_CELLS:-}" ] && cells=(--cells "$OCTB_CELLS")
 suites=${SUITES:-label_split representations markers architectures links occlusion baseline}
 for s in $suites; do
   [ -f "suites/paper/$s.toml" ] || { echo "no suite suites/paper/$s.toml (SUITES='$suites')" >&2; exit 2; }
 done
 mkdir -p "$out/logs"
-echo "start $(date -Is) scale $scale threads $threads jobs $jobs $(git rev-parse --short HEAD 2>/dev/null || true)" >> "$out/times.log"
+echo "start $(date -Is) scale $scale threads $threads jobs $jobs${OCTB_CELLS:+ cells $OCTB_CELLS} $(git rev-parse --short HEAD 2>/dev/null || true)" >> "$out/times.log"
 t0=$(date +%s)
 for s in $suites; do
   /usr/bin/time -f "$s wall %e s user %U s sys %S s maxrss %M kB" -a -o "$out/times.log" \
-    "$bin" --threads "$threads" run "suites/paper/$s.toml" --scale "$scale" --out "$out/$s" --resume --jobs "$jobs" \
+    "$bin" --threads "$threads" run "suites/paper/$s.toml" --scale "$scale" --out "$out/$s" --resume --jobs "$jobs" "${cells[@]}" \
     > "$out/logs/$s.log" 2>&1 || echo "$s failed (see $out/logs/$s.log)" >> "$out/times.log"
   tail -n 3 "$out/logs/$s.log"
 done
