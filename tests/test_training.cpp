@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -102,10 +103,23 @@ TEST_CASE("a small training run learns: test MAE well below predicting the train
   }
 }
 
-// Starts `octbench ARGS` in the background with its output to `log`; its pid.
-static pid_t start_octbench(const std::string& args, const std::string& log) {
+// Polls `done` every 20 ms for up to `seconds`; whether it became true.
+static bool wait_for(const std::function<bool()>& done, double seconds = 24) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (!done()) {
+    if (std::chrono::steady_clock::now() >= end) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return true;
+}
+
+// Starts `octbench ARGS` in the background with its output to `log` (in folder
+// `cwd` when one is given); its pid.
+static pid_t start_octbench(const std::string& args, const std::string& log,
+                            const fs::path& cwd = {}) {
   const pid_t pid = fork();
   if (pid == 0) {
+    if (!cwd.empty() && chdir(cwd.c_str()) != 0) _exit(126);
     execl("/bin/sh", "sh", "-c",
           ("exec " + std::string(OCTB_BINARY) + " " + args + " > " + log + " 2>&1").c_str(),
           nullptr);
@@ -120,8 +134,7 @@ static pid_t start_octbench(const std::string& args, const std::string& log) {
 static void stop_and_resume(const std::string& args, const fs::path& stopped) {
   const fs::path log = stopped.string() + ".log";
   const pid_t pid = start_octbench(args + stopped.string(), log.string());
-  for (int i = 0; i < 1200 && !fs::exists(stopped / "checkpoint-0.pt"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  wait_for([&] { return fs::exists(stopped / "checkpoint-0.pt"); });
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);
@@ -158,8 +171,7 @@ TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterru
     _exit(127);
   }
   // Kill it once the second network has started (checkpoint-1.pt exists).
-  for (int i = 0; i < 1200 && !fs::exists(killed / "checkpoint-1.pt"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  wait_for([&] { return fs::exists(killed / "checkpoint-1.pt"); }, 60);
   kill(-pid, SIGKILL);
   kill(pid, SIGKILL);
   int status = 0;
@@ -221,8 +233,7 @@ TEST_CASE(
   pid_t pid = start_octbench("--threads 2 train --dataset " + data + kSmallNet +
                                  " --split 3d --epochs 20 --batch 4 --out " + d.string(),
                              d.string() + ".log");
-  for (int i = 0; i < 1200 && !fs::exists(d / "checkpoint-0.pt"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  wait_for([&] { return fs::exists(d / "checkpoint-0.pt"); });
   const fs::path tasks = fs::path("/proc") / std::to_string(pid) / "task";
   int threads = 0, blocking = 0;
   for (const auto& t : fs::directory_iterator(tasks)) {
@@ -253,6 +264,54 @@ TEST_CASE(
   REQUIRE(WIFSIGNALED(status));
   CHECK(WTERMSIG(status) == SIGTERM);
   CHECK_FALSE(fs::exists(out));
+}
+
+TEST_CASE(
+    "SIGTERM while `octbench run` writes a suite's dataset exits 75 and leaves no partial "
+    "dataset; one a killed writer left is removed by the next",
+    "[training]") {
+  // The datasets are written before the first cell trains; a job preempted then
+  // used to go on simulating until the job system killed it.
+  auto d = octb_test::scratch_dir("signal-simulating");
+  std::ofstream(d / "s.toml") << "name = \"sim\"\n[datasets.b]\nsimulate = { marker = \"B\", "
+                                 "count = 100000, split = [99998, 1, 1], size = 32 }\n"
+                                 "[[cells]]\ndataset = \"b\"\n";
+  const fs::path log = d / "run.log";
+  const auto output = [&] {
+    std::ifstream f(log);
+    return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  };
+  // `run` until it is simulating, then `signal`; its wait status
+  const auto run_and_signal = [&](int signal) {
+    fs::remove(log);
+    const pid_t pid = start_octbench("--threads 1 run s.toml --out out", log.string(), d);
+    wait_for([&] { return output().find("simulating dataset") != std::string::npos; }, 30);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    kill(pid, signal);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return status;
+  };
+  const auto files_left = [&] {
+    int left = 0;
+    for (const auto& e : fs::directory_iterator(d / "results" / "cache"))
+      if (e.path().extension() != ".lock") ++left;  // the lock file stays, empty
+    return left;
+  };
+  // SIGKILL leaves the partial file behind; the next writer of the dataset removes it
+  int status = run_and_signal(SIGKILL);
+  REQUIRE(WIFSIGNALED(status));
+  CHECK(files_left() == 1);
+
+  status = run_and_signal(SIGTERM);
+  const std::string out = output();
+  INFO(out);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 75);
+  CHECK_THAT(out, Catch::Contains("stopped by signal 15 while writing dataset") &&
+                      Catch::Contains("of 100000 volumes written); the partial file is removed "
+                                      "and --resume writes it again"));
+  CHECK(files_left() == 0);
 }
 
 TEST_CASE(

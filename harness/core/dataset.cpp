@@ -9,6 +9,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <csignal>
@@ -896,6 +897,13 @@ DatasetWriter::~DatasetWriter() {
 void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
   if (index < 0 || index >= n_)
     throw Error(fmt::format("dataset writer: index {} out of range", index));
+  // A suite's datasets are written before its first cell trains: stop here too,
+  // or a preempted job would go on simulating until the job system kills it.
+  if (preemption_requested())
+    throw Preempted(fmt::format(
+        "stopped by signal {} while writing dataset '{}' ({} of {} volumes written); the partial "
+        "file is removed and --resume writes it again",
+        preemption_signal(), path_, std::count(written_.begin(), written_.end(), true), n_));
   H5Lock lock;
   VolumeSlab slab(volumes_, index, meta_.shape);
   if (H5Dwrite(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, data) < 0)

@@ -928,6 +928,12 @@ std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_
     throw InputError(
         fmt::format("dataset cache: cannot lock '{}': {}", lock, std::strerror(errno)));
   if (fs::exists(path)) return path;
+  // Partial files of this dataset are left only by a writer that was killed
+  // (SIGKILL, a lost node): while this process holds the lock no one else writes it.
+  const std::string partial = fs::path(path).filename().string() + ".partial-";
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(cache_dir, ec))
+    if (e.path().filename().string().rfind(partial, 0) == 0) fs::remove(e.path(), ec);
   src.write(d.name, d.settings, path);
   return path;
 }

@@ -102,7 +102,9 @@ class DatasetWriter {
   DatasetWriter(const DatasetWriter&) = delete;
   DatasetWriter& operator=(const DatasetWriter&) = delete;
 
-  /// data: Z*Y*X bytes, C order. Thread-safe (serialised).
+  /// data: Z*Y*X bytes, C order. Thread-safe (serialised). Throws Preempted once
+  /// a preemption signal was taken (preemption.h); the destructor then removes
+  /// the partial file.
   void write_volume(int64_t index, const uint8_t* data);
   void set_poses(const Eigen::MatrixXd& poses);
   void set_split(const std::string& name, const std::vector<int64_t>& indices);
