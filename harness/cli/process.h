@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "octbench/cli.h"
+#include "octbench/subprocess.h"  // spawn_process
 
 namespace octb {
 
@@ -20,11 +21,5 @@ std::string shell_quote(const std::string& s);
 /// (absolute paths), --device, --log-every when not the default. Not
 /// --threads: each child is given its own.
 std::vector<std::string> child_global_args(const GlobalOptions& g);
-
-/// Starts argv[0] with these arguments (no shell), its stdout and stderr
-/// appended to `log` ("" keeps this process's). Returns the child's pid;
-/// throws Error naming the program and the system's reason when it cannot
-/// start, or when `log` cannot be opened.
-pid_t spawn_process(const std::vector<std::string>& argv, const std::string& log);
 
 }  // namespace octb

@@ -1,11 +1,15 @@
 #include "octbench/subprocess.h"
 
 #include <fcntl.h>
+#include <fmt/format.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <csignal>
+#include <cstring>
+
+#include "octbench/error.h"
 
 extern char** environ;
 
@@ -25,20 +29,48 @@ SpawnAttr::SpawnAttr() {
 
 SpawnAttr::~SpawnAttr() { posix_spawnattr_destroy(&attr_); }
 
+namespace {
+
+// posix_spawn of argv (no shell) with SpawnAttr, stdout and stderr to `fd`
+// (-1: this process's); posix_spawn's error number, 0 when it started.
+int spawn_to_fd(const std::vector<std::string>& argv, int fd, pid_t& pid) {
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  if (fd >= 0) {
+    posix_spawn_file_actions_adddup2(&fa, fd, STDOUT_FILENO);
+    posix_spawn_file_actions_adddup2(&fa, fd, STDERR_FILENO);
+  }
+  const SpawnAttr attr;  // SIGTERM and SIGUSR1 as any program has them
+  const int rc = ::posix_spawn(&pid, args[0], &fa, attr.get(), args.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  return rc;
+}
+
+}  // namespace
+
+pid_t spawn_process(const std::vector<std::string>& argv, const std::string& log) {
+  if (argv.empty()) throw Error("spawn_process: no program");
+  int fd = -1;
+  if (!log.empty()) {
+    fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd < 0) throw Error(fmt::format("cannot open the log '{}': {}", log, std::strerror(errno)));
+  }
+  pid_t pid = -1;
+  const int rc = spawn_to_fd(argv, fd, pid);
+  if (fd >= 0) ::close(fd);
+  if (rc != 0) throw Error(fmt::format("cannot start '{}': {}", argv[0], std::strerror(rc)));
+  return pid;
+}
+
 CommandResult run_command(const std::string& cmd) {
   CommandResult r;
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0) return r;
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_adddup2(&fa, fds[1], STDOUT_FILENO);
-  posix_spawn_file_actions_adddup2(&fa, fds[1], STDERR_FILENO);
-  const SpawnAttr attr;
-  const char* argv[] = {"/bin/sh", "-c", cmd.c_str(), nullptr};
   pid_t pid = -1;
-  const int rc =
-      ::posix_spawn(&pid, "/bin/sh", &fa, attr.get(), const_cast<char* const*>(argv), environ);
-  posix_spawn_file_actions_destroy(&fa);
+  const int rc = spawn_to_fd({"/bin/sh", "-c", cmd}, fds[1], pid);
   ::close(fds[1]);
   if (rc != 0) {
     ::close(fds[0]);

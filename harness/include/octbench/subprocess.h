@@ -2,8 +2,10 @@
 // process is started.
 #pragma once
 #include <spawn.h>
+#include <sys/types.h>
 
 #include <string>
+#include <vector>
 
 namespace octb {
 
@@ -14,6 +16,12 @@ struct CommandResult {
 
 /// Runs `cmd` with /bin/sh, stderr merged into stdout, and waits for it.
 CommandResult run_command(const std::string& cmd);
+
+/// Starts argv[0] with these arguments (no shell), its stdout and stderr
+/// appended to `log` ("" keeps this process's), with SpawnAttr. Returns the
+/// child's pid; throws Error naming the program and the system's reason when
+/// it cannot start, or when `log` cannot be opened.
+pid_t spawn_process(const std::vector<std::string>& argv, const std::string& log);
 
 /// posix_spawn attributes every child of octbench starts with: SIGTERM and
 /// SIGUSR1 unblocked and at their default action (octbench's own threads block
