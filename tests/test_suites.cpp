@@ -1,4 +1,5 @@
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <filesystem>
@@ -905,6 +906,32 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
     CHECK(js["time_left"]["running_at_once"] == 2);
     CHECK(js["time_left"]["wall_seconds"].get<double>() == Approx(50));
   }
+  {  // a running `run --cells` selected only cell 1: cell 2 is left out of the time left
+    char host[256] = {0};
+    gethostname(host, sizeof host - 1);
+    const auto stale = out / "selections" / "gone-2147483647.json";  // a killed run's, pid gone
+    fs::create_directories(stale.parent_path());
+    std::ofstream(stale) << nlohmann::json{{"host", host}, {"pid", 2147483647}, {"cells", names}};
+    CHECK_FALSE(octb::live_cell_selections(out.string()).has_value());
+    octb::CellSelection selection(out.string(), {suite.cells[1].name});
+    CHECK_FALSE(fs::exists(stale));  // removed by the next selection on this host
+    const auto live = octb::live_cell_selections(out.string());
+    REQUIRE(live.has_value());
+    CHECK(*live == std::set<std::string>{suite.cells[1].name});
+    auto sel = octbench("status " + out.string());
+    INFO(sel.output);
+    CHECK_THAT(sel.output,
+               Catch::Contains("training left: about 40 s (4 epochs in 1 cell, at the median "
+                               "epoch time of its configuration here; not counted: 1 pending cell "
+                               "that no running octbench selected (--cells, --shard)") &&
+                   Catch::Contains("no running octbench selected it"));
+    auto js = nlohmann::json::parse(octbench("status --json " + out.string()).output);
+    CHECK(js["time_left"]["not_selected"] == 1);
+    CHECK(js["cells"][2]["selected"] == false);
+    CHECK_FALSE(js["cells"][1].contains("selected"));
+  }
+  CHECK(fs::is_empty(out / "selections"));  // the selection's file went with it
+  CHECK_FALSE(octb::live_cell_selections(out.string()).has_value());  // its file is gone
   // the suite file changed since the run started: no estimate, and why
   std::ofstream(p, std::ios::app) << "[[cells]]\ndataset = \"b\"\nrepresentation = \"m1\"\n";
   CHECK_THAT(octbench("status " + out.string()).output,

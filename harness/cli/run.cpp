@@ -414,6 +414,13 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                            a->cells_only || a->gather || a->jobs > 1);
     fs::create_directories(out / "cells");
     write_run_plan(out.string(), make_run_plan(s, a->suite, a->scale, dirs));
+    // which cells this process will run, for `status` (removed when it ends)
+    std::optional<CellSelection> selection;
+    if (!a->gather) {
+      std::vector<std::string> names;
+      for (const auto& c : cells) names.push_back(c.name);
+      selection.emplace(out.string(), names);
+    }
     RunRecord run;
     run.suite = s.name;
     run.suite_file = fs::absolute(a->suite).string();

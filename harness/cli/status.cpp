@@ -46,6 +46,23 @@ OCTB_CLI_COMMAND(
       cells.push_back(j);
     }
     const auto progress = read_run_progress(a->dir, plan.cells);
+    nlohmann::json jobs;
+    if (std::ifstream f(fs::path(a->dir) / "slurm" / "jobs.json"); f)
+      jobs = nlohmann::json::parse(f, nullptr, false);
+    // Pending cells that no running octbench selected (`run --cells`, `--shard`) are
+    // left out of the time left: nothing will train them. Not under SLURM, whose
+    // array tasks not started yet have no selection but will run.
+    const auto selected = jobs.is_object() ? std::nullopt : live_cell_selections(a->dir);
+    std::vector<CellState> to_train;
+    int64_t unselected = 0;
+    for (size_t i = 0; i < states.size(); ++i) {
+      if (selected && states[i].status == CellStatus::pending && !selected->count(states[i].name)) {
+        cells[i]["selected"] = false;
+        ++unselected;
+      } else {
+        to_train.push_back(states[i]);
+      }
+    }
     // The training left, when the suite file still describes this run.
     std::optional<TimeLeft> left;
     std::string no_estimate;
@@ -59,7 +76,7 @@ OCTB_CLI_COMMAND(
           owner.value("suite_hash", "") != run_identity(suite, plan.scale).value("suite_hash", ""))
         no_estimate = fmt::format("{} has changed since this run started", plan.suite_file);
       else
-        left = estimate_time_left(suite, states, progress);
+        left = estimate_time_left(suite, to_train, progress);
     } catch (const std::exception& e) {
       no_estimate = plan.suite_file.empty() ? std::string(e.what())
                                             : fmt::format("{} cannot be read ({})", plan.suite_file,
@@ -73,9 +90,6 @@ OCTB_CLI_COMMAND(
                                 {"network", p.network},
                                 {"epoch", p.epoch}};
     }
-    nlohmann::json jobs;
-    if (std::ifstream f(fs::path(a->dir) / "slurm" / "jobs.json"); f)
-      jobs = nlohmann::json::parse(f, nullptr, false);
     const bool all_done = counts["done"] == static_cast<int>(plan.cells.size());
     // Cells that run side by side now (`run --jobs`, array tasks) share the rest: the
     // training seconds left over them is about the wall time left. Their epoch times,
@@ -97,6 +111,7 @@ OCTB_CLI_COMMAND(
                             {"cells", left->cells},
                             {"similar_cells", left->similar_cells},
                             {"guessed_cells", left->guessed_cells},
+                            {"not_selected", unselected},
                             {"at_most", left->at_most},
                             {"running_at_once", at_once},
                             {"wall_seconds", wall > 0 ? nlohmann::json(wall) : nullptr}};
@@ -125,6 +140,11 @@ OCTB_CLI_COMMAND(
                                                : std::to_string(left->guessed_cells),
             left->guessed_cells == 1 ? "its configuration has" : "their configurations have");
       if (left->at_most) how += "; at most: the plateau schedule or a time budget may stop earlier";
+      if (unselected > 0)
+        how += fmt::format(
+            "; not counted: {} pending cell{} that no running octbench selected (--cells, "
+            "--shard)",
+            unselected, unselected == 1 ? "" : "s");
       if (wall > 0)
         how += fmt::format("; {} cells run at a time now, so about {} of wall time", at_once,
                            format_duration(wall));
@@ -132,6 +152,11 @@ OCTB_CLI_COMMAND(
                  left->measured ? "about " + format_duration(left->seconds)
                                 : std::string("not yet timed (no epoch done)"),
                  how);
+    } else if (unselected > 0) {
+      fmt::print(
+          "training left: none for the running octbench; {} pending cell{} that it did not "
+          "select (--cells, --shard) will not train until a run takes {}\n",
+          unselected, unselected == 1 ? "" : "s", unselected == 1 ? "it" : "them");
     }
     if (jobs.is_object() && jobs.contains("submissions")) {
       std::string ids;
@@ -166,6 +191,8 @@ OCTB_CLI_COMMAND(
                                                  st.task.value("pid", 0))
                                    : "starting";
       if (st.status == CellStatus::pending && st.checkpointed) note = "checkpointed, resumes";
+      if (cells[i].contains("selected"))
+        note += std::string(note.empty() ? "" : "; ") + "no running octbench selected it";
       if (const auto& j = cells[i]; j.contains("progress"))
         note += fmt::format("{}network {}, epoch {} done", note.empty() ? "" : "; ",
                             j["progress"]["network"].get<int64_t>(),

@@ -2,8 +2,11 @@
 
 #include <fmt/format.h>
 #include <fnmatch.h>
+#include <signal.h>
 #include <unistd.h>
 
+#include <cctype>
+#include <cerrno>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -172,6 +175,65 @@ nlohmann::json current_task() {
        {"SLURM_JOB_ID", "SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID", "SLURM_RESTART_COUNT"})
     if (const char* v = std::getenv(k)) t[k] = v;
   return t;
+}
+
+namespace {
+
+std::string host_name() {
+  char host[256] = {0};
+  gethostname(host, sizeof host - 1);
+  return host;
+}
+
+// A host name as a file-name part: letters, digits, '.', '-' and '_' only.
+std::string file_part(std::string s) {
+  for (char& c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '-' && c != '_') c = '_';
+  return s.empty() ? std::string("host") : s;
+}
+
+bool pid_alive(int64_t pid) {
+  return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM);
+}
+
+}  // namespace
+
+CellSelection::CellSelection(const std::string& run_dir, const std::vector<std::string>& cells) {
+  const fs::path dir = fs::path(run_dir) / "selections";
+  fs::create_directories(dir);
+  const std::string host = host_name();
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {  // what killed processes left here
+    const auto j = read_json_or_null(e.path());
+    if (j.is_object() && j.value("host", "") == host && !pid_alive(j.value("pid", int64_t{0})))
+      fs::remove(e.path(), ec);
+  }
+  path_ = (dir / fmt::format("{}-{}.json", file_part(host), getpid())).string();
+  nlohmann::json j = current_task();
+  j["cells"] = cells;
+  write_text_atomic(path_, j.dump(2) + "\n");
+}
+
+CellSelection::~CellSelection() {
+  std::error_code ec;
+  fs::remove(path_, ec);
+}
+
+std::optional<std::set<std::string>> live_cell_selections(const std::string& run_dir) {
+  const fs::path dir = fs::path(run_dir) / "selections";
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return std::nullopt;
+  const std::string host = host_name();
+  std::optional<std::set<std::string>> cells;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const auto j = read_json_or_null(e.path());
+    if (!j.is_object() || !j.contains("cells") || !j["cells"].is_array()) continue;
+    if (j.value("host", "") == host && !pid_alive(j.value("pid", int64_t{0}))) continue;
+    if (!cells) cells.emplace();
+    for (const auto& c : j["cells"])
+      if (c.is_string()) cells->insert(c.get<std::string>());
+  }
+  return cells;
 }
 
 }  // namespace octb

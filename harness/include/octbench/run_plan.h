@@ -12,6 +12,8 @@
 #pragma once
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -68,5 +70,27 @@ bool cells_match(const std::string& patterns, const std::string& name);
 /// task.json: who runs the cell now (host, pid, SLURM_JOB_ID,
 /// SLURM_ARRAY_JOB_ID, SLURM_ARRAY_TASK_ID, start time).
 nlohmann::json current_task();
+
+/// While `octbench run` runs cells of a run folder, RUN_DIR/selections/HOST-PID.json
+/// names the cells it will run (all of them, or those --cells / --shard pick), so
+/// that `status` can tell a pending cell some process will train from one that
+/// none will. The destructor removes the file; the file of a process that was
+/// killed names a pid that is gone, which live_cell_selections ignores and the
+/// next CellSelection on that host removes.
+class CellSelection {
+ public:
+  CellSelection(const std::string& run_dir, const std::vector<std::string>& cells);
+  ~CellSelection();
+  CellSelection(const CellSelection&) = delete;
+  CellSelection& operator=(const CellSelection&) = delete;
+
+ private:
+  std::string path_;
+};
+
+/// The cells that the selections of live processes name: on this host those whose
+/// pid runs; another host's count as live (its pids cannot be checked from here).
+/// nullopt when no live process has a selection.
+std::optional<std::set<std::string>> live_cell_selections(const std::string& run_dir);
 
 }  // namespace octb
