@@ -59,6 +59,14 @@ FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes, boo
   try {
     // aten::conv + batch_norm in the trace, which freezing folds
     auto graph = trace_network(net, sizes_, bf16_ ? torch::kBFloat16 : torch::kFloat32);
+    // The trace holds the network's own tensors as constants, and restore() below
+    // gives them their fp32 values back: the frozen graph must keep bf16 copies
+    // (else its linear layers met fp32 weights: "expected scalar type BFloat16").
+    if (bf16_)
+      for (auto* n : graph->nodes())
+        if (n->kind() == c10::prim::Constant && n->hasAttribute(c10::attr::value) &&
+            n->kindOf(c10::attr::value) == torch::jit::AttributeKind::t)
+          n->t_(c10::attr::value, n->t(c10::attr::value).clone());
     torch::NoGradGuard ng;
     torch::jit::Module m("octbench_frozen");
     m.register_attribute("training", c10::BoolType::get(), false);
