@@ -1,5 +1,6 @@
 #include "octbench/layers.h"
 
+#include <ATen/autocast_mode.h>
 #include <fmt/format.h>
 
 #include <cmath>
@@ -131,9 +132,10 @@ torch::Tensor ConvBnImpl::forward(torch::Tensor x) {
 
 torch::Tensor avg_pool2(const torch::Tensor& x, Layout layout) {
   if (layout == Layout::Image) return torch::avg_pool2d(x, 2, 2, 0, /*ceil_mode=*/true);
-  // LibTorch 1.13 has no bf16 avg_pool3d on the CPU (autocast runs it in fp32; a
-  // network frozen in bf16 has no autocast): pool in fp32, go on in bf16
-  if (x.scalar_type() == torch::kBFloat16 && x.is_cpu())
+  // LibTorch 1.13 has no bf16 avg_pool3d on the CPU. Autocast runs it in fp32 (and
+  // is left to do so); a network frozen in bf16 has no autocast: pool in fp32, go on
+  // in bf16
+  if (x.scalar_type() == torch::kBFloat16 && x.is_cpu() && !at::autocast::is_cpu_enabled())
     return avg_pool2(x.to(torch::kFloat32), layout).to(torch::kBFloat16);
   if (layout == Layout::Slices) return torch::avg_pool3d(x, {1, 2, 2}, {1, 2, 2}, 0, true);
   return torch::avg_pool3d(x, 2, 2, 0, true);
