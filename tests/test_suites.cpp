@@ -913,6 +913,11 @@ TEST_CASE("status estimates the training left from the epoch times measured in t
     fs::create_directories(stale.parent_path());
     std::ofstream(stale) << nlohmann::json{{"host", host}, {"pid", 2147483647}, {"cells", names}};
     CHECK_FALSE(octb::live_cell_selections(out.string()).has_value());
+    // a damaged one (pid not a number) is read as no one's, without an exception
+    std::ofstream(out / "selections" / "damaged.json")
+        << R"({"host": 7, "pid": "x", "cells": ["a"]})";
+    CHECK_FALSE(octb::live_cell_selections(out.string()).has_value());
+    fs::remove(out / "selections" / "damaged.json");
     octb::CellSelection selection(out.string(), {suite.cells[1].name});
     CHECK_FALSE(fs::exists(stale));  // removed by the next selection on this host
     const auto live = octb::live_cell_selections(out.string());

@@ -196,6 +196,17 @@ bool pid_alive(int64_t pid) {
   return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM);
 }
 
+// A selection file as CellSelection writes it: host, pid and cells.
+bool well_formed(const nlohmann::json& j) {
+  return j.is_object() && j.contains("host") && j["host"].is_string() && j.contains("pid") &&
+         j["pid"].is_number_integer() && j.contains("cells") && j["cells"].is_array();
+}
+
+// Whether a selection file names a process of this host that has ended.
+bool ended_here(const nlohmann::json& j, const std::string& host) {
+  return well_formed(j) && j["host"] == host && !pid_alive(j["pid"].get<int64_t>());
+}
+
 }  // namespace
 
 CellSelection::CellSelection(const std::string& run_dir, const std::vector<std::string>& cells) {
@@ -204,9 +215,7 @@ CellSelection::CellSelection(const std::string& run_dir, const std::vector<std::
   const std::string host = host_name();
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(dir, ec)) {  // what killed processes left here
-    const auto j = read_json_or_null(e.path());
-    if (j.is_object() && j.value("host", "") == host && !pid_alive(j.value("pid", int64_t{0})))
-      fs::remove(e.path(), ec);
+    if (ended_here(read_json_or_null(e.path()), host)) fs::remove(e.path(), ec);
   }
   path_ = (dir / fmt::format("{}-{}.json", file_part(host), getpid())).string();
   nlohmann::json j = current_task();
@@ -227,8 +236,7 @@ std::optional<std::set<std::string>> live_cell_selections(const std::string& run
   std::optional<std::set<std::string>> cells;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const auto j = read_json_or_null(e.path());
-    if (!j.is_object() || !j.contains("cells") || !j["cells"].is_array()) continue;
-    if (j.value("host", "") == host && !pid_alive(j.value("pid", int64_t{0}))) continue;
+    if (!well_formed(j) || ended_here(j, host)) continue;  // a damaged file names no one
     if (!cells) cells.emplace();
     for (const auto& c : j["cells"])
       if (c.is_string()) cells->insert(c.get<std::string>());
