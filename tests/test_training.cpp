@@ -281,12 +281,20 @@ TEST_CASE(
     std::ifstream f(log);
     return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   };
+  // the files in the dataset cache that `run` writes before renaming them
+  const auto partial_files = [&] {
+    int n = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(d / "results" / "cache", ec))
+      if (e.path().filename().string().find(".partial-") != std::string::npos) ++n;
+    return n;
+  };
   // `run` until it is simulating, then `signal`; its wait status
   const auto run_and_signal = [&](int signal) {
     fs::remove(log);
     const pid_t pid = start_octbench("--threads 1 run s.toml --out out", log.string(), d);
     wait_for([&] { return output().find("simulating dataset") != std::string::npos; }, 30);
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    wait_for([&] { return partial_files() > 0; }, 30);  // the writer has its file
     kill(pid, signal);
     int status = 0;
     waitpid(pid, &status, 0);
