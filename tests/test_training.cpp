@@ -281,13 +281,18 @@ TEST_CASE(
     std::ifstream f(log);
     return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   };
-  // the files in the dataset cache that `run` writes before renaming them
-  const auto partial_files = [&] {
+  // the files in the dataset cache whose names `keep`
+  const auto cache_files = [&](const std::function<bool(const std::string&)>& keep) {
     int n = 0;
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(d / "results" / "cache", ec))
-      if (e.path().filename().string().find(".partial-") != std::string::npos) ++n;
+      if (keep(e.path().filename().string())) ++n;
     return n;
+  };
+  // those `run` writes before renaming them
+  const auto partial_files = [&] {
+    return cache_files(
+        [](const std::string& f) { return f.find(".partial-") != std::string::npos; });
   };
   // `run` until it is simulating, then `signal`; its wait status
   const auto run_and_signal = [&](int signal) {
@@ -300,11 +305,8 @@ TEST_CASE(
     waitpid(pid, &status, 0);
     return status;
   };
-  const auto files_left = [&] {
-    int left = 0;
-    for (const auto& e : fs::directory_iterator(d / "results" / "cache"))
-      if (e.path().extension() != ".lock") ++left;  // the lock file stays, empty
-    return left;
+  const auto files_left = [&] {  // the lock file stays, empty
+    return cache_files([](const std::string& f) { return fs::path(f).extension() != ".lock"; });
   };
   // SIGKILL leaves the partial file behind; the next writer of the dataset removes it
   int status = run_and_signal(SIGKILL);

@@ -42,6 +42,15 @@ void fsync_path(const std::string& file, const std::string& report_as) {
 }
 }  // namespace
 
+void remove_partial_files(const std::string& path) {
+  const std::filesystem::path p(path);
+  const std::string prefix = p.filename().string() + ".partial-";
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(
+           p.has_parent_path() ? p.parent_path() : std::filesystem::path("."), ec))
+    if (e.path().filename().string().rfind(prefix, 0) == 0) std::filesystem::remove(e.path(), ec);
+}
+
 void fsync_dir(const std::string& dir) {
   const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (fd < 0) return;

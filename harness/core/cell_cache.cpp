@@ -1,7 +1,6 @@
 #include "octbench/cell_cache.h"
 
 #include <fmt/format.h>
-#include <signal.h>
 #include <torch/version.h>
 #include <unistd.h>
 
@@ -16,6 +15,7 @@
 #include "octbench/provenance.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
+#include "octbench/subprocess.h"
 
 namespace fs = std::filesystem;
 
@@ -237,8 +237,7 @@ std::vector<CacheEntry> CellCache::gc(double older_than_days, uint64_t max_bytes
         if (name.rfind(".partial-", 0) != 0) continue;
         const auto dash = name.rfind('-');
         const long pid = std::atol(name.c_str() + dash + 1);
-        if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH)
-          fs::remove_all(e.path(), ec);
+        if (pid > 0 && !process_alive(pid)) fs::remove_all(e.path(), ec);
       }
   }
   return removed;

@@ -95,9 +95,14 @@ static std::string onednn_isa() {
   }
 }
 
-nlohmann::json provenance(int threads, uint64_t seed, const std::string& device) {
+std::string host_name() {
   char host[256] = {0};
   gethostname(host, sizeof host - 1);
+  return host;
+}
+
+nlohmann::json provenance(int threads, uint64_t seed, const std::string& device) {
+  const std::string host = host_name();
   unsigned maj = 0, min = 0, rel = 0;
   H5get_libversion(&maj, &min, &rel);
   nlohmann::json libs{

@@ -2,11 +2,9 @@
 
 #include <fmt/format.h>
 #include <fnmatch.h>
-#include <signal.h>
 #include <unistd.h>
 
 #include <cctype>
-#include <cerrno>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -17,6 +15,7 @@
 #include "octbench/run_folder.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
+#include "octbench/subprocess.h"
 #include "octbench/suite.h"
 
 namespace fs = std::filesystem;
@@ -168,9 +167,7 @@ bool cells_match(const std::string& patterns, const std::string& name) {
 }
 
 nlohmann::json current_task() {
-  char host[256] = {0};
-  gethostname(host, sizeof host - 1);
-  nlohmann::json t{{"host", host}, {"pid", getpid()}, {"started", iso_time_now()}};
+  nlohmann::json t{{"host", host_name()}, {"pid", getpid()}, {"started", iso_time_now()}};
   for (const char* k :
        {"SLURM_JOB_ID", "SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID", "SLURM_RESTART_COUNT"})
     if (const char* v = std::getenv(k)) t[k] = v;
@@ -179,21 +176,11 @@ nlohmann::json current_task() {
 
 namespace {
 
-std::string host_name() {
-  char host[256] = {0};
-  gethostname(host, sizeof host - 1);
-  return host;
-}
-
 // A host name as a file-name part: letters, digits, '.', '-' and '_' only.
 std::string file_part(std::string s) {
   for (char& c : s)
     if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '-' && c != '_') c = '_';
   return s.empty() ? std::string("host") : s;
-}
-
-bool pid_alive(int64_t pid) {
-  return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM);
 }
 
 // A selection file as CellSelection writes it: host, pid and cells.
@@ -204,7 +191,7 @@ bool well_formed(const nlohmann::json& j) {
 
 // Whether a selection file names a process of this host that has ended.
 bool ended_here(const nlohmann::json& j, const std::string& host) {
-  return well_formed(j) && j["host"] == host && !pid_alive(j["pid"].get<int64_t>());
+  return well_formed(j) && j["host"] == host && !process_alive(j["pid"].get<int64_t>());
 }
 
 }  // namespace

@@ -29,6 +29,10 @@ SpawnAttr::SpawnAttr() {
 
 SpawnAttr::~SpawnAttr() { posix_spawnattr_destroy(&attr_); }
 
+bool process_alive(int64_t pid) {
+  return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM);
+}
+
 namespace {
 
 // posix_spawn of argv (no shell) with SpawnAttr, stdout and stderr to `fd`

@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "octbench/architecture.h"
+#include "octbench/atomic_file.h"
 #include "octbench/dataset.h"
 #include "octbench/dataset_source.h"
 #include "octbench/error.h"
@@ -930,10 +931,7 @@ std::string materialize_dataset(const SuiteDataset& d, const std::string& cache_
   if (fs::exists(path)) return path;
   // Partial files of this dataset are left only by a writer that was killed
   // (SIGKILL, a lost node): while this process holds the lock no one else writes it.
-  const std::string partial = fs::path(path).filename().string() + ".partial-";
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(cache_dir, ec))
-    if (e.path().filename().string().rfind(partial, 0) == 0) fs::remove(e.path(), ec);
+  remove_partial_files(path);
   src.write(d.name, d.settings, path);
   return path;
 }

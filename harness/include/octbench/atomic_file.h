@@ -41,6 +41,10 @@ class AtomicFile {
   bool done_ = false;
 };
 
+/// Removes every `<path>.partial-<pid>` (what writers that were killed left).
+/// Only while no other process can be writing `path` (its lock held).
+void remove_partial_files(const std::string& path);
+
 /// fsync of a folder (after a rename into it); errors are ignored where the
 /// file system does not support it.
 void fsync_dir(const std::string& dir);

@@ -14,6 +14,9 @@ struct CommandResult {
   std::string output;  // stdout and stderr together
 };
 
+/// Whether process `pid` of this machine exists (kill(pid, 0)); false for pid <= 0.
+bool process_alive(int64_t pid);
+
 /// Runs `cmd` with /bin/sh, stderr merged into stdout, and waits for it.
 CommandResult run_command(const std::string& cmd);
 
