@@ -202,3 +202,30 @@ TEST_CASE("the run record's JSON mapping round-trips and keeps fields it does no
   CHECK_THROWS_WITH(octb::run_from_json(j, "run.json"),
                     Catch::Contains("run.json: groups[1].best must be true or false"));
 }
+
+TEST_CASE("the per-configuration table names the parameters that tell its rows apart", "[tables]") {
+  // two Inception3D configurations that differ only in their long-range link
+  const auto group = [](const std::string& link) {
+    octb::GroupResult g;
+    g.key = {
+        {"dataset", "markerA"},
+        {"architecture", "inception"},
+        {"representation", "vol"},
+        {"split", "3d"},
+        {"params",
+         {{"architecture", {{"name", "inception"}, {"params", {{"link", link}, {"width", 0.25}}}}},
+          {"representation", {{"name", "vol"}, {"params", {{"size", 32}}}}}}}};
+    return g;
+  };
+  octb::RunRecord run;
+  run.groups = {group("residual"), group("none")};
+  auto t = octb::result_table(run);
+  REQUIRE(t.header.size() > 4);
+  CHECK(t.header[4] == "params");
+  CHECK(t.rows[0][4] == "link=residual");  // width and size are the same in both: not shown
+  CHECK(t.rows[1][4] == "link=none");
+  CHECK(t.rows[0].size() == t.header.size());
+  run.groups = {group("residual"), group("residual")};
+  t = octb::result_table(run);
+  CHECK(std::find(t.header.begin(), t.header.end(), "params") == t.header.end());
+}

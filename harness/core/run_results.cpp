@@ -8,6 +8,7 @@
 #include <fstream>
 #include <map>
 #include <optional>
+#include <set>
 #include <sstream>
 
 #include "octbench/atomic_file.h"
@@ -194,6 +195,43 @@ const Statistic& stat_of(const GroupResult& g, const std::string& part, const ch
 
 }  // namespace
 
+namespace {
+
+// The architecture's and representation's parameters of a group, as
+// "name=value" by "architecture.name" (a method's are under its own name).
+std::map<std::string, std::string> component_params(const nlohmann::json& key) {
+  std::map<std::string, std::string> out;
+  if (!key.contains("params") || !key["params"].is_object()) return out;
+  for (const auto& [component, v] : key["params"].items())
+    if (v.is_object() && v.contains("params") && v["params"].is_object())
+      for (const auto& [name, value] : v["params"].items())
+        out[component + "." + name] = key_value(key, component + "_params." + name);
+  return out;
+}
+
+// "link=residual, width=0.25": the parameters that differ between the groups,
+// so that two rows of one architecture can be told apart ("" for every row
+// when none differ).
+std::vector<std::string> differing_params(const std::vector<GroupResult>& groups) {
+  std::vector<std::map<std::string, std::string>> each;
+  std::map<std::string, std::set<std::string>> values;
+  for (const auto& g : groups) {
+    each.push_back(component_params(g.key));
+    for (const auto& [k, v] : each.back()) values[k].insert(v);
+  }
+  std::vector<std::string> out;
+  for (const auto& m : each) {
+    std::string cell;
+    for (const auto& [k, v] : m)
+      if (values[k].size() > 1)
+        cell += fmt::format("{}{}={}", cell.empty() ? "" : ", ", k.substr(k.find('.') + 1), v);
+    out.push_back(cell);
+  }
+  return out;
+}
+
+}  // namespace
+
 ResultTable result_table(const RunRecord& run) {
   ResultTable t;
   t.title = fmt::format("{}: one row per configuration", run.suite.empty() ? "run" : run.suite);
@@ -201,14 +239,20 @@ ResultTable result_table(const RunRecord& run) {
   bool vol_col = false;
   for (const auto& g : run.groups) vol_col = vol_col || g.volume_failures.has_value();
   t.header = {"dataset", "architecture", "representation", "split", "seeds"};
+  const auto params = differing_params(run.groups);
+  const bool params_col =
+      std::any_of(params.begin(), params.end(), [](const auto& p) { return !p.empty(); });
+  if (params_col) t.header.insert(t.header.begin() + 4, "params");
   if (vol_col) t.header.push_back("vol. failed");
   const size_t pos_mae = t.header.size();
   t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)",
                                    "orient. rMAE", "orient. aCC", "nMSE"});
-  for (const auto& g : run.groups) {
+  for (size_t gi = 0; gi < run.groups.size(); ++gi) {
+    const auto& g = run.groups[gi];
     const auto& k = g.key;
     std::vector<std::string> r{key_value(k, "dataset"), key_value(k, "architecture"),
                                key_value(k, "representation"), key_value(k, "split")};
+    if (params_col) r.push_back(params[gi]);
     const Statistic* mae = g.find("position", "mae");
     const int64_t n = mae ? mae->n : 0;
     r.push_back(g.failed ? fmt::format("{} ({} failed)", n, g.failed) : std::to_string(n));
