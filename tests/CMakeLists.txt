@@ -25,6 +25,7 @@ set(OCTB_OTHER_TEST_SOURCES
   test_saliency.cpp
   test_findings.cpp
   test_conformance.cpp
+  test_parallelism.cpp
 )
 
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.

@@ -11,5 +11,9 @@ int main(int argc, char* argv[]) {
   // (what octbench's long commands choose for themselves; README, "Sharing
   // the machine"), set here so that they need not start themselves again.
   setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
+  // A run's cells in one process unless a test names --jobs: the numbers the
+  // tests compare depend on the thread count, which --jobs auto chooses by a
+  // measurement of this machine (the tests of that choice name it).
+  setenv("OCTBENCH_JOBS", "1", 0);
   return Catch::Session().run(argc, argv);
 }

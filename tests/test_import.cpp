@@ -108,3 +108,45 @@ TEST_CASE("the .npy header parser is strict", "[import]") {
   std::vector<uint8_t> junk = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11};
   CHECK_THROWS_WITH(parse_npy(junk, "t"), "t: not a .npy array (bad magic)");
 }
+
+TEST_CASE("import npz takes pos as big-endian float64 and one number as a cubic --size",
+          "[import]") {
+  auto d = octb_test::scratch_dir("import-big-endian");
+  fs::create_directories(d / "in");
+  // numpy (Debian's python3-numpy, in /usr/bin/python3) writes '>f8' for a big-endian array; the
+  // pose must read back the same
+  auto py = octb_test::run(
+      "/usr/bin/python3 -c \"import numpy as np; rng = np.random.default_rng(3)\n"
+      "for i in range(3):\n"
+      "  np.savez('" +
+      (d / "in").string() +
+      "/v%d.npz' % i, data=rng.integers(0, 255, (16, 16, 16), dtype=np.uint8), "
+      "pos=(np.arange(6) + 0.25 * i).astype('>f8'))\"");
+  INFO(py.output);
+  REQUIRE(py.rc == 0);
+  auto r = octb_test::octbench("import npz " + (d / "in").string() +
+                               " --crop-depth 0 --size 16 --split 0.34,0.33,0.33 --out " +
+                               (d / "n.h5").string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  auto ds = Dataset::open((d / "n.h5").string());
+  CHECK(ds->meta().shape == std::array<int64_t, 3>{16, 16, 16});
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 6; ++k) CHECK(ds->poses()(i, k) == k + 0.25 * i);
+  // float32 is still refused, with what it is
+  fs::remove_all(d / "in");
+  fs::create_directories(d / "in");
+  py = octb_test::run("/usr/bin/python3 -c \"import numpy as np; np.savez('" + (d / "in").string() +
+                      "/v.npz', data=np.zeros((16, 16, 16), np.uint8), pos=np.zeros(6, "
+                      "'<f4'))\"");
+  REQUIRE(py.rc == 0);
+  r = octb_test::octbench("import npz " + (d / "in").string() + " --crop-depth 0 --size 16 --out " +
+                          (d / "f.h5").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("'pos' must be 6 float64 values (little- or big-endian), "
+                                       "is 6 values of <f4"));
+  r = octb_test::octbench("import npz " + (d / "in").string() + " --size 16x0 --out " +
+                          (d / "f.h5").string());
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("must be written XxYxZ or N (a cube)"));
+}

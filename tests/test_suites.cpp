@@ -447,9 +447,10 @@ TEST_CASE(
   got = metrics_of(out);
   for (const auto& [name, cell] : want) CHECK(got[name]["metrics"] == cell["metrics"]);
   // refused with the options it cannot go with
-  auto bad = octbench("run " + p.string() + " --jobs 2 --cells-only --out " + out.string());
+  auto bad = octbench("run " + p.string() + " --jobs 2 --gather --out " + out.string());
   CHECK(bad.rc == 2);
-  CHECK_THAT(bad.output, Catch::Contains("--jobs runs each cell in a process of its own"));
+  CHECK_THAT(bad.output, Catch::Contains("--jobs runs each cell in a process of its own; it does "
+                                         "not go with --gather"));
 }
 
 TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains, status counts",

@@ -5,6 +5,7 @@ add_library(octb_cli OBJECT
   main.cpp
   list.cpp
   bench.cpp
+  calibrate.cpp
   cache.cpp
   check_plugin.cpp
   compare.cpp

@@ -50,13 +50,15 @@ uint64_t parse_bytes(const std::string& s) {
 OCTB_CLI_COMMAND(cache, "inspect (ls) or trim (gc) the cell cache shared across runs and suites")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
-    std::string action, dir = (fs::path("results") / "cache" / "cells").string(), max_size;
+    std::string action, dir = default_cell_cache(), max_size;  // the folder `run` uses
     double older_than = -1;
     bool dry_run = false, json = false;
   };
   auto a = std::make_shared<Args>();
   sub.add_option("action", a->action, "ls | gc")->required()->check(CLI::IsMember({"ls", "gc"}));
-  sub.add_option("--cache", a->dir, "the cache folder");
+  sub.add_option("--cache", a->dir,
+                 "the cache folder (default $OCTBENCH_CELL_CACHE, else results/cache/cells, as "
+                 "for `run`)");
   sub.add_option("--older-than", a->older_than, "gc: remove entries unused for DAYS")
       ->check(CLI::NonNegativeNumber);
   sub.add_option("--max-size", a->max_size,
@@ -64,6 +66,10 @@ OCTB_CLI_COMMAND(cache, "inspect (ls) or trim (gc) the cell cache shared across 
   sub.add_flag("--dry-run", a->dry_run, "gc: list what would be removed");
   sub.add_flag("--json", a->json, "ls: machine-readable output");
   return [a] {
+    if (a->dir == "off")
+      throw InputError(
+          "the cell cache is off ($OCTBENCH_CELL_CACHE=off, or --cache off): name a folder with "
+          "--cache DIR");
     const CellCache cache(a->dir);
     if (a->action == "ls") {
       const auto entries = cache.list();

@@ -30,7 +30,10 @@ int run_cli(int argc, char** argv) {
   GlobalOptions g;
   app.add_option("--plugin", g.plugins, "load an external plugin .so (repeatable)")
       ->type_name("PATH");
-  app.add_option("--threads", g.threads, "compute threads (0 = all cores)")
+  app.add_option("--threads", g.threads,
+                 "compute threads (0 or auto = all cores); for `run` and `submit` the threads in "
+                 "all, which --jobs shares among its processes")
+      ->transform(CLI::Transformer(std::map<std::string, std::string>{{"auto", "0"}}))
       ->check(CLI::Range(0, 1024));
   app.add_option("--device", g.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   app.add_option("--log-every", g.log_every,
@@ -56,9 +59,9 @@ int run_cli(int argc, char** argv) {
     sub->callback(
         [&] { runner = [&] { return run_list(kind, params, json, counts || params, flops); }; });
   }
-  std::vector<std::pair<CLI::App*, std::function<int()>>> subs;
   for (const auto& c : cli_commands()) {
     auto* sub = app.add_subcommand(c.name, c.help);
+    if (c.help.empty()) sub->group("");  // internal: what octbench starts in its children
     auto fn = c.setup(*sub, g);
     sub->callback([&runner, fn] { runner = fn; });
   }
@@ -101,10 +104,12 @@ namespace {
 // kept; `bench` keeps libgomp's default (it times against PyTorch's).
 bool wants_passive_wait(int argc, char** argv) {
   if (std::getenv("OMP_WAIT_POLICY") || std::getenv("GOMP_SPINCOUNT")) return false;
-  static const char* heavy[] = {"run",      "train",    "evaluate", "import",
-                                "simulate", "saliency", "track"};
+  static const char* heavy[] = {"run",      "train", "evaluate",  "import",        "simulate",
+                                "saliency", "track", "calibrate", "calibrate-step"};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
+    // one thread has no other to wait for: no need to start again (a `run --jobs` cell)
+    if (a == "--threads" && i + 1 < argc && std::string(argv[i + 1]) == "1") return false;
     if (a.empty() || a[0] == '-') {
       if ((a == "--threads" || a == "--device" || a == "--plugin" || a == "--log-every") &&
           i + 1 < argc)

@@ -1,4 +1,5 @@
-// `octbench run SUITE.toml` and `octbench report RUN_DIR`.
+// `octbench run SUITE.toml`: a suite's cells, in this process or in processes
+// of their own (`--jobs`, chosen by measurement with `auto`: calibrate.h).
 #include <fmt/format.h>
 #include <sys/wait.h>
 
@@ -12,6 +13,7 @@
 #include <set>
 #include <sstream>
 
+#include "calibrate.h"
 #include "octbench/atomic_file.h"
 #include "octbench/cell_cache.h"
 #include "octbench/cli.h"
@@ -58,10 +60,18 @@ double training_seconds(const nlohmann::json& summary) {
 struct RunArgs {
   std::string suite, scale = "paper", out, cells, shard, reporter = "console";
   std::string cache = default_cell_cache();
+  std::string calibration = default_calibration_dir();
   std::vector<std::string> dataset_dirs;
   bool resume = false, cells_only = false, gather = false, no_cache = false;
   bool gather_finished = false;
+  /// --jobs: a count, or "auto" (chosen by measurement; calibrate.h); the
+  /// default is $OCTBENCH_JOBS, else auto
+  std::string jobs_text = default_jobs();
   int jobs = 1;
+  static std::string default_jobs() {
+    const char* e = std::getenv("OCTBENCH_JOBS");
+    return e && *e ? e : "auto";
+  }
 };
 
 // The arguments of `octbench run` for the same suite, scale, folder, datasets
@@ -72,7 +82,7 @@ std::vector<std::string> run_command_for(const RunArgs& a, const GlobalOptions& 
   const auto globals = child_global_args(g);
   c.insert(c.end(), globals.begin(), globals.end());
   c.insert(c.end(), {"--threads", std::to_string(threads), "run", a.suite, "--scale", a.scale,
-                     "--out", out.string()});
+                     "--out", out.string(), "--jobs", "1"});
   for (const auto& d : a.dataset_dirs) c.insert(c.end(), {"--dataset-dir", d});
   return c;
 }
@@ -121,8 +131,16 @@ int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const Suite& s,
   std::fflush(stdout);
   auto partial = gather;
   partial.push_back("--gather-finished");
-  const auto outcome =
-      run_cell_jobs(j, [&] { (void)wait_for(spawn_process(partial, "/dev/null")); });
+  const auto outcome = run_cell_jobs(j, [&] {
+    if (!a.cells_only) (void)wait_for(spawn_process(partial, "/dev/null"));
+  });
+  if (a.cells_only) {  // a SLURM array task: the merge job gathers
+    fmt::print(
+        "\n{} cells: {} done, {} failed; run.json is written by `octbench run {} --gather "
+        "--out {}`\n",
+        cells.size(), outcome.done, outcome.failed, a.suite, out.string());
+    return outcome.failed ? 1 : 0;
+  }
   fmt::print("\n{} cells: {} done, {} failed; gathering them\n", cells.size(), outcome.done,
              outcome.failed);
   std::fflush(stdout);
@@ -357,17 +375,28 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
   sub.add_flag("--gather", a->gather,
                "train nothing: collect the finished cells into run.json, tables and "
                "report.html, naming every cell that is missing; what the merge job runs");
-  sub.add_option("--jobs", a->jobs,
+  sub.add_option("--jobs", a->jobs_text,
                  "run this many cells at a time, each in its own process with --threads / N "
-                 "threads (docs/suites.md)")
-      ->check(CLI::Range(1, 256));
+                 "threads; auto (the default, or $OCTBENCH_JOBS): the split of --threads that "
+                 "trains fastest here, measured and cached (docs/suites.md)")
+      ->check([](const std::string& v) -> std::string {
+        if (v == "auto") return "";
+        char* end = nullptr;
+        const long n = std::strtol(v.c_str(), &end, 10);
+        return end && *end == 0 && n >= 1 && n <= 256 ? ""
+                                                      : "--jobs must be auto or a count 1..256";
+      });
+  sub.add_option("--calibration", a->calibration,
+                 "where --jobs auto keeps its measurements (default $OCTBENCH_CALIBRATION_CACHE, "
+                 "else results/cache/calibration; 'off': measure every time)");
   // what --jobs runs after each cell: a gather of the cells that ended, none called missing
   sub.add_flag("--gather-finished", a->gather_finished)->group("");
   return [a, &g] {
-    if (a->jobs > 1 && (a->cells_only || a->gather))
+    a->jobs = a->jobs_text == "auto" ? 0 : std::stoi(a->jobs_text);
+    if (a->jobs > 1 && a->gather)
       throw InputError(
-          "--jobs runs each cell in a process of its own; it does not go with --cells-only or "
-          "--gather");
+          "--jobs runs each cell in a process of its own; it does not go with --gather");
+    if (a->gather) a->jobs = 1;
     if (a->gather_finished) a->gather = true;
     if (a->cells_only && a->gather)
       throw InputError(
@@ -410,6 +439,33 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       }
       if (out.empty()) out = base / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
     }
+    // --jobs auto: the split of the threads chosen by measurement (cells not done yet)
+    std::vector<const SuiteCell*> to_run;
+    for (const auto& c : cells)
+      if (!(a->resume && cell_state(out.string(), c.name).status == CellStatus::done))
+        to_run.push_back(&c);
+    const int budget = at::get_num_threads();
+    ParallelismChoice choice;
+    choice.plan = choice.baseline = {1, budget};
+    if (a->jobs > 0) {
+      choice.plan = {a->jobs, std::max(1, budget / a->jobs)};
+      choice.why = "--jobs as given";
+    } else if (g.device != "cpu") {
+      choice.why = fmt::format("device {}: one process", g.device);
+    } else if (to_run.size() <= 1 || budget <= 1) {
+      choice.why = to_run.size() <= 1 ? "one cell to run" : "one thread";
+    } else {
+      CalibrationRequest r;
+      r.suite = &s;
+      r.suite_file = a->suite;
+      r.scale = a->scale;
+      r.dataset_dir_args = a->dataset_dirs;
+      r.cells = to_run;
+      r.budget = budget;
+      r.dir = a->calibration;
+      choice = calibrate_parallelism(r, g);
+    }
+    a->jobs = choice.plan.jobs;
     const RunFolder folder(out.string(), run_identity(s, a->scale),
                            a->cells_only || a->gather || a->jobs > 1);
     fs::create_directories(out / "cells");
@@ -431,6 +487,16 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     run.tables = s.tables;
     run.references = s.references;
     run.claims = s.claims;
+    if (!a->gather) {
+      fmt::print("{}\n", describe_choice(choice));
+      if (!a->cells_only || a->jobs > 1)
+        write_text_atomic((out / "parallelism.json").string(), choice.to_json().dump(2) + "\n");
+    }
+    if (const auto pj = out / "parallelism.json"; fs::is_regular_file(pj)) {
+      std::ifstream f(pj);
+      const auto j = nlohmann::json::parse(f, nullptr, false);
+      if (!j.is_discarded()) run.provenance["parallelism"] = j;
+    }
     fmt::print("suite {} at scale {}: {} cells -> {}{}\n", s.name, a->scale, cells.size(),
                out.string(), a->gather ? " (gathering)" : "");
     if (a->jobs > 1) return run_in_jobs(*a, g, s, cells, out);

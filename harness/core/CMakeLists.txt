@@ -21,6 +21,7 @@ target_sources(octbench_core PRIVATE
   npz.cpp
   op_profile.cpp
   paired_stats.cpp
+  parallelism.cpp
   param.cpp
   plot.cpp
   plugin_loader.cpp

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <thread>
 
 #include "octbench/error.h"
@@ -44,9 +45,16 @@ void apply_threads(int threads) {
 
 std::array<int64_t, 3> parse_size(const std::string& s, const char* flag) {
   std::array<int64_t, 3> v{0, 0, 0};
-  if (std::sscanf(s.c_str(), "%ldx%ldx%ld", &v[0], &v[1], &v[2]) != 3 || v[0] <= 0 || v[1] <= 0 ||
-      v[2] <= 0)
-    throw InputError(fmt::format("{} '{}' must be written XxYxZ, e.g. 64x64x64", flag, s));
+  // one number is a cube, as a suite's `size = 32` is
+  char* end = nullptr;
+  const long cube = std::strtol(s.c_str(), &end, 10);
+  if (!s.empty() && end && *end == 0)
+    v = {cube, cube, cube};
+  else if (std::sscanf(s.c_str(), "%ldx%ldx%ld", &v[0], &v[1], &v[2]) != 3)
+    v = {0, 0, 0};
+  if (v[0] <= 0 || v[1] <= 0 || v[2] <= 0)
+    throw InputError(
+        fmt::format("{} '{}' must be written XxYxZ or N (a cube), e.g. 64x64x64 or 64", flag, s));
   return {v[2], v[1], v[0]};  // X x Y x Z on the command line, stored as Z, Y, X
 }
 

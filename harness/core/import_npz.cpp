@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 
 #include "octbench/dataset.h"
@@ -43,8 +44,12 @@ ImportSummary import_npz_dir(const ImportOptions& opt) {
     if (d.descr != "|u1" || d.shape.size() != 3)
       throw InputError(fmt::format("'{}': 'data' must be uint8 [depth, y, x], is {} with {} dims",
                                    files[i], d.descr, d.shape.size()));
-    if (p.descr != "<f8" || p.count() != 6)
-      throw InputError(fmt::format("'{}': 'pos' must be 6 float64 values", files[i]));
+    const bool f8 = p.descr.size() == 3 && p.descr.substr(1) == "f8" &&
+                    (p.descr[0] == '<' || p.descr[0] == '>' || p.descr[0] == '=');
+    if (!f8 || p.count() != 6)
+      throw InputError(fmt::format(
+          "'{}': 'pos' must be 6 float64 values (little- or big-endian), is {} values of {}",
+          files[i], p.count(), p.descr));
     if (i == 0) {
       raw = {d.shape[0], d.shape[1], d.shape[2]};
       if (a->crop >= raw[0])
@@ -79,7 +84,14 @@ ImportSummary import_npz_dir(const ImportOptions& opt) {
                  .to(torch::kUInt8)
                  .contiguous();
     w->write_volume(i, v.data_ptr<uint8_t>());
-    const double* pv = reinterpret_cast<const double*>(p.bytes.data());
+    // '>f8' (big-endian, which numpy reads and writes) is byte-swapped; '=' is this machine's
+    double pv[6];
+    for (int k = 0; k < 6; ++k) {
+      unsigned char b[8];
+      std::memcpy(b, p.bytes.data() + 8 * k, 8);
+      if (p.descr[0] == '>') std::reverse(b, b + 8);
+      std::memcpy(&pv[k], b, 8);
+    }
     for (int k = 0; k < 6; ++k) {
       if (!std::isfinite(pv[k]))
         throw InputError(fmt::format("'{}': 'pos' value {} is not finite", files[i], k));

@@ -15,6 +15,7 @@
 #include <random>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
@@ -540,6 +541,44 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   result.samples_per_s = sch.seconds > 0 ? static_cast<double>(sch.samples) / sch.seconds : 0;
   result.peak_rss_mib = peak_resident_mib();
   return result;
+}
+
+StepThroughput time_training_steps(Network& net, const std::vector<int64_t>& input, int64_t outputs,
+                                   const TrainOptions& o, const StepTiming& t) {
+  if (o.precision == "bf16" && !cpu_has_bf16_convolutions())
+    throw InputError("precision bf16 needs a CPU with AVX-512 for oneDNN's bf16 convolutions");
+  torch::AutoGradMode grad(true);
+  torch::manual_seed(o.seed);
+  net.train();
+  const int64_t batch = std::max<int64_t>(2, o.batch);
+  std::vector<int64_t> sizes{2 * batch};
+  sizes.insert(sizes.end(), input.begin(), input.end());
+  const auto pool_x = torch::randn(sizes), pool_y = torch::rand({2 * batch, outputs});
+  torch::optim::Adam opt(net.parameters(),
+                         torch::optim::AdamOptions(o.lr).betas({o.beta1, o.beta2}).eps(o.adam_eps));
+  WeightState ema;
+  if (o.ema) ema = copy_weights(net);
+  const bool bf16 = o.precision == "bf16";
+  auto step = [&] {
+    const auto idx = torch::randperm(2 * batch, torch::kInt64).slice(0, 0, batch);
+    (void)training_step(net, opt, pool_x.index_select(0, idx), pool_y.index_select(0, idx), bf16);
+    if (o.ema) ema_update(ema, net, o.ema_decay);
+  };
+  for (int64_t i = 0; i < t.warmup; ++i) step();
+  if (t.ready) t.ready();
+  if (t.go)
+    while (!t.go()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  StepThroughput r;
+  r.batch = batch;
+  const auto t0 = std::chrono::steady_clock::now();
+  do {
+    step();
+    ++r.steps;
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  } while (r.seconds < t.min_seconds || r.steps < t.min_steps);
+  net.eval();
+  r.samples_per_s = static_cast<double>(r.steps * batch) / r.seconds;
+  return r;
 }
 
 }  // namespace octb

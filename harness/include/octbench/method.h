@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <Eigen/Dense>
+#include <array>
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -73,6 +74,18 @@ class Method {
   /// Names of the networks fit() trains, in EpochRecord::network order
   /// ("position", "orientation", ...), for curves and logs; empty if none.
   virtual std::vector<std::string> network_names() const { return {}; }
+  /// Samples per second of the training fit() would do on volumes stored as
+  /// `stored` {Z, Y, X} with settings `o`, timed as `t` says (trainer.h's
+  /// time_training_steps, on random inputs of the shape fit() would see):
+  /// what `run --jobs auto` compares thread and process counts by
+  /// (parallelism.h). Reads and writes no file. nullopt: nothing worth
+  /// timing (the default, e.g. a classical method).
+  virtual std::optional<StepThroughput> training_throughput(const std::array<int64_t, 3>& stored,
+                                                            const TrainOptions& o,
+                                                            const StepTiming& t) {
+    (void)stored, (void)o, (void)t;
+    return std::nullopt;
+  }
   /// Saliency of volume `index`: the gradient of the summed outputs of
   /// network `network` (-1: all networks) with respect to the method's input
   /// (the representation, mean-subtracted), with guided backpropagation when

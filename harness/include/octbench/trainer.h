@@ -126,6 +126,31 @@ double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Te
                      const std::function<void(double)>& check = {},
                      const std::function<void(const char*)>& on_phase = {});
 
+/// How time_training_steps times: `warmup` untimed steps, then `ready()`,
+/// then a wait until `go()` returns true (polled every 5 ms; a barrier, so
+/// that processes timed together overlap), then steps until at least
+/// `min_seconds` of wall time and `min_steps` steps have passed. `ready` and
+/// `go` may be empty (no wait).
+struct StepTiming {
+  int64_t warmup = 3;
+  double min_seconds = 3;
+  int64_t min_steps = 3;
+  std::function<void()> ready;
+  std::function<bool()> go;
+};
+struct StepThroughput {
+  int64_t steps = 0, batch = 0;
+  double seconds = 0, samples_per_s = 0;
+};
+
+/// The trainer's own steps (a batch drawn from a pool, training_step with
+/// Adam at o.precision, the EMA update when o.ema) on random inputs of
+/// `input` sizes (one sample, without the batch dimension) and random targets
+/// of `outputs` values, timed as `t` says: what `run --jobs auto` measures
+/// (parallelism.h). The network is left in eval mode; its weights change.
+StepThroughput time_training_steps(Network& net, const std::vector<int64_t>& input, int64_t outputs,
+                                   const TrainOptions& o, const StepTiming& t);
+
 /// A network's parameters and buffers by name (copies), as the trainer keeps
 /// its best and EMA weights.
 using WeightState = std::vector<std::pair<std::string, torch::Tensor>>;

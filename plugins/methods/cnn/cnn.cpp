@@ -178,6 +178,18 @@ class CnnMethod : public Method {
     return result;  // a network handles every volume
   }
 
+  // network 0 of the split (the others of 3d and 1d are alike or smaller)
+  std::optional<StepThroughput> training_throughput(const std::array<int64_t, 3>& stored,
+                                                    const TrainOptions& o,
+                                                    const StepTiming& t) override {
+    const InputShape shape = representation_->output_shape(stored);
+    const auto outputs = static_cast<int64_t>(label_groups(split_).front().size());
+    ArchitectureConfig c(shape, outputs);
+    c.params = arch_params_;
+    auto net = architectures().at(arch_).create(c);
+    return time_training_steps(*net, shape.sizes(), outputs, o, t);
+  }
+
   std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& d, int64_t index, int64_t network,
                                                    bool guided) override {
     if (nets_.empty()) throw Error("cnn: saliency() before fit() or load()");
