@@ -288,6 +288,97 @@ TEST_CASE("findings: unequal training budgets are noted, in network-epochs", "[f
   for (const auto& n : findings_table(k).notes) CHECK_THAT(n, !Catch::Contains("unequal training"));
 }
 
+TEST_CASE("bootstrap interval of a mean: its p and its interval agree, also on heavy tails",
+          "[findings]") {
+  // a shift of 3 with noise 5, and 8 volumes of ±5,000 (a method that fails badly on a few)
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<double> d;
+  for (int i = 0; i < 300; ++i) d.push_back(3 + 5 * g(rng) + (i < 8 ? (i % 2 ? 5000 : -5000) : 0));
+  const auto t = t_interval(d);
+  const auto w = wilcoxon_signed_rank(d);
+  const auto b = bootstrap_mean_interval(d, 1);
+  // the old pairing: the t-interval spans 0 while the rank test is certain
+  CHECK(t.lo < 0);
+  CHECK(w.p < 1e-6);
+  // the bootstrap's interval and p are of the same statistic (the mean) and agree
+  CHECK(b.mean == Approx(t.mean));
+  CHECK((b.lo > 0 || b.hi < 0) == (b.p < 0.05));
+  CHECK(b.lo < 0);
+  CHECK(b.p > 0.05);
+  // same input and seed: the same interval; without the outliers the shift is found
+  const auto again = bootstrap_mean_interval(d, 1);
+  CHECK(again.lo == b.lo);
+  CHECK(again.hi == b.hi);
+  CHECK(again.p == b.p);
+  std::vector<double> clean(d.begin() + 8, d.end());
+  const auto c = bootstrap_mean_interval(clean, 1);
+  CHECK(c.lo > 0);
+  CHECK(c.p < 0.05);
+  CHECK(c.lo == Approx(t_interval(clean).lo).margin(0.2));  // near the t-interval without tails
+  // the false-verdict rate under no difference, heavy-tailed (Student t, 3 dof): near 5 %
+  std::student_t_distribution<double> heavy(3.0);
+  int reject = 0, agree = 0;
+  const int reps = 400;
+  for (int r = 0; r < reps; ++r) {
+    std::vector<double> x;
+    for (int i = 0; i < 200; ++i) x.push_back(heavy(rng));
+    const auto m = bootstrap_mean_interval(x, static_cast<uint64_t>(r), 0.95, 2000);
+    const bool excl = m.lo > 0 || m.hi < 0;
+    reject += excl;
+    agree += excl == (m.p < 0.05);
+  }
+  INFO("false verdicts " << reject << " of " << reps);
+  CHECK(reject <= 0.05 * reps + 3 * std::sqrt(0.05 * 0.95 * reps));  // 5 % + 3 MC sd
+  CHECK(agree >= reps - 4);  // the interval and p disagree only at the rounding edge
+  // n < 2
+  CHECK(bootstrap_mean_interval({2.5}, 1).p == 1);
+  CHECK(bootstrap_mean_interval({}, 1).n == 0);
+}
+
+TEST_CASE("findings: a method without randomness pairs with every seed of the other side",
+          "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-unseeded");
+  // three seeds of "good"; "bad" stands for zhang_woern: one cell, no training in its key
+  auto run = planted_run(d, 3.0, 1.0, 3);
+  nlohmann::json cells = nlohmann::json::array();
+  for (auto& c : run["cells"]) {
+    if (c["key"]["architecture"] == "good") c["key"]["training"] = {{"epochs", 18}};
+    if (c["key"]["architecture"] == "bad" && c["seed"] != 1) continue;
+    cells.push_back(c);
+  }
+  run["cells"] = cells;
+  auto f = compute_findings(run_from_json(run, ""), d.string());
+  const auto& x = f.findings.at(0);
+  INFO(to_json(x).dump());
+  REQUIRE(x.seeds.size() == 3);  // it paired only seed 1 before
+  for (const auto& s : x.seeds) CHECK(s.worse_cell == "b-bad-s1");
+  CHECK(x.verdict == "reproduced");
+  CHECK_THAT(x.test, Catch::Contains("t over 3 seeds' mean differences; the worse side has no "
+                                     "randomness: its one cell is paired with every seed"));
+  // two seeded sides still pair seed by seed only
+  auto both = planted_run(d / "both", 3.0, 1.0, 3);
+  for (auto& c : both["cells"]) c["key"]["training"] = {{"epochs", 18}};
+  both["cells"].erase(both["cells"].begin() + 5);  // seed 3's "bad"
+  auto g = compute_findings(run_from_json(both, ""), (d / "both").string());
+  CHECK(g.findings.at(0).seeds.size() == 2);
+}
+
+TEST_CASE("findings: one seed's verdict takes its interval and p from one procedure",
+          "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-one-procedure");
+  // "bad" 2 µm better on 57 of 60 volumes, 1,000 µm worse on 3: the rank test is sure of the
+  // opposite of the mean; the verdict's p is the bootstrap's, which agrees with its interval
+  auto f = compute_findings(run_from_json(planted_run(d, -2.0, 0.0, 1, 3), ""), d.string());
+  const auto& x = f.findings.at(0);
+  REQUIRE(x.difference);
+  CHECK(x.difference->mean == Approx(48.1).margin(0.5));
+  CHECK((x.difference->lo > 0 || x.difference->hi < 0) == (x.difference->p < 0.05));
+  CHECK(x.verdict == "inconclusive");
+  CHECK(x.seeds.at(0).p < 0.01);  // the seed's own signed-rank p, kept in run.json
+  CHECK_THAT(x.test, Catch::Contains("bootstrap percentile interval and p"));
+}
+
 TEST_CASE("octbench findings gathers several runs' findings into one table", "[findings][cli]") {
   const fs::path out = octb_test::scratch_dir("findings-gather");
   // a run folder as `octbench run` leaves it: cells with predictions.csv, run.json, plan.json

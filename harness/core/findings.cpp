@@ -9,10 +9,12 @@
 #include <map>
 #include <mutex>
 #include <sstream>
+#include <tuple>
 
 #include "octbench/paired_stats.h"
 #include "octbench/pose.h"
 #include "octbench/quantile.h"
+#include "octbench/stable_hash.h"
 
 namespace fs = std::filesystem;
 
@@ -184,6 +186,24 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
       if (matches(c.key, better)) b[c.seed].push_back(&c);
       if (matches(c.key, worse)) w[c.seed].push_back(&c);
     }
+    // A side without randomness (a method that is not seeded, zhang_woern: one cell, whose key
+    // has no training settings) gives the same predictions for every seed: it pairs with each
+    // seed of the other side.
+    const auto unseeded = [](const std::map<int64_t, std::vector<const CellResult*>>& side) {
+      if (side.size() != 1) return false;
+      for (const CellResult* c : side.begin()->second)
+        if (c->key.contains("training")) return false;
+      return true;
+    };
+    std::string fixed_side;
+    for (auto [one, other, name] :
+         {std::make_tuple(&w, &b, "worse"), std::make_tuple(&b, &w, "better")})
+      if (unseeded(*one) && !unseeded(*other) && other->size() > 1) {
+        const auto cells = one->begin()->second;
+        one->clear();
+        for (const auto& [seed, c] : *other) (*one)[seed] = cells;
+        fixed_side = name;
+      }
     std::vector<double> seed_means, ours_b, ours_w;
     MeanInterval last;  // the one seed's interval
     // Paired on the same test volumes when both sides name the same dataset.
@@ -206,7 +226,7 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
         const auto eb = per_volume(bc[0]->dir(run_dir) / "predictions.csv", part);
         const auto ew = per_volume(wc[0]->dir(run_dir) / "predictions.csv", part);
         std::vector<double> d;
-        MeanInterval ti;
+        MeanInterval ti, boot;
         WilcoxonResult wr;
         if (f.paired) {
           for (const auto& [idx, e] : eb)
@@ -217,6 +237,8 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
           }
           ti = t_interval(d);
           wr = wilcoxon_signed_rank(d);
+          // seeded by the claim and the seed: the same run gives the same interval
+          boot = bootstrap_mean_interval(d, stable_hash(fmt::format("{} {}", f.text, seed)));
         } else {  // different datasets: independent samples of test volumes
           std::vector<double> xb, xw;
           for (const auto& [idx, e] : eb) xb.push_back(e);
@@ -226,8 +248,9 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
         }
         const double mb = mae(*bc[0]), mw = mae(*wc[0]);
         seed_means.push_back(ti.mean);
-        last = ti;
-        if (f.paired) last.p = wr.p;  // one seed: the signed-rank p-value
+        // one seed, paired: the mean difference with the bootstrap's interval and p, so that
+        // interval and p come from one procedure (docs/findings.md)
+        last = f.paired ? boot : ti;
         ours_b.push_back(mb);
         ours_w.push_back(mw);
         SeedDifference sd;
@@ -264,11 +287,16 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
       if (f.seeds.size() == 1) {
         m = last;
         f.test = f.paired
-                     ? "paired over test volumes: t-interval, Wilcoxon signed-rank p (one seed)"
+                     ? "paired over test volumes: mean difference, bootstrap percentile interval "
+                       "and p (10,000 resamples; one seed)"
                      : "unpaired over test volumes: Welch t (one seed; different datasets)";
       } else {
         m = t_interval(seed_means);
         f.test = fmt::format("t over {} seeds' mean differences", f.seeds.size());
+        if (!fixed_side.empty())
+          f.test +=
+              fmt::format("; the {} side has no randomness: its one cell is paired with every seed",
+                          fixed_side);
       }
       auto mean = [](const std::vector<double>& v) {
         double s = 0;

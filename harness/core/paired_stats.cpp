@@ -5,6 +5,7 @@
 #include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 #include <numeric>
+#include <random>
 
 namespace octb {
 
@@ -109,6 +110,42 @@ MeanInterval welch_interval(const std::vector<double>& a, const std::vector<doub
   m.lo = m.mean - q * se;
   m.hi = m.mean + q * se;
   m.p = 2 * boost::math::cdf(boost::math::complement(t, std::abs(m.mean) / se));
+  return m;
+}
+
+MeanInterval bootstrap_mean_interval(const std::vector<double>& in, uint64_t seed, double level,
+                                     int resamples) {
+  std::vector<double> x;
+  for (double v : in)
+    if (std::isfinite(v)) x.push_back(v);
+  MeanInterval m;
+  m.n = static_cast<int64_t>(x.size());
+  if (x.empty()) return m;
+  m.mean = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(m.n);
+  m.lo = m.hi = m.mean;
+  if (m.n < 2 || resamples < 1) return m;
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<size_t> pick(0, x.size() - 1);
+  std::vector<double> means(static_cast<size_t>(resamples));
+  int64_t at_most_0 = 0, at_least_0 = 0;
+  for (auto& mu : means) {
+    double s = 0;
+    for (size_t k = 0; k < x.size(); ++k) s += x[pick(rng)];
+    mu = s / static_cast<double>(x.size());
+    at_most_0 += mu <= 0;
+    at_least_0 += mu >= 0;
+  }
+  std::sort(means.begin(), means.end());
+  const double a = (1 - level) / 2;
+  const auto at = [&](double q) {  // the q-quantile of the resampled means (nearest rank)
+    const auto i = static_cast<size_t>(
+        std::clamp<double>(std::ceil(q * resamples) - 1, 0, static_cast<double>(resamples - 1)));
+    return means[i];
+  };
+  m.lo = at(a);
+  m.hi = at(1 - a);
+  m.p = std::min(1.0, static_cast<double>(2 * std::min(at_most_0, at_least_0) + 1) /
+                          static_cast<double>(resamples + 1));
   return m;
 }
 

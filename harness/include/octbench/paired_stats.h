@@ -29,6 +29,18 @@ struct MeanInterval {
 };
 MeanInterval t_interval(const std::vector<double>& x, double level = 0.95);
 
+/// The mean of x with the percentile interval of `resamples` bootstrap means
+/// (volumes drawn with replacement, from std::mt19937_64 seeded with `seed`:
+/// the same input and seed give the same interval) and the bootstrap p of
+/// "the mean is 0": 2 min(#{mean* <= 0}, #{mean* >= 0}) + 1 over resamples + 1,
+/// at most 1. Interval and p come from the same resamples, so the interval
+/// excludes 0 exactly when p < 1 − level (up to the +1 and the quantile's
+/// rounding). Heavy tails (a method that fails badly on a few volumes) widen
+/// both alike, where a t-interval beside a rank test's p disagree.
+/// Non-finite values are dropped; n < 2 gives lo = hi = mean, p = 1.
+MeanInterval bootstrap_mean_interval(const std::vector<double>& x, uint64_t seed,
+                                     double level = 0.95, int resamples = 10000);
+
 /// The difference of means mean(a) − mean(b) of two independent samples with
 /// its Welch (unequal variances) t-interval at `level` and two-sided p-value.
 /// Either sample below 2 gives lo = hi = the difference and p = 1.
