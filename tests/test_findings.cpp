@@ -379,6 +379,63 @@ TEST_CASE("findings: one seed's verdict takes its interval and p from one proced
   CHECK_THAT(x.test, Catch::Contains("bootstrap percentile interval and p"));
 }
 
+TEST_CASE("findings: a verdict resting on cells still learning is marked", "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-still-learning");
+  auto run = planted_run(d, 3.0, 1.0, 1);
+  // "good": 3d split, 20 epochs, best epoch 8, its position curve flat after it (noise only);
+  // "bad": best epoch 20 of 20 (the last 10 %) and its loss falling to the end
+  auto write = [&](const std::string& cell, bool falling) {
+    std::ofstream f(d / "cells" / cell / "curves.csv");
+    f << "network,epoch,train_loss,val_loss,lr,seconds,rss_mib\n";
+    for (int k = 0; k < 2; ++k)
+      for (int e = 1; e <= 20; ++e) {
+        const double v = falling ? 0.1 / e : 0.02 + 0.001 * ((e * 7) % 5);  // 1/e, or noise
+        f << k << "," << e << ",0.1," << v << ",1e-4,1.0,100\n";
+      }
+  };
+  write("b-good-s1", false);
+  write("b-bad-s1", true);
+  for (auto& c : run["cells"]) {
+    const bool bad = c["key"]["architecture"] == "bad";
+    c["summary"] = {{"networks",
+                     {{{"outputs", {0, 1, 2}}, {"epochs", 20}, {"best_epoch", bad ? 20 : 8}},
+                      {{"outputs", {3, 4, 5}}, {"epochs", 20}, {"best_epoch", 20}}}}};
+  }
+  auto f = compute_findings(run_from_json(run, ""), d.string());
+  const auto& x = f.findings.at(0);
+  INFO(to_json(x).dump());
+  // only the position network of the position claim, only the cell still learning
+  REQUIRE(x.still_learning.size() == 1);
+  const auto& l = x.still_learning[0];
+  CHECK(l.cell == "b-bad-s1");
+  CHECK(l.network == "position");
+  CHECK(l.best_epoch == 20);
+  CHECK(l.epochs == 20);
+  CHECK(l.window == 4);  // 20 % of 20 epochs
+  CHECK(l.t < -2);
+  CHECK(l.decline == Approx(0.1 / 17 - 0.1 / 20).epsilon(0.2));
+  bool noted = false;
+  for (const auto& n : findings_table(f).notes)
+    noted |= n.rfind(
+                 "good beats bad: rests on cells still learning: b-bad-s1 position (best "
+                 "epoch 20 of 20, validation loss still falling (",
+                 0) == 0;
+  CHECK(noted);
+  // in run.json and back
+  const auto back = findings_from_json(to_json(f), "");
+  REQUIRE(back.findings[0].still_learning.size() == 1);
+  CHECK(to_json(back) == to_json(f));
+  // a falling loss alone marks a cell whose best epoch is early; a flat one does not
+  run["cells"][1]["summary"]["networks"][0]["best_epoch"] = 10;
+  auto g = compute_findings(run_from_json(run, ""), d.string());
+  REQUIRE(g.findings[0].still_learning.size() == 1);
+  CHECK(g.findings[0].still_learning[0].cell == "b-bad-s1");
+  write("b-bad-s1", false);
+  auto h = compute_findings(run_from_json(run, ""), d.string());
+  CHECK(h.findings[0].still_learning.empty());
+  for (const auto& n : findings_table(h).notes) CHECK_THAT(n, !Catch::Contains("still learning"));
+}
+
 TEST_CASE("octbench findings gathers several runs' findings into one table", "[findings][cli]") {
   const fs::path out = octb_test::scratch_dir("findings-gather");
   // a run folder as `octbench run` leaves it: cells with predictions.csv, run.json, plan.json

@@ -41,8 +41,9 @@ std::string read(const fs::path& p) {
 TEST_CASE("the candidate plans split the thread budget into processes", "[parallelism]") {
   using V = std::vector<Plan>;
   CHECK(octb::candidate_plans(2, 10) == V{{1, 2}, {2, 1}});
-  CHECK(octb::candidate_plans(2, 1) == V{{1, 2}});  // one cell: one process
-  CHECK(octb::candidate_plans(6, 4) == V{{1, 6}, {2, 3}, {3, 2}});
+  CHECK(octb::candidate_plans(2, 1) == V{{1, 2}, {1, 1}});  // one cell: 2 threads or 1
+  CHECK(octb::candidate_plans(6, 4) == V{{1, 6}, {2, 3}, {3, 2}, {4, 1}});
+  CHECK(octb::candidate_plans(16, 3) == V{{1, 16}, {2, 8}, {3, 5}, {3, 1}});
   CHECK(octb::candidate_plans(1, 8) == V{{1, 1}});
   CHECK(octb::candidate_plans(0, 8).empty());
 }
@@ -112,7 +113,8 @@ TEST_CASE("calibrations round-trip through their cache; a damaged one is measure
   CHECK_THAT(warning, Catch::Contains("does not match its name"));
   // the machine class names what the timing depends on
   const auto m = octb::machine_class();
-  for (const char* k : {"cpu", "cpu_flags", "onednn_isa", "cpu_count", "libtorch", "wait_policy"})
+  for (const char* k :
+       {"cpu", "cpu_flags", "onednn_isa", "cpu_count", "libtorch", "wait_policy", "spin_count"})
     CHECK(m.contains(k));
 }
 
@@ -174,6 +176,19 @@ TEST_CASE("run --jobs auto measures, says what it chose and why, records it, and
                                  !Catch::Contains("calibrating b-inception-vol") &&
                                  Catch::Contains("b-inception-vol-3d-s1") &&
                                  Catch::Contains("2 of 2 configurations timed, 1 from"));
+  // one cell: two threads or one, and the cell trains with what was chosen
+  auto one = octb_test::run(run + "-one --cells b-inception-md-3d-s1 --out " +
+                            (d / "one").string());
+  INFO(one.output);
+  REQUIRE(one.rc == 0);
+  CHECK_THAT(one.output, Catch::Contains("calibrating b-inception-md-3d-s1 (1 cell): 1 × 2 "
+                                         "threads") &&
+                             Catch::Contains("; 1 × 1 thread "));
+  const auto solo = nlohmann::json::parse(read(d / "one" / "parallelism.json"));
+  CHECK(solo["jobs"] == 1);
+  const auto cell = nlohmann::json::parse(
+      read(d / "one" / "cells" / "b-inception-md-3d-s1" / "metrics.json"));
+  CHECK(cell["provenance"]["threads"] == solo["threads"]);
   // a bad --jobs is refused with what it takes
   auto bad = octbench("run " + suite.string() + " --jobs many");
   CHECK(bad.rc == 2);

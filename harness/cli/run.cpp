@@ -67,7 +67,7 @@ struct RunArgs {
   /// --jobs: a count, or "auto" (chosen by measurement; calibrate.h); the
   /// default is $OCTBENCH_JOBS, else auto
   std::string jobs_text = default_jobs();
-  int jobs = 1;
+  int jobs = 1, threads_per_job = 1;
   static std::string default_jobs() {
     const char* e = std::getenv("OCTBENCH_JOBS");
     return e && *e ? e : "auto";
@@ -101,8 +101,8 @@ int run_in_jobs(const RunArgs& a, const GlobalOptions& g, const Suite& s,
       (void)materialize_dataset(s.datasets.at(c.dataset), (fs::path("results") / "cache").string());
       made.insert(c.dataset);
     }
-  // the thread count apply_threads set (0, all cores, is resolved there)
-  const int per_job = std::max(1, at::get_num_threads() / a.jobs);
+  // the plan's threads per cell (--jobs N: --threads / N)
+  const int per_job = std::max(1, a.threads_per_job);
   CellJobs j;
   j.out = out.string();
   j.jobs = a.jobs;
@@ -452,8 +452,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       choice.why = "--jobs as given";
     } else if (g.device != "cpu") {
       choice.why = fmt::format("device {}: one process", g.device);
-    } else if (to_run.size() <= 1 || budget <= 1) {
-      choice.why = to_run.size() <= 1 ? "one cell to run" : "one thread";
+    } else if (to_run.empty() || budget <= 1) {
+      choice.why = to_run.empty() ? "no cell to run" : "one thread";
     } else {
       CalibrationRequest r;
       r.suite = &s;
@@ -466,6 +466,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       choice = calibrate_parallelism(r, g);
     }
     a->jobs = choice.plan.jobs;
+    a->threads_per_job = choice.plan.threads;
+    // fewer threads than the budget (one cell on one thread): this process trains with them
+    if (a->jobs == 1 && choice.plan.threads != budget) torch::set_num_threads(choice.plan.threads);
     const RunFolder folder(out.string(), run_identity(s, a->scale),
                            a->cells_only || a->gather || a->jobs > 1);
     fs::create_directories(out / "cells");

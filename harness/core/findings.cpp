@@ -4,8 +4,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <mutex>
 #include <sstream>
@@ -95,6 +97,106 @@ std::vector<UnlearntAxis> unlearnt_axes(const CellResult& c, const std::string& 
       u.acc = acc;
       out.push_back(u);
     }
+  }
+  return out;
+}
+
+// The networks of cell `c` (folder `dir`) that predict part of `part` and were
+// still learning when training ended (StillLearning in results.h): from its
+// summary (epochs, best_epoch, outputs of each network) and curves.csv. A
+// cell without a summary or without networks (a classical method) has none.
+std::vector<StillLearning> still_learning(const CellResult& c, const fs::path& dir,
+                                          const std::string& part) {
+  std::vector<StillLearning> out;
+  if (!c.summary.is_object()) return out;
+  const auto nets = c.summary.value("networks", nlohmann::json::array());
+  if (!nets.is_array() || nets.empty()) return out;
+  const int first = part == "position" ? 0 : 3;
+  // each network's validation losses by epoch, from curves.csv when it is there
+  std::map<int64_t, std::map<int64_t, double>> val;
+  {
+    std::ifstream f(dir / "curves.csv");
+    std::string line;
+    std::getline(f, line);  // network,epoch,train_loss,val_loss,...
+    while (std::getline(f, line)) {
+      std::istringstream ls(line);
+      std::string a, b, tr, v;
+      if (!std::getline(ls, a, ',') || !std::getline(ls, b, ',') || !std::getline(ls, tr, ',') ||
+          !std::getline(ls, v, ','))
+        continue;
+      char* e1 = nullptr;
+      char* e2 = nullptr;
+      char* e3 = nullptr;
+      const long k = std::strtol(a.c_str(), &e1, 10), ep = std::strtol(b.c_str(), &e2, 10);
+      const double x = std::strtod(v.c_str(), &e3);
+      if (*e1 || *e2 || *e3 || !std::isfinite(x)) continue;
+      val[k][ep] = x;
+    }
+  }
+  for (size_t k = 0; k < nets.size(); ++k) {
+    const auto& n = nets[k];
+    if (!n.is_object()) continue;
+    std::vector<int64_t> outputs;
+    if (auto o = n.find("outputs"); o != n.end() && o->is_array())
+      for (const auto& x : *o)
+        if (x.is_number_integer()) outputs.push_back(x.get<int64_t>());
+    bool ours = outputs.empty();  // unknown: count it
+    for (auto o : outputs) ours |= o >= first && o < first + 3;
+    if (!ours) continue;
+    const auto num = [&](const char* key) -> int64_t {
+      auto it = n.find(key);
+      return it != n.end() && it->is_number_integer() ? it->get<int64_t>() : 0;
+    };
+    StillLearning l;
+    l.cell = c.name;
+    l.best_epoch = num("best_epoch");
+    l.epochs = num("epochs");
+    if (outputs.size() == 6)
+      l.network = "pose";
+    else if (outputs == std::vector<int64_t>{0, 1, 2})
+      l.network = "position";
+    else if (outputs == std::vector<int64_t>{3, 4, 5})
+      l.network = "orientation";
+    else if (outputs.size() == 1 && outputs[0] >= 0 && outputs[0] < 6)
+      l.network = kPoseComponents[outputs[0]];
+    else
+      l.network = fmt::format("network {}", k);
+    if (l.epochs <= 0) continue;
+    const int64_t tail = std::max<int64_t>(1, (l.epochs + 9) / 10);  // the last 10 %, at least 1
+    const bool late_best = l.best_epoch > l.epochs - tail;
+    // the least-squares slope of the last max(3, 20 %) epochs' validation loss
+    bool falling = false;
+    const auto& curve = val[static_cast<int64_t>(k)];
+    const int64_t window = std::max<int64_t>(3, (l.epochs + 4) / 5);
+    if (static_cast<int64_t>(curve.size()) >= window && window >= 3) {
+      std::vector<double> xs, ys;
+      for (auto it = std::prev(curve.end(), static_cast<long>(window)); it != curve.end(); ++it) {
+        xs.push_back(static_cast<double>(it->first));
+        ys.push_back(it->second);
+      }
+      const double m = static_cast<double>(xs.size());
+      double mx = 0, my = 0;
+      for (size_t i = 0; i < xs.size(); ++i) mx += xs[i] / m, my += ys[i] / m;
+      double sxx = 0, sxy = 0;
+      for (size_t i = 0; i < xs.size(); ++i) {
+        sxx += (xs[i] - mx) * (xs[i] - mx);
+        sxy += (xs[i] - mx) * (ys[i] - my);
+      }
+      if (sxx > 0) {
+        const double slope = sxy / sxx;
+        double ss = 0;
+        for (size_t i = 0; i < xs.size(); ++i) {
+          const double r = ys[i] - (my + slope * (xs[i] - mx));
+          ss += r * r;
+        }
+        const double se = std::sqrt(ss / (m - 2) / sxx);
+        l.window = window;
+        l.t = se > 0 ? slope / se : (slope < 0 ? -1e9 : 0);
+        if (slope < 0) l.decline = -slope * (xs.back() - xs.front());
+        falling = slope < 0 && l.t <= -2;
+      }
+    }
+    if (late_best || falling) out.push_back(l);
   }
   return out;
 }
@@ -275,6 +377,16 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
             u.seed = seed;
             f.unlearnt.push_back(u);
           }
+        for (const CellResult* c : {bc[0], wc[0]}) {
+          // a cell paired with every seed (no randomness) is listed once
+          bool listed = false;
+          for (const auto& l : f.still_learning) listed |= l.cell == c->name;
+          if (listed) continue;
+          for (auto& l : still_learning(*c, c->dir(run_dir), part)) {
+            l.seed = seed;
+            f.still_learning.push_back(l);
+          }
+        }
       } catch (const std::exception& e) {
         why = e.what();
       }
@@ -371,6 +483,21 @@ ResultTable findings_table(const Findings& fs) {
                       "learnt that axis, so the verdict says more about training than about the "
                       "claim",
                       f.text, kLearntAxisAcc, list));
+    }
+    if (!f.still_learning.empty()) {
+      std::string list;
+      for (const auto& l : f.still_learning) {
+        std::string why = fmt::format("best epoch {} of {}", l.best_epoch, l.epochs);
+        if (l.t <= -2 && l.decline > 0)
+          why += fmt::format(
+              ", validation loss still falling ({:.3g} over the last {} epochs, "
+              "t {:.1f})",
+              l.decline, l.window, std::max(l.t, -999.0));
+        list += fmt::format("{}{} {} ({})", list.empty() ? "" : "; ", l.cell, l.network, why);
+      }
+      t.notes.push_back(
+          fmt::format("{}: rests on cells still learning: {}. More training may change the verdict",
+                      f.text, list));
     }
   }
   t.notes.insert(t.notes.begin(), fmt::format("{}. {}", fs.summary_line(), difference_note(fs)));

@@ -25,8 +25,13 @@ std::string Plan::str() const {
 
 std::vector<Plan> candidate_plans(int budget, int max_jobs) {
   std::vector<Plan> out;
-  for (int j = 1; j <= budget && j <= std::max(1, max_jobs); ++j)
-    if (budget % j == 0) out.push_back({j, budget / j});
+  if (budget < 1) return out;
+  const int most = std::min(budget, std::max(1, max_jobs));
+  for (int j = 1; j <= most; ++j)
+    if (budget % j == 0 || j == most) out.push_back({j, budget / j});
+  // as many processes as there are cells, of one thread each: a process of
+  // several threads that waits passively can be slower than one of one thread
+  if (out.back().threads > 1) out.push_back({most, 1});
   return out;
 }
 
@@ -90,12 +95,14 @@ ParallelismChoice choose_plan(const std::vector<ConfigTiming>& timed, int budget
 nlohmann::json machine_class() {
   const auto p = provenance(1, 0);
   const char* wait = std::getenv("OMP_WAIT_POLICY");
+  const char* spin = std::getenv("GOMP_SPINCOUNT");
   return {{"cpu", p.at("cpu")},
           {"cpu_flags", p.at("cpu_flags")},
           {"onednn_isa", p.at("onednn_isa")},
           {"cpu_count", std::thread::hardware_concurrency()},
           {"libtorch", TORCH_VERSION},
-          {"wait_policy", wait && *wait ? wait : "default"}};
+          {"wait_policy", wait && *wait ? wait : "default"},
+          {"spin_count", spin && *spin ? spin : "default"}};
 }
 
 std::string calibration_key(const nlohmann::json& config) {

@@ -311,6 +311,18 @@ nlohmann::json to_json(const Finding& f) {
       j["unlearnt"].push_back(
           {{"seed", u.seed}, {"cell", u.cell}, {"axis", u.axis}, {"acc", u.acc}});
   }
+  if (!f.still_learning.empty()) {
+    j["still_learning"] = nlohmann::json::array();
+    for (const auto& l : f.still_learning)
+      j["still_learning"].push_back({{"seed", l.seed},
+                                     {"cell", l.cell},
+                                     {"network", l.network},
+                                     {"best_epoch", l.best_epoch},
+                                     {"epochs", l.epochs},
+                                     {"val_decline", l.decline},
+                                     {"slope_t", l.t},
+                                     {"window", l.window}});
+  }
   return j;
 }
 
@@ -462,6 +474,19 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     a.axis = u.str("axis");
     a.acc = u.num("acc");
     f.unlearnt.push_back(a);
+  });
+  r.each("still_learning", [&](const nlohmann::json& e, const std::string& path) {
+    Reader u(e, path);
+    StillLearning l;
+    l.seed = u.integer("seed");
+    l.cell = u.str("cell");
+    l.network = u.str("network");
+    l.best_epoch = u.integer("best_epoch");
+    l.epochs = u.integer("epochs");
+    l.decline = u.num("val_decline");
+    l.t = u.num("slope_t");
+    l.window = u.integer("window");
+    f.still_learning.push_back(l);
   });
   return f;
 }

@@ -18,9 +18,12 @@ struct Plan {
   std::string str() const;
 };
 
-/// The plans that use `budget` threads in all: (j, budget / j) for every j
-/// that divides `budget`, at most `max_jobs` (the cells there are to run),
-/// one process first. Empty for budget < 1.
+/// The plans of at most `budget` threads in all and at most `max_jobs`
+/// processes (the cells there are to run): (j, budget / j) for every j that
+/// divides `budget` and for the largest j, then that many processes of one
+/// thread each when those had more (on 2 cores with one cell: 1 × 2 and
+/// 1 × 1; with several: 1 × 2 and 2 × 1). One process first; empty for
+/// budget < 1.
 std::vector<Plan> candidate_plans(int budget, int max_jobs);
 
 /// What one plan gave for one configuration: the training samples per second
@@ -67,7 +70,7 @@ ParallelismChoice choose_plan(const std::vector<ConfigTiming>& timed, int budget
 
 /// What a calibration is valid for besides the configuration: CPU model and
 /// flags, oneDNN's ISA, LibTorch version, the core count and the OpenMP wait
-/// policy the cells run with.
+/// policy and spin count the cells run with.
 nlohmann::json machine_class();
 
 /// The file name's key of a configuration (with machine_class()).

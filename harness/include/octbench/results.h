@@ -114,6 +114,22 @@ struct UnlearntAxis {
 };
 constexpr double kLearntAxisAcc = 0.5;
 
+/// A network of a paired cell that was still learning when its training
+/// ended (octbench/findings.h): its best validation epoch lies in the last
+/// 10 % of its epochs, or its validation loss still fell over its last epochs
+/// (the least-squares slope over the last max(3, 20 %) epochs is negative and
+/// at least 2 standard errors from 0). A verdict resting on it may change
+/// with more training.
+struct StillLearning {
+  int64_t seed = 0;
+  std::string cell, network;  // network: its name ("position", ...) or index
+  int64_t best_epoch = 0, epochs = 0;
+  /// the fitted fall of the validation loss over the window (0: no curve, or
+  /// not falling) and its t-statistic (slope over its standard error)
+  double decline = 0, t = 0;
+  int64_t window = 0;
+};
+
 /// A claim of the suite checked on the run (octbench/findings.h).
 struct Finding {
   std::string text, metric, source;
@@ -128,7 +144,8 @@ struct Finding {
     double mean = 0, lo = 0, hi = 0, p = 1;
   };
   std::optional<Difference> difference;
-  std::vector<UnlearntAxis> unlearnt;  // the paired cells' axes not learnt, by seed
+  std::vector<UnlearntAxis> unlearnt;         // the paired cells' axes not learnt, by seed
+  std::vector<StillLearning> still_learning;  // the paired cells' networks still learning
 };
 
 struct Findings {
