@@ -177,8 +177,8 @@ TEST_CASE("run --jobs auto measures, says what it chose and why, records it, and
                                  Catch::Contains("b-inception-vol-3d-s1") &&
                                  Catch::Contains("2 of 2 configurations timed, 1 from"));
   // one cell: two threads or one, and the cell trains with what was chosen
-  auto one = octb_test::run(run + "-one --cells b-inception-md-3d-s1 --out " +
-                            (d / "one").string());
+  auto one =
+      octb_test::run(run + "-one --cells b-inception-md-3d-s1 --out " + (d / "one").string());
   INFO(one.output);
   REQUIRE(one.rc == 0);
   CHECK_THAT(one.output, Catch::Contains("calibrating b-inception-md-3d-s1 (1 cell): 1 × 2 "
@@ -186,8 +186,8 @@ TEST_CASE("run --jobs auto measures, says what it chose and why, records it, and
                              Catch::Contains("; 1 × 1 thread "));
   const auto solo = nlohmann::json::parse(read(d / "one" / "parallelism.json"));
   CHECK(solo["jobs"] == 1);
-  const auto cell = nlohmann::json::parse(
-      read(d / "one" / "cells" / "b-inception-md-3d-s1" / "metrics.json"));
+  const auto cell =
+      nlohmann::json::parse(read(d / "one" / "cells" / "b-inception-md-3d-s1" / "metrics.json"));
   CHECK(cell["provenance"]["threads"] == solo["threads"]);
   // a bad --jobs is refused with what it takes
   auto bad = octbench("run " + suite.string() + " --jobs many");
