@@ -436,6 +436,71 @@ TEST_CASE("findings: a verdict resting on cells still learning is marked", "[fin
   for (const auto& n : findings_table(h).notes) CHECK_THAT(n, !Catch::Contains("still learning"));
 }
 
+TEST_CASE("power: the seeds a t-test across seeds needs, against published values", "[findings]") {
+  // the one-sample two-sided t-test at alpha 0.05 and 80 % power (Cohen 1988; G*Power):
+  // effect sizes 1.0, 0.8 and 0.5 need 10, 15 and 34 samples
+  CHECK(samples_for_power(1.0, 1.0) == 10);
+  CHECK(samples_for_power(0.8, 1.0) == 15);
+  CHECK(samples_for_power(0.5, 1.0) == 34);
+  CHECK(samples_for_power(5.0, 10.0) == 34);  // only the ratio counts
+  CHECK(t_test_power(1.0, 1.0, 10) == Approx(0.803).margin(0.002));
+  CHECK(t_test_power(1.0, 1.0, 9) < 0.8);
+  CHECK(samples_for_power(0.01, 1.0) == 0);  // more than 1,000: no effect at this scale
+  CHECK(samples_for_power(0.0, 1.0) == 0);
+  CHECK(samples_for_power(2.0, 0.0) == 2);  // no spread at all
+}
+
+TEST_CASE("findings: every finding over several seeds states its power and its cost",
+          "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-power");
+  auto with_seconds = [](nlohmann::json run) {
+    for (auto& c : run["cells"])
+      c["summary"] = {{"networks", {{{"epochs", 18}, {"seconds", 1800.0}}}}};
+    return run;
+  };
+  auto f =
+      compute_findings(run_from_json(with_seconds(planted_run(d, 3.0, 1.0, 3)), ""), d.string());
+  const auto& x = f.findings.at(0);
+  INFO(to_json(x).dump());
+  REQUIRE(x.power);
+  std::vector<double> means;
+  for (const auto& s : x.seeds) means.push_back(s.difference);
+  const auto spread = t_interval(means);
+  CHECK(x.power->effect == Approx(std::abs(spread.mean)));
+  CHECK(x.power->seeds == samples_for_power(x.power->effect, x.power->sd));
+  CHECK(x.power->seeds >= 2);
+  // the paper's 10 / 15: a third of the worse error, applied to ours
+  CHECK(x.power->effect_paper == Approx((15.0 - 10.0) / 15.0 * (*x.ours)[1]));
+  CHECK(x.power->seeds_paper == samples_for_power(x.power->effect_paper, x.power->sd));
+  // the cost: the seeds still to run, at 1 h per side per seed
+  CHECK(x.power->cpu_hours == Approx(std::max<int64_t>(0, x.power->seeds - 3) * 1.0));
+  const auto t = findings_table(f);
+  REQUIRE(t.header.size() == 8);
+  CHECK(t.header[6] == "seeds for 80 % power (paper's size)");
+  CHECK(t.rows[0][6].find(std::to_string(x.power->seeds) + " (") == 0);
+  CHECK(t.rows[0].back() == "reproduced");
+  // in run.json and back
+  CHECK(to_json(findings_from_json(to_json(f), "")) == to_json(f));
+  // no difference, 3 seeds: inconclusive with what deciding it would take
+  const fs::path n = d / "null";
+  auto g =
+      compute_findings(run_from_json(with_seconds(planted_run(n, 0.0, 2.0, 3)), ""), n.string());
+  const auto& y = g.findings.at(0);
+  REQUIRE(y.power);
+  CHECK(y.verdict == "inconclusive");
+  bool noted = false;
+  for (const auto& note : findings_table(g).notes)
+    noted |= note.find(y.power->seeds == 0
+                           ? "good beats bad: no effect at this scale: "
+                           : "seeds would decide a difference of this size") != std::string::npos;
+  CHECK(noted);
+  // one seed: no spread to reckon with
+  const fs::path o = d / "one";
+  auto h = compute_findings(run_from_json(planted_run(o, 3.0, 1.0, 1), ""), o.string());
+  CHECK_FALSE(h.findings[0].power);
+  CHECK(findings_table(h).rows[0][6] == "one seed: no spread");
+}
+
 TEST_CASE("octbench findings gathers several runs' findings into one table", "[findings][cli]") {
   const fs::path out = octb_test::scratch_dir("findings-gather");
   // a run folder as `octbench run` leaves it: cells with predictions.csv, run.json, plan.json

@@ -417,6 +417,31 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
       };
       f.ours = std::array<double, 2>{mean(ours_b), mean(ours_w)};
       f.difference = Finding::Difference{m.mean, m.lo, m.hi, m.p};
+      if (seed_means.size() >= 2) {  // power, from the seed-to-seed spread
+        Finding::Power pw;
+        double ss = 0;
+        for (double x : seed_means) ss += (x - m.mean) * (x - m.mean);
+        pw.sd = std::sqrt(ss / static_cast<double>(seed_means.size() - 1));
+        pw.effect = std::abs(m.mean);
+        pw.seeds = samples_for_power(pw.effect, pw.sd, 0.8, 0.05, pw.max_seeds);
+        if (f.paper && (*f.paper)[1] > 0) {
+          pw.effect_paper = ((*f.paper)[1] - (*f.paper)[0]) / (*f.paper)[1] * (*f.ours)[1];
+          pw.seeds_paper = samples_for_power(pw.effect_paper, pw.sd, 0.8, 0.05, pw.max_seeds);
+        }
+        // training seconds per further seed: both sides, but a side without randomness
+        double per_seed = 0;
+        for (const auto& sd : f.seeds)
+          per_seed += (fixed_side == "better" ? 0 : sd.better_seconds) +
+                      (fixed_side == "worse" ? 0 : sd.worse_seconds);
+        per_seed /= static_cast<double>(f.seeds.size());
+        const auto hours = [&](int64_t n) {
+          const int64_t more = (n > 0 ? n : pw.max_seeds) - static_cast<int64_t>(f.seeds.size());
+          return std::max<int64_t>(0, more) * per_seed / 3600;
+        };
+        pw.cpu_hours = hours(pw.seeds);
+        if (pw.seeds_paper >= 0) pw.cpu_hours_paper = hours(pw.seeds_paper);
+        f.power = pw;
+      }
       f.verdict = m.lo > 0 ? "reproduced" : m.hi < 0 ? "reversed" : "inconclusive";
     }
     ++out.counts[f.verdict];
@@ -434,6 +459,7 @@ ResultTable findings_table(const Findings& fs) {
               "ours (better / worse)",
               "difference [95 % CI]",
               "p",
+              "seeds for 80 % power (paper's size)",
               "verdict"};
   for (const auto& f : fs.findings) {
     const bool pos = f.metric == "position.mae";
@@ -448,6 +474,17 @@ ResultTable findings_table(const Findings& fs) {
       r.push_back(fmt::format("{:.2g}", d.p));
     } else {
       r.insert(r.end(), {"", "", ""});
+    }
+    if (f.power) {
+      const auto& w = *f.power;
+      const auto seeds = [&](int64_t n, double h) {
+        return n > 0 ? fmt::format("{} ({:.1f} h)", n, h) : fmt::format("> {}", w.max_seeds);
+      };
+      std::string cell = seeds(w.seeds, w.cpu_hours);
+      if (w.seeds_paper >= 0) cell += " (" + seeds(w.seeds_paper, w.cpu_hours_paper) + ")";
+      r.push_back(cell);
+    } else {
+      r.push_back(f.seeds.size() == 1 ? "one seed: no spread" : "");
     }
     r.push_back(f.verdict);
     t.rows.push_back(r);
@@ -464,6 +501,18 @@ ResultTable findings_table(const Findings& fs) {
             f.text, s.seed, num(s.median), unit, s.better_wins, s.volumes, num(s.difference),
             unit));
     if (const auto note = budget_note(f); !note.empty()) t.notes.push_back(note);
+    if (f.power && f.verdict == "inconclusive") {
+      const auto& w = *f.power;
+      const char* unit = pos ? "µm" : "°";
+      t.notes.push_back(
+          w.seeds == 0
+              ? fmt::format("{}: no effect at this scale: a difference of {} {} against a "
+                            "seed-to-seed spread of {} {} needs more than {} seeds for 80 % power",
+                            f.text, num(w.effect), unit, num(w.sd), unit, w.max_seeds)
+              : fmt::format("{}: {} seeds would decide a difference of this size ({} {}, "
+                            "seed-to-seed spread {} {}) with 80 % power, {:.1f} CPU hours more",
+                            f.text, w.seeds, num(w.effect), unit, num(w.sd), unit, w.cpu_hours));
+    }
     if (!f.unlearnt.empty()) {
       // grouped by cell: "CELL: θy 0.20, θz 0.05; CELL2: ..."
       std::string list, cell;

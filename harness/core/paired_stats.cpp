@@ -1,6 +1,7 @@
 #include "octbench/paired_stats.h"
 
 #include <algorithm>
+#include <boost/math/distributions/non_central_t.hpp>
 #include <boost/math/distributions/normal.hpp>
 #include <boost/math/distributions/students_t.hpp>
 #include <cmath>
@@ -147,6 +148,30 @@ MeanInterval bootstrap_mean_interval(const std::vector<double>& in, uint64_t see
   m.p = std::min(1.0, static_cast<double>(2 * std::min(at_most_0, at_least_0) + 1) /
                           static_cast<double>(resamples + 1));
   return m;
+}
+
+double t_test_power(double effect, double sd, int64_t n, double alpha) {
+  if (n < 2) return 0;
+  if (!(sd > 0)) return effect != 0 ? 1 : 0;
+  const double df = static_cast<double>(n - 1);
+  const boost::math::students_t t(df);
+  const double crit = boost::math::quantile(boost::math::complement(t, alpha / 2));
+  const double ncp = std::abs(effect) * std::sqrt(static_cast<double>(n)) / sd;
+  const boost::math::non_central_t nct(df, ncp);
+  return boost::math::cdf(boost::math::complement(nct, crit)) + boost::math::cdf(nct, -crit);
+}
+
+int64_t samples_for_power(double effect, double sd, double power, double alpha, int64_t max_n) {
+  if (t_test_power(effect, sd, max_n, alpha) < power) return 0;
+  int64_t lo = 2, hi = max_n;  // power grows with n: the first n that reaches it
+  while (lo < hi) {
+    const int64_t mid = lo + (hi - lo) / 2;
+    if (t_test_power(effect, sd, mid, alpha) >= power)
+      hi = mid;
+    else
+      lo = mid + 1;
+  }
+  return lo;
 }
 
 }  // namespace octb

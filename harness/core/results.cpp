@@ -311,6 +311,15 @@ nlohmann::json to_json(const Finding& f) {
       j["unlearnt"].push_back(
           {{"seed", u.seed}, {"cell", u.cell}, {"axis", u.axis}, {"acc", u.acc}});
   }
+  if (f.power)
+    j["power"] = {{"seed_sd", f.power->sd},
+                  {"seeds_for_80", f.power->seeds},
+                  {"seeds_for_80_paper", f.power->seeds_paper},
+                  {"max_seeds", f.power->max_seeds},
+                  {"effect", f.power->effect},
+                  {"effect_paper", f.power->effect_paper},
+                  {"cpu_hours", f.power->cpu_hours},
+                  {"cpu_hours_paper", f.power->cpu_hours_paper}};
   if (!f.still_learning.empty()) {
     j["still_learning"] = nlohmann::json::array();
     for (const auto& l : f.still_learning)
@@ -475,6 +484,19 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
     a.acc = u.num("acc");
     f.unlearnt.push_back(a);
   });
+  if (r.has("power")) {
+    Reader w(r.object("power"), r.at("power"));
+    Finding::Power x;
+    x.sd = w.num("seed_sd");
+    x.seeds = w.integer("seeds_for_80");
+    x.seeds_paper = w.integer("seeds_for_80_paper", -1);
+    x.max_seeds = w.integer("max_seeds", 1000);
+    x.effect = w.num("effect");
+    x.effect_paper = w.num("effect_paper");
+    x.cpu_hours = w.num("cpu_hours");
+    x.cpu_hours_paper = w.num("cpu_hours_paper");
+    f.power = x;
+  }
   r.each("still_learning", [&](const nlohmann::json& e, const std::string& path) {
     Reader u(e, path);
     StillLearning l;

@@ -41,6 +41,18 @@ MeanInterval t_interval(const std::vector<double>& x, double level = 0.95);
 MeanInterval bootstrap_mean_interval(const std::vector<double>& x, uint64_t seed,
                                      double level = 0.95, int resamples = 10000);
 
+/// The power of the two-sided one-sample t-test at level `alpha` with `n`
+/// samples to detect a mean of `effect` when the samples' standard deviation
+/// is `sd`: P(|T| > t(1 − alpha/2, n − 1)) for T noncentral t with n − 1
+/// degrees of freedom and noncentrality effect √n / sd. n < 2 or sd <= 0
+/// gives 0 (no test), unless sd is 0 and effect is not (1).
+double t_test_power(double effect, double sd, int64_t n, double alpha = 0.05);
+
+/// The fewest samples n >= 2 at which t_test_power reaches `power`, or 0 when
+/// more than `max_n` would be needed (a difference indistinguishable from 0).
+int64_t samples_for_power(double effect, double sd, double power = 0.8, double alpha = 0.05,
+                          int64_t max_n = 1000);
+
 /// The difference of means mean(a) − mean(b) of two independent samples with
 /// its Welch (unequal variances) t-interval at `level` and two-sided p-value.
 /// Either sample below 2 gives lo = hi = the difference and p = 1.

@@ -146,6 +146,21 @@ struct Finding {
   std::optional<Difference> difference;
   std::vector<UnlearntAxis> unlearnt;         // the paired cells' axes not learnt, by seed
   std::vector<StillLearning> still_learning;  // the paired cells' networks still learning
+  /// With several seeds: how many seeds the across-seed t-test would need for
+  /// 80 % power at α = 0.05 (octbench/findings.h).
+  struct Power {
+    double sd = 0;  // the seed-to-seed standard deviation of the paired differences
+    /// seeds for a difference of the observed size (0: more than max_seeds:
+    /// indistinguishable from 0 at this scale), and for one of the paper's
+    /// relative size (its gap as a fraction of its worse error, applied to our
+    /// worse error; -1: the claim has no paper figures)
+    int64_t seeds = 0, seeds_paper = -1, max_seeds = 1000;
+    double effect = 0, effect_paper = 0;
+    /// CPU hours the seeds still to run would take, at the cells' measured
+    /// training seconds per seed (both sides; a side without randomness costs nothing more)
+    double cpu_hours = 0, cpu_hours_paper = 0;
+  };
+  std::optional<Power> power;
 };
 
 struct Findings {
