@@ -194,3 +194,33 @@ TEST_CASE("run --jobs auto measures, says what it chose and why, records it, and
   CHECK(bad.rc == 2);
   CHECK_THAT(bad.output, Catch::Contains("--jobs must be auto or a count 1..256"));
 }
+
+TEST_CASE("an array task's --cells-only runs its cells in processes of their own with --jobs",
+          "[parallelism][suites]") {
+  auto d = octb_test::scratch_dir("cells-only-jobs");
+  const auto suite = d / "s.toml";
+  std::ofstream(suite) << "name = \"co\"\n[training]\nepochs = 1\n[datasets.b]\n"
+                          "simulate = { marker = \"B\", count = 40, split = [30, 5, 5], size = 32, "
+                          "seed = 4 }\n[[cells]]\ndataset = \"b\"\nrepresentation = [\"md\", "
+                          "\"m1\"]\narchitecture_params = { width = 0.25 }\n";
+  const std::string out = (d / "run").string();
+  auto task = octbench("--threads 2 run " + suite.string() + " --no-cache --cells-only --jobs 2 " +
+                       "--out " + out);
+  INFO(task.output);
+  REQUIRE(task.rc == 0);
+  CHECK_THAT(task.output, Catch::Contains("2 at a time, 1 thread each") &&
+                              Catch::Contains("run.json is written by `octbench run"));
+  CHECK_FALSE(fs::exists(d / "run" / "run.json"));  // the merge job's
+  auto merge = octbench("--threads 1 run " + suite.string() + " --gather --out " + out);
+  INFO(merge.output);
+  REQUIRE(merge.rc == 0);
+  const auto rj = nlohmann::json::parse(read(d / "run" / "run.json"));
+  REQUIRE(rj["cells"].size() == 2);
+  for (const auto& c : rj["cells"]) {
+    CHECK(c["status"] == "ok");
+    const auto m = nlohmann::json::parse(
+        read(d / "run" / "cells" / c["name"].get<std::string>() / "metrics.json"));
+    CHECK(m["provenance"]["threads"] == 1);
+  }
+  CHECK(rj["provenance"]["parallelism"]["jobs"] == 2);
+}
