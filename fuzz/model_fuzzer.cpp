@@ -63,8 +63,11 @@ void make_base() {
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   make_base();
-  // Seeds for the corpus: OCTB_FUZZ_MODEL_SEEDS=DIR writes one input per file.
-  if (const char* seeds = std::getenv("OCTB_FUZZ_MODEL_SEEDS")) {
+  // Seeds for the corpus: OCTBENCH_FUZZ_MODEL_SEEDS=DIR (or the older
+  // OCTB_FUZZ_MODEL_SEEDS) writes one input per file.
+  const char* seeds = std::getenv("OCTBENCH_FUZZ_MODEL_SEEDS");
+  if (!seeds) seeds = std::getenv("OCTB_FUZZ_MODEL_SEEDS");
+  if (seeds) {
     fs::create_directories(seeds);
     for (int k = 0; k < 4; ++k) {
       std::ifstream in(base + "/" + kFiles[k], std::ios::binary);

@@ -49,7 +49,7 @@ corpus() {
           --out "$dir/simulated.h5" >/dev/null ;;
     npz) local needle=../shared/data/oct-needle-laves2020/volumes
          if [ -d "$needle" ]; then ls "$needle" | head -2 | while read -r f; do cp -n "$needle/$f" "$dir/"; done; fi ;;
-    model) OCTB_FUZZ_MODEL_SEEDS="$dir" "$B/fuzz/model_fuzzer" -runs=0 "$dir" >/dev/null 2>&1 || true ;;
+    model) OCTBENCH_FUZZ_MODEL_SEEDS="$dir" "$B/fuzz/model_fuzzer" -runs=0 "$dir" >/dev/null 2>&1 || true ;;
   esac
   echo "$dir"
 }

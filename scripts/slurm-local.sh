@@ -2,7 +2,7 @@
 # A single-node SLURM cluster on this machine, for octbench's `slurm` tests and
 # for trying `octbench submit` (docs/cluster.md). Debian 12's slurm-wlm runs
 # as root without systemd: munged, then slurmctld, then slurmd, all reading
-# one slurm.conf written here. Nothing outside $OCTB_SLURM_DIR (default
+# one slurm.conf written here. Nothing outside $OCTBENCH_SLURM_DIR (or the older $OCTB_SLURM_DIR) (default
 # /tmp/octbench-slurm) is written; /etc/munge/munge.key comes with the munge
 # package.
 #
@@ -14,7 +14,7 @@
 #   scripts/slurm-local.sh status  sinfo of the local cluster
 set -euo pipefail
 cd "$(dirname "$0")/.."
-D=${OCTB_SLURM_DIR:-/tmp/octbench-slurm}
+D=${OCTBENCH_SLURM_DIR:-${OCTB_SLURM_DIR:-/tmp/octbench-slurm}}
 CONF=$D/slurm.conf
 export SLURM_CONF=$CONF
 

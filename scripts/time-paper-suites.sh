@@ -5,24 +5,26 @@
 # (octbench run --resume); each attempt appends to OUT/times.log, one line per
 # suite with wall, user and system seconds and peak resident memory.
 # SUITES="markers baseline" picks suites and their order (default: all seven).
-# OCTB_JOBS=2 runs each suite's cells two at a time (octbench run --jobs), with
-# OCTB_THREADS (default 2) shared among them.
-# OCTB_CELLS='markerB-*' runs only the matching cells of each suite
+# OCTBENCH_JOBS=2 runs each suite's cells two at a time (octbench run --jobs;
+# default auto: chosen by measurement), with OCTBENCH_THREADS (default 2) shared
+# among them. OCTBENCH_CELLS='markerB-*' runs only the matching cells of each suite
 # (octbench run --cells; a suite with none that match fails with the list of its cells).
+# The older names OCTB_JOBS, OCTB_THREADS and OCTB_CELLS are still read.
 set -euo pipefail
 scale=${1:-lite}
 out=${2:-results/paper-$scale}
 bin=${OCTBENCH:-build/octbench}
-threads=${OCTB_THREADS:-2}
-jobs=${OCTB_JOBS:-1}
+threads=${OCTBENCH_THREADS:-${OCTB_THREADS:-2}}
+jobs=${OCTBENCH_JOBS:-${OCTB_JOBS:-auto}}
+cells_glob=${OCTBENCH_CELLS:-${OCTB_CELLS:-}}
 cells=()
-[ -n "${OCTB_CELLS:-}" ] && cells=(--cells "$OCTB_CELLS")
+[ -n "$cells_glob" ] && cells=(--cells "$cells_glob")
 suites=${SUITES:-label_split representations markers architectures links occlusion baseline}
 for s in $suites; do
   [ -f "suites/paper/$s.toml" ] || { echo "no suite suites/paper/$s.toml (SUITES='$suites')" >&2; exit 2; }
 done
 mkdir -p "$out/logs"
-echo "start $(date -Is) scale $scale threads $threads jobs $jobs${OCTB_CELLS:+ cells $OCTB_CELLS} $(git rev-parse --short HEAD 2>/dev/null || true)" >> "$out/times.log"
+echo "start $(date -Is) scale $scale threads $threads jobs $jobs${cells_glob:+ cells $cells_glob} $(git rev-parse --short HEAD 2>/dev/null || true)" >> "$out/times.log"
 t0=$(date +%s)
 for s in $suites; do
   /usr/bin/time -f "$s wall %e s user %U s sys %S s maxrss %M kB" -a -o "$out/times.log" \

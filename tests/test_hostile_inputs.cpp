@@ -798,8 +798,8 @@ TEST_CASE("a file that crashes libhdf5 is refused: the check runs in a child pro
   auto d = octb_test::scratch_dir("hostile-h5-crash");
   const auto good = hostile_h5(d / "x.h5", VolumeStorage::plain);
   REQUIRE(open_error(good).empty());
-  auto r = octb_test::run("OCTB_FAULT_INJECT=hdf5-crash " + std::string(OCTB_BINARY) + " show " +
-                          good + " --out " + (d / "x.png").string());
+  auto r = octb_test::run("OCTBENCH_FAULT_INJECT=hdf5-crash " + std::string(OCTB_BINARY) +
+                          " show " + good + " --out " + (d / "x.png").string());
   CHECK(r.rc == 2);
   CHECK_THAT(
       r.output,

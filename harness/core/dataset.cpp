@@ -425,8 +425,9 @@ void Dataset::preflight_in_child(const std::string& path) {
     ::alarm(60);
     limit_address_space_growth(kPreflightGrowthBytes);
     // fault injection for the tests: the library crashing on this file
-    if (const char* f = std::getenv("OCTB_FAULT_INJECT"); f && std::string(f) == "hdf5-crash")
-      ::raise(SIGSEGV);
+    const char* f = std::getenv("OCTBENCH_FAULT_INJECT");
+    if (!f) f = std::getenv("OCTB_FAULT_INJECT");  // the older name, still read
+    if (f && std::string(f) == "hdf5-crash") ::raise(SIGSEGV);
     int rc = 0;
     try {
       Dataset::open_impl(path);

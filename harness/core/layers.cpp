@@ -83,7 +83,9 @@ ConvBnImpl::ConvBnImpl(const ConvBnOptions& o) : o_(o) {
 }
 
 namespace {
-bool fast_inference_enabled = std::getenv("OCTB_NO_FAST_INFERENCE") == nullptr;
+// OCTB_NO_FAST_INFERENCE: the older name, still read
+bool fast_inference_enabled = std::getenv("OCTBENCH_NO_FAST_INFERENCE") == nullptr &&
+                              std::getenv("OCTB_NO_FAST_INFERENCE") == nullptr;
 }  // namespace
 
 void set_fast_inference(bool on) { fast_inference_enabled = on; }

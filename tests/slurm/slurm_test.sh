@@ -10,8 +10,8 @@
 set -uo pipefail
 SRC=$(cd "$(dirname "$0")/../.." && pwd)
 SUITE=$SRC/tests/slurm/suite.toml
-export SLURM_CONF=${SLURM_CONF:-${OCTB_SLURM_DIR:-/tmp/octbench-slurm}/slurm.conf}
-MARK=${OCTB_SLURM_DIR:-/tmp/octbench-slurm}/started-by-ctest
+export SLURM_CONF=${SLURM_CONF:-${OCTBENCH_SLURM_DIR:-${OCTB_SLURM_DIR:-/tmp/octbench-slurm}}/slurm.conf}
+MARK=${OCTBENCH_SLURM_DIR:-${OCTB_SLURM_DIR:-/tmp/octbench-slurm}}/started-by-ctest
 
 # On a failure, the scenario's job logs go to the test's output: a flaky
 # failure in CI can be read afterwards (a crash prints its backtrace there).
