@@ -166,6 +166,19 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
   REQUIRE(html.find("<?xml") == std::string::npos);
   REQUIRE(html.find("abc123") != std::string::npos);
   REQUIRE(html.find("3 volumes failed to register") != std::string::npos);
+  // the scale as run (smoke here); "paper" would say it is the suite's settings as written
+  CHECK(html.find("scale <b>" + run.scale + "</b>") != std::string::npos);
+  CHECK(html.find("the suite's settings as written") == std::string::npos);
+  {
+    auto paper = run;
+    paper.scale = "paper";
+    const auto p = d / "paper";
+    fs::create_directories(p);
+    std::ofstream(p / "run.json") << octb::to_json(paper).dump();
+    REQUIRE(octb_test::octbench("report " + p.string()).rc == 0);
+    CHECK(octb_test::read_file(p / "report.html")
+              .find("scale <b>paper</b> (the suite's settings as written)") != std::string::npos);
+  }
   REQUIRE(html.find("class=\"best\"") != std::string::npos);
   // the paper's comparison figure: position and orientation MAE bars with their spread
   REQUIRE(html.find("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"bars\"") !=

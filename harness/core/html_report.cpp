@@ -118,8 +118,11 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
 )";
   h += "<h1>" + esc(run.suite.empty() ? "run" : run.suite) + "</h1>\n";
   h += "<p>" + esc(run.description) + "</p>\n";
-  h += fmt::format("<p>scale <b>{}</b>, shard {}, {} cells</p>\n",
+  // "paper" is the scale that changes nothing: the suite's settings as written (a suite
+  // without [scales], such as suites/quick.toml, runs at it)
+  h += fmt::format("<p>scale <b>{}</b>{}, shard {}, {} cells</p>\n",
                    esc(run.scale.empty() ? "?" : run.scale),
+                   run.scale == "paper" ? " (the suite's settings as written)" : "",
                    esc(run.shard.empty() ? "1/1" : run.shard), run.cells.size());
   // run.json and this page are written after every cell: say when cells are to come
   if (const auto planned = planned_cell_names(run_dir); run.cells.size() < planned.size()) {
