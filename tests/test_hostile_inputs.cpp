@@ -628,7 +628,7 @@ TEST_CASE("a run folder belongs to one suite and one process", "[security]") {
 }
 
 TEST_CASE(
-    "run.json reads into the typed record and back unchanged; a field of the wrong type is refused "
+    "run.json reads into the typed record and back unchanged, a field of the wrong type is refused "
     "with its path",
     "[security]") {
   auto d = octb_test::scratch_dir("hostile-run-json");

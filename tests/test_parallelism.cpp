@@ -76,7 +76,7 @@ TEST_CASE("the chosen plan minimises the estimated training time over configurat
   CHECK_FALSE(c.measured);
 }
 
-TEST_CASE("calibrations round-trip through their cache; a damaged one is measured again",
+TEST_CASE("calibrations round-trip through their cache, a damaged one is measured again",
           "[parallelism]") {
   auto d = octb_test::scratch_dir("calibration-cache");
   const nlohmann::json config{{"method", "cnn"}, {"machine", octb::machine_class()}};

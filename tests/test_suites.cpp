@@ -400,7 +400,7 @@ TEST_CASE("a crash in a cell names it, records it as failed, keeps the cells bef
 }
 
 TEST_CASE(
-    "run --jobs: cells in processes of their own give a 1-thread run's numbers; a crash "
+    "run --jobs: cells in processes of their own give a 1-thread run's numbers, a crash "
     "fails one cell only",
     "[suites]") {
   auto d = octb_test::scratch_dir("suite-jobs");
@@ -781,7 +781,7 @@ TEST_CASE("a component is one resolved tree however the suite spells it", "[suit
                       "not one of: residual, concat, none"));
 }
 
-TEST_CASE("file is a registered dataset source; file = PATH is its short form", "[suites]") {
+TEST_CASE("file is a registered dataset source, file = PATH is its short form", "[suites]") {
   auto d = octb_test::scratch_dir("suite-file-source");
   const auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   std::ofstream(d / "s.toml") << "name = \"f\"\n[datasets.a]\nfile = \"" << data

@@ -223,7 +223,7 @@ static bool blocks_preemption_signals(const fs::path& status_file) {
 }
 
 TEST_CASE(
-    "SIGTERM and SIGUSR1 go to a thread of their own, never to a training thread; a command that "
+    "SIGTERM and SIGUSR1 go to a thread of their own, never to a training thread, a command that "
     "does not checkpoint still ends by SIGTERM",
     "[training]") {
   // Signals that interrupted a training step corrupted the heap in 3 of 42 tries
@@ -268,7 +268,7 @@ TEST_CASE(
 
 TEST_CASE(
     "SIGTERM while `octbench run` writes a suite's dataset exits 75 and leaves no partial "
-    "dataset; one a killed writer left is removed by the next",
+    "dataset, one a killed writer left is removed by the next",
     "[training]") {
   // The datasets are written before the first cell trains; a job preempted then
   // used to go on simulating until the job system killed it.

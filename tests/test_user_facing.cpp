@@ -66,7 +66,7 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "report.html in a real browser: every chart inside its card, tables present; a screenshot",
+    "report.html in a real browser: every chart inside its card, tables present, a screenshot",
     "[browser]") {
   const auto data = octb_test::small_dataset("b32-user", 24, "16,4,4");
   auto d = octb_test::scratch_dir("user-browser");
@@ -84,7 +84,8 @@ TEST_CASE(
                      (d / "run").string() + " " + (d / "report.png").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
-  CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 3 charts, 2 tables"));
+  // the [[tables]] figure (position and orientation panels in one chart) and the CNN's curves
+  CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 2 charts, 2 tables"));
   CHECK(fs::file_size(d / "report.png") > 10000);
 }
 
@@ -162,6 +163,7 @@ TEST_CASE(
                      "/scripts/browser-check.sh " + (d / "run").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
+  // the [[tables]] figure (position and orientation panels in one chart) and the CNN's curves
   CHECK_THAT(r.output, Catch::Contains("layout-check: ok, 2 charts, 2 tables"));
 }
 
