@@ -15,4 +15,18 @@ while IFS= read -r f; do
     bad=1
   fi
 done < <(git ls-files --cached --others --exclude-standard '*.cpp' '*.h')
+# catch_discover_tests cuts a test's name at ';', and ctest then runs nothing under it
+if ! python3 - <<'PY'
+import glob, re, sys
+bad = 0
+for p in sorted(glob.glob("tests/*.cpp")):
+    for m in re.finditer(r'TEST_CASE\(\s*((?:"(?:[^"\\]|\\.)*"\s*)+)', open(p).read()):
+        if ";" in m.group(1):
+            print(f"{p}: a test name with ';' (ctest would run nothing under it): {m.group(1)[:80]}")
+            bad = 1
+sys.exit(bad)
+PY
+then
+  bad=1
+fi
 exit $bad
