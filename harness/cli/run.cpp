@@ -455,6 +455,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     } else if (to_run.empty() || budget <= 1) {
       choice.why = to_run.empty() ? "no cell to run" : "one thread";
     } else {
+      // a folder another run holds (or one of another suite) is refused now, not after timing
+      { const RunFolder probe(out.string(), run_identity(s, a->scale), true); }
       CalibrationRequest r;
       r.suite = &s;
       r.suite_file = a->suite;
