@@ -311,19 +311,12 @@ OCTB_CLI_COMMAND(calibrate,
     if (!a->json.empty()) {
       nlohmann::json j{{"schema_version", 1}, {"choice", c.to_json()}};
       j["configurations"] = nlohmann::json::array();
-      for (const auto& t : timed) {
-        nlohmann::json plans = nlohmann::json::array();
-        for (const auto& p : t.plans)
-          plans.push_back({{"jobs", p.plan.jobs},
-                           {"threads", p.plan.threads},
-                           {"samples_per_s", p.samples_per_s},
-                           {"per_process", p.per_process}});
+      for (const auto& t : timed)
         j["configurations"].push_back({{"key", t.key},
                                        {"config", t.config},
                                        {"work", t.work},
                                        {"from_cache", t.from_cache},
-                                       {"plans", plans}});
-      }
+                                       {"plans", plans_to_json(t.plans)}});
       write_text_atomic(a->json, j.dump(2) + "\n");
     }
     return 0;

@@ -156,13 +156,18 @@ std::optional<ConfigTiming> read_calibration(const std::string& dir, const std::
   }
 }
 
+nlohmann::json plans_to_json(const std::vector<PlanTiming>& plans) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& p : plans)
+    out.push_back({{"jobs", p.plan.jobs},
+                   {"threads", p.plan.threads},
+                   {"samples_per_s", p.samples_per_s},
+                   {"per_process", p.per_process}});
+  return out;
+}
+
 void write_calibration(const std::string& dir, const ConfigTiming& t) {
-  nlohmann::json plans = nlohmann::json::array();
-  for (const auto& p : t.plans)
-    plans.push_back({{"jobs", p.plan.jobs},
-                     {"threads", p.plan.threads},
-                     {"samples_per_s", p.samples_per_s},
-                     {"per_process", p.per_process}});
+  const nlohmann::json plans = plans_to_json(t.plans);
   const nlohmann::json j{{"schema_version", kCalibrationSchema},
                          {"config", t.config},
                          {"date", t.date},

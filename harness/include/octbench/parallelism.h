@@ -84,6 +84,10 @@ std::string default_calibration_dir();
 std::optional<ConfigTiming> read_calibration(const std::string& dir, const std::string& key,
                                              std::string* warning = nullptr);
 
+/// A configuration's plans as the cache and `calibrate --json` write them:
+/// [{jobs, threads, samples_per_s, per_process}, ...].
+nlohmann::json plans_to_json(const std::vector<PlanTiming>& plans);
+
 /// Stores `t` as DIR/KEY.json (atomic).
 void write_calibration(const std::string& dir, const ConfigTiming& t);
 
