@@ -34,13 +34,14 @@ const std::string kDatasetCache = (fs::path("results") / "cache").string();
 
 // The configuration a cell trains, as the calibration keys it: the method's
 // configuration, the stored volume shape and what changes a step's cost.
-nlohmann::json cell_config(const SuiteCell& c, const DatasetMeta& meta) {
+nlohmann::json cell_config(const SuiteCell& c, const DatasetMeta& meta,
+                           const nlohmann::json& machine) {
   return {{"method", make_method(c.method, c.method_params)->config()},
           {"stored_shape", meta.shape},
           {"batch", c.train.batch},
           {"precision", c.train.precision},
           {"ema", c.train.ema},
-          {"machine", machine_class()}};
+          {"machine", machine}};
 }
 
 std::string tail_of(const fs::path& log, size_t n = 600) {
@@ -139,11 +140,12 @@ ParallelismChoice calibrate_parallelism(const CalibrationRequest& r, const Globa
   std::map<std::string, Group> groups;
   std::vector<std::string> first_seen;  // the keys in the suite's order (ties keep it)
   std::map<std::string, std::shared_ptr<Dataset>> data;
+  const nlohmann::json machine = machine_class();  // reads /proc/cpuinfo: once per run
   for (const SuiteCell* c : r.cells) {
     if (!methods().at(c->method).seeded) continue;  // a classical method: nothing to share
     auto& d = data[c->dataset];
     if (!d) d = Dataset::open(materialize_dataset(r.suite->datasets.at(c->dataset), kDatasetCache));
-    const auto config = cell_config(*c, d->meta());
+    const auto config = cell_config(*c, d->meta(), machine);
     const std::string key = calibration_key(config);
     auto& grp = groups[key];
     if (!grp.cell) {
@@ -161,7 +163,7 @@ ParallelismChoice calibrate_parallelism(const CalibrationRequest& r, const Globa
   std::stable_sort(order.begin(), order.end(),
                    [](const Group* a, const Group* b) { return a->timing.work > b->timing.work; });
   const auto plans = candidate_plans(r.budget, static_cast<int>(r.cells.size()));
-  const std::string cpu = machine_class().at("cpu").get<std::string>();
+  const std::string cpu = machine.at("cpu").get<std::string>();
 
   std::vector<ConfigTiming> timed;
   double measuring_s = 0;
@@ -252,8 +254,7 @@ ParallelismChoice calibrate_parallelism(const CalibrationRequest& r, const Globa
   }
   if (!c.measured) {
     c.why = groups.empty() ? "no configuration of the run trains a network"
-                           : "one plan only (one cell, or one thread)";
-    if (plans.size() <= 1) c.why = "one plan only (one cell, or one thread)";
+                           : "one plan only (one thread)";
     return c;
   }
   const int cached = c.configs_from_cache;

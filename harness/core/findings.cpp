@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <map>
 #include <mutex>
@@ -51,33 +52,68 @@ std::map<int64_t, double> read_per_volume(const fs::path& csv, const std::string
   return out;
 }
 
-// The same, remembered while the file keeps its size and modification time:
-// `run` rewrites the findings after every cell, and each claim reads the cells
-// it pairs, so without it a suite of n cells read O(n^2) predictions.csv.
-std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& part) {
+// read(file), remembered per (file, tag) while the file keeps its size and
+// modification time: `run` rewrites the findings after every cell, and each
+// claim reads the cells it pairs, so without it a suite of n cells read its
+// cells' files O(n^2) times. A file that cannot be stat'ed is read each time
+// (its reader names it in its error).
+template <class T>
+T remembered(const fs::path& file, const std::string& tag,
+             const std::function<T(const fs::path&)>& read) {
   struct Entry {
     uintmax_t size;
     fs::file_time_type mtime;
-    std::map<int64_t, double> errors;
+    T value;
   };
   static std::mutex mu;
   static std::map<std::string, Entry> memo;
   std::error_code ec;
-  const uintmax_t size = fs::file_size(csv, ec);
-  const auto mtime = ec ? fs::file_time_type() : fs::last_write_time(csv, ec);
-  if (ec) return read_per_volume(csv, part);  // names the file in its error
-  const std::string key = csv.string() + "\n" + part;
+  const uintmax_t size = fs::file_size(file, ec);
+  const auto mtime = ec ? fs::file_time_type() : fs::last_write_time(file, ec);
+  if (ec) return read(file);
+  const std::string key = file.string() + "\n" + tag;
   {
     std::lock_guard<std::mutex> lock(mu);
     auto it = memo.find(key);
     if (it != memo.end() && it->second.size == size && it->second.mtime == mtime)
-      return it->second.errors;
+      return it->second.value;
   }
-  auto errors = read_per_volume(csv, part);
+  T value = read(file);
   std::lock_guard<std::mutex> lock(mu);
   if (memo.size() > 4096) memo.clear();  // bounded: a long-lived process reading many runs
-  memo[key] = Entry{size, mtime, errors};
-  return errors;
+  memo[key] = Entry{size, mtime, value};
+  return value;
+}
+
+std::map<int64_t, double> per_volume(const fs::path& csv, const std::string& part) {
+  return remembered<std::map<int64_t, double>>(
+      csv, part, [&](const fs::path& f) { return read_per_volume(f, part); });
+}
+
+// Each network's validation loss by epoch, from a cell's curves.csv (network,
+// epoch, train_loss, val_loss, ...); rows it cannot read are passed over, and a
+// missing file gives none.
+using ValCurves = std::map<int64_t, std::map<int64_t, double>>;
+ValCurves read_val_curves(const fs::path& csv) {
+  ValCurves val;
+  std::ifstream f(csv);
+  std::string line;
+  std::getline(f, line);  // the header
+  while (std::getline(f, line)) {
+    std::istringstream ls(line);
+    std::string a, b, tr, v;
+    if (!std::getline(ls, a, ',') || !std::getline(ls, b, ',') || !std::getline(ls, tr, ',') ||
+        !std::getline(ls, v, ','))
+      continue;
+    char* e1 = nullptr;
+    char* e2 = nullptr;
+    char* e3 = nullptr;
+    const long k = std::strtol(a.c_str(), &e1, 10), ep = std::strtol(b.c_str(), &e2, 10);
+    const double x = std::strtod(v.c_str(), &e3);
+    if (*e1 || *e2 || *e3 || !std::isfinite(x)) continue;
+    val[k][ep] = x;
+  }
+  return val;
 }
 
 // The axes of `part` whose per-axis aCC in `c` is below kLearntAxisAcc (none
@@ -112,27 +148,7 @@ std::vector<StillLearning> still_learning(const CellResult& c, const fs::path& d
   const auto nets = c.summary.value("networks", nlohmann::json::array());
   if (!nets.is_array() || nets.empty()) return out;
   const int first = part == "position" ? 0 : 3;
-  // each network's validation losses by epoch, from curves.csv when it is there
-  std::map<int64_t, std::map<int64_t, double>> val;
-  {
-    std::ifstream f(dir / "curves.csv");
-    std::string line;
-    std::getline(f, line);  // network,epoch,train_loss,val_loss,...
-    while (std::getline(f, line)) {
-      std::istringstream ls(line);
-      std::string a, b, tr, v;
-      if (!std::getline(ls, a, ',') || !std::getline(ls, b, ',') || !std::getline(ls, tr, ',') ||
-          !std::getline(ls, v, ','))
-        continue;
-      char* e1 = nullptr;
-      char* e2 = nullptr;
-      char* e3 = nullptr;
-      const long k = std::strtol(a.c_str(), &e1, 10), ep = std::strtol(b.c_str(), &e2, 10);
-      const double x = std::strtod(v.c_str(), &e3);
-      if (*e1 || *e2 || *e3 || !std::isfinite(x)) continue;
-      val[k][ep] = x;
-    }
-  }
+  ValCurves val = remembered<ValCurves>(dir / "curves.csv", "val", read_val_curves);
   for (size_t k = 0; k < nets.size(); ++k) {
     const auto& n = nets[k];
     if (!n.is_object()) continue;
