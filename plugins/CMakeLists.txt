@@ -23,7 +23,8 @@ function(octb_add_plugin name)
   target_sources(octbench_builtins PRIVATE $<TARGET_OBJECTS:octb_plugin_${name}>)
 endfunction()
 
-octb_add_plugin(architectures architectures/resnet.cpp architectures/inception.cpp)
+octb_add_plugin(architectures architectures/resnet.cpp architectures/inception.cpp
+  architectures/torchscript.cpp)
 octb_add_plugin(representations representations/projections.cpp)
 octb_add_plugin(metrics metrics/pose_metrics.cpp)
 octb_add_plugin(method_cnn methods/cnn/cnn.cpp)

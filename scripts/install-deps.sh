@@ -12,7 +12,7 @@ packages=(
   libbenchmark-dev catch2 libtomlplusplus-dev
   libcli11-dev libfmt-dev libspdlog-dev nlohmann-json3-dev
   libzip-dev libpng-dev libnanoflann-dev libboost-dev
-  python3-numpy python3-torch time
+  python3-numpy python3-torch python3-onnx time
   clang-14 libclang-rt-14-dev clang-format
   chromium
 )

@@ -26,6 +26,7 @@ set(OCTB_OTHER_TEST_SOURCES
   test_findings.cpp
   test_conformance.cpp
   test_parallelism.cpp
+  test_torchscript.cpp
 )
 
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.

@@ -50,6 +50,7 @@ TEST_CASE("every architecture trains forward and backward in every layout", "[ar
                                        {Layout::Image, 3, {32, 32}},
                                        {Layout::Slices, 3, {8, 32, 32}}};
   for (const auto& name : architectures().names()) {
+    if (architectures().at(name).from_file) continue;  // test_torchscript.cpp
     for (const auto& s : shapes) {
       DYNAMIC_SECTION(name << " on " << s.str()) {
         torch::manual_seed(1);

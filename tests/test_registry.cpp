@@ -40,7 +40,7 @@ TEST_CASE("every built-in plugin is listed by octbench list --json", "[registry]
     return v;
   };
   using V = std::vector<std::string>;
-  CHECK(names("architectures") == V{"inception", "resnet_a", "resnet_b", "resnext"});
+  CHECK(names("architectures") == V{"inception", "resnet_a", "resnet_b", "resnext", "torchscript"});
   CHECK(names("metrics") == V{"acc", "mae", "mse", "rmae", "rmse"});
   CHECK(names("methods") == V{"cnn", "zhang_woern"});
   CHECK(names("reporters") == V{"console", "csv", "json", "latex", "markdown"});

@@ -74,7 +74,8 @@ TEST_CASE("every representation x architecture pair runs forward and backward",
     auto x = r->compute(v);
     REQUIRE(x.sizes() == torch::IntArrayRef(shape.sizes()));
     for (const auto& aname : architectures().names()) {
-      if (!architectures().at(aname).accepts(shape.layout)) continue;
+      if (!architectures().at(aname).accepts(shape.layout) || architectures().at(aname).from_file)
+        continue;
       DYNAMIC_SECTION(aname << " on " << rname) {
         auto net = make_network(aname, shape, 3, {{"width", 0.25}});
         auto y = net->forward(torch::stack({x, x}, 0));

@@ -139,7 +139,7 @@ dataset = "nope"
     CHECK_THAT(m, Catch::Contains(f + ":2:1: unknown key 'colour' in the suite"));
     CHECK_THAT(m, Catch::Contains(f + ":5:23: unknown marker 'C' (markers: A, B)"));
     CHECK_THAT(m, Catch::Contains(f + ":9:17: unknown architecture 'inceptoin' (registered: "
-                                      "inception, resnet_a, resnet_b, resnext)"));
+                                      "inception, resnet_a, resnet_b, resnext, torchscript)"));
     CHECK_THAT(m, Catch::Contains(f + ":11:9: method 'cnn': parameter 'split' = '4d' is not one "
                                       "of: 6d, 3d, 1d"));
     CHECK_THAT(

@@ -10,6 +10,7 @@ add_library(octb_cli OBJECT
   check_plugin.cpp
   compare.cpp
   evaluate.cpp
+  export.cpp
   findings.cpp
   import.cpp
   label_max.cpp

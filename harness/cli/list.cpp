@@ -71,6 +71,7 @@ void list_kind(const Registry<Entry>& reg, const std::string& key, bool show_par
     }
     if (j.contains("parameter_count"))
       tail += fmt::format(" [{} parameters]", j["parameter_count"].get<int64_t>());
+    if (j.value("from_file", false)) tail += " [parameters: its file's]";
     if (j.contains("flops") && j["flops"].contains("volume"))
       tail +=
           fmt::format(" [{:.2f} GFLOP at {}]", j["flops"]["volume"]["flops"].get<int64_t>() / 1e9,
@@ -125,13 +126,15 @@ int run_list(const std::string& kind_arg, bool show_params, bool json, bool coun
                 nlohmann::json ls = nlohmann::json::array();
                 for (auto l : e.layouts) ls.push_back(to_string(l));
                 j["layouts"] = ls;
-                if (counts) {
+                if (e.from_file) {  // its size is its file's (docs/architectures.md)
+                  j["from_file"] = true;
+                } else if (counts) {
                   torch::NoGradGuard ng;
                   auto in = default_input_for(e);
                   j["parameter_count"] = count_parameters(*make_network(e.name, in, 3));
                   j["parameter_count_input"] = in.str();
                 }
-                if (flops) {  // the paper's input sizes per layout
+                if (flops && !e.from_file) {  // the paper's input sizes per layout
                   nlohmann::json f = nlohmann::json::object();
                   const std::vector<InputShape> inputs{{Layout::Volume, 1, {16, 64, 64}},
                                                        {Layout::Image, 1, {64, 64}},

@@ -242,9 +242,12 @@ class CellsRun {
             dataset_content_hash(*Dataset::open(dataset_paths_[c.dataset]));
       TrainOptions t = c.train;
       t.device = g_.device;
-      key = cell_cache_key(make_method(c.method, c.method_params)->config(),
-                           dataset_hashes_[c.dataset], s_.datasets.at(c.dataset).label_max,
-                           t.to_json(), at::get_num_threads());
+      const auto& me = methods().at(c.method);
+      key = cell_cache_key(
+          make_method(c.method, c.method_params)->config(), dataset_hashes_[c.dataset],
+          s_.datasets.at(c.dataset).label_max, t.to_json(), at::get_num_threads(),
+          file_param_hashes(me.params, resolve_params_or_throw(me.params, c.method_params,
+                                                               "method '" + c.method + "'")));
     }
     if (const auto entry = key ? cell_cache_.find(key->hex) : std::nullopt) {
       cell_cache_.restore(key->hex, dir.string());

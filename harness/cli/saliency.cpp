@@ -75,17 +75,22 @@ OCTB_CLI_COMMAND(
     if (a->index < 0 || a->index >= data->size())
       throw InputError(fmt::format("--index {}: '{}' has volumes 0..{}", a->index, a->dataset,
                                    data->size() - 1));
-    auto [input, sal] = method->saliency(*data, a->index, a->network, !a->plain);
+    const bool plain = a->plain || !method->guided_saliency();
+    if (!a->plain && plain)
+      fmt::print(stderr,
+                 "saliency: this model's networks run inside TorchScript, where guided "
+                 "backpropagation cannot reach their ReLUs: plain gradients (as --plain)\n");
+    auto [input, sal] = method->saliency(*data, a->index, a->network, !plain);
     fs::create_directories(a->out);
     const nlohmann::json attrs{{"model", fs::absolute(a->model).string()},
                                {"dataset", fs::absolute(a->dataset).string()},
                                {"index", a->index},
                                {"network", a->network},
-                               {"guided", !a->plain},
+                               {"guided", !plain},
                                {"method", method->config()}};
     write_saliency_h5((fs::path(a->out) / "saliency.h5").string(), input, sal, attrs);
     std::vector<std::string> written{"saliency.h5"};
-    const auto heat = a->plain ? sal.abs() : sal.clamp_min(0);
+    const auto heat = plain ? sal.abs() : sal.clamp_min(0);
     if (input.dim() == 4) {  // [C, Z, Y, X] volume (or slices): MIP along depth, and lateral slices
       const auto in = input[0], ht = heat.sum(0);
       write_overlay((fs::path(a->out) / "mip.png").string(), std::get<0>(in.max(0)),
@@ -111,7 +116,7 @@ OCTB_CLI_COMMAND(
     fmt::print(
         "{} saliency of volume {} ({}): positive mass {:.4g}, negative mass {:.4g}\nwrote {} in "
         "{}\n",
-        a->plain ? "plain-gradient" : "guided", a->index, a->dataset, pos, neg,
+        plain ? "plain-gradient" : "guided", a->index, a->dataset, pos, neg,
         fmt::join(written, ", "), a->out);
     return 0;
   };

@@ -140,8 +140,12 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     if (!a->split.empty()) shorthand("--split", "split", "=" + a->split);
     kv.insert(kv.end(), a->params.begin(), a->params.end());
     // The rule suites follow: a representation's 'size' not given is the dataset's lateral size.
-    const auto mp = with_context_defaults(me.params, parse_param_assignments(me.params, kv),
-                                          Dataset::open(a->dataset)->meta().shape[2], std::nullopt);
+    // a file parameter's relative path is taken against the working folder
+    const auto mp = absolute_file_params(
+        me.params,
+        with_context_defaults(me.params, parse_param_assignments(me.params, kv),
+                              Dataset::open(a->dataset)->meta().shape[2], std::nullopt),
+        ".");
     // every parameter checked before anything is written
     const Params resolved = resolve_params_or_throw(me.params, mp, "method '" + a->method + "'");
     if (me.check)

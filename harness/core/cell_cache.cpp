@@ -100,7 +100,7 @@ std::string dataset_content_hash(const Dataset& d) {
 
 CellKey cell_cache_key(const nlohmann::json& method_config, const std::string& dataset_hash,
                        const std::vector<double>& label_max, const nlohmann::json& training,
-                       int threads) {
+                       int threads, const nlohmann::json& files) {
   CellKey k;
   k.inputs = {{"cache_schema", 1},
               {"method", method_config},
@@ -110,6 +110,7 @@ CellKey cell_cache_key(const nlohmann::json& method_config, const std::string& d
               {"threads", threads},
               {"octbench_version", octbench_version()},
               {"libtorch_version", TORCH_VERSION}};
+  if (!files.empty()) k.inputs["files"] = files;
   k.hex = fmt::format("{:016x}", stable_hash(k.inputs.dump()));
   return k;
 }

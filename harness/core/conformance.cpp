@@ -58,6 +58,7 @@ std::vector<std::string> check_conformance(const std::string& prefix) {
     }
     if (e->layouts.empty())
       out.push_back(fmt::format("architecture '{}': declares no input layout", e->name));
+    if (e->from_file) continue;  // built from a user's file: tests/test_torchscript checks it
     for (Layout l : e->layouts) {
       const InputShape in = small_input(l);
       const std::string where = fmt::format("architecture '{}' on {}", e->name, in.str());

@@ -33,12 +33,37 @@ std::shared_ptr<torch::jit::Graph> trace_network(Network& net,
   for (auto& p : net.parameters())
     restore.params.emplace_back(p, p.requires_grad()), p.requires_grad_(false);
   torch::NoGradGuard ng;
+  return trace_function(torch::zeros(input_sizes, dtype),
+                        [&](const torch::Tensor& x) { return net.forward(x); });
+}
+
+std::shared_ptr<torch::jit::Graph> trace_function(
+    const torch::Tensor& example, const std::function<torch::Tensor(const torch::Tensor&)>& fn) {
   auto traced = torch::jit::tracer::trace(
-      {torch::zeros(input_sizes, dtype)},
-      [&](torch::jit::Stack s) -> torch::jit::Stack { return {net.forward(s[0].toTensor())}; },
+      {example}, [&](torch::jit::Stack s) -> torch::jit::Stack { return {fn(s[0].toTensor())}; },
       [](const torch::autograd::Variable&) { return std::string(); }, /*strict=*/false,
       /*force_outplace=*/false);
   return traced.first->graph;
+}
+
+torch::jit::Module module_from_graph(std::shared_ptr<torch::jit::Graph> graph,
+                                     const std::string& name,
+                                     std::shared_ptr<torch::jit::CompilationUnit> cu) {
+  // A trace holds the traced network's own tensors as constants, which require
+  // gradients again once trace_network is done: a module saved with them
+  // cannot be loaded ("Unsupported value kind: Tensor"), and they would follow
+  // later changes to the network. Detached copies instead.
+  for (auto* n : graph->nodes())
+    if (n->kind() == c10::prim::Constant && n->hasAttribute(c10::attr::value) &&
+        n->kindOf(c10::attr::value) == torch::jit::AttributeKind::t)
+      n->t_(c10::attr::value, n->t(c10::attr::value).detach().clone());
+  torch::jit::Module m(c10::QualifiedName(name), std::move(cu));
+  m.register_attribute("training", c10::BoolType::get(), false);
+  graph->insertInput(0, "self")->setType(m._ivalue()->type());
+  m.type()->addMethod(m._ivalue()->compilation_unit()->create_function(
+      c10::QualifiedName(*m.type()->name(), "forward"), graph));
+  m.eval();
+  return m;
 }
 
 FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes, bool bf16)
@@ -68,12 +93,8 @@ FrozenNetwork::FrozenNetwork(Network& net, std::vector<int64_t> input_sizes, boo
             n->kindOf(c10::attr::value) == torch::jit::AttributeKind::t)
           n->t_(c10::attr::value, n->t(c10::attr::value).clone());
     torch::NoGradGuard ng;
-    torch::jit::Module m("octbench_frozen");
-    m.register_attribute("training", c10::BoolType::get(), false);
-    graph->insertInput(0, "self")->setType(m._ivalue()->type());
-    m.type()->addMethod(m._ivalue()->compilation_unit()->create_function(
-        c10::QualifiedName(*m.type()->name(), "forward"), graph));
-    m.eval();
+    auto m = module_from_graph(graph, "octbench_frozen",
+                               std::make_shared<torch::jit::CompilationUnit>());
     auto frozen = torch::jit::freeze(m);
     module_ = torch::jit::optimize_for_inference(frozen);
   } catch (const std::exception& e) {

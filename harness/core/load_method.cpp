@@ -68,6 +68,12 @@ std::pair<torch::Tensor, torch::Tensor> Method::saliency(const Dataset&, int64_t
       config().value("method", std::string("?"))));
 }
 
+torch::jit::Module Method::to_torchscript(const std::array<int64_t, 3>&) const {
+  throw InputError(fmt::format(
+      "method '{}' cannot be exported to TorchScript (only the cnn method's networks can)",
+      config().value("method", std::string("?"))));
+}
+
 std::unique_ptr<Method> load_trained_method(const std::string& run_dir) {
   const fs::path mdir = fs::path(run_dir) / "model";
   std::ifstream f(mdir / "method.json");

@@ -3,9 +3,12 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <sstream>
 
 #include "octbench/error.h"
+#include "octbench/stable_hash.h"
 
 namespace octb {
 
@@ -160,6 +163,73 @@ ParamSpec ParamSpec::component(std::string name, std::string registry, std::stri
   return p;
 }
 
+ParamSpec ParamSpec::file(std::string name, std::string help) {
+  ParamSpec p = string(std::move(name), "", std::move(help));
+  p.is_file = true;
+  return p;
+}
+
+std::map<std::string, ParamValue> absolute_file_params(const std::vector<ParamSpec>& specs,
+                                                       std::map<std::string, ParamValue> given,
+                                                       const std::string& base_dir) {
+  namespace fs = std::filesystem;
+  for (const auto& s : specs) {
+    auto it = given.find(s.name);
+    if (it == given.end()) continue;
+    if (s.is_file) {
+      if (const auto* path = std::get_if<std::string>(&it->second))
+        if (!path->empty() && fs::path(*path).is_relative())
+          it->second = (fs::absolute(fs::path(base_dir)) / *path).lexically_normal().string();
+    } else if (s.type == ParamType::Component) {
+      const ComponentValue* c = as_component(it->second);
+      if (!c) continue;
+      std::string error;
+      const auto* declared = component_params(s.registry, c->name, error);
+      if (!declared) continue;
+      it->second = component(c->name, absolute_file_params(*declared, c->params, base_dir));
+    }
+  }
+  return given;
+}
+
+namespace {
+void collect_file_hashes(const std::vector<ParamSpec>& specs,
+                         const std::map<std::string, ParamValue>& values, const std::string& prefix,
+                         nlohmann::json& out) {
+  for (const auto& s : specs) {
+    auto it = values.find(s.name);
+    if (it == values.end()) continue;
+    const std::string key = prefix + s.name;
+    if (s.is_file) {
+      const auto* path = std::get_if<std::string>(&it->second);
+      if (!path || path->empty()) continue;
+      std::ifstream f(*path, std::ios::binary);
+      std::ostringstream bytes;
+      if (f) bytes << f.rdbuf();
+      if (!f || f.bad())
+        throw InputError(
+            fmt::format("{}: cannot read '{}' (a relative path is taken against "
+                        "the suite file's folder, or the working folder on the "
+                        "command line)",
+                        key, *path));
+      out[key] = fmt::format("{:016x}", stable_hash(bytes.str()));
+    } else if (s.type == ParamType::Component) {
+      const ComponentValue* c = as_component(it->second);
+      if (!c) continue;
+      std::string error;
+      if (const auto* declared = component_params(s.registry, c->name, error))
+        collect_file_hashes(*declared, c->params, key + ".", out);
+    }
+  }
+}
+}  // namespace
+
+nlohmann::json file_param_hashes(const std::vector<ParamSpec>& specs, const Params& resolved) {
+  nlohmann::json out = nlohmann::json::object();
+  collect_file_hashes(specs, resolved.values(), "", out);
+  return out;
+}
+
 nlohmann::json to_json(const ParamSpec& p) {
   nlohmann::json j{{"name", p.name},
                    {"type", to_string(p.type)},
@@ -169,6 +239,7 @@ nlohmann::json to_json(const ParamSpec& p) {
   if (p.max) j["max"] = *p.max;
   if (!p.choices.empty()) j["choices"] = p.choices;
   if (!p.registry.empty()) j["registry"] = p.registry;
+  if (p.is_file) j["file"] = true;
   return j;
 }
 

@@ -474,10 +474,22 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
       for (const auto& [k, v] : *xt) {
         if (!key_ok(std::string(k.str())))
           c.error(&v, fmt::format("unknown key '{}' in '{}' (keys: {})", k.str(), side, key_help));
-        if (auto sv = v.value<std::string>())
-          m[std::string(k.str())] = *sv;
-        else
+        if (auto sv = v.value<std::string>()) {
+          std::string value = *sv;
+          // a file parameter ("architecture.file") names its file as the cells do: a
+          // relative path against the suite file's folder
+          const std::string key(k.str());
+          if (key.rfind("architecture.", 0) == 0 && !value.empty() && fs::path(value).is_relative())
+            for (const auto& an : architectures().names())
+              for (const auto& spec : architectures().at(an).params)
+                if (spec.is_file && "architecture." + spec.name == key)
+                  value = (fs::absolute(fs::path(c.path).parent_path()) / value)
+                              .lexically_normal()
+                              .string();
+          m[key] = value;
+        } else {
           c.error(&v, fmt::format("'{}' values must be strings", side));
+        }
       }
       j[side] = m;
     }
@@ -846,10 +858,19 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
           }
           std::optional<int64_t> lateral;
           if (dataset_size.count(dn)) lateral = dataset_size[dn];
-          const auto full = with_context_defaults(me->params, given, lateral, sc.width);
+          // a file parameter's relative path is taken against the suite file's folder
+          const auto full = absolute_file_params(
+              me->params, with_context_defaults(me->params, given, lateral, sc.width),
+              fs::path(path).parent_path().string());
           std::vector<ParamIssue> issues;
           const Params resolved = resolve_params(me->params, full, issues);
           if (issues.empty() && me->check) issues = me->check(resolved);
+          if (issues.empty()) try {
+              file_param_hashes(me->params, resolved);  // every file it names is readable
+            } catch (const InputError& e) {
+              const std::string m = e.what();
+              issues.push_back({m.substr(0, m.find(':')), m});
+            }
           for (const auto& i : issues) {
             const toml::node* n = nullptr;
             for (std::string k = i.key; !n && !k.empty();) {

@@ -14,6 +14,12 @@ namespace octb {
 class Network : public torch::nn::Module {
  public:
   virtual torch::Tensor forward(torch::Tensor x) = 0;
+  /// Whether its ReLUs are octb::relu, which GuidedBackprop (layers.h) makes
+  /// guided; false for a network whose forward octbench cannot reach into
+  /// (a TorchScript module): its saliency is plain gradients.
+  virtual bool honours_guided_backprop() const { return true; }
+  /// A line for the training log about how it was built ("" for none).
+  virtual std::string notes() const { return {}; }
 };
 
 /// What an architecture is built for. Required fields in the constructor.
@@ -28,6 +34,10 @@ struct ArchitectureConfig {
 
 struct ArchitectureEntry : EntryBase {
   std::vector<Layout> layouts;  // input layouts the architecture accepts
+  /// The network comes from a file the user names (torchscript): it cannot be
+  /// built for an arbitrary shape, so the generic checks (check-plugin's
+  /// conformance, the every-architecture tests) leave it out.
+  bool from_file = false;
   std::function<std::shared_ptr<Network>(const ArchitectureConfig&)> create;
   bool accepts(Layout l) const;
 };

@@ -4,7 +4,8 @@
 //
 // Key: the stable hash of {the method's resolved configuration, the dataset's
 // content hash, the label maxima, the training settings with the seed and the
-// device, the thread count, the octbench version, the LibTorch version}.
+// device, the thread count, the octbench version, the LibTorch version, and
+// the content hash of every file a parameter names (a TorchScript architecture)}.
 // Entry: DIR/<key>/ holds a copy of the cell folder (metrics.json,
 // predictions.csv, curves, model/) without checkpoints, and entry.json (the
 // key's inputs, the suite and cell it came from, when it was stored).
@@ -38,9 +39,11 @@ struct CellKey {
   nlohmann::json inputs;
   std::string hex;
 };
+/// `files`: file_param_hashes of the method's parameters (param.h); part of
+/// the key only when not empty, so a key without files is as before.
 CellKey cell_cache_key(const nlohmann::json& method_config, const std::string& dataset_hash,
                        const std::vector<double>& label_max, const nlohmann::json& training,
-                       int threads);
+                       int threads, const nlohmann::json& files = nlohmann::json::object());
 
 struct CacheEntry {
   std::string key, path, suite, cell;

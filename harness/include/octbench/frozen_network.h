@@ -8,6 +8,8 @@
 #include <torch/script.h>
 #include <torch/torch.h>
 
+#include <functional>
+#include <string>
 #include <vector>
 
 #include "octbench/architecture.h"
@@ -24,6 +26,21 @@ namespace octb {
 std::shared_ptr<torch::jit::Graph> trace_network(Network& net,
                                                  const std::vector<int64_t>& input_sizes,
                                                  c10::ScalarType dtype = c10::kFloat);
+
+/// The TorchScript graph of `fn` on `example`, traced with the tracer's
+/// defaults; tensors `fn` reads other than its input become constants.
+/// Contract: `fn` branches on shapes only, never on values (else the trace
+/// keeps one branch). trace_network and `octbench export` use it.
+std::shared_ptr<torch::jit::Graph> trace_function(
+    const torch::Tensor& example, const std::function<torch::Tensor(const torch::Tensor&)>& fn);
+
+/// A module of class `name` in `cu` whose forward(self, x) is `graph` (as
+/// traced: its first input becomes `self`), in eval mode. The graph's tensor
+/// constants are replaced by detached copies, so the module can be saved and
+/// loaded (also in Python) and does not follow later changes to the network.
+torch::jit::Module module_from_graph(std::shared_ptr<torch::jit::Graph> graph,
+                                     const std::string& name,
+                                     std::shared_ptr<torch::jit::CompilationUnit> cu);
 
 class FrozenNetwork {
  public:

@@ -93,6 +93,14 @@ class Method {
   /// without a differentiable input throw InputError.
   virtual std::pair<torch::Tensor, torch::Tensor> saliency(const Dataset& data, int64_t index,
                                                            int64_t network, bool guided);
+  /// False when saliency(..., guided = true) can only give plain gradients
+  /// (a network octbench cannot reach into).
+  virtual bool guided_saliency() const { return true; }
+  /// The fitted method as one TorchScript module for volumes stored as
+  /// `stored` {Z, Y, X}: forward(uint8 [Z, Y, X] or [N, Z, Y, X]) -> float64
+  /// [N, 6] poses (mm, degrees), everything predict() does inside it. Throws
+  /// InputError for a method that has no such form (the default).
+  virtual torch::jit::Module to_torchscript(const std::array<int64_t, 3>& stored) const;
 };
 
 /// Creates a registered method from user-given parameters (validated).

@@ -62,6 +62,10 @@ struct ParamSpec {
   std::vector<std::string> choices;  // for Choice
   std::string registry;              // for Component: the registry's kind ("architecture", ...)
   std::string help;
+  /// A String naming a file: relative paths are taken against the suite
+  /// file's folder (the working folder on the command line), and the file's
+  /// content hash is part of the cell key (absolute_file_params, file_param_hashes).
+  bool is_file = false;
 
   static ParamSpec boolean(std::string name, bool def, std::string help);
   static ParamSpec integer(std::string name, int64_t def, int64_t min, int64_t max,
@@ -74,6 +78,8 @@ struct ParamSpec {
   /// "method", "metric", "reporter"), `def` by default with its default parameters.
   static ParamSpec component(std::string name, std::string registry, std::string def,
                              std::string help);
+  /// A String that names a file (is_file); "" by default.
+  static ParamSpec file(std::string name, std::string help);
 };
 nlohmann::json to_json(const ParamSpec& p);
 
@@ -132,5 +138,18 @@ Params resolve_params_or_throw(const std::vector<ParamSpec>& specs,
 /// chosen component's declaration, or the default component's).
 std::map<std::string, ParamValue> parse_param_assignments(const std::vector<ParamSpec>& specs,
                                                           const std::vector<std::string>& kv);
+
+/// `given` with every relative path of a file parameter (is_file), also one
+/// inside a component, made absolute against `base_dir` (lexically normal).
+/// Values of the wrong type are left for resolve_params to report.
+std::map<std::string, ParamValue> absolute_file_params(const std::vector<ParamSpec>& specs,
+                                                       std::map<std::string, ParamValue> given,
+                                                       const std::string& base_dir);
+
+/// {"architecture.file": "<16 hex digits>", ...}: the stable hash of the
+/// content of every non-empty file parameter in a resolved tree, keyed by its
+/// path; empty when there is none. Throws InputError naming the parameter and
+/// the path when a file cannot be read.
+nlohmann::json file_param_hashes(const std::vector<ParamSpec>& specs, const Params& resolved);
 
 }  // namespace octb

@@ -15,6 +15,7 @@
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/evaluation.h"
+#include "octbench/frozen_network.h"
 #include "octbench/layers.h"
 #include "octbench/method.h"
 #include "octbench/pose.h"
@@ -76,8 +77,14 @@ class CnnMethod : public Method {
     std::string extra;
     if (auto it = given.find("architecture"); it != given.end())
       if (const ComponentValue* c = as_component(it->second))
-        for (const auto& [k, v] : c->params)
-          if (k != "width") extra += (extra.empty() ? "" : ",") + k + "=" + format_value(v);
+        for (const auto& [k, v] : c->params) {
+          if (k == "width") continue;
+          std::string text = format_value(v);
+          for (const auto& spec : architectures().at(c->name).params)
+            if (spec.name == k && spec.is_file)  // a file by its name: nets/my_net.pt -> my_net
+              text = std::filesystem::path(text).stem().string();
+          extra += (extra.empty() ? "" : ",") + k + "=" + text;
+        }
     return fmt::format("{}{}-{}-{}", p.get_component("architecture").name,
                        extra.empty() ? "" : "[" + extra + "]",
                        p.get_component("representation").name, p.get_string("split"));
@@ -126,7 +133,8 @@ class CnnMethod : public Method {
             fmt::format("network {} ({}): {} on {} input {} ({}), {} parameters, {} training / {} "
                         "validation volumes",
                         k, network_names()[k], arch_, repr_, dims, to_string(shape_.layout),
-                        count_parameters(*net), x_train.size(0), x_val.size(0)));
+                        count_parameters(*net), x_train.size(0), x_val.size(0)) +
+            (net->notes().empty() ? "" : "; " + net->notes()));
       }
       auto cols = torch::tensor(groups[k]);
       TrainData td{x_train, y_train.index_select(1, cols), x_val, y_val.index_select(1, cols)};
@@ -198,13 +206,63 @@ class CnnMethod : public Method {
                                    nets_.size(), nets_.size() == 1 ? "" : "s", nets_.size() - 1));
     auto x = (inputs(d, {index}) - mean_).detach().requires_grad_(true);
     std::unique_ptr<GuidedBackprop> scope;
-    if (guided) scope = std::make_unique<GuidedBackprop>();
+    if (guided && guided_saliency()) scope = std::make_unique<GuidedBackprop>();
     for (size_t k = 0; k < nets_.size(); ++k) {
       if (network >= 0 && static_cast<int64_t>(k) != network) continue;
       nets_[k]->eval();
       nets_[k]->forward(x).sum().backward();
     }
     return {x.detach()[0], x.grad()[0].clone()};
+  }
+
+  bool guided_saliency() const override {
+    for (const auto& n : nets_)
+      if (!n->honours_guided_backprop()) return false;
+    return true;
+  }
+
+  // representation (traced on one stored volume) -> minus the training mean ->
+  // every network of the split (traced at batch 1; they take any batch) ->
+  // the label range back to mm and degrees, as predict() does
+  torch::jit::Module to_torchscript(const std::array<int64_t, 3>& stored) const override {
+    if (nets_.empty()) throw Error("cnn: to_torchscript() before fit() or load()");
+    auto cu = std::make_shared<torch::jit::CompilationUnit>();
+    torch::jit::Module m(c10::QualifiedName("octbench.PoseModel"), cu);
+    {
+      torch::NoGradGuard ng;
+      auto g = trace_function(torch::zeros({stored[0], stored[1], stored[2]}, torch::kUInt8),
+                              [&](const torch::Tensor& v) { return representation_->compute(v); });
+      m.register_module("representation", module_from_graph(g, "octbench.Representation", cu));
+    }
+    auto sizes = shape_.sizes();
+    sizes.insert(sizes.begin(), 1);
+    std::string outputs;
+    for (size_t k = 0; k < nets_.size(); ++k) {
+      auto g = trace_network(*nets_[k], sizes);
+      m.register_module(fmt::format("network_{}", k),
+                        module_from_graph(g, fmt::format("octbench.Network{}", k), cu));
+      outputs += fmt::format("{}self.network_{}.forward(x)", k ? ", " : "", k);
+    }
+    m.register_buffer("mean", mean_.clone());
+    m.register_buffer(
+        "low", torch::from_blob(const_cast<double*>(lo_.data()), {6}, torch::kFloat64).clone());
+    m.register_buffer(
+        "high", torch::from_blob(const_cast<double*>(hi_.data()), {6}, torch::kFloat64).clone());
+    const std::string shape = fmt::format("{}, {}, {}", stored[0], stored[1], stored[2]);
+    m.define(fmt::format(R"(
+def forward(self, volumes: Tensor) -> Tensor:
+    if volumes.dim() == 3:
+        volumes = volumes.unsqueeze(0)
+    assert volumes.dim() == 4 and volumes.size(1) == {z} and volumes.size(2) == {y} and volumes.size(3) == {x} and volumes.dtype == 0, "octbench pose model: volumes must be uint8 (dtype 0) [Z, Y, X] or [N, Z, Y, X] with Z, Y, X = {shape}, as stored in the dataset it was trained on"
+    x = torch.stack([self.representation.forward(volumes[i].contiguous()) for i in range(volumes.size(0))], 0) - self.mean
+    y = torch.cat([{outputs}], 1).double()
+    return self.low + y * (self.high - self.low)
+)",
+                         fmt::arg("z", stored[0]), fmt::arg("y", stored[1]),
+                         fmt::arg("x", stored[2]), fmt::arg("shape", shape),
+                         fmt::arg("outputs", outputs)));
+    m.eval();
+    return m;
   }
 
   void save(const std::string& dir) const override {
@@ -359,6 +417,8 @@ class CnnMethod : public Method {
                      {"train_split", ctx.data->split("train").size()},
                      {"val_split", ctx.data->split("val").size()},
                      {"stored_shape", ctx.data->meta().shape}};
+    // the content of a file the configuration names (a TorchScript architecture)
+    if (auto files = file_param_hashes(params(), params_); !files.empty()) h["files"] = files;
     const std::string text = h.dump();
     return fmt::format("{:016x}", stable_hash(text));
   }
