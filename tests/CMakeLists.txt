@@ -27,6 +27,7 @@ set(OCTB_OTHER_TEST_SOURCES
   test_conformance.cpp
   test_parallelism.cpp
   test_torchscript.cpp
+  test_nightly.cpp
 )
 
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.

@@ -71,7 +71,7 @@ void list_kind(const Registry<Entry>& reg, const std::string& key, bool show_par
     }
     if (j.contains("parameter_count"))
       tail += fmt::format(" [{} parameters]", j["parameter_count"].get<int64_t>());
-    if (j.value("from_file", false)) tail += " [parameters: its file's]";
+    if (j.is_object() && j.value("from_file", false)) tail += " [parameters: its file's]";
     if (j.contains("flops") && j["flops"].contains("volume"))
       tail +=
           fmt::format(" [{:.2f} GFLOP at {}]", j["flops"]["volume"]["flops"].get<int64_t>() / 1e9,

@@ -58,7 +58,7 @@ double training_seconds(const nlohmann::json& summary) {
 }
 // What `run` was given.
 struct RunArgs {
-  std::string suite, scale = "paper", out, cells, shard, reporter = "console";
+  std::string suite, scale = "paper", out, cells, shard, reporter = "console", seeds;
   std::string cache = default_cell_cache();
   std::string calibration = default_calibration_dir();
   std::vector<std::string> dataset_dirs;
@@ -361,6 +361,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
   sub.add_option("--scale", a->scale, "paper | lite | smoke, or a scale the suite defines");
   sub.add_option("--out", a->out, "run folder (default results/<suite>/<timestamp>-<gitsha>)");
   sub.add_option("--cells", a->cells, "run only these cells: comma-separated cell names or globs");
+  sub.add_option("--seeds", a->seeds,
+                 "these seeds in place of the suite's, e.g. 4,5,6 (same as $OCTBENCH_SEEDS)");
   sub.add_option("--shard", a->shard, "I/N: run the I-th of N deterministic shares of the cells");
   sub.add_option("--reporter", a->reporter,
                  "table printed at the end (console, markdown, csv, latex, json)");
@@ -408,6 +410,8 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     if (!a->gather) install_preemption_handlers();
     const auto& rep = reporters().at(a->reporter);
     const auto dirs = parse_dataset_dirs(a->dataset_dirs);
+    // --seeds: through the environment, so that the cells' processes see it too
+    if (!a->seeds.empty()) ::setenv("OCTBENCH_SEEDS", a->seeds.c_str(), 1);
     Suite s = load_suite(a->suite, a->scale, dirs);
     std::vector<SuiteCell> cells;
     int64_t shard_i = 1, shard_n = 1;

@@ -39,6 +39,8 @@ target_sources(octbench_core PRIVATE
   run_progress.cpp
   results.cpp
   run_results.cpp
+  history.cpp
+  history_html.cpp
   saliency_file.cpp
   safe_path.cpp
   source_table.cpp

@@ -490,11 +490,6 @@ std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
   }
 }
 
-std::shared_ptr<Dataset> Dataset::open_unchecked(const std::string& path) {
-  H5Lock lock;
-  return open_impl(path);
-}
-
 std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
   quiet_hdf5();
   std::error_code ec;

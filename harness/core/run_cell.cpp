@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <iostream>
 #include <set>
@@ -136,9 +137,13 @@ std::string files_csv(const Dataset& d) {
 nlohmann::json dataset_record(const Dataset& d, const std::string& path) {
   nlohmann::json splits = nlohmann::json::object();
   for (const char* name : {"train", "val", "test"}) splits[name] = d.split(name).size();
-  nlohmann::json j{
-      {"path", fs::absolute(path).string()},     {"marker", d.meta().marker}, {"volumes", d.size()},
-      {"content_hash", dataset_content_hash(d)}, {"source", d.meta().source}, {"split", splits}};
+  nlohmann::json j{{"path", fs::absolute(path).string()},
+                   {"marker", d.meta().marker},
+                   {"volumes", d.size()},
+                   {"content_hash", dataset_content_hash(d)},
+                   {"source", d.meta().source},
+                   {"split", splits},
+                   {"shape", d.meta().shape}};
   if (!d.source_files().empty()) {
     j["first_file"] = d.source_files().front();
     j["last_file"] = d.source_files().back();
@@ -242,11 +247,26 @@ nlohmann::json run_cell(const CellRequest& r) {
     return out;
   }
   const Predictions predictions = method->predict(*data, test);
-  const Eigen::MatrixXd& pred = predictions.poses;
+  Eigen::MatrixXd pred = predictions.poses;
   out["status"] = "ok";
   out["split"] = "test";
   out["summary"] = method->training_summary();
   const Eigen::MatrixXd truth = select_rows(data->poses(), test);
+  // Fault injection, for testing what watches results (the nightly regression detector,
+  // docs/nightly.md): every prediction's error times k, so every MAE times k exactly.
+  if (const char* f = std::getenv("OCTBENCH_FAULT_ERROR_SCALE"); f && *f) {
+    char* end = nullptr;
+    const double k = std::strtod(f, &end);
+    if (*end != '\0' || !(k > 0) || !std::isfinite(k))
+      throw InputError(fmt::format(
+          "OCTBENCH_FAULT_ERROR_SCALE='{}' must be a positive number (unset it to run normally)",
+          f));
+    pred = truth + (pred - truth) * k;
+    out["fault_injection"] = {{"error_scale", k}};
+    fmt::print(
+        "    fault injection: OCTBENCH_FAULT_ERROR_SCALE={}: every prediction error times {}\n", f,
+        k);
+  }
   out["metrics"] = evaluate_poses(
       pred, truth, r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
   // volumes the method could not predict (predicted as its fallback, counted in every metric)

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <optional>
@@ -538,6 +539,24 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
 
 }  // namespace
 
+std::optional<std::vector<int64_t>> seeds_from_environment() {
+  const char* e = std::getenv("OCTBENCH_SEEDS");
+  if (!e || !*e) return std::nullopt;
+  std::vector<int64_t> out;
+  std::stringstream in(e);
+  for (std::string item; std::getline(in, item, ',');) {
+    char* end = nullptr;
+    const long long v = std::strtoll(item.c_str(), &end, 10);
+    if (item.empty() || *end != '\0' || v < 0)
+      throw InputError(fmt::format(
+          "OCTBENCH_SEEDS='{}': '{}' is not a seed (a comma-separated list of integers >= 0, "
+          "e.g. 4,5,6)",
+          e, item));
+    out.push_back(v);
+  }
+  return out;
+}
+
 Suite load_suite(const std::string& path, const std::string& scale_name,
                  const std::map<std::string, std::string>& dataset_dirs) {
   toml::table root;
@@ -758,6 +777,10 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
     }
   }
   if (sc.seeds) seeds = *sc.seeds;
+  // $OCTBENCH_SEEDS (set by `run --seeds` and `nightly`, inherited by a run's cell processes)
+  // replaces every seed list of the suite
+  const auto env_seeds = seeds_from_environment();
+  if (env_seeds) seeds = *env_seeds;
 
   // cells: dataset × every combination of the method parameters given as
   // arrays × seeds, for any registered method (a cell without 'method' is a cnn)
@@ -820,6 +843,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         for (const auto& e : *a)
           if (auto i = e.value<int64_t>()) cell_seeds.push_back(*i);
       }
+      if (env_seeds) cell_seeds = *env_seeds;
       if (!me->seeded) cell_seeds = {cell_seeds.empty() ? 1 : cell_seeds.front()};
       // method_params = { ... }: parameters as one table (any method)
       std::map<std::string, const toml::node*> mwhere;

@@ -53,9 +53,6 @@ struct DatasetMeta {
 class Dataset {
  public:
   static std::shared_ptr<Dataset> open(const std::string& path);
-  /// open() without the crash-isolating check in a child process (see
-  /// docs/security.md); for callers that already checked the file.
-  static std::shared_ptr<Dataset> open_unchecked(const std::string& path);
   ~Dataset();
 
   const std::string& path() const { return path_; }

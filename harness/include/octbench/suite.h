@@ -2,6 +2,7 @@
 #pragma once
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -47,6 +48,11 @@ struct Suite {
 /// Parses and validates `path` for scale `scale`. Every problem is reported
 /// as "FILE:LINE:COL: message" and all are thrown together as one InputError.
 /// `dataset_dirs` overrides the directory of import datasets by name (--dataset-dir NAME=DIR).
+/// $OCTBENCH_SEEDS as a seed list ("4,5,6"), which load_suite puts in place of
+/// every seed list of the suite (the suite's, its scale's and its cells');
+/// nullopt when unset. A malformed value throws InputError naming it.
+std::optional<std::vector<int64_t>> seeds_from_environment();
+
 Suite load_suite(const std::string& path, const std::string& scale,
                  const std::map<std::string, std::string>& dataset_dirs = {});
 
