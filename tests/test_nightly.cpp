@@ -271,3 +271,68 @@ TEST_CASE(
   CHECK_THAT(r.output, Catch::Contains("OCTBENCH_SEEDS='4,x': 'x' is not a seed"));
   CHECK_FALSE(fs::exists(dir / "run"));
 }
+
+TEST_CASE(
+    "history bisect --run builds and runs every commit between the last good and the first "
+    "bad run and names the first bad commit",
+    "[nightly]") {
+  const auto dir = octb_test::scratch_dir("bisect");
+  const auto repo = dir / "repo";
+  fs::create_directories(repo);
+  std::ofstream(repo / "nightly.toml") << R"(name = "bisect-test"
+[training]
+epochs = 1
+[datasets.b]
+simulate = { marker = "B", count = 40, split = [24, 8, 8], size = 32, seed = 1 }
+[[cells]]
+dataset = "b"
+architecture = "inception"
+representation = "vol"
+split = "6d"
+architecture_params = { width = 0.25 }
+)";
+  // "building" a commit: a build/octbench that runs this octbench with the commit's fault.txt
+  // as its error scale (the planted regression lives in the commits)
+  std::ofstream(repo / "make-octbench.sh")
+      << "mkdir -p build\nprintf '#!/bin/sh\\nOCTBENCH_FAULT_ERROR_SCALE=%s exec %s \"$@\"\\n' "
+         "\"$(cat fault.txt)\" '"
+      << OCTB_BINARY << "' > build/octbench\nchmod +x build/octbench\n";
+  const std::string git = "git -C " + repo.string() + " -c user.name=t -c user.email=t@t ";
+  REQUIRE(octb_test::run("git init -q " + repo.string()).rc == 0);
+  std::vector<std::string> commits;
+  for (const char* fault : {"1.0", "1.0", "1.6", "1.6"}) {
+    std::ofstream(repo / "fault.txt") << fault << "\n";
+    std::ofstream(repo / "log.txt", std::ios::app) << commits.size() << "\n";
+    REQUIRE(octb_test::run(git + "add -A && " + git + "commit -qm step").rc == 0);
+    const auto sha = octb_test::run(git + "rev-parse HEAD");
+    commits.push_back(sha.output.substr(0, 40));
+  }
+  const auto hist = dir / "history";
+  auto night = [&](const std::string& sha, const std::string& date, const std::string& env) {
+    return octb_test::run(env + " OCTBENCH_CELL_CACHE=off " + std::string(OCTB_BINARY) +
+                          " --threads 1 nightly " + (repo / "nightly.toml").string() +
+                          " --history " + hist.string() +
+                          " --scale paper --rotate-seeds 2 --jobs 1 "
+                          "--date " +
+                          date + " --sha " + sha);
+  };
+  REQUIRE(night(commits[0], "2026-02-01", "").rc == 0);
+  REQUIRE(night(commits[0], "2026-02-02", "").rc == 0);
+  auto bad = night(commits[3], "2026-02-03", "OCTBENCH_FAULT_ERROR_SCALE=1.6");
+  INFO(bad.output);
+  REQUIRE(bad.rc == 1);
+  auto r = octbench("history bisect " + hist.string() + " --run --repo " + repo.string() +
+                    " --build 'sh make-octbench.sh'");
+  INFO(r.output);
+  CHECK(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("3 commits after"));
+  CHECK_THAT(r.output, Catch::Contains(commits[1].substr(0, 12) + ": ") &&
+                           Catch::Contains("(like the good run)"));
+  CHECK_THAT(r.output, Catch::Contains("first commit like the bad run: " + commits[2]));
+  // resumable: the commits already run are not built or run again
+  auto again = octbench("history bisect " + hist.string() + " --run --repo " + repo.string() +
+                        " --build 'sh make-octbench.sh'");
+  CHECK(again.rc == 0);
+  CHECK_THAT(again.output, !Catch::Contains("building"));
+  CHECK_THAT(again.output, Catch::Contains("first commit like the bad run: " + commits[2]));
+}

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <numeric>
 #include <set>
 #include <sstream>
 
@@ -119,7 +120,128 @@ void print_bisect(const History& h, const RunDecision& d, const std::string& dir
         "--cells {} --out {}/bisect/COMMIT\n",
         shell_quote(b->suite_file), b->scale, seeds,
         shell_quote(fmt::format("{}", fmt::join(cells, ","))), shell_quote(dir));
+    fmt::print("or let octbench do it, commit by commit: octbench history bisect {} --run\n",
+               shell_quote(dir));
   }
+}
+
+std::string strip_dirty(std::string s) {
+  const auto p = s.find("-dirty");
+  return p == std::string::npos ? s : s.substr(0, p);
+}
+
+// `history bisect DIR --run`: every commit after the last good run up to the first bad
+// one, each checked out in a worktree of its own (DIR/bisect/COMMIT/src), built with
+// `build`, and the regressed cells run there (DIR/bisect/COMMIT/run); a commit whose run
+// is complete is not run again. Then each commit's mean beside the good and bad runs'.
+int bisect_run(const History& h, const RunDecision& d, const std::string& dir,
+               const std::string& repo, const std::string& build) {
+  const SeriesDecision* reg = nullptr;
+  for (const auto& s : d.series)
+    if (s.verdict == "regression") {
+      reg = &s;
+      break;
+    }
+  if (!reg) {
+    fmt::print("{}: no regression to bisect\n", d.run);
+    return 0;
+  }
+  const HistoryRun* good = h.find(reg->last_good);
+  const HistoryRun* bad = h.find(reg->first_bad);
+  const HistoryRun* last = h.find(d.run);
+  if (!good || !bad || !last)
+    throw InputError(
+        "history bisect --run: the regression began at the first run of its series: "
+        "no good commit to start from");
+  const auto root = run_command("git -C " + shell_quote(repo) + " rev-parse --show-toplevel");
+  if (root.rc != 0)
+    throw InputError(
+        fmt::format("history bisect --run: '{}' is not a git checkout (--repo)", repo));
+  const fs::path top = root.output.substr(0, root.output.find('\n'));
+  const auto list = run_command("git -C " + shell_quote(repo) + " rev-list --reverse " +
+                                shell_quote(strip_dirty(good->git_sha)) + ".." +
+                                shell_quote(strip_dirty(bad->git_sha)));
+  if (list.rc != 0)
+    throw InputError(fmt::format("history bisect --run: git cannot list {}..{} in '{}': {}",
+                                 good->git_sha, bad->git_sha, repo, list.output));
+  std::vector<std::string> commits;
+  std::istringstream in(list.output);
+  for (std::string c; std::getline(in, c);)
+    if (!c.empty()) commits.push_back(c);
+  const fs::path suite_rel = fs::path(last->suite_file).lexically_relative(top);
+  if (suite_rel.empty() || suite_rel.native().rfind("..", 0) == 0)
+    throw InputError(
+        fmt::format("history bisect --run: the suite '{}' is not inside the checkout "
+                    "'{}' (--repo)",
+                    last->suite_file, top.string()));
+  std::vector<std::string> cells =
+      last->cells.count(reg->label) ? last->cells.at(reg->label) : std::vector<std::string>{};
+  std::string seeds;
+  for (auto s : last->seeds) seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
+  auto mean = [](const std::vector<double>& v) {
+    return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+  };
+  const double mg = mean(good->values.at(reg->label).at(reg->metric));
+  const double mb = mean(bad->values.at(reg->label).at(reg->metric));
+  fmt::print("bisect {} {}: {} commit{} after {} ({:.4g}) up to {} ({:.4g})\n", reg->label,
+             reg->metric, commits.size(), commits.size() == 1 ? "" : "s", good->git_sha, mg,
+             bad->git_sha, mb);
+  std::string first_bad;
+  for (const auto& c : commits) {
+    const fs::path base = fs::absolute(fs::path(dir) / "bisect" / c);
+    const fs::path src = base / "src", out = base / "run";
+    if (!fs::exists(out / "run.json")) {
+      if (!fs::exists(src)) {
+        fs::create_directories(base);
+        const auto wt = run_command("git -C " + shell_quote(repo) + " worktree add --detach " +
+                                    shell_quote(src.string()) + " " + shell_quote(c) + " 2>&1");
+        if (wt.rc != 0) throw Error(fmt::format("git worktree add {}: {}", c, wt.output));
+      }
+      fmt::print("{}: building ({})\n", c.substr(0, 12), build);
+      std::fflush(stdout);
+      const auto b = run_command("cd " + shell_quote(src.string()) + " && " + build + " 2>&1");
+      if (b.rc != 0) {
+        fmt::print("{}: the build failed (exit {}); skipped\n{}\n", c.substr(0, 12), b.rc,
+                   b.output.substr(b.output.size() > 2000 ? b.output.size() - 2000 : 0));
+        continue;
+      }
+      std::string cmd = shell_quote((src / "build" / "octbench").string()) + " run " +
+                        shell_quote((src / suite_rel).string()) + " --scale " +
+                        shell_quote(last->scale) + " --out " + shell_quote(out.string()) +
+                        " --no-cache --jobs 1" + (fs::exists(out) ? " --resume" : "");
+      if (!seeds.empty()) cmd += " --seeds " + shell_quote(seeds);
+      if (!cells.empty())
+        cmd += " --cells " + shell_quote(fmt::format("{}", fmt::join(cells, ",")));
+      fmt::print("{}: {}\n", c.substr(0, 12), cmd);
+      std::fflush(stdout);
+      const auto r = run_command(cmd + " 2>&1");
+      if (!fs::exists(out / "run.json")) {
+        fmt::print("{}: the run wrote no run.json (exit {}); skipped\n", c.substr(0, 12), r.rc);
+        continue;
+      }
+    }
+    RunRecord run = read_run(out.string());
+    std::vector<double> v;
+    for (const auto& cell : run.cells)
+      if (cell.ok() && cell.metrics)
+        if (const MetricValue* m =
+                cell.metrics->find(reg->metric.substr(0, reg->metric.find('.')), "mae"))
+          v.push_back(m->mean);
+    if (v.empty()) {
+      fmt::print("{}: no finished cell\n", c.substr(0, 12));
+      continue;
+    }
+    const double m = mean(v);
+    const bool like_bad = std::abs(m - mb) < std::abs(m - mg);
+    if (like_bad && first_bad.empty()) first_bad = c;
+    fmt::print("{}: {:.4g} {} (like the {} run)\n", c.substr(0, 12), m, unit_of(reg->metric),
+               like_bad ? "bad" : "good");
+  }
+  if (!first_bad.empty())
+    fmt::print("first commit like the bad run: {}\n  git show {}\n", first_bad, first_bad);
+  else
+    fmt::print("no commit in the range ran like the bad run\n");
+  return 0;
 }
 
 fs::path history_file(const std::string& dir) { return fs::path(dir) / "history.json"; }
@@ -305,8 +427,8 @@ OCTB_CLI_COMMAND(history,
                  "a run the baseline, `bisect` for the commits of a regression")
 (CLI::App& sub, const GlobalOptions&) {
   struct Args {
-    std::string dir, run, reason;
-    bool json = false;
+    std::string dir, run, reason, repo = ".", build = "make build";
+    bool json = false, run_bisect = false;
     DecisionOptions o;
   };
   auto a = std::make_shared<Args>();
@@ -322,6 +444,13 @@ OCTB_CLI_COMMAND(history,
       "the commits between the last good and the first bad run of the last run's "
       "regressions, and the command that reruns the regressed cells");
   bisect->add_option("dir", a->dir, "the history folder")->required();
+  bisect->add_flag("--run", a->run_bisect,
+                   "check out, build and run the regressed cells at every commit of the range "
+                   "(DIR/bisect/COMMIT; resumable: a commit already run is not run again)");
+  bisect->add_option("--repo", a->repo, "the git checkout (default: the working folder)");
+  bisect->add_option("--build", a->build,
+                     "how to build a checkout, run in it (default \"make build\"; the binary must "
+                     "end up at build/octbench)");
   sub.require_subcommand(0, 1);
   return [a, accept, bisect, &sub] {
     if (accept->parsed()) {
@@ -358,7 +487,15 @@ OCTB_CLI_COMMAND(history,
       return 0;
     }
     if (bisect->parsed()) {
-      print_bisect(h, decide(h, h.runs.size() - 1, a->o), a->dir);
+      const auto d = decide(h, h.runs.size() - 1, a->o);
+      print_bisect(h, d, a->dir);
+      if (a->run_bisect) {
+        CellLock lock(a->dir);
+        if (!lock.try_lock())
+          throw InputError(
+              fmt::format("history '{}' is held by a running `octbench nightly`", a->dir));
+        return bisect_run(h, d, a->dir, a->repo, a->build);
+      }
       return 0;
     }
     (void)sub;
