@@ -41,6 +41,7 @@ target_sources(octbench_core PRIVATE
   run_results.cpp
   history.cpp
   history_html.cpp
+  sequential.cpp
   saliency_file.cpp
   safe_path.cpp
   source_table.cpp

@@ -1,0 +1,47 @@
+// Deciding a claim by adding seeds and looking after each one, without
+// inflating false verdicts (docs/findings.md, "Deciding with more seeds").
+//
+// A group-sequential design over seeds with an alpha-spending function
+// (Lan & DeMets 1983; the power family A(t) = α t^ρ of Kim & DeMets 1987,
+// Jennison & Turnbull, "Group Sequential Methods", 2000, §7.2; ρ = 3 spends
+// little early, close to O'Brien–Fleming's boundary). Look k (after seed n_k,
+// from `first_look` seeds on, at most `max_seeds`) tests the per-seed paired
+// differences d_1..d_{n_k} with the two-sided one-sample t-test at level
+// α_k = A(n_k / max_seeds) − A(n_{k−1} / max_seeds). The claim is decided at the
+// first look whose p < α_k: "reproduced" when the mean difference is positive
+// (the claim holds), "reversed" when negative; after max_seeds seeds without
+// a decision it is "inconclusive". Since Σ α_k = A(1) = α, the union bound
+// holds the rate of false verdicts (any verdict when there is no difference)
+// at α or below, whatever the correlation between looks (conservative: the
+// exact group-sequential boundary would spend the same α with more power).
+// tests/test_sequential.cpp measures it on 10,000 null claims.
+#pragma once
+#include <string>
+#include <vector>
+
+namespace octb {
+
+struct SequentialDesign {
+  int max_seeds = 10;   // the last look
+  int first_look = 3;   // the first seed count looked at (a t-test needs n >= 2)
+  double alpha = 0.05;  // the whole design's false-verdict rate, two-sided
+  double rho = 3.0;     // the spending function's power
+};
+
+/// α spent by the look at `seeds` seeds: A(seeds / max_seeds) − A(previous look's).
+double look_level(int seeds, const SequentialDesign& d);
+
+struct SequentialVerdict {
+  std::string verdict;                // "reproduced" | "reversed" | "inconclusive" | "continue"
+  int seeds = 0;                      // the seeds it rests on (the deciding look's, or all)
+  double mean = 0, p = 1, level = 0;  // at the deciding (or last) look
+};
+
+/// Applies the design to `differences` (one per seed, in the order the seeds
+/// were run): the first look that decides, else "continue" while fewer than
+/// max_seeds seeds have run, else "inconclusive". Looking again with more
+/// seeds gives the same verdict for the seeds already looked at.
+SequentialVerdict sequential_verdict(const std::vector<double>& differences,
+                                     const SequentialDesign& d = {});
+
+}  // namespace octb
