@@ -15,6 +15,7 @@
 #include "octbench/architecture.h"
 #include "octbench/method.h"
 #include "octbench/param.h"
+#include "octbench/run_results.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -288,6 +289,11 @@ worse = { architecture = "torchscript", "architecture.file" = "nets/inception3d-
   int done = 0;
   for (const auto& c : j["cells"]) done += c["status"] == "ok";
   CHECK(done == 4);
+  // tables name the file, matching takes its path
+  const auto& key = j["cells"][2]["key"];
+  CHECK(octb::key_display(key, "architecture.file") == "inception3d-6.pt");
+  CHECK(octb::key_value(key, "architecture.file") ==
+        (dir / "suite" / "nets" / "inception3d-6.pt").string());
   REQUIRE(j["findings"]["findings"].size() == 1);
   CHECK(j["findings"]["findings"][0]["seeds"].size() == 2);
 

@@ -273,7 +273,7 @@ OCTB_CLI_COMMAND(nightly,
                  "regression, 3 not comparable (machine or suite changed)")
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
-    std::string suite, history, scale = "smoke", seeds, date, sha, jobs;
+    std::string suite, history, scale = "paper", seeds, date, sha, jobs;
     int64_t rotate = 0;
     DecisionOptions o;
   };
@@ -281,7 +281,9 @@ OCTB_CLI_COMMAND(nightly,
   sub.add_option("suite", a->suite, "suite .toml")->required();
   sub.add_option("--history", a->history, "the history folder (history.json, runs/, history.html)")
       ->required();
-  sub.add_option("--scale", a->scale, "the suite's scale (default smoke)");
+  sub.add_option(
+      "--scale", a->scale,
+      "paper (the suite as written, the default) | lite | smoke | one the suite defines");
   sub.add_option("--seeds", a->seeds, "these seeds in place of the suite's, e.g. 4,5,6");
   sub.add_option("--rotate-seeds", a->rotate,
                  "N new seeds each night: night k (0-based, in this history) runs seeds "
@@ -352,12 +354,12 @@ OCTB_CLI_COMMAND(nightly,
       while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
       }
       const int rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      if (rc == 2) return 2;  // bad input: the run said why
       if (!fs::exists(out / "run.json"))
         throw Error(
             fmt::format("nightly {}: `octbench run` ended with {} and wrote no run.json "
                         "in {}; run `octbench nightly` again to resume it",
                         id, rc, out.string()));
-      if (rc == 2) return 2;  // bad input: the run said why
       RunRecord run = read_run(out.string());
       aggregate_run(run);
       HistoryRun r;

@@ -122,6 +122,31 @@ std::string key_value(const nlohmann::json& key, const std::string& name) {
   }
 }
 
+std::string key_display(const nlohmann::json& key, const std::string& name) {
+  std::string v = key_value(key, name);
+  // COMPONENT.PARAM (or COMPONENT_params.PARAM) naming a file parameter: the file's name
+  const auto dot = name.find('.');
+  if (v.empty() || dot == std::string::npos || !key.contains("method") ||
+      !key["method"].is_string() || !key.contains("params") || !key["params"].is_object())
+    return v;
+  std::string head = name.substr(0, dot);
+  const std::string param = name.substr(dot + 1);
+  if (head.size() > 7 && head.compare(head.size() - 7, 7, "_params") == 0)
+    head = head.substr(0, head.size() - 7);
+  const auto* me = methods().find(key["method"].get<std::string>());
+  if (!me || !key["params"].contains(head) || !key["params"][head].is_object()) return v;
+  for (const auto& spec : me->params) {
+    if (spec.name != head || spec.type != ParamType::Component) continue;
+    std::string error;
+    const auto* declared =
+        component_params(spec.registry, key["params"][head].value("name", std::string()), error);
+    if (!declared) return v;
+    for (const auto& p : *declared)
+      if (p.name == param && p.is_file) return std::filesystem::path(v).filename().string();
+  }
+  return v;
+}
+
 nlohmann::json upgrade_cell_key(const nlohmann::json& key) {
   if (key.contains("params") || !key.contains("method") || !key["method"].is_string()) return key;
   const std::string method = key["method"];
@@ -205,7 +230,7 @@ std::map<std::string, std::string> component_params(const nlohmann::json& key) {
   for (const auto& [component, v] : key["params"].items())
     if (v.is_object() && v.contains("params") && v["params"].is_object())
       for (const auto& [name, value] : v["params"].items())
-        out[component + "." + name] = key_value(key, component + "_params." + name);
+        out[component + "." + name] = key_display(key, component + "_params." + name);
   return out;
 }
 
@@ -351,6 +376,13 @@ std::vector<ResultTable> layout_tables(const RunRecord& run) {
     const auto cols = values(col_key, "order");
     const auto rows = row_key.empty() ? std::vector<std::string>{""} : values(row_key, "row_order");
     std::vector<std::string> col_labels = cols, row_labels = rows;
+    // a file parameter's values are paths: labelled by the file's name
+    for (size_t i = 0; i < cols.size(); ++i)
+      for (const auto* g : groups)
+        if (key_value(g->key, col_key) == cols[i]) {
+          col_labels[i] = key_display(g->key, col_key);
+          break;
+        }
     if (spec.contains("labels")) col_labels = spec["labels"].get<std::vector<std::string>>();
     if (spec.contains("row_labels"))
       row_labels = spec["row_labels"].get<std::vector<std::string>>();

@@ -21,6 +21,9 @@ void aggregate_run(RunRecord& run);
 /// component parameter ("architecture.link"; also spelt
 /// "architecture_params.link", as schema 1 did); "" when absent.
 std::string key_value(const nlohmann::json& key, const std::string& name);
+/// key_value for display: a file parameter (ParamSpec::is_file) by its file's
+/// name ("inception3d.pt") instead of its absolute path.
+std::string key_display(const nlohmann::json& key, const std::string& name);
 
 /// A schema-1 cell key (parameters as "k=v" text) as schema 2 (the resolved
 /// tree under "params"), resolved against today's registries; returned
