@@ -17,28 +17,12 @@
 #include "octbench/error.h"
 #include "octbench/method.h"
 #include "octbench/provenance.h"
+#include "octbench/read_file.h"
 #include "octbench/safe_path.h"
 
 namespace fs = std::filesystem;
 
 namespace octb {
-namespace {
-
-nlohmann::json read_json_or_null(const fs::path& p) {
-  std::ifstream f(p);
-  if (!f) return nullptr;
-  auto j = nlohmann::json::parse(f, nullptr, false);
-  return j.is_discarded() ? nullptr : j;
-}
-
-std::string read_text(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::ostringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
-
-}  // namespace
 
 OCTB_CLI_COMMAND(export, "a trained model as one TorchScript file: raw volumes in, poses out")
 (CLI::App& sub, const GlobalOptions&) {
@@ -60,7 +44,7 @@ OCTB_CLI_COMMAND(export, "a trained model as one TorchScript file: raw volumes i
       ->check(CLI::Range(int64_t{1}, int64_t{100000}));
   return [a] {
     const fs::path model(a->model);
-    const nlohmann::json metrics = read_json_or_null(model / "metrics.json");
+    const nlohmann::json metrics = read_json_or_null((model / "metrics.json").string());
     std::string dataset = a->dataset;
     if (dataset.empty()) {
       if (metrics.is_object() && metrics.contains("dataset") && metrics["dataset"].is_object() &&
@@ -150,8 +134,9 @@ OCTB_CLI_COMMAND(export, "a trained model as one TorchScript file: raw volumes i
          {{"volumes", idx.size()},
           {"max_position_difference_um", dpos * 1000},
           {"max_angle_difference_deg", dang}}}};
-    torch::jit::ExtraFilesMap extra{{"octbench.json", info.dump(2) + "\n"},
-                                    {"method.json", read_text(model / "model" / "method.json")}};
+    torch::jit::ExtraFilesMap extra{
+        {"octbench.json", info.dump(2) + "\n"},
+        {"method.json", read_text((model / "model" / "method.json").string())}};
     if (metrics.is_object()) extra["metrics.json"] = metrics.dump(2) + "\n";
     std::ostringstream bytes;
     m.save(bytes, extra);

@@ -20,6 +20,7 @@
 #include "octbench/error.h"
 #include "octbench/history.h"
 #include "octbench/provenance.h"
+#include "octbench/read_file.h"
 #include "octbench/run_folder.h"
 #include "octbench/run_results.h"
 #include "octbench/stable_hash.h"
@@ -33,13 +34,6 @@ namespace octb {
 namespace {
 
 constexpr int kExitNotComparable = 3;
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::ostringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
 
 // "markerB-inception-vol-6d" of "markerB-inception-vol-6d-s3"
 std::string configuration_label(const std::string& cell, int64_t seed) {
@@ -375,7 +369,7 @@ OCTB_CLI_COMMAND(nightly,
           {"libtorch", p.contains("libraries") ? p["libraries"].value("libtorch", "") : ""},
           {"device", p.value("device", std::string("cpu"))}};
       r.suite_file = fs::absolute(a->suite).lexically_normal().string();
-      r.suite_hash = fmt::format("{:016x}", stable_hash(read_bytes(a->suite)));
+      r.suite_hash = fmt::format("{:016x}", stable_hash(read_text(a->suite)));
       r.scale = a->scale;
       if (const auto env = seeds_from_environment(); seeds.empty() && env) {
         for (auto s : *env) seeds += (seeds.empty() ? "" : ",") + std::to_string(s);

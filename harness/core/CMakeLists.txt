@@ -31,6 +31,7 @@ target_sources(octbench_core PRIVATE
   progress.cpp
   provenance.cpp
   quantile.cpp
+  read_file.cpp
   registries.cpp
   representation_ops.cpp
   run_cell.cpp

@@ -10,59 +10,11 @@
 #include <set>
 
 #include "octbench/history.h"
+#include "octbench/html_report.h"
 
 namespace octb {
 
 namespace {
-
-// Opened as history.html#layout-check, the page checks its own layout (each
-// chart inside its box and within its viewBox, no table wider than the page)
-// and writes the verdict into <pre id="layout-check">, which
-// scripts/browser-check.sh reads, as report.html does.
-const char* kLayoutCheck = R"(<script>
-if (location.hash === '#layout-check') {
-  const problems = [];
-  let charts = 0;
-  document.querySelectorAll('.figure svg').forEach((svg, i) => {
-    charts++;
-    const box = svg.getBoundingClientRect(), card = svg.parentElement.getBoundingClientRect();
-    if (box.left < card.left - 0.5 || box.right > card.right + 0.5)
-      problems.push('chart ' + i + ' lies outside its container');
-    const vb = svg.viewBox.baseVal;
-    if (!vb || vb.width === 0) { problems.push('chart ' + i + ' has no viewBox'); return; }
-    const c = svg.getBBox();
-    if (c.x < vb.x - 1 || c.y < vb.y - 1 || c.x + c.width > vb.x + vb.width + 1 || c.y + c.height > vb.y + vb.height + 1)
-      problems.push('chart ' + i + ' draws outside its viewBox');
-  });
-  document.querySelectorAll('.table-wrap').forEach((w, i) => {
-    if (w.scrollWidth > w.clientWidth + 1)
-      problems.push('table ' + i + ' is wider than the page (' + w.scrollWidth + ' px of ' + w.clientWidth + ')');
-  });
-  const pre = document.createElement('pre');
-  pre.id = 'layout-check';
-  pre.textContent = 'layout-check: ' + (problems.length ? problems.join('; ') : 'ok') + ', ' + charts + ' charts, ' +
-                    document.querySelectorAll('table').length + ' tables';
-  document.body.appendChild(pre);
-}
-</script>
-)";
-
-std::string esc(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '<')
-      o += "&lt;";
-    else if (c == '>')
-      o += "&gt;";
-    else if (c == '&')
-      o += "&amp;";
-    else if (c == '"')
-      o += "&quot;";
-    else
-      o += c;
-  }
-  return o;
-}
 
 struct Point {
   size_t run;
@@ -111,8 +63,8 @@ std::string history_html(const History& h, const DecisionOptions& o) {
       "<h1>octbench nightly history</h1>\n<p>{} runs{}; {} configuration × metric series; "
       "<b>{}</b> regressed at the last run.</p>\n",
       h.runs.size(),
-      last ? fmt::format(", the last {} ({}, {})", esc(last->id), esc(last->date),
-                         esc(last->machine.value("cpu", std::string("?"))))
+      last ? fmt::format(", the last {} ({}, {})", html_escape(last->id), html_escape(last->date),
+                         html_escape(last->machine.value("cpu", std::string("?"))))
            : "",
       order.size(), regressed);
   body +=
@@ -145,7 +97,7 @@ std::string history_html(const History& h, const DecisionOptions& o) {
     std::string svg = fmt::format(
         "<svg xmlns='http://www.w3.org/2000/svg' viewBox='0 0 {0} {1}' width='100%' role='img' "
         "aria-label='{2} {3} over runs'>",
-        W, H, esc(label), esc(metric));
+        W, H, html_escape(label), html_escape(metric));
     svg += fmt::format("<rect x='{}' y='{}' width='{}' height='{}' fill='#fafafa' stroke='#ccc'/>",
                        L, T, W - L - R, H - T - B);
     for (int k = 0; k <= 4; ++k) {
@@ -158,14 +110,14 @@ std::string history_html(const History& h, const DecisionOptions& o) {
     svg += fmt::format(
         "<text x='14' y='{}' font-size='11' transform='rotate(-90 14 {})' "
         "text-anchor='middle'>{} ({})</text>",
-        (T + H - B) / 2, (T + H - B) / 2, esc(metric), unit);
+        (T + H - B) / 2, (T + H - B) / 2, html_escape(metric), unit);
     // series starts and steps
     for (size_t i = 1; i < h.runs.size(); ++i)
       if (h.runs[i].series_key() != h.runs[i - 1].series_key())
         svg += fmt::format(
             "<line x1='{0:.1f}' x2='{0:.1f}' y1='{1}' y2='{2}' stroke='#999' stroke-width='3' "
             "opacity='0.5'><title>new series at {3}</title></line>",
-            X(static_cast<double>(i) - 0.5), T, H - B, esc(h.runs[i].id));
+            X(static_cast<double>(i) - 0.5), T, H - B, html_escape(h.runs[i].id));
     for (size_t i = 0; i < runs.size(); ++i)
       for (const auto& s : runs[i].series)
         if (s.label == label && s.metric == metric && !s.first_bad.empty() && i + 1 == runs.size())
@@ -174,7 +126,8 @@ std::string history_html(const History& h, const DecisionOptions& o) {
               svg += fmt::format(
                   "<line x1='{0:.1f}' x2='{0:.1f}' y1='{1}' y2='{2}' stroke='#e67e00' "
                   "stroke-width='2'><title>the step: first bad {3}, last good {4}</title></line>",
-                  X(static_cast<double>(q) - 0.5), T, H - B, esc(s.first_bad), esc(s.last_good));
+                  X(static_cast<double>(q) - 0.5), T, H - B, html_escape(s.first_bad),
+                  html_escape(s.last_good));
     // the baseline
     const std::string base = runs.back().baseline;
     for (const auto& p : pts)
@@ -182,7 +135,7 @@ std::string history_html(const History& h, const DecisionOptions& o) {
         svg += fmt::format(
             "<line x1='{}' x2='{}' y1='{:.1f}' y2='{:.1f}' stroke='#555' "
             "stroke-dasharray='5,4'><title>baseline {} {:.4g}</title></line>",
-            L, W - R, Y(p.mean), Y(p.mean), esc(base), p.mean);
+            L, W - R, Y(p.mean), Y(p.mean), html_escape(base), p.mean);
     std::string path;
     for (const auto& p : pts)
       path += fmt::format("{}{:.1f},{:.1f}", path.empty() ? "M" : " L", X(p.run), Y(p.mean));
@@ -200,29 +153,30 @@ std::string history_html(const History& h, const DecisionOptions& o) {
       svg += fmt::format(
           "<circle cx='{:.1f}' cy='{:.1f}' r='4' fill='{}'><title>{} ({}): {:.4g} {} ± {:.3g}, "
           "{}</title></circle>",
-          X(p.run), Y(p.mean), colour, esc(h.runs[p.run].id), esc(h.runs[p.run].git_sha), p.mean,
-          unit, p.half, v.empty() ? "-" : v);
+          X(p.run), Y(p.mean), colour, html_escape(h.runs[p.run].id),
+          html_escape(h.runs[p.run].git_sha), p.mean, unit, p.half, v.empty() ? "-" : v);
     }
     // x labels: first, last and every k-th run
     const size_t every = std::max<size_t>(1, h.runs.size() / 8);
     for (size_t i = 0; i < h.runs.size(); ++i)
       if ((i % every == 0 && h.runs.size() - 1 - i >= every) || i + 1 == h.runs.size())
-        svg += fmt::format("<text x='{:.1f}' y='{}' font-size='10' text-anchor='middle'>{}</text>",
-                           X(i), H - B + 14,
-                           esc(h.runs[i].date.substr(5) + " " + h.runs[i].git_sha.substr(0, 7)));
+        svg += fmt::format(
+            "<text x='{:.1f}' y='{}' font-size='10' text-anchor='middle'>{}</text>", X(i),
+            H - B + 14,
+            html_escape(h.runs[i].date.substr(5) + " " + h.runs[i].git_sha.substr(0, 7)));
     svg += "</svg>";
     std::string verdict = d.verdict;
     if (d.verdict == "regression")
       verdict = fmt::format(
           "<b class=bad>REGRESSION</b>: {:+.4g} {} against the reference {:.4g} "
           "(threshold {:.3g}, p {:.2g}); began at {} (last good {})",
-          d.change, unit, d.reference_mean, d.threshold, d.p, esc(d.first_bad),
-          esc(d.last_good.empty() ? "-" : d.last_good));
+          d.change, unit, d.reference_mean, d.threshold, d.p, html_escape(d.first_bad),
+          html_escape(d.last_good.empty() ? "-" : d.last_good));
     else if (d.verdict == "same")
       verdict = fmt::format("same within noise: {:+.4g} {} (threshold {:.3g}, p {:.2g})", d.change,
                             unit, d.threshold, d.p);
     body += fmt::format("<section><h2>{} — {}</h2><p>{}</p><div class=figure>{}</div></section>\n",
-                        esc(label), esc(metric), verdict, svg);
+                        html_escape(label), html_escape(metric), verdict, svg);
   }
   std::string table =
       "<h2>Runs</h2><div "
@@ -237,11 +191,12 @@ std::string history_html(const History& h, const DecisionOptions& o) {
     table += fmt::format(
         "<tr><td>{}{}</td><td>{}</td><td>{}{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>"
         "{}</td><td>{}</td></tr>\n",
-        esc(r.id), accepted.count(r.id) ? " (accepted)" : "", esc(r.date), esc(r.git_sha),
-        r.dirty ? " (dirty)" : "", esc(r.machine.value("cpu", std::string("?"))),
-        esc(r.machine.value("isa", std::string("?"))), r.machine.value("threads", 0),
-        esc(r.machine.value("libtorch", std::string("?"))), seeds,
-        runs[i].new_series && i > 0 ? "new series: " + esc(runs[i].why_new)
+        html_escape(r.id), accepted.count(r.id) ? " (accepted)" : "", html_escape(r.date),
+        html_escape(r.git_sha), r.dirty ? " (dirty)" : "",
+        html_escape(r.machine.value("cpu", std::string("?"))),
+        html_escape(r.machine.value("isa", std::string("?"))), r.machine.value("threads", 0),
+        html_escape(r.machine.value("libtorch", std::string("?"))), seeds,
+        runs[i].new_series && i > 0 ? "new series: " + html_escape(runs[i].why_new)
                                     : std::to_string(runs[i].regressions()));
   }
   table += "</table></div>\n";
@@ -250,7 +205,7 @@ std::string history_html(const History& h, const DecisionOptions& o) {
          "auto;color:#222}h2{font-size:1.05em;margin:1.4em 0 .3em}.bad{color:#c0392b}.note{color:"
          "#555;font-size:.9em}table{border-collapse:collapse;font-size:.85em}td,th{border:1px "
          "solid #ddd;padding:2px 6px}.table-wrap{overflow-x:auto}</style></head><body>\n" +
-         body + table + kLayoutCheck + "</body></html>\n";
+         body + table + html_layout_check_script() + "</body></html>\n";
 }
 
 }  // namespace octb

@@ -10,15 +10,14 @@
 #include <sstream>
 
 #include "octbench/plot.h"
+#include "octbench/read_file.h"
 #include "octbench/run_plan.h"
 #include "octbench/run_results.h"
 
 namespace fs = std::filesystem;
 
 namespace octb {
-namespace {
-
-std::string esc(const std::string& s) {
+std::string html_escape(const std::string& s) {
   std::string o;
   for (char c : s) {
     switch (c) {
@@ -41,11 +40,13 @@ std::string esc(const std::string& s) {
   return o;
 }
 
+namespace {
+
 // A cell's text: a statistic over several seeds, "mean ± std [±ci]", puts its
 // confidence interval on a line of its own, so that a table of many columns
 // stays within the page.
 std::string cell_html(const std::string& text) {
-  const std::string e = esc(text);
+  const std::string e = html_escape(text);
   const auto at = e.find(" [±");
   return at == std::string::npos
              ? e
@@ -55,15 +56,15 @@ std::string cell_html(const std::string& text) {
 constexpr size_t kWrapAbove = 40;  // characters
 
 std::string table_html(const ResultTable& t) {
-  std::string h = "<h2>" + esc(t.title) + "</h2>\n<div class=\"table-wrap\"><table>\n";
+  std::string h = "<h2>" + html_escape(t.title) + "</h2>\n<div class=\"table-wrap\"><table>\n";
   if (!t.spans.empty()) {
     h += "<tr>";
     for (const auto& [label, n] : t.spans)
-      h += fmt::format("<th colspan=\"{}\" class=\"span\">{}</th>", n, esc(label));
+      h += fmt::format("<th colspan=\"{}\" class=\"span\">{}</th>", n, html_escape(label));
     h += "</tr>\n";
   }
   h += "<tr>";
-  for (const auto& c : t.header) h += "<th>" + esc(c) + "</th>";
+  for (const auto& c : t.header) h += "<th>" + html_escape(c) + "</th>";
   h += "</tr>\n";
   for (size_t i = 0; i < t.rows.size(); ++i) {
     h += "<tr>";
@@ -77,15 +78,8 @@ std::string table_html(const ResultTable& t) {
     h += "</tr>\n";
   }
   h += "</table></div>\n";
-  for (const auto& n : t.notes) h += "<p class=\"note\">" + esc(n) + "</p>\n";
+  for (const auto& n : t.notes) h += "<p class=\"note\">" + html_escape(n) + "</p>\n";
   return h;
-}
-
-std::string read_text(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::ostringstream s;
-  s << f.rdbuf();
-  return s.str();
 }
 
 }  // namespace
@@ -93,7 +87,7 @@ std::string read_text(const fs::path& p) {
 std::string html_report(const std::string& run_dir, const RunRecord& run) {
   std::string h = R"(<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
-<title>)" + esc(run.suite.empty() ? "octbench run" : run.suite) +
+<title>)" + html_escape(run.suite.empty() ? "octbench run" : run.suite) +
                   R"( - octbench report</title>
 <style>
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
@@ -116,26 +110,27 @@ p.unfinished { background: #fff4d6; border-left: 4px solid #d9a400; padding: 0.4
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
 </style></head><body>
 )";
-  h += "<h1>" + esc(run.suite.empty() ? "run" : run.suite) + "</h1>\n";
-  h += "<p>" + esc(run.description) + "</p>\n";
+  h += "<h1>" + html_escape(run.suite.empty() ? "run" : run.suite) + "</h1>\n";
+  h += "<p>" + html_escape(run.description) + "</p>\n";
   // "paper" is the scale that changes nothing: the suite's settings as written (a suite
   // without [scales], such as suites/quick.toml, runs at it)
   h += fmt::format("<p>scale <b>{}</b>{}, shard {}, {} cells</p>\n",
-                   esc(run.scale.empty() ? "?" : run.scale),
+                   html_escape(run.scale.empty() ? "?" : run.scale),
                    run.scale == "paper" ? " (the suite's settings as written)" : "",
-                   esc(run.shard.empty() ? "1/1" : run.shard), run.cells.size());
+                   html_escape(run.shard.empty() ? "1/1" : run.shard), run.cells.size());
   // run.json and this page are written after every cell: say when cells are to come
   if (const auto planned = planned_cell_names(run_dir); run.cells.size() < planned.size()) {
     std::set<std::string> have;
     for (const auto& c : run.cells) have.insert(c.name);
     std::vector<std::string> rest;
     for (const auto& c : planned)
-      if (!have.count(c)) rest.push_back(esc(c));
+      if (!have.count(c)) rest.push_back(html_escape(c));
     h += fmt::format(
         "<p class=\"unfinished\"><b>Not finished: {} of {} cells.</b> The tables and findings "
         "below cover those {} only; still to come: {}. <code>octbench status {}</code> says which "
         "are running.</p>\n",
-        run.cells.size(), planned.size(), run.cells.size(), fmt::join(rest, ", "), esc(run_dir));
+        run.cells.size(), planned.size(), run.cells.size(), fmt::join(rest, ", "),
+        html_escape(run_dir));
   }
   for (const auto& t : all_tables(run)) {
     h += table_html(t);
@@ -144,7 +139,7 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
   }
   h += "<h2>Cells</h2>\n<div class=\"cells\">\n";
   for (const auto& c : run.cells) {
-    h += "<div class=\"cell\"><h3>" + esc(c.name) + "</h3>\n";
+    h += "<div class=\"cell\"><h3>" + html_escape(c.name) + "</h3>\n";
     if (c.ok() && c.metrics) {
       const auto mae = [&](const char* part) {
         const MetricValue* v = c.metrics->find(part, "mae");
@@ -161,12 +156,12 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
     } else if (c.ok()) {
       h += fmt::format("<p>trained, not evaluated, {:.0f} s</p>\n", c.seconds);
     } else {
-      h += "<p class=\"failed\">failed: " + esc(c.error.empty() ? "?" : c.error) + "</p>\n";
+      h += "<p class=\"failed\">failed: " + html_escape(c.error.empty() ? "?" : c.error) + "</p>\n";
     }
     const fs::path svg = c.dir(run_dir) / "curves.svg";
     std::error_code ec;
     if (fs::exists(svg, ec)) {
-      std::string s = read_text(svg);
+      std::string s = read_text(svg.string());
       const auto start = s.find("<svg");
       if (start != std::string::npos) h += s.substr(start) + "\n";
     } else {
@@ -174,11 +169,14 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
     }
     h += "</div>\n";
   }
-  h += "</div>\n<h2>Provenance</h2>\n<pre>" + esc(run.provenance.dump(2)) + "</pre>\n";
-  // Opened as report.html#layout-check, the page checks its own layout (every
-  // chart inside its card and its content inside its viewBox) and writes the
-  // verdict into <pre id="layout-check">: the browser test reads it.
-  h += R"(<script>
+  h += "</div>\n<h2>Provenance</h2>\n<pre>" + html_escape(run.provenance.dump(2)) + "</pre>\n";
+  h += html_layout_check_script();
+  h += "</body></html>\n";
+  return h;
+}
+
+const char* html_layout_check_script() {
+  return R"(<script>
 if (location.hash === '#layout-check') {
   const problems = [];
   let charts = 0;
@@ -205,8 +203,6 @@ if (location.hash === '#layout-check') {
 }
 </script>
 )";
-  h += "</body></html>\n";
-  return h;
 }
 
 }  // namespace octb

@@ -12,6 +12,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
 #include "octbench/provenance.h"
+#include "octbench/read_file.h"
 #include "octbench/run_folder.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
@@ -21,16 +22,7 @@
 namespace fs = std::filesystem;
 
 namespace octb {
-namespace {
-
-nlohmann::json read_json_or_null(const fs::path& p) {
-  std::ifstream f(p);
-  if (!f) return nullptr;
-  auto j = nlohmann::json::parse(f, nullptr, false);
-  return j.is_discarded() ? nlohmann::json() : j;
-}
-
-}  // namespace
+namespace {}  // namespace
 
 nlohmann::json RunPlan::to_json() const {
   return {{"schema_version", 1}, {"kind", "octbench.plan"},
