@@ -66,8 +66,10 @@ TEST_CASE(
     for (int k = 0; k < series; ++k) {
       const auto h = noise_series(rng, 30, 3, 3);
       bool any = false;
+      const auto all = octb::decide_all(h, o);
       for (size_t i = 0; i < h.runs.size(); ++i) {
-        const auto d = octb::decide(h, i, o);
+        const auto& d = all[i];
+        CHECK(d.regressions() == octb::decide(h, i, o).regressions());
         for (const auto& s : d.series) {
           tests += s.verdict != "first";
           alarms += s.verdict == "regression";

@@ -495,10 +495,11 @@ OCTB_CLI_COMMAND(history,
       return 0;
     }
     (void)sub;
+    const std::vector<RunDecision> all = decide_all(h, a->o);
     if (a->json) {
       nlohmann::json out = nlohmann::json::array();
       for (size_t i = 0; i < h.runs.size(); ++i) {
-        const auto d = decide(h, i, a->o);
+        const auto& d = all[i];
         nlohmann::json series = nlohmann::json::array();
         for (const auto& s : d.series)
           series.push_back({{"configuration", s.label},
@@ -535,7 +536,7 @@ OCTB_CLI_COMMAND(history,
     fmt::print("{:<28} {:<14} {:<6} {:>11}  {}\n", "run", "commit", "seeds", "regressions",
                "notes");
     for (size_t i = 0; i < h.runs.size(); ++i) {
-      const auto d = decide(h, i, a->o);
+      const auto& d = all[i];
       std::string notes;
       for (const auto& acc : h.accepted)
         if (acc.run == d.run) notes += "accepted: " + acc.reason + "; ";
@@ -547,7 +548,7 @@ OCTB_CLI_COMMAND(history,
       fmt::print("{:<28} {:<14} {:<6} {:>11}  {}\n", d.run, h.runs[i].git_sha.substr(0, 14),
                  h.runs[i].seeds.size(), d.regressions(), notes);
     }
-    print_decision(decide(h, h.runs.size() - 1, a->o), h);
+    print_decision(all.back(), h);
     return 0;
   };
 }

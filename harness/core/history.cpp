@@ -304,54 +304,73 @@ SeriesDecision judge(const History& h, size_t i, const std::vector<size_t>& ref,
 
 }  // namespace
 
-RunDecision decide(const History& h, size_t index, const DecisionOptions& o) {
-  if (index >= h.runs.size()) throw Error("decide: no such run");
-  RunDecision out;
-  out.run = h.runs[index].id;
-  // the series: contiguous runs of the same class ending at `index`
-  size_t first = index;
-  while (first > 0 && h.runs[first - 1].series_key() == h.runs[index].series_key()) --first;
-  out.series_start = h.runs[first].id;
-  if (first == index && index > 0) {
-    out.new_series = true;
-    out.why_new = class_change(h.runs[index - 1], h.runs[index]);
-  }
+namespace {
+
+// The decisions of runs 0..last in one pass: within each series the runs are
+// judged in order, each configuration × metric keeping its reference (the
+// baseline and the later runs that were not regressions), which an accepted
+// run resets. Judging run s needs only runs up to s, so this is what deciding
+// each run on its own gives, without judging the earlier runs again for each.
+std::vector<RunDecision> decide_upto(const History& h, size_t last, const DecisionOptions& o) {
+  std::vector<RunDecision> out;
+  std::set<std::string> accepted;
+  for (const auto& a : h.accepted) accepted.insert(a.run);
+  size_t first = 0, baseline = 0;
+  std::map<std::pair<std::string, std::string>, std::vector<size_t>> refs;
   std::vector<size_t> series;
-  for (size_t s = first; s <= index; ++s) series.push_back(s);
-  size_t baseline = first;
-  for (const auto& a : h.accepted)
-    for (size_t s : series)
-      if (h.runs[s].id == a.run && s <= index) baseline = std::max(baseline, s);
-  out.baseline = h.runs[baseline].id;
-  // every configuration × metric, judging the runs from the baseline on in order so that
-  // a regressed run does not join the reference
-  for (const auto& [label, metrics] : h.runs[index].values)
-    for (const auto& [metric, v] : metrics) {
-      (void)v;
-      std::vector<size_t> ref;
-      SeriesDecision last;
-      for (size_t s = baseline; s <= index; ++s) {
-        const auto& vals = h.runs[s].values;
-        if (!vals.count(label) || !vals.at(label).count(metric)) continue;
+  for (size_t s = 0; s <= last; ++s) {
+    RunDecision d;
+    d.run = h.runs[s].id;
+    if (s > 0 && h.runs[s].series_key() != h.runs[s - 1].series_key()) {
+      d.new_series = true;
+      d.why_new = class_change(h.runs[s - 1], h.runs[s]);
+    }
+    if (s == 0 || d.new_series) {
+      first = baseline = s;
+      refs.clear();
+      series.clear();
+    }
+    if (accepted.count(d.run) && s != baseline) {
+      baseline = s;
+      refs.clear();
+    }
+    series.push_back(s);
+    d.series_start = h.runs[first].id;
+    d.baseline = h.runs[baseline].id;
+    for (const auto& [label, metrics] : h.runs[s].values)
+      for (const auto& [metric, v] : metrics) {
+        (void)v;
+        auto& ref = refs[{label, metric}];
+        if (s == baseline) {
+          d.series.push_back(judge(h, s, {}, series, label, metric, o));
+          ref.push_back(s);
+          continue;
+        }
         std::vector<size_t> window = ref;
         if (static_cast<int>(window.size()) > o.lookback)
           window.erase(window.begin() + 1,  // the baseline stays
                        window.end() - (o.lookback - 1));
-        if (s == baseline) {
-          ref.push_back(s);
-          if (s == index) last = judge(h, s, {}, series, label, metric, o);
-          continue;
-        }
-        last = judge(h, s, window, series, label, metric, o);
-        if (last.verdict != "regression") ref.push_back(s);
+        d.series.push_back(judge(h, s, window, series, label, metric, o));
+        if (d.series.back().verdict != "regression") ref.push_back(s);
       }
-      out.series.push_back(last);
-    }
-  // regressions first
-  std::stable_sort(out.series.begin(), out.series.end(), [](const auto& a, const auto& b) {
-    return (a.verdict == "regression") > (b.verdict == "regression");
-  });
+    // regressions first
+    std::stable_sort(d.series.begin(), d.series.end(), [](const auto& a, const auto& b) {
+      return (a.verdict == "regression") > (b.verdict == "regression");
+    });
+    out.push_back(std::move(d));
+  }
   return out;
+}
+
+}  // namespace
+
+RunDecision decide(const History& h, size_t index, const DecisionOptions& o) {
+  if (index >= h.runs.size()) throw Error("decide: no such run");
+  return decide_upto(h, index, o).back();
+}
+
+std::vector<RunDecision> decide_all(const History& h, const DecisionOptions& o) {
+  return h.runs.empty() ? std::vector<RunDecision>{} : decide_upto(h, h.runs.size() - 1, o);
 }
 
 }  // namespace octb

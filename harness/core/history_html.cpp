@@ -40,8 +40,7 @@ std::string history_html(const History& h, const DecisionOptions& o) {
   // the latest decision per configuration × metric, and the runs' own verdicts
   std::map<std::pair<std::string, std::string>, std::vector<std::string>> verdicts;
   std::map<std::pair<std::string, std::string>, SeriesDecision> latest;
-  std::vector<RunDecision> runs;
-  for (size_t i = 0; i < h.runs.size(); ++i) runs.push_back(decide(h, i, o));
+  const std::vector<RunDecision> runs = decide_all(h, o);
   for (size_t i = 0; i < runs.size(); ++i)
     for (const auto& s : runs[i].series) {
       auto& v = verdicts[{s.label, s.metric}];

@@ -91,6 +91,9 @@ struct RunDecision {
 
 /// Judges runs[index] (0-based) of `h`; runs before it are judged as needed.
 RunDecision decide(const History& h, size_t index, const DecisionOptions& o = {});
+/// decide() of every run, in one pass over the history (what history.html and
+/// `octbench history` show).
+std::vector<RunDecision> decide_all(const History& h, const DecisionOptions& o = {});
 
 /// history.html: per configuration × metric a chart of the runs' means with
 /// their 95 % intervals across seeds, the baseline, the step of a regression
