@@ -2,15 +2,11 @@
 // PyTorch, trained by octbench) and `octbench export` (a trained model as one
 // TorchScript file, checked in a Python process without octbench). Python is
 // Debian's /usr/bin/python3 with python3-torch (scripts/install-deps.sh).
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <catch2/catch.hpp>
-#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <thread>
 
 #include "octbench/architecture.h"
 #include "octbench/method.h"
@@ -214,22 +210,7 @@ TEST_CASE(
   CHECK_THAT(r.output, Catch::Contains("torchscript on vol input 1 x 8 x 32 x 32"));
 
   const auto killed = dir / "killed";
-  pid_t pid = fork();
-  if (pid == 0) {
-    setpgid(0, 0);
-    execl("/bin/sh", "sh", "-c",
-          ("exec env -u OCTBENCH_PLUGIN_PATH " + std::string(OCTB_BINARY) + " " + args +
-           killed.string() + " > /dev/null 2>&1")
-              .c_str(),
-          nullptr);
-    _exit(127);
-  }
-  for (int i = 0; i < 1200 && !fs::exists(killed / "checkpoint-1.pt"); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  kill(-pid, SIGKILL);
-  kill(pid, SIGKILL);
-  int status = 0;
-  waitpid(pid, &status, 0);
+  octb_test::kill_when_exists(args + killed.string(), killed / "checkpoint-1.pt");
   REQUIRE(fs::exists(killed / "checkpoint-0.pt"));
   CHECK_FALSE(fs::exists(killed / "metrics.json"));
   auto resumed = octbench(args + killed.string() + " --resume");

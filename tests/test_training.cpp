@@ -161,21 +161,8 @@ TEST_CASE("a run killed with SIGKILL resumes to the same metrics as an uninterru
   REQUIRE(r.rc == 0);
 
   auto killed = octb_test::scratch_dir("resume-killed");
-  pid_t pid = fork();
-  if (pid == 0) {
-    setpgid(0, 0);
-    execl("/bin/sh", "sh", "-c",
-          ("exec " + std::string(OCTB_BINARY) + " " + args + killed.string() + " > /dev/null 2>&1")
-              .c_str(),
-          nullptr);
-    _exit(127);
-  }
   // Kill it once the second network has started (checkpoint-1.pt exists).
-  wait_for([&] { return fs::exists(killed / "checkpoint-1.pt"); }, 60);
-  kill(-pid, SIGKILL);
-  kill(pid, SIGKILL);
-  int status = 0;
-  waitpid(pid, &status, 0);
+  octb_test::kill_when_exists(args + killed.string(), killed / "checkpoint-1.pt");
   REQUIRE(fs::exists(killed / "checkpoint-0.pt"));
   CHECK_FALSE(fs::exists(killed / "metrics.json"));
 

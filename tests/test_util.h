@@ -1,9 +1,15 @@
 // Helpers for tests that run the octbench binary or need scratch files.
 #pragma once
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "octbench/dataset.h"
@@ -67,6 +73,30 @@ inline std::string read_file(const std::filesystem::path& p) {
   while ((n = fread(buf, 1, sizeof buf, f)) > 0) s.append(buf, n);
   fclose(f);
   return s;
+}
+
+/// Starts `octbench ARGS` (output discarded) in a process group of its own,
+/// waits until `file` exists (at most `seconds`), then kills the group with
+/// SIGKILL and reaps it: a run stopped as a crash or the OOM killer stops it.
+inline void kill_when_exists(const std::string& args, const std::filesystem::path& file,
+                             int seconds = 60) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    execl("/bin/sh", "sh", "-c",
+          ("exec env -u OCTBENCH_PLUGIN_PATH " + std::string(OCTB_BINARY) + " " + args +
+           " > /dev/null 2>&1")
+              .c_str(),
+          nullptr);
+    _exit(127);
+  }
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(seconds);
+  while (!std::filesystem::exists(file) && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  kill(-pid, SIGKILL);
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
 }
 
 inline std::string shared_dir() { return std::string(OCTB_TEST_SOURCE_DIR) + "/../shared"; }
