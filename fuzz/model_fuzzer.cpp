@@ -33,7 +33,7 @@ void make_base() {
   m.shape = {32, 32, 32};
   m.spacing_mm = {0.1, 0.1, 0.1};
   m.fov_mm = {3.2, 3.2, 3.2};
-  m.marker = "fuzz";
+  m.marker = "B";
   {
     octb::DatasetWriter w(data, 6, m);
     std::vector<uint8_t> v(32 * 32 * 32);

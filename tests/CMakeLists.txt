@@ -29,6 +29,7 @@ set(OCTB_OTHER_TEST_SOURCES
   test_torchscript.cpp
   test_nightly.cpp
   test_sequential.cpp
+  test_suite_run.cpp
 )
 
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.

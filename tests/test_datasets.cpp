@@ -17,7 +17,7 @@ static DatasetMeta small_meta() {
   m.shape = {8, 4, 4};
   m.spacing_mm = {0.1, 0.1, 0.1};
   m.fov_mm = {0.8, 0.4, 0.4};
-  m.marker = "test";
+  m.marker = "B";
   return m;
 }
 
@@ -45,7 +45,7 @@ TEST_CASE("dataset round trip", "[datasets]") {
   CHECK(ds->volume(2).max().item<int>() == 20);
   CHECK(ds->split("train") == std::vector<int64_t>{0, 1});
   CHECK(ds->split("test") == std::vector<int64_t>{3});
-  CHECK(ds->meta().marker == "test");
+  CHECK(ds->meta().marker == "B");
   CHECK_THROWS_WITH(ds->volume(4), Catch::Contains("volume index 4 outside [0, 4)"));
 }
 

@@ -76,7 +76,7 @@ void put_attr_doubles(hid_t obj, const char* name, std::vector<double> v) {
 
 // An octbench-shaped file (schema 2, 4 volumes of 8x4x4 unless `huge_volume`)
 // whose /volumes is stored as `how` says.
-std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& marker = "test",
+std::string hostile_h5(const fs::path& p, VolumeStorage how, const std::string& marker = "B",
                        hsize_t n = 4, bool variable_strings = false) {
   hid_t f = H5Fcreate(p.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   hid_t root = H5Gopen2(f, "/", H5P_DEFAULT);
@@ -239,7 +239,7 @@ void write_two_volumes(const std::string& path, const std::vector<std::string>& 
   m.shape = {8, 8, 8};
   m.spacing_mm = {0.1, 0.1, 0.1};
   m.fov_mm = {0.8, 0.8, 0.8};
-  m.marker = "test";
+  m.marker = "B";
   DatasetWriter w(path, 2, m);
   auto v = volume_bytes(512, 3);
   w.write_volume(0, reinterpret_cast<const uint8_t*>(v.data()));
@@ -318,6 +318,20 @@ TEST_CASE("hostile HDF5: variable-length strings (HDF5's global heap) are refuse
   CHECK(open_error(hostile_h5(d / "ok.h5", VolumeStorage::plain)).empty());
   CHECK_THAT(open_error(hostile_h5(d / "v.h5", VolumeStorage::plain, "test", 4, true)),
              Catch::Contains("attribute 'marker' is a variable-length string"));
+}
+
+TEST_CASE("a dataset naming a marker octbench does not know is refused", "[security]") {
+  auto d = octb_test::scratch_dir("hostile-h5-marker");
+  CHECK(open_error(hostile_h5(d / "needle.h5", VolumeStorage::plain, "needle")).empty());
+  CHECK_THAT(open_error(hostile_h5(d / "q.h5", VolumeStorage::plain, "Q")),
+             Catch::Contains("q.h5") && Catch::Contains("attribute 'marker' is 'Q', not a marker "
+                                                        "octbench knows (A, B, needle)"));
+  octb::DatasetMeta m;
+  m.shape = {4, 4, 4};
+  m.marker = "test";
+  CHECK_THROWS_WITH(octb::DatasetWriter((d / "w.h5").string(), 2, m),
+                    Catch::Contains("marker 'test' is not one octbench knows (A, B, needle)"));
+  CHECK_FALSE(fs::exists(d / "w.h5"));
 }
 
 TEST_CASE("hostile HDF5: invalid UTF-8 in an attribute is refused on read", "[security]") {

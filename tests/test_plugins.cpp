@@ -114,6 +114,59 @@ TEST_CASE("the example plugin builds out of tree, loads and is listed", "[exampl
   }
 }
 
+TEST_CASE("a metric registered by a plugin is a column of the tables", "[example]") {
+  const std::string so = OCTB_EXAMPLE_PLUGIN_SO;
+  REQUIRE(std::filesystem::exists(so));
+  auto d = octb_test::scratch_dir("plugin-metric-column");
+  std::ofstream(d / "s.toml") << R"(name = "metric_column"
+metrics = ["mae", "max_ae"]
+[training]
+epochs = 1
+[datasets.b]
+simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 4 }
+[[cells]]
+dataset = "b"
+architecture = ["plain_cnn", "inception"]
+representation = "md"
+architecture_params = { width = 0.25 }
+[[tables]]
+title = "by architecture"
+columns = "architecture"
+[[tables]]
+title = "the plugin's metric alone"
+columns = "architecture"
+metrics = ["max_ae"]
+)";
+  const auto out = d / "run";
+  auto r = octbench("--plugin " + so + " --threads 2 run " + (d / "s.toml").string() +
+                    " --jobs 1 --no-cache --reporter markdown --out " + out.string());
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  // the one-row-per-configuration table: MAE and the plugin's column, per part
+  CHECK_THAT(r.output, Catch::Contains("pos. MAE (µm) | pos. max AE (µm) | orient. MAE (°) | "
+                                       "orient. max AE (°) | nMSE"));
+  CHECK_THAT(r.output, !Catch::Contains("pos. rMAE"));
+  // the layout tables: one row per metric, the second table the plugin's alone
+  const std::string md = octb_test::read_file(out / "table.md");
+  CHECK_THAT(md, Catch::Contains("| max AE |"));
+  const auto run = nlohmann::json::parse(octb_test::read_file(out / "run.json"));
+  CHECK(run.at("table_metrics") == nlohmann::json({"mae", "max_ae"}));
+  CHECK(run.at("groups").at(0).at("position").contains("max_ae"));
+  // read back without the plugin: the column stays, labelled with the metric's name
+  auto rep = octbench("report " + out.string() + " --reporter markdown");
+  INFO(rep.output);
+  CHECK(rep.rc == 0);
+  CHECK_THAT(rep.output, Catch::Contains("pos. max_ae"));
+  // a suite naming a metric nobody registered: refused at its line and column
+  std::ofstream(d / "bad.toml") << "name = \"bad\"\nmetrics = [\"mae\", \"maxx\"]\n"
+                                   "[datasets.b]\nsimulate = { marker = \"B\" }\n[[cells]]\n"
+                                   "dataset = \"b\"\n";
+  auto bad = octbench("run " + (d / "bad.toml").string() + " --out " + (d / "bad").string());
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("bad.toml:2:") && Catch::Contains("maxx"));
+  CHECK_FALSE(std::filesystem::exists(d / "bad"));
+}
+
 // Needs the DenseNet3D plugin built by the densenet3d_plugin_build test (fixture).
 TEST_CASE("the DenseNet3D plugin conforms and runs in a suite cell", "[example]") {
   const std::string so = OCTB_DENSENET3D_SO;

@@ -20,7 +20,6 @@ add_library(octb_cli OBJECT
   process.cpp
   report.cpp
   run.cpp
-  run_jobs.cpp
   saliency.cpp
   show.cpp
   status.cpp

@@ -21,6 +21,7 @@
 #include "octbench/safe_path.h"
 #include "octbench/subprocess.h"
 #include "octbench/suite.h"
+#include "octbench/suite_run.h"
 #include "process.h"
 
 namespace fs = std::filesystem;
@@ -317,8 +318,7 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
       s.opt = a->o;
       s.plan = make_run_plan(suite, a->suite, a->scale, dirs);
       fs::path out = a->out;
-      if (out.empty())
-        out = fs::path("results") / suite.name / (utc_now("%Y%m%dT%H%M%SZ") + "-" + git_sha());
+      if (out.empty()) out = default_run_folder(suite, false);
       s.dir = fs::absolute(out);
       if (!a->dry_run) {
         // the same owner check as `run`: a folder holds the cells of one suite

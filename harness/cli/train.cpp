@@ -192,13 +192,14 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
         ": a bug in octbench, a plugin or a library; the backtrace is on the terminal\"\n}\n");
     if (const char* f = std::getenv("OCTBENCH_INJECT_CRASH"); f && std::string(f) == "train")
       std::raise(SIGSEGV);
-    auto out = run_cell(req);
-    if (out.at("status") != "ok") {
-      std::cerr << "octbench: training failed: " << out.at("error").get<std::string>()
-                << " (recorded in " << (fs::path(a->out) / "metrics.json").string() << ")\n";
+    const CellOutcome cell = run_cell(req);
+    nlohmann::json out = cell.file;
+    if (!cell.ok()) {
+      std::cerr << "octbench: training failed: " << cell.error << " (recorded in "
+                << (fs::path(a->out) / "metrics.json").string() << ")\n";
       return 3;
     }
-    if (!out.value("evaluated", true)) {
+    if (!cell.evaluated) {
       fmt::print(
           "trained; dataset '{}' has no test split, so nothing was evaluated: evaluate the model "
           "on another "

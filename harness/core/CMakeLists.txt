@@ -3,6 +3,7 @@
 target_sources(octbench_core PRIVATE
   atomic_file.cpp
   cell_cache.cpp
+  cell_jobs.cpp
   cli.cpp
   conformance.cpp
   crash_report.cpp
@@ -48,6 +49,7 @@ target_sources(octbench_core PRIVATE
   source_table.cpp
   subprocess.cpp
   suite.cpp
+  suite_run.cpp
   tracking.cpp
   trainer.cpp
   utf8.cpp

@@ -26,8 +26,14 @@
 #include "octbench/preemption.h"
 #include "octbench/provenance.h"
 #include "octbench/utf8.h"
+#include "run_counters.h"
 
 namespace octb {
+
+const std::vector<std::string>& known_markers() {
+  static const std::vector<std::string> markers{"A", "B", "needle"};
+  return markers;
+}
 
 namespace {
 
@@ -80,6 +86,11 @@ struct H5Handle {
   operator hid_t() const { return id; }
   bool ok() const { return id >= 0; }
 };
+
+bool is_known_marker(const std::string& m) {
+  const auto& k = known_markers();
+  return std::find(k.begin(), k.end(), m) != k.end();
+}
 
 [[noreturn]] void fail(const std::string& path, const std::string& what) {
   throw InputError(fmt::format("dataset '{}': {}", path, what));
@@ -479,6 +490,7 @@ void Dataset::preflight_in_child(const std::string& path) {
 }
 
 std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
+  ++detail::datasets_opened;
   {
     // no other thread is inside HDF5 while the child is forked
     H5Lock lock;
@@ -670,6 +682,11 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     d->meta_.fov_mm[i] = fov[i];
   }
   d->meta_.marker = read_string_attr(root, "marker", path);
+  if (!is_known_marker(d->meta_.marker))
+    fail(path, fmt::format("attribute 'marker' is '{}', not a marker octbench knows ({}): write "
+                           "one of these (`octbench simulate --marker`, `octbench import` writes "
+                           "needle)",
+                           d->meta_.marker.substr(0, 64), fmt::join(known_markers(), ", ")));
   std::string src = read_string_attr(root, "source", path);
   d->meta_.source = nlohmann::json::parse(src, nullptr, false);
   if (d->meta_.source.is_discarded()) fail(path, "attribute 'source' is not valid JSON");
@@ -839,6 +856,9 @@ DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta&
       written_(static_cast<size_t>(count), false),
       crc_(static_cast<size_t>(std::max<int64_t>(count, 0)), 0) {
   if (count <= 0) throw InputError(fmt::format("dataset '{}': count must be positive", path_));
+  if (!is_known_marker(meta.marker))
+    throw InputError(fmt::format("dataset '{}': marker '{}' is not one octbench knows ({})", path_,
+                                 meta.marker, fmt::join(known_markers(), ", ")));
   for (auto s : meta.shape)
     if (s <= 0) throw InputError(fmt::format("dataset '{}': volume shape must be positive", path_));
   H5Lock lock;

@@ -1,11 +1,14 @@
 // Definitions of the registries (function-local statics: safe to use from
 // any static initialiser).
+#include <algorithm>
+
 #include "octbench/architecture.h"
 #include "octbench/dataset_source.h"
 #include "octbench/method.h"
 #include "octbench/metric.h"
 #include "octbench/reporter.h"
 #include "octbench/representation.h"
+#include "run_counters.h"
 
 namespace octb {
 
@@ -29,6 +32,26 @@ Registry<MethodEntry>& methods() {
 Registry<MetricEntry>& metrics() {
   static Registry<MetricEntry> r("metric");
   return r;
+}
+
+std::vector<std::pair<std::string, MetricColumn>> table_columns(
+    const std::vector<std::string>& names) {
+  std::vector<std::pair<std::string, MetricColumn>> out;
+  if (!names.empty()) {
+    for (const auto& n : names) {
+      const MetricEntry* e = metrics().find(n);
+      MetricColumn c;
+      c.label = n;
+      out.emplace_back(n, e && e->column ? *e->column : c);
+    }
+    return out;
+  }
+  for (const MetricEntry* e : metrics().entries())
+    if (e->column) out.emplace_back(e->name, *e->column);
+  std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
+    return a.second.order != b.second.order ? a.second.order < b.second.order : a.first < b.first;
+  });
+  return out;
 }
 Registry<ReporterEntry>& reporters() {
   static Registry<ReporterEntry> r("reporter");
@@ -128,6 +151,7 @@ std::shared_ptr<Network> make_network(const std::string& name, const InputShape&
 
 std::unique_ptr<Method> make_method(const std::string& name,
                                     const std::map<std::string, ParamValue>& given) {
+  ++detail::methods_built;
   const auto& e = methods().at(name);
   return e.create(resolve_params_or_throw(e.params, given, "method '" + name + "'"));
 }

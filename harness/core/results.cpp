@@ -358,6 +358,7 @@ nlohmann::json to_json(const RunRecord& r) {
         {"scale", &r.scale},
         {"shard", &r.shard}})
     if (!v->empty()) j[k] = *v;
+  if (!r.table_metrics.empty()) j["table_metrics"] = r.table_metrics;
   for (const auto& c : r.cells) j["cells"].push_back(to_json(c));
   if (!r.datasets.empty()) j["datasets"] = r.datasets;
   if (!r.groups.empty()) {
@@ -535,7 +536,7 @@ void check_declarations(const RunRecord& run, const std::string& root) {
     for (const char* k : {"title", "caption", "rows"})
       if (t.contains(k) && !t[k].is_string())
         throw InputError(fmt::format("{}.{} must be a string", p, k));
-    for (const char* k : {"order", "labels", "row_order", "row_labels", "parts"})
+    for (const char* k : {"order", "labels", "row_order", "row_labels", "parts", "metrics"})
       if (t.contains(k)) check_strings(t[k], p + "." + k);
     if (t.contains("parts"))
       for (const auto& x : t["parts"])
@@ -624,6 +625,11 @@ RunRecord run_from_json(const nlohmann::json& j, const std::string& where) {
     (std::string(k) == "tables"       ? run.tables
      : std::string(k) == "references" ? run.references
                                       : run.claims) = v;
+  }
+  if (r.has("table_metrics")) {
+    const nlohmann::json v = r.array("table_metrics");
+    check_strings(v, r.at("table_metrics"));
+    for (const auto& x : v) run.table_metrics.push_back(x.get<std::string>());
   }
   if (!r.has("cells")) r.fail("cells", "is missing: not a run.json");
   r.each("cells", [&](const nlohmann::json& e, const std::string& path) {

@@ -168,20 +168,38 @@ void print_per_volume(const nlohmann::json& v) {
       v["p90_largest_angle_error_deg"].get<double>(), v.value("file", std::string()));
 }
 
-nlohmann::json run_cell(const CellRequest& r) {
+CellOutcome CellOutcome::from_json(const nlohmann::json& m, const std::string& where) {
+  CellOutcome o;
+  o.file = m;
+  if (!m.is_object()) throw InputError(fmt::format("'{}' is not a metrics.json object", where));
+  o.status = m.value("status", "failed");
+  o.evaluated = m.contains("metrics");
+  if (m.contains("dataset") && m["dataset"].is_object()) o.dataset = m["dataset"];
+  if (o.ok()) {
+    if (m.contains("metrics"))
+      o.metrics = cell_metrics_from_json(m.at("metrics"), where + ": metrics");
+    o.summary = m.value("summary", nlohmann::json());
+  } else {
+    o.error = m.value("error", "failed");
+  }
+  return o;
+}
+
+CellOutcome run_cell(const CellRequest& r) {
   fs::create_directories(r.out_dir);
   if (!r.resume && (fs::exists(fs::path(r.out_dir) / "checkpoint-0.pt") ||
                     fs::exists(fs::path(r.out_dir) / "metrics.json")))
     throw InputError(fmt::format(
         "'{}' already holds a run: add --resume to continue it, or choose another --out",
         r.out_dir));
-  auto data = Dataset::open(r.dataset);
+  const std::shared_ptr<const Dataset> data = r.data ? r.data : Dataset::open(r.dataset);
   if (r.require_test && data->split("test").empty())
     throw InputError(fmt::format(
         "dataset '{}' has an empty test split: nothing to evaluate a cell on (give the dataset "
         "test volumes)",
         r.dataset));
-  auto method = make_method(r.method, r.method_params);
+  const std::shared_ptr<Method> method =
+      r.built ? r.built : std::shared_ptr<Method>(make_method(r.method, r.method_params));
   const auto names = method->network_names();
   FitContext ctx;
   ctx.data = data;
@@ -191,6 +209,7 @@ nlohmann::json run_cell(const CellRequest& r) {
   std::vector<EpochRecord> curve;
   ctx.on_epoch = [&](const EpochRecord& e) {
     curve.push_back(e);
+    if (r.on_epoch) r.on_epoch(e);
     if (r.print_epochs) {
       fmt::print("network {} epoch {:>4}: train {:.5g}  val {:.5g}  lr {:.3g}  ({:.1f}s{})\n",
                  e.network, e.epoch, e.train_loss, e.val_loss, e.lr, e.seconds,
@@ -235,7 +254,7 @@ nlohmann::json run_cell(const CellRequest& r) {
     out["status"] = "failed";
     out["error"] = e.what();
     write_text_atomic(metrics_path, out.dump(2) + "\n");
-    return out;
+    return CellOutcome::from_json(out, metrics_path);
   }
   method->save((fs::path(r.out_dir) / "model").string());
   const auto& test = data->split("test");
@@ -244,7 +263,7 @@ nlohmann::json run_cell(const CellRequest& r) {
     out["evaluated"] = false;
     out["summary"] = method->training_summary();
     write_text_atomic(metrics_path, out.dump(2) + "\n");
-    return out;
+    return CellOutcome::from_json(out, metrics_path);
   }
   const Predictions predictions = method->predict(*data, test);
   Eigen::MatrixXd pred = predictions.poses;
@@ -287,7 +306,7 @@ nlohmann::json run_cell(const CellRequest& r) {
     out["prediction"] = report;
   }
   write_text_atomic(metrics_path, out.dump(2) + "\n");
-  return out;
+  return CellOutcome::from_json(out, metrics_path);
 }
 
 }  // namespace octb

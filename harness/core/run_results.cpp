@@ -42,19 +42,23 @@ void aggregate_run(RunRecord& run) {
     const auto& ok = members[gi];
     if (ok.empty()) continue;
     for (const char* part : {"position", "orientation"}) {
-      // every registered metric that every ok cell of the group has (a run
-      // folder written before a metric was registered lacks it)
-      for (const MetricEntry* e : metrics().entries()) {
+      // every metric that every ok cell of the group has, registered here or
+      // not (a plugin's, read back without the plugin; a run folder written
+      // before a metric was registered lacks it)
+      const auto first = ok.front()->metrics->groups.find(part);
+      if (first == ok.front()->metrics->groups.end()) continue;
+      for (const auto& [name, value] : first->second.values) {
+        (void)value;
         std::vector<double> v, within;
         for (const CellResult* c : ok)
-          if (const MetricValue* x = c->metrics->find(part, e->name)) {
+          if (const MetricValue* x = c->metrics->find(part, name)) {
             v.push_back(x->mean);
             within.push_back(x->std);
           }
         if (v.size() != ok.size()) continue;
         Statistic s = Statistic::of(v);
         s.sample_std = Statistic::of(within).mean;  // std over test samples, averaged over seeds
-        g.groups[part][e->name] = s;
+        g.groups[part][name] = s;
       }
     }
     std::vector<double> nm;
@@ -211,6 +215,13 @@ std::string fmt_stat(const Statistic& s, const char* f) {
   return fmt::format(fmt::runtime(std::string(f) + " ± " + f), s.mean, spread_of(s));
 }
 
+// A metric's entry of a table: mean ± spread with its decimals, or the mean alone.
+std::string metric_cell(const Statistic& s, const MetricColumn& c, bool position) {
+  const std::string f =
+      fmt::format("{{:.{}f}}", position ? c.position_decimals : c.orientation_decimals);
+  return c.spread ? fmt_stat(s, f.c_str()) : fmt::format(fmt::runtime(f), s.mean);
+}
+
 // A statistic the group may lack (a metric registered after the run): zero.
 const Statistic& stat_of(const GroupResult& g, const std::string& part, const char* metric) {
   static const Statistic none;
@@ -269,9 +280,21 @@ ResultTable result_table(const RunRecord& run) {
       std::any_of(params.begin(), params.end(), [](const auto& p) { return !p.empty(); });
   if (params_col) t.header.insert(t.header.begin() + 4, "params");
   if (vol_col) t.header.push_back("vol. failed");
-  const size_t pos_mae = t.header.size();
-  t.header.insert(t.header.end(), {"pos. MAE (µm)", "pos. rMAE", "pos. aCC", "orient. MAE (°)",
-                                   "orient. rMAE", "orient. aCC", "nMSE"});
+  const size_t first_metric = t.header.size();
+  const auto columns = table_columns(run.table_metrics);
+  size_t pos_mae = first_metric;  // the bold column: position MAE, else the first metric
+  for (size_t k = 0; k < columns.size(); ++k)
+    if (columns[k].first == "mae") pos_mae = first_metric + k;
+  for (const char* part : {"position", "orientation"}) {
+    const bool pos = std::string(part) == "position";
+    for (const auto& [name, col] : columns) {
+      const MetricEntry* e = metrics().find(name);
+      const bool in_label_units = e && e->unit == "label";
+      t.header.push_back(fmt::format("{} {}{}", pos ? "pos." : "orient.", col.label,
+                                     in_label_units ? (pos ? " (µm)" : " (°)") : ""));
+    }
+  }
+  t.header.push_back("nMSE");
   for (size_t gi = 0; gi < run.groups.size(); ++gi) {
     const auto& g = run.groups[gi];
     const auto& k = g.key;
@@ -284,13 +307,12 @@ ResultTable result_table(const RunRecord& run) {
     if (vol_col) r.push_back(g.volume_failures ? fmt::format("{:g}", *g.volume_failures) : "");
     for (const char* part : {"position", "orientation"}) {
       if (!g.groups.count(part)) {
-        r.insert(r.end(), {"failed", "", ""});
+        for (size_t k = 0; k < columns.size(); ++k) r.push_back(k == 0 ? "failed" : "");
         continue;
       }
       const bool pos = std::string(part) == "position";
-      r.push_back(fmt_stat(stat_of(g, part, "mae"), pos ? "{:.2f}" : "{:.3f}"));
-      r.push_back(fmt_stat(stat_of(g, part, "rmae"), "{:.3f}"));
-      r.push_back(fmt::format("{:.4f}", stat_of(g, part, "acc").mean));
+      for (const auto& [name, col] : columns)
+        r.push_back(metric_cell(stat_of(g, part, name.c_str()), col, pos));
     }
     r.push_back(g.nmse ? fmt::format("{:.5f}", g.nmse->mean) : "");
     t.rows.push_back(r);
@@ -350,6 +372,14 @@ std::vector<ResultTable> layout_tables(const RunRecord& run) {
     t.title = spec.value("title", std::string("table"));
     const std::string col_key = spec.at("columns"), row_key = spec.value("rows", std::string());
     const nlohmann::json where = spec.value("where", nlohmann::json::object());
+    // the table's metric rows: its own `metrics`, else the suite's, else the default columns
+    std::vector<std::string> names = run.table_metrics;
+    if (spec.contains("metrics") && spec["metrics"].is_array()) {
+      names.clear();
+      for (const auto& m : spec["metrics"])
+        if (m.is_string()) names.push_back(m.get<std::string>());
+    }
+    const auto columns = table_columns(names);
     std::vector<const GroupResult*> groups;
     for (const auto& g : run.groups) {
       bool ok = true;
@@ -424,10 +454,14 @@ std::vector<ResultTable> layout_tables(const RunRecord& run) {
           panel.value.push_back(s.mean);
           panel.error.push_back(spread_of(s));  // the spread the table prints
         }
-      for (const char* m : {"mae", "rmae", "acc"}) {
+      for (size_t mi = 0; mi < columns.size(); ++mi) {
+        const char* m = columns[mi].first.c_str();
+        const MetricColumn& mc = columns[mi].second;
+        const MetricEntry* me = metrics().find(columns[mi].first);
+        const bool in_label_units = me && me->unit == "label";
         std::vector<std::string> r;
-        if (!row_key.empty()) r.push_back(std::string(m) == "mae" ? row_labels[ri] : "");
-        r.push_back(std::string(m) == "mae" ? "MAE" : std::string(m) == "rmae" ? "rMAE" : "aCC");
+        if (!row_key.empty()) r.push_back(mi == 0 ? row_labels[ri] : "");
+        r.push_back(mc.label);
         std::vector<bool> b(r.size(), false);
         for (const auto& part : parts) {
           const bool pos = part == "position";
@@ -441,18 +475,14 @@ std::vector<ResultTable> layout_tables(const RunRecord& run) {
             }
             const auto& s = stat_of(*g, part, m);
             v.push_back(s.mean);
-            if (std::string(m) == "acc")
-              r.push_back(fmt::format("{:.4f}", s.mean));
-            else if (std::string(m) == "mae")
-              r.push_back(fmt_stat(s, pos ? "{:.2f}" : "{:.3f}") + (pos ? " µm" : "°"));
-            else
-              r.push_back(fmt_stat(s, "{:.3f}"));
+            r.push_back(metric_cell(s, mc, pos) +
+                        (in_label_units ? (pos ? " µm" : "°") : std::string()));
           }
           // the best of the row: lowest error, highest correlation
           size_t best = v.size();
           for (size_t c = 0; c < v.size(); ++c) {
             if (std::isnan(v[c])) continue;
-            if (best == v.size() || (std::string(m) == "acc" ? v[c] > v[best] : v[c] < v[best]))
+            if (best == v.size() || (mc.higher_is_better ? v[c] > v[best] : v[c] < v[best]))
               best = c;
           }
           for (size_t c = 0; c < v.size(); ++c) b.push_back(c == best && v.size() > 1);

@@ -22,6 +22,7 @@
 #include "octbench/dataset_source.h"
 #include "octbench/error.h"
 #include "octbench/method.h"
+#include "octbench/metric.h"
 #include "octbench/representation.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
@@ -380,6 +381,19 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
       "parameter, or COMPONENT.NAME (";
   for (const auto& x : components) key_help += x + ".NAME, ";
   key_help += "e.g. architecture.link)";
+  // metrics = [...]: the tables' metric columns (registered metrics), for
+  // every table or, inside a [[tables]] entry, for that one
+  auto metric_list = [&](const toml::node* n) {
+    std::vector<std::string> out;
+    for (const auto& [x, node] : c.strings(n, "metrics")) {
+      if (!metrics().find(x))
+        c.error(node, metrics().unknown_message(x));
+      else
+        out.push_back(x);
+    }
+    return out;
+  };
+  if (const toml::node* m = root.get("metrics")) s.table_metrics = metric_list(m);
   const auto tables = array_of_tables(c, root, "tables");
   if (!tables) return;
   for (const auto& entry : *tables) {
@@ -387,9 +401,10 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
     const toml::node* e = entry.second;
     c.keys(*t,
            {"title", "caption", "columns", "order", "labels", "rows", "row_order", "row_labels",
-            "parts", "where"},
+            "parts", "where", "metrics"},
            "[[tables]]");
     nlohmann::json j;
+    if (const toml::node* m = t->get("metrics")) j["metrics"] = metric_list(m);
     j["title"] = (*t)["title"].value_or(std::string("table"));
     if (auto cap = (*t)["caption"].value<std::string>()) j["caption"] = *cap;
     auto cols = (*t)["columns"].value<std::string>();
@@ -571,7 +586,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
   s.path = path;
   c.keys(root,
          {"name", "description", "seeds", "training", "datasets", "cells", "scales", "tables",
-          "references", "claims"},
+          "references", "claims", "metrics"},
          "the suite");
   if (const toml::node* n = root.get("name")) {
     if (auto v = n->value<std::string>()) {

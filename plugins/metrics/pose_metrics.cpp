@@ -53,13 +53,17 @@ MetricValue metric_mse(const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth
   return mean_std(per);
 }
 
-OCTB_REGISTER_METRIC("mae",
-                     "mean absolute error per sample (over outputs), mean ± std over samples",
-                     "label", metric_mae);
-OCTB_REGISTER_METRIC("rmae", "MAE relative to each output's test-set std, mean ± std over samples",
-                     "1", metric_rmae);
-OCTB_REGISTER_METRIC("acc", "mean over outputs of the Pearson correlation (prediction vs truth)",
-                     "1", metric_acc);
+// the paper's three: MAE, rMAE and aCC, the columns of every table
+OCTB_REGISTER_METRIC_COLUMN("mae",
+                            "mean absolute error per sample (over outputs), mean ± std over "
+                            "samples",
+                            "label", metric_mae, {"MAE", 2, 3, true, false, 10});
+OCTB_REGISTER_METRIC_COLUMN("rmae",
+                            "MAE relative to each output's test-set std, mean ± std over samples",
+                            "1", metric_rmae, {"rMAE", 3, 3, true, false, 20});
+OCTB_REGISTER_METRIC_COLUMN("acc",
+                            "mean over outputs of the Pearson correlation (prediction vs truth)",
+                            "1", metric_acc, {"aCC", 4, 4, false, true, 30});
 OCTB_REGISTER_METRIC("rmse", "root mean squared error over all outputs and samples", "label",
                      metric_rmse);
 OCTB_REGISTER_METRIC("mse", "mean squared error per sample (over outputs), mean ± std over samples",

@@ -35,6 +35,11 @@ constexpr size_t kMaxSourceFileName = 1024;
 /// Largest size a single dataset array may claim before the reader refuses it.
 constexpr int64_t kMaxDatasetBytes = int64_t{64} << 30;
 
+/// The markers a dataset may name: "A" and "B" (the paper's, simulated) and
+/// "needle" (imported OCT needle volumes). The reader and the writer refuse
+/// any other, naming the file and these.
+const std::vector<std::string>& known_markers();
+
 struct DatasetMeta {
   std::array<int64_t, 3> shape{0, 0, 0};      // Z, Y, X
   std::array<double, 3> spacing_mm{0, 0, 0};  // z, y, x

@@ -10,9 +10,9 @@
 #include <cstdint>
 
 #define OCTB_PLUGIN_API_VERSION \
-  4  // 2: parameter trees, Predictions, reporters take a RunRecord; 3: Reporter::tables;
+  5  // 2: parameter trees, Predictions, reporters take a RunRecord; 3: Reporter::tables;
      // 4: Network::honours_guided_backprop and notes, Method::guided_saliency and
-     // to_torchscript, ArchitectureEntry::from_file
+     // to_torchscript, ArchitectureEntry::from_file; 5: MetricEntry::column
 #define OCTB_PLUGIN_ENTRY_POINT "octbench_plugin_info"
 #define OCTB_PLUGIN_EXPORT __attribute__((visibility("default")))
 

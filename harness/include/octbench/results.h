@@ -177,6 +177,8 @@ struct RunRecord {
   int schema_version = 2;
   std::string kind = "octbench.run", suite, suite_file, description, scale, shard;
   nlohmann::json provenance = nlohmann::json::object();
+  /// The suite's `metrics`: the tables' metric columns (empty: the default columns)
+  std::vector<std::string> table_metrics;
   /// The suite's [[tables]], [[references]] and [[claims]] as load_suite()
   /// validated them (docs/suites.md).
   nlohmann::json tables = nlohmann::json::array(), references = nlohmann::json::array(),

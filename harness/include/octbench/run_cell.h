@@ -2,13 +2,16 @@
 // runner runs for each cell.
 #pragma once
 #include <Eigen/Dense>
+#include <functional>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 
 #include "octbench/method.h"
 #include "octbench/param.h"
+#include "octbench/results.h"
 #include "octbench/trainer.h"
 
 namespace octb {
@@ -28,14 +31,37 @@ struct CellRequest {
   /// A suite cell needs a test split (checked before training); `train`
   /// trains without one and reports that nothing was evaluated.
   bool require_test = true;
+  /// The dataset `dataset` names, already open (the suite runner opens each
+  /// once); null: run_cell opens it.
+  std::shared_ptr<const Dataset> data;
+  /// The method `method` and `method_params` name, already built (the runner
+  /// built it for the cell cache's key); null: run_cell builds it.
+  std::shared_ptr<Method> built;
+  /// Called after every epoch, besides the printing (the runner's sink).
+  std::function<void(const EpochRecord&)> on_epoch;
+};
+
+/// What a cell ended with: metrics.json as written, and its typed fields.
+struct CellOutcome {
+  nlohmann::json file;  // metrics.json's content
+  std::string status;   // "ok" | "failed"
+  std::string error;    // when failed
+  bool evaluated = false;
+  std::optional<CellMetrics> metrics;  // when ok and evaluated
+  nlohmann::json summary;              // the method's training summary
+  nlohmann::json dataset;              // dataset_record(), with "files"
+  bool ok() const { return status == "ok"; }
+  /// From a metrics.json's content; `where` names it in errors (InputError
+  /// naming the field, as cell_metrics_from_json does).
+  static CellOutcome from_json(const nlohmann::json& metrics_json, const std::string& where);
 };
 
 /// Trains and evaluates on the test split (a dataset without one: trains,
 /// saves the model, and metrics.json says "evaluated": false); writes out_dir/metrics.json
 /// (status ok, or failed with the error for a non-finite loss), curves.csv,
-/// curves.svg, model/ and checkpoints. Returns the metrics.json content.
+/// curves.svg, model/ and checkpoints. Returns what it wrote to metrics.json.
 /// Bad input throws InputError; an existing run without `resume` is refused.
-nlohmann::json run_cell(const CellRequest& r);
+CellOutcome run_cell(const CellRequest& r);
 
 /// Prints a metrics block (position / orientation / nmse) to stdout.
 void print_metrics(const nlohmann::json& metrics);

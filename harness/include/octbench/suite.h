@@ -39,6 +39,9 @@ struct Suite {
   std::vector<SuiteCell> cells;
   nlohmann::json tables =
       nlohmann::json::array();  // [[tables]]: paper-layout tables (docs/suites.md)
+  /// metrics = [...]: the metric columns of the tables (metric.h
+  /// table_columns); empty: every metric with a default column
+  std::vector<std::string> table_metrics;
   nlohmann::json references =
       nlohmann::json::array();  // [[references]]: literature rows for the tables
   // [[claims]]: the paper's findings the suite tests (docs/findings.md)

@@ -1,8 +1,10 @@
 // Example out-of-tree plugin: a plain CNN (no shortcuts, no branches) that
 // registers as architecture "plain_cnn" and trains through the same path as
-// the built-in architectures. See docs/plugins.md.
+// the built-in architectures, and a metric, "max_ae", that the tables show as
+// a column of their own. See docs/plugins.md.
 #include <octbench/architecture.h>
 #include <octbench/layers.h>
+#include <octbench/metric.h>
 #include <octbench/plugin_registrar.h>
 
 namespace {
@@ -49,7 +51,26 @@ struct PlainCnn {
   }
 };
 
-void register_plain_cnn(octb::PluginRegistrar& r) { r.architecture<PlainCnn>("plain_cnn"); }
+// The largest absolute error over a sample's outputs, mean ± std over samples.
+octb::MetricValue max_abs_error(const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth) {
+  const Eigen::VectorXd per = (pred - truth).cwiseAbs().rowwise().maxCoeff();
+  const double mean = per.mean();
+  const double var = per.size() > 1
+                         ? (per.array() - mean).square().sum() / static_cast<double>(per.size() - 1)
+                         : 0.0;
+  return {mean, std::sqrt(var)};
+}
+
+void register_plain_cnn(octb::PluginRegistrar& r) {
+  r.architecture<PlainCnn>("plain_cnn");
+  octb::MetricEntry m;
+  m.name = "max_ae";
+  m.help = "example plugin: largest absolute error over a sample's axes, mean ± std over samples";
+  m.unit = "label";
+  m.compute = max_abs_error;
+  m.column = octb::MetricColumn{"max AE", 2, 3, true, false, 40};  // after MAE, rMAE and aCC
+  r.add(std::move(m));
+}
 
 }  // namespace
 

@@ -1,4 +1,4 @@
-#include "run_jobs.h"
+#include "cell_jobs.h"
 
 #include <fmt/format.h>
 #include <sys/wait.h>
@@ -19,7 +19,7 @@
 #include "octbench/provenance.h"
 #include "octbench/run_plan.h"
 #include "octbench/run_progress.h"
-#include "process.h"
+#include "octbench/subprocess.h"
 
 namespace fs = std::filesystem;
 
@@ -62,7 +62,8 @@ std::string how_it_ended(int status) {
 
 }  // namespace
 
-JobsOutcome run_cell_jobs(const CellJobs& j, const std::function<void()>& after_each) {
+JobsOutcome run_cell_jobs(const CellJobs& j,
+                          const std::function<void(const std::string&)>& after_each) {
   const fs::path logs = fs::path(j.out) / "logs";
   fs::create_directories(logs);
   const size_t n = j.cells.size();
@@ -126,7 +127,7 @@ JobsOutcome run_cell_jobs(const CellJobs& j, const std::function<void()>& after_
       fmt::print("{}: FAILED after {:.0f} s: {} (log: {})\n", head, s, why, log_of(r.index));
     }
     std::fflush(stdout);
-    after_each();
+    after_each(name);
   };
   while (next < n || !running.empty()) {
     if (!stopping && preemption_requested()) {

@@ -1,7 +1,7 @@
-// `octbench run --jobs N`: a suite's cells, each in its own process, N at a
-// time (docs/suites.md). Small networks use two cores better as two 1-thread
-// trainings than as one 2-thread one, and a crash ends one cell's process,
-// not the run.
+// The runner's cells in processes of their own (`octbench run --jobs N`), N
+// at a time (docs/suites.md); private to the core (suite_run.cpp). Small
+// networks use two cores better as two 1-thread trainings than as one
+// 2-thread one, and a crash ends one cell's process, not the run.
 #pragma once
 #include <functional>
 #include <string>
@@ -26,9 +26,10 @@ struct JobsOutcome {
 /// a line as each cell starts and ends (with its MAE, or its error and log;
 /// with `resume`, a cell done before is kept and not started),
 /// and while cells run, a progress line when one is due (progress.h; every
-/// minute on a terminal). Calls after_each() after each cell ends. When a stop
+/// minute on a terminal). Calls after_each(cell) after each cell ends. When a stop
 /// is requested (preemption.h), starts no more cells, passes the signal on to
 /// the running ones (they checkpoint) and throws Preempted once they ended.
-JobsOutcome run_cell_jobs(const CellJobs& jobs, const std::function<void()>& after_each);
+JobsOutcome run_cell_jobs(const CellJobs& jobs,
+                          const std::function<void(const std::string&)>& after_each);
 
 }  // namespace octb

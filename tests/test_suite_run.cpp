@@ -1,0 +1,212 @@
+// The suite runner in-process (octbench/suite_run.h): what a run, a second
+// run on the cell cache, a resume and a gather do, counted through the sink
+// and the runner's counters, without starting octbench.
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "octbench/error.h"
+#include "octbench/run_results.h"
+#include "octbench/suite.h"
+#include "octbench/suite_run.h"
+#include "test_util.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Counts what the runner said.
+struct CountingSink : octb::RunSink {
+  int started = 0, epochs = 0, left = 0, runs_started = 0, runs_finished = 0;
+  std::map<octb::CellEnd, int> ended;
+  std::vector<std::string> order;  // cell names as they ended
+  size_t last_run_cells = 0;       // cells in the record handed with the last cell_finished
+  void run_started(const octb::RunRequest&, size_t) override { ++runs_started; }
+  void cell_started(const octb::CellEvent&) override { ++started; }
+  void epoch(const octb::CellEvent&, const octb::EpochRecord&) override { ++epochs; }
+  void cell_left(const octb::CellEvent&) override { ++left; }
+  void cell_finished(const octb::CellEvent& e, octb::CellEnd how, const octb::CellResult& r,
+                     const octb::RunRecord& run) override {
+    ++ended[how];
+    order.push_back(e.cell.name);
+    CHECK(r.name == e.cell.name);
+    last_run_cells = run.cells.size();
+  }
+  void run_finished(const octb::RunRecord&) override { ++runs_finished; }
+};
+
+// Two simulated marker-B datasets; two cells on the first, one on the second.
+const char* kSuite = R"(name = "inproc"
+[training]
+epochs = 1
+[datasets.b]
+simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 4 }
+[datasets.c]
+simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 5 }
+[[cells]]
+dataset = "b"
+representation = ["vol", "md"]
+architecture_params = { width = 0.25 }
+[[cells]]
+dataset = "c"
+representation = "m1"
+architecture_params = { width = 0.25 }
+)";
+
+octb::RunRequest request(const octb::Suite& s, const fs::path& suite_file, const fs::path& out,
+                         const fs::path& cache) {
+  octb::RunRequest r;
+  r.suite = &s;
+  r.suite_file = suite_file.string();
+  r.out = out.string();
+  r.cache = cache.string();
+  r.dataset_cache = (suite_file.parent_path() / "datasets").string();
+  r.threads = 1;
+  return r;
+}
+
+double position_mae(const octb::CellResult& c) {
+  REQUIRE(c.metrics);
+  const auto* m = c.metrics->find("position", "mae");
+  REQUIRE(m);
+  return m->mean;
+}
+
+}  // namespace
+
+TEST_CASE("run_suite opens each dataset once and builds each cell's method once", "[suites]") {
+  const auto d = octb_test::scratch_dir("suite-run-inproc");
+  const fs::path file = d / "s.toml";
+  std::ofstream(file) << kSuite;
+  const octb::Suite s = octb::load_suite(file.string(), "paper");
+  REQUIRE(s.cells.size() == 3);
+  const fs::path cache = d / "cache";
+
+  // a first run: every cell trained, each dataset opened once, each method built once
+  CountingSink first;
+  auto before = octb::run_counters();
+  const auto one = octb::run_suite(request(s, file, d / "one", cache), first);
+  auto after = octb::run_counters();
+  CHECK(after.datasets_opened - before.datasets_opened == 2);
+  CHECK(after.methods_built - before.methods_built == 3);
+  CHECK(one.trained == 3);
+  CHECK(one.failed == 0);
+  CHECK(first.started == 3);
+  CHECK(first.ended[octb::CellEnd::trained] == 3);
+  CHECK(first.epochs == 6);  // one epoch of each of the 3d split's two networks per cell
+  CHECK(first.runs_started == 1);
+  CHECK(first.runs_finished == 1);
+  CHECK(first.last_run_cells == 3);
+  CHECK(first.order == std::vector<std::string>{s.cells[0].name, s.cells[1].name, s.cells[2].name});
+  REQUIRE(one.run.cells.size() == 3);
+  CHECK(one.run.groups.size() == 3);  // aggregated
+  CHECK(fs::exists(d / "one" / "run.json"));
+  CHECK(fs::exists(d / "one" / "report.html"));
+  CHECK(fs::exists(d / "one" / "plan.json"));
+
+  // a second run on the same cell cache: nothing trained, the same numbers
+  CountingSink second;
+  before = octb::run_counters();
+  const auto two = octb::run_suite(request(s, file, d / "two", cache), second);
+  after = octb::run_counters();
+  CHECK(two.trained == 0);
+  CHECK(two.reused == 3);
+  CHECK(second.started == 0);
+  CHECK(second.ended[octb::CellEnd::restored] == 3);
+  CHECK(after.datasets_opened - before.datasets_opened == 2);  // for their content hashes
+  CHECK(after.methods_built - before.methods_built == 3);      // for the cells' keys
+  for (size_t i = 0; i < 3; ++i) {
+    CHECK(position_mae(two.run.cells[i]) == position_mae(one.run.cells[i]));
+    CHECK_FALSE(two.run.cells[i].cached_from.empty());
+  }
+
+  // a resume of the first: every cell kept, no dataset opened, no method built
+  CountingSink third;
+  auto again = request(s, file, d / "one", cache);
+  again.resume = true;
+  before = octb::run_counters();
+  const auto kept = octb::run_suite(again, third);
+  after = octb::run_counters();
+  CHECK(kept.kept == 3);
+  CHECK(third.ended[octb::CellEnd::kept] == 3);
+  CHECK(after.datasets_opened - before.datasets_opened == 0);
+  CHECK(after.methods_built - before.methods_built == 0);
+  for (size_t i = 0; i < 3; ++i) {
+    CHECK(kept.run.cells[i].skipped);
+    CHECK(kept.run.cells[i].seconds == one.run.cells[i].seconds);
+  }
+
+  // a gather reads the folders: the same records, nothing opened
+  CountingSink fourth;
+  auto g = request(s, file, d / "one", cache);
+  g.mode = octb::RunMode::gather;
+  before = octb::run_counters();
+  const auto gathered = octb::run_suite(g, fourth);
+  after = octb::run_counters();
+  CHECK(fourth.ended[octb::CellEnd::gathered] == 3);
+  CHECK(after.datasets_opened - before.datasets_opened == 0);
+  const auto read = octb::read_run((d / "one").string());
+  REQUIRE(read.cells.size() == 3);
+  for (size_t i = 0; i < 3; ++i) {
+    CHECK(position_mae(read.cells[i]) == position_mae(one.run.cells[i]));
+    CHECK(position_mae(gathered.run.cells[i]) == position_mae(one.run.cells[i]));
+  }
+
+  // cells_only writes cell folders and no run.json
+  CountingSink fifth;
+  auto co = request(s, file, d / "cells-only", cache);
+  co.mode = octb::RunMode::cells_only;
+  co.cells = "*-md-*";
+  const auto part = octb::run_suite(co, fifth);
+  CHECK(part.cells == 1);
+  CHECK(part.reused == 1);
+  CHECK(fs::exists(d / "cells-only" / "cells" / s.cells[1].name / "metrics.json"));
+  CHECK_FALSE(fs::exists(d / "cells-only" / "run.json"));
+}
+
+TEST_CASE("run_suite: a failing cell is recorded and the others go on, a bad selection is refused",
+          "[suites]") {
+  const auto d = octb_test::scratch_dir("suite-run-inproc-fail");
+  const fs::path file = d / "s.toml";
+  std::ofstream(file) << R"(name = "t"
+[training]
+epochs = 1
+[datasets.b]
+simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 4 }
+[[cells]]
+dataset = "b"
+representation = "md"
+architecture_params = { width = 0.25 }
+[[cells]]
+dataset = "b"
+representation = "m1"
+architecture_params = { width = 0.25 }
+training = { lr = 1000.0 }
+)";
+  const octb::Suite s = octb::load_suite(file.string(), "paper");
+  CountingSink sink;
+  const auto o = octb::run_suite(request(s, file, d / "run", "off"), sink);
+  CHECK(o.failed == 1);
+  REQUIRE(o.run.cells.size() == 2);
+  CHECK(o.run.cells[0].ok());
+  CHECK(o.run.cells[1].status == "failed");
+  CHECK_THAT(o.run.cells[1].error, Catch::Contains("non-finite"));
+  CHECK(sink.ended[octb::CellEnd::trained] == 2);
+  // run.json was written after each cell, the failed one included
+  CHECK(octb::read_run((d / "run").string()).cells.size() == 2);
+
+  // a selection that matches nothing names the suite's cells and writes nothing
+  auto none = request(s, file, d / "none", "off");
+  none.cells = "b-resnet*";
+  CHECK_THROWS_WITH(octb::run_suite(none, sink),
+                    Catch::Contains("matches --cells 'b-resnet*'; its 2 cells: b-inception-md"));
+  CHECK_FALSE(fs::exists(d / "none"));
+  auto shard = request(s, file, d / "none", "off");
+  shard.shard = "3/2";
+  CHECK_THROWS_AS(octb::run_suite(shard, sink), octb::InputError);
+  // shards split the cells deterministically
+  CHECK(octb::select_cells(s, file.string(), "paper", "", "1/2").size() == 1);
+  CHECK(octb::select_cells(s, file.string(), "paper", "", "2/2").front().name == s.cells[1].name);
+}
