@@ -55,7 +55,9 @@ configure_file(cmake/version.h.in ${OCTB_GENERATED}/octbench/version.h @ONLY)
 # by the build (scripts/check-layering.sh, run below and in CI):
 #   core     octbench_core (liboctbench.so): registries, parameters, datasets,
 #            poses, training, evaluation, suites, runs, reporting. It knows no
-#            plugin. harness/include/octbench is its public, installed API.
+#            plugin. harness/include/octbench is its public, installed API (what
+#            plugins include); harness/private/octbench the runner's and the
+#            command line's own headers, neither installed nor seen by plugins.
 #   plugins  one OBJECT library per folder under plugins/ (octb_add_plugin in
 #            plugins/CMakeLists.txt), each linking octbench::core only; together
 #            they are liboctbench_builtins.so. An external plugin links core only.
@@ -77,7 +79,17 @@ target_include_directories(octbench_core PUBLIC
 target_link_libraries(octbench_core
   PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen OpenMP::OpenMP_CXX fmt::fmt nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE ${HDF5_C_LIBRARIES} tomlplusplus::tomlplusplus PkgConfig::LIBZIP PNG::PNG ZLIB::ZLIB ${CMAKE_DL_LIBS})
-target_include_directories(octbench_core PRIVATE ${HDF5_C_INCLUDE_DIRS})
+target_include_directories(octbench_core PRIVATE ${HDF5_C_INCLUDE_DIRS}
+  ${CMAKE_SOURCE_DIR}/harness/private)
+# The core calls nothing it does not link: not a plugin, not the command line.
+# (Not under the sanitizers: clang leaves their runtime to the executable.)
+if(NOT OCTB_SANITIZE AND NOT OCTB_FUZZ)
+  target_link_options(octbench_core PRIVATE LINKER:--no-undefined)
+endif()
+# The core's private headers, for the command line, the tests, benchmarks and
+# fuzzers (a plugin has only octbench::core's public ones).
+add_library(octb_private_headers INTERFACE)
+target_include_directories(octb_private_headers INTERFACE ${CMAKE_SOURCE_DIR}/harness/private)
 target_compile_options(octbench_core PRIVATE ${OCTB_WARNINGS})
 if(OCTB_USE_PCH)
   target_precompile_headers(octbench_core PRIVATE <torch/torch.h>)
@@ -104,7 +116,7 @@ add_dependencies(octbench_core check_layering)
 # their registrars must run.
 add_executable(octbench)
 add_subdirectory(harness/cli)
-target_link_libraries(octbench PRIVATE octbench::core octbench_builtins CLI11::CLI11)
+target_link_libraries(octbench PRIVATE octbench::core octbench_builtins octb_private_headers CLI11::CLI11)
 target_link_options(octbench PRIVATE LINKER:--no-as-needed)
 target_compile_options(octbench PRIVATE ${OCTB_WARNINGS})
 set_target_properties(octbench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -1,6 +1,6 @@
 find_package(benchmark REQUIRED)
 add_executable(octbench_bench bench_data.cpp bench_train.cpp bench_baseline.cpp bench_conv_alternatives.cpp)
-target_link_libraries(octbench_bench PRIVATE octbench::core octbench_builtins octb_plugin_headers benchmark::benchmark)
+target_link_libraries(octbench_bench PRIVATE octbench::core octbench_builtins octb_plugin_headers octb_private_headers benchmark::benchmark)
 target_link_options(octbench_bench PRIVATE LINKER:--no-as-needed)
 if(OCTB_USE_PCH)
   target_precompile_headers(octbench_bench PRIVATE <torch/torch.h>)

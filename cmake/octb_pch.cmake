@@ -7,7 +7,7 @@
 #
 # marks every C++ source of TARGET that includes no <torch/...>, <ATen/...> or
 # <c10/...> header, directly or through the project's own headers (found beside
-# the including file, in harness/include or from the source root),
+# the including file, in harness/include or harness/private, or from the source root),
 # SKIP_PRECOMPILE_HEADERS. A quoted header it cannot find counts as including
 # LibTorch, so a source is only ever left without the header when none of its
 # includes can need it. Rescanned at every configure.
@@ -28,7 +28,8 @@ function(_octb_includes_torch file out)
       elseif(line MATCHES "\"([^\"]+)\"")
         set(header "${CMAKE_MATCH_1}")
         set(found "")
-        foreach(base "${here}" "${PROJECT_SOURCE_DIR}/harness/include" "${PROJECT_SOURCE_DIR}")
+        foreach(base "${here}" "${PROJECT_SOURCE_DIR}/harness/include"
+                     "${PROJECT_SOURCE_DIR}/harness/private" "${PROJECT_SOURCE_DIR}")
           if(NOT found AND EXISTS "${base}/${header}")
             get_filename_component(found "${base}/${header}" ABSOLUTE)
           endif()

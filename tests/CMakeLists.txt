@@ -35,7 +35,7 @@ set(OCTB_OTHER_TEST_SOURCES
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.
 function(octb_add_test_executable name)
   add_executable(${name} main.cpp ${ARGN})
-  target_link_libraries(${name} PRIVATE octbench::core octbench_builtins octb_plugin_headers Catch2::Catch2)
+  target_link_libraries(${name} PRIVATE octbench::core octbench_builtins octb_plugin_headers octb_private_headers Catch2::Catch2)
   target_link_options(${name} PRIVATE LINKER:--no-as-needed)
   target_compile_definitions(${name} PRIVATE
     OCTB_BINARY="$<TARGET_FILE:octbench>"

@@ -27,7 +27,7 @@ add_library(octb_cli OBJECT
   track.cpp
   train.cpp
 )
-target_link_libraries(octb_cli PRIVATE octbench::core CLI11::CLI11)
+target_link_libraries(octb_cli PRIVATE octbench::core octb_private_headers CLI11::CLI11)
 target_compile_options(octb_cli PRIVATE ${OCTB_WARNINGS})
 if(OCTB_USE_PCH)
   target_precompile_headers(octb_cli REUSE_FROM octb_plugin_pch)
