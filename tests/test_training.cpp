@@ -12,12 +12,14 @@
 #include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 #include <thread>
 
 #include "octbench/dataset.h"
 #include "octbench/evaluation.h"
 #include "octbench/trainer.h"
+#include "octbench/training_settings.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -28,6 +30,63 @@ static const char* kSmallNet =
 
 static nlohmann::json metrics_of(const fs::path& dir) {
   return nlohmann::json::parse(octb_test::read_file(dir / "metrics.json"));
+}
+
+TEST_CASE("the training settings are declared once: defaults, JSON, suite keys and flags",
+          "[training][params]") {
+  const octb::TrainOptions o;
+  std::set<std::string> names, flags;
+  for (const auto& s : octb::training_settings()) {
+    INFO(s.spec.name);
+    CHECK(names.insert(s.spec.name).second);
+    if (!s.flag.empty()) CHECK(flags.insert(s.flag).second);
+    // the declared default is TrainOptions' own
+    CHECK(s.get(o) == nlohmann::json::parse(octb::to_json(s.spec).at("default").dump()));
+    CHECK(octb::check_training_value(s, s.spec.default_value, "x").empty());
+  }
+  CHECK(octb::find_training_setting("epochs")->json == "max_epochs");
+  CHECK(octb::find_training_setting("nope") == nullptr);
+  // the JSON is the cell cache's input: the keys of every cached cell, unchanged
+  CHECK(o.to_json() == nlohmann::json::parse(R"({"adam_eps": 1e-08, "batch": 15, "beta1": 0.9,
+      "beta2": 0.999, "device": "cpu", "ema": false, "ema_decay": 0.99, "lr": 0.0001,
+      "lr_factor": 0.2, "max_drops": 3, "max_epochs": 1000, "patience": 10, "seed": 1,
+      "time_budget_s": 0.0})"));
+  octb::TrainOptions c;
+  octb::find_training_setting("schedule")->set(c, octb::ParamValue(std::string("cosine")));
+  octb::find_training_setting("epochs")->set(c, octb::ParamValue(int64_t{18}));
+  octb::find_training_setting("precision")->set(c, octb::ParamValue(std::string("bf16")));
+  const auto j = c.to_json();
+  CHECK(j.at("max_epochs") == 18);
+  CHECK(j.at("schedule") == "cosine");
+  CHECK(j.at("warmup_epochs") == 1.0);
+  CHECK(j.at("final_lr_factor") == 0.01);
+  CHECK(j.at("precision") == "bf16");
+  CHECK_FALSE(j.contains("augment_gain"));
+  // the same checks a suite's [training] and train's flags get
+  const auto& lr = *octb::find_training_setting("lr");
+  CHECK(octb::check_training_value(lr, octb::ParamValue(-1.0), "'training.lr'") ==
+        "'training.lr' = -1 is out of range [1e-12, 1000]");
+  CHECK(octb::check_training_value(*octb::find_training_setting("epochs"), octb::ParamValue(2.5),
+                                   "--epochs") == "--epochs = 2.5 must be a whole number");
+  CHECK(octb::check_training_value(*octb::find_training_setting("schedule"),
+                                   octb::ParamValue(std::string("step")),
+                                   "--schedule") == "--schedule must be \"plateau\" or \"cosine\"");
+  CHECK(octb::check_training_value(*octb::find_training_setting("ema"),
+                                   octb::ParamValue(int64_t{1}),
+                                   "'training.ema'") == "'training.ema' must be true or false");
+  CHECK_FALSE(octb::find_training_setting("beta1")->settable);
+  // train's flags come from the declarations, and refuse as a suite does (exit 2)
+  auto data = octb_test::small_dataset("settings-flags", 20, "12,4,4", 2);
+  auto bad = octb_test::octbench("train --dataset " + data + " --out " +
+                                 octb_test::scratch_dir("settings-flags-out").string() +
+                                 "/run --lr=-1 --epochs 1");
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("--lr = -1 is out of range [1e-12, 1000]"));
+  auto help = octb_test::octbench("train --help");
+  CHECK_THAT(help.output, Catch::Contains("--augment-noise") && Catch::Contains("(default 0.01)"));
+  auto list = octb_test::octbench("list training");
+  CHECK(list.rc == 0);
+  CHECK_THAT(list.output, Catch::Contains("warmup_epochs") && Catch::Contains("(train --epochs)"));
 }
 
 TEST_CASE("the default thread count (--threads 0) is every core the machine reports",

@@ -22,6 +22,7 @@
 #include "octbench/provenance.h"
 #include "octbench/reporter.h"
 #include "octbench/representation.h"
+#include "octbench/training_settings.h"
 
 namespace octb {
 
@@ -105,6 +106,7 @@ std::string normalise_kind(std::string k) {
   if (k == "reporter") return "reporters";
   if (k == "dataset" || k == "source" || k == "dataset_source") return "datasets";
   if (k == "command") return "commands";
+  if (k == "training" || k == "training_setting" || k == "setting") return "training";
   return "";
 }
 
@@ -115,7 +117,7 @@ int run_list(const std::string& kind_arg, bool show_params, bool json, bool coun
   if (!kind_arg.empty() && kind.empty())
     throw InputError(fmt::format(
         "list: unknown kind '{}' (kinds: architectures, representations, methods, metrics, "
-        "reporters, datasets, commands)",
+        "reporters, datasets, training, commands)",
         kind_arg));
   auto want = [&](const char* k) { return kind.empty() || kind == k; };
   nlohmann::json out{{"schema_version", 1}, {"octbench_version", octbench_version()}};
@@ -161,6 +163,29 @@ int run_list(const std::string& kind_arg, bool show_params, bool json, bool coun
     list_kind(reporters(), "reporters", show_params, json, out,
               [](const ReporterEntry& e, nlohmann::json& j) { j["extension"] = e.extension; });
   if (want("datasets")) list_kind(dataset_sources(), "datasets", show_params, json, out, none);
+  if (want("training")) {  // the training settings (training_settings.h)
+    if (json) {
+      nlohmann::json arr = nlohmann::json::array();
+      for (const auto& st : training_settings()) {
+        auto j = to_json(st.spec);
+        j["settable"] = st.settable;
+        if (!st.flag.empty()) j["flag"] = st.flag;
+        if (!st.json.empty()) j["json"] = st.json;
+        arr.push_back(j);
+      }
+      out["training"] = arr;
+    } else {
+      std::cout << fmt::format("training settings ({}; a suite's [training], train's flags):\n",
+                               training_settings().size());
+      for (const auto& st : training_settings())
+        std::cout << fmt::format("  {:<16} {:<8} {:<10} {}{}\n", st.spec.name,
+                                 to_string(st.spec.type), format_value(st.spec.default_value),
+                                 st.spec.help,
+                                 !st.settable      ? " (recorded, not settable)"
+                                 : st.flag.empty() ? ""
+                                                   : " (train " + st.flag + ")");
+    }
+  }
   if (want("commands")) {
     if (json) {
       nlohmann::json arr = nlohmann::json::array();

@@ -2,10 +2,12 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "label_max.h"
 #include "octbench/atomic_file.h"
@@ -20,6 +22,7 @@
 #include "octbench/provenance.h"
 #include "octbench/representation.h"
 #include "octbench/run_cell.h"
+#include "octbench/training_settings.h"
 
 namespace fs = std::filesystem;
 
@@ -54,12 +57,11 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     std::string dataset, out, method = kDefaultMethod, representation, architecture, split;
     std::vector<std::string> arch_params, repr_params, params;
     std::string time_budget, variant = "paper", label_max;
-    int64_t epochs = 0, batch = 15, patience = -1, max_drops = -1;
-    double lr = 0;
     uint64_t seed = 1;
-    bool resume = false, ema = false;
-    std::string precision = "fp32", schedule = "plateau";
-    double warmup_epochs = -1, final_lr_factor = -1, augment_gain = 0, augment_noise = 0;
+    bool resume = false;
+    /// the training settings' flags as given (training_settings.h), by setting name
+    std::map<std::string, std::string> settings;
+    std::map<std::string, bool> switches;
   };
   auto a = std::make_shared<Args>();
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
@@ -75,40 +77,21 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--repr-param", a->repr_params, "same as --param representation.k=v (repeatable)");
   sub.add_option("--split", a->split, "same as --param split=S (6d | 3d | 1d)");
   sub.add_option("--seed", a->seed, "seed (initialisation and shuffling)");
-  sub.add_option("--epochs", a->epochs, "epoch budget (default: until the schedule ends)")
-      ->check(CLI::NonNegativeNumber);
   sub.add_option("--time-budget", a->time_budget,
                  "wall-clock budget, e.g. 30m (not deterministic)");
-  sub.add_option("--batch", a->batch, "batch size")->check(CLI::Range(int64_t{1}, int64_t{4096}));
-  sub.add_option("--lr", a->lr, "learning rate (default 1e-4; code variant 5e-4)");
-  sub.add_option("--patience", a->patience,
-                 "epochs without improvement before the learning rate drops");
-  sub.add_option("--max-drops", a->max_drops, "learning-rate drops before stopping");
-  sub.add_option("--schedule", a->schedule,
-                 "plateau (the paper's drops on stalled validation) | cosine (warm-up, then "
-                 "cosine decay to the last of --epochs)")
-      ->check(CLI::IsMember({"plateau", "cosine"}));
-  sub.add_option("--warmup-epochs", a->warmup_epochs, "cosine: linear warm-up epochs (default 1)")
-      ->check(CLI::NonNegativeNumber);
-  sub.add_option("--final-lr-factor", a->final_lr_factor,
-                 "cosine: the last learning rate as a share of --lr (default 0.01)")
-      ->check(CLI::Range(0.0, 1.0));
-  sub.add_option("--augment-gain", a->augment_gain,
-                 "intensity augmentation: each training volume's input times a factor in "
-                 "[1 - G, 1 + G] (default 0, off; labels unchanged)")
-      ->check(CLI::Range(0.0, 0.99));
-  sub.add_option("--augment-noise", a->augment_noise,
-                 "intensity augmentation: Gaussian noise of S x the training inputs' standard "
-                 "deviation added to each training input (default 0, off)")
-      ->check(CLI::Range(0.0, 10.0));
+  // one flag per training setting, from their declarations (docs/training.md)
+  for (const auto& st : training_settings()) {
+    if (!st.settable || st.flag.empty()) continue;
+    const std::string help =
+        fmt::format("{} (default {})", st.spec.help, format_value(st.spec.default_value));
+    if (st.spec.type == ParamType::Bool)
+      sub.add_flag(st.flag, a->switches[st.spec.name], help);
+    else
+      sub.add_option(st.flag, a->settings[st.spec.name], help);
+  }
   sub.add_option("--variant", a->variant,
                  "paper | code (the authors' code: lr 5e-4, eps 1e-6, halving after 150, EMA)")
       ->check(CLI::IsMember({"paper", "code"}));
-  sub.add_flag("--ema", a->ema, "evaluate an exponential moving average of weights (decay 0.99)");
-  sub.add_option("--precision", a->precision,
-                 "fp32, or bf16: training forward passes under CPU autocast (validation and test "
-                 "stay fp32)")
-      ->check(CLI::IsMember({"fp32", "bf16"}));
   sub.add_option("--label-max", a->label_max,
                  "per-component maxima for the normalised MSE (default: max |label|)");
   sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
@@ -160,22 +143,33 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     req.method_params = mp;
     req.train.variant(a->variant);
     req.train.seed = a->seed;
-    req.train.batch = a->batch;
     req.train.device = g.device;
-    if (a->epochs > 0) req.train.max_epochs = a->epochs;
     req.train.time_budget_s = parse_duration(a->time_budget);
-    if (a->lr > 0) req.train.lr = a->lr;
-    if (a->patience >= 0) req.train.patience = a->patience;
-    if (a->max_drops >= 0) req.train.max_drops = a->max_drops;
-    if (a->ema) req.train.ema = true;
-    req.train.schedule = a->schedule;
-    if (a->warmup_epochs >= 0) req.train.warmup_epochs = a->warmup_epochs;
-    if (a->final_lr_factor >= 0) req.train.final_lr_factor = a->final_lr_factor;
-    if (a->schedule == "cosine" && a->epochs <= 0)
+    // the settings' flags given, checked as a suite's [training] is, over the variant
+    for (const auto& st : training_settings()) {
+      if (!st.settable || st.flag.empty()) continue;
+      if (st.spec.type == ParamType::Bool) {
+        if (a->switches[st.spec.name]) st.set(req.train, ParamValue(true));
+        continue;
+      }
+      const std::string& text = a->settings[st.spec.name];
+      if (text.empty()) continue;
+      ParamValue v(text);
+      if (st.spec.type == ParamType::Int || st.spec.type == ParamType::Real) {
+        char* end = nullptr;
+        const double x = std::strtod(text.c_str(), &end);
+        if (end == text.c_str() || *end != '\0')
+          throw InputError(fmt::format("{} '{}' must be a number", st.flag, text));
+        v = st.spec.type == ParamType::Int && x == std::floor(x) && std::fabs(x) < 9e15
+                ? ParamValue(static_cast<int64_t>(x))
+                : ParamValue(x);
+      }
+      if (const std::string problem = check_training_value(st, v, st.flag); !problem.empty())
+        throw InputError(problem);
+      st.set(req.train, v);
+    }
+    if (req.train.schedule == "cosine" && a->settings["epochs"].empty())
       throw InputError("--schedule cosine decays to the last epoch: give --epochs N");
-    req.train.precision = a->precision;
-    req.train.augment_gain = a->augment_gain;
-    req.train.augment_noise = a->augment_noise;
     req.resume = a->resume;
     req.require_test = false;
     if (!a->label_max.empty())

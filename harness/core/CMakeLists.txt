@@ -8,10 +8,13 @@ target_sources(octbench_core PRIVATE
   conformance.cpp
   crash_report.cpp
   dataset.cpp
+  dataset_preflight.cpp
+  dataset_writer.cpp
   evaluation.cpp
   file_source.cpp
   findings.cpp
   frozen_network.cpp
+  h5_file.cpp
   html_report.cpp
   import_npz.cpp
   import_source.cpp
@@ -52,5 +55,6 @@ target_sources(octbench_core PRIVATE
   suite_run.cpp
   tracking.cpp
   trainer.cpp
+  training_settings.cpp
   utf8.cpp
 )

@@ -1,3 +1,5 @@
+// Reading a dataset (Dataset::open): every check that can be made without
+// reading every volume; volume reads verify their chunk checksum.
 #include "octbench/dataset.h"
 
 #include <fcntl.h>
@@ -21,6 +23,8 @@
 #include <random>
 #include <set>
 
+#include "dataset_schema.h"
+#include "h5_file.h"
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
 #include "octbench/preemption.h"
@@ -30,463 +34,16 @@
 
 namespace octb {
 
+using namespace h5;  // NOLINT(google-build-using-namespace): the HDF5 helpers of h5_file.h
+
 const std::vector<std::string>& known_markers() {
   static const std::vector<std::string> markers{"A", "B", "needle"};
   return markers;
 }
 
-namespace {
-
-// The Debian HDF5 build is not thread-safe: serialise every call.
-std::recursive_mutex& h5_mutex() {
-  static std::recursive_mutex m;
-  return m;
-}
-
-// In the preflight child (one thread, forked while the parent held the
-// mutex) the mutex is never taken: its owner does not exist there.
-bool in_preflight_child = false;
-
-struct H5Lock {
-  H5Lock() {
-    if (!in_preflight_child) h5_mutex().lock();
-  }
-  ~H5Lock() {
-    if (!in_preflight_child) h5_mutex().unlock();
-  }
-  H5Lock(const H5Lock&) = delete;
-  H5Lock& operator=(const H5Lock&) = delete;
-};
-
-// HDF5 closes every open file again at exit; a file whose close failed (a
-// full disk) crashes that teardown (H5F__close_cb, HDF5 1.10.8). octbench
-// closes its files itself, so the library's exit handler is switched off
-// before the first HDF5 call of the process.
-[[maybe_unused]] const bool hdf5_no_atexit = [] {
-  H5dont_atexit();
-  return true;
-}();
-
-void quiet_hdf5() {
-  static bool done = false;
-  if (!done) {
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-    done = true;
-  }
-}
-
-struct H5Handle {
-  hid_t id = -1;
-  herr_t (*close)(hid_t) = nullptr;
-  H5Handle(hid_t i, herr_t (*c)(hid_t)) : id(i), close(c) {}
-  ~H5Handle() {
-    if (id >= 0 && close) close(id);
-  }
-  H5Handle(const H5Handle&) = delete;
-  operator hid_t() const { return id; }
-  bool ok() const { return id >= 0; }
-};
-
 bool is_known_marker(const std::string& m) {
   const auto& k = known_markers();
   return std::find(k.begin(), k.end(), m) != k.end();
-}
-
-[[noreturn]] void fail(const std::string& path, const std::string& what) {
-  throw InputError(fmt::format("dataset '{}': {}", path, what));
-}
-
-std::vector<hsize_t> dims_of(hid_t ds) {
-  H5Handle space(H5Dget_space(ds), H5Sclose);
-  int rank = H5Sget_simple_extent_ndims(space);
-  if (rank < 0 || rank > 8) return {};
-  std::vector<hsize_t> d(static_cast<size_t>(rank));
-  H5Sget_simple_extent_dims(space, d.data(), nullptr);
-  return d;
-}
-
-bool has_link(hid_t loc, const char* name) { return H5Lexists(loc, name, H5P_DEFAULT) > 0; }
-
-std::string read_string_attr(hid_t obj, const char* name, const std::string& path,
-                             bool required = true) {
-  if (H5Aexists(obj, name) <= 0) {
-    if (required)
-      fail(path,
-           fmt::format("attribute '{}' is missing (not an octbench dataset, or an older schema)",
-                       name));
-    return "";
-  }
-  H5Handle a(H5Aopen(obj, name, H5P_DEFAULT), H5Aclose);
-  H5Handle t(H5Aget_type(a), H5Tclose);
-  if (H5Tget_class(t) != H5T_STRING)
-    fail(path, fmt::format("attribute '{}' must be a string", name));
-  if (H5Tis_variable_str(t) !=
-      0)  // read through HDF5's global heap, where a damaged index hangs libhdf5 1.10.8
-    fail(path, fmt::format("attribute '{}' is a variable-length string: refused (octbench writes "
-                           "fixed-length strings; "
-                           "re-create the file with `octbench simulate` or `octbench import`)",
-                           name));
-  size_t n = H5Tget_size(t);
-  if (n > (1u << 24)) fail(path, fmt::format("attribute '{}' is implausibly large", name));
-  std::string out(n, '\0');
-  if (H5Aread(a, t, out.data()) < 0) fail(path, fmt::format("attribute '{}' cannot be read", name));
-  out.resize(strnlen(out.c_str(), n));
-  if (!is_valid_utf8(out)) fail(path, fmt::format("attribute '{}' is not valid UTF-8", name));
-  return out;
-}
-
-std::vector<double> read_double_attr(hid_t obj, const char* name, size_t n,
-                                     const std::string& path) {
-  if (H5Aexists(obj, name) <= 0) fail(path, fmt::format("attribute '{}' is missing", name));
-  H5Handle a(H5Aopen(obj, name, H5P_DEFAULT), H5Aclose);
-  H5Handle space(H5Aget_space(a), H5Sclose);
-  if (H5Sget_simple_extent_npoints(space) != static_cast<hssize_t>(n))
-    fail(path, fmt::format("attribute '{}' must have {} values", name, n));
-  std::vector<double> v(n);
-  if (H5Aread(a, H5T_NATIVE_DOUBLE, v.data()) < 0)
-    fail(path, fmt::format("attribute '{}' cannot be read", name));
-  return v;
-}
-
-void check_write(herr_t rc, const std::string& path, const char* what) {
-  if (rc < 0) throw Error(fmt::format("dataset '{}': writing {} failed (disk full?)", path, what));
-}
-
-// Fixed-length (no global heap), NUL-padded, UTF-8.
-void write_string_attr(hid_t obj, const char* name, const std::string& value,
-                       const std::string& path) {
-  H5Handle t(H5Tcopy(H5T_C_S1), H5Tclose);
-  H5Tset_size(t, std::max<size_t>(1, value.size()));
-  H5Tset_strpad(t, H5T_STR_NULLPAD);
-  H5Tset_cset(t, H5T_CSET_UTF8);
-  H5Handle s(H5Screate(H5S_SCALAR), H5Sclose);
-  H5Handle a(H5Acreate2(obj, name, t, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  std::string padded = value;
-  padded.resize(std::max<size_t>(1, value.size()), '\0');
-  check_write(a.ok() ? H5Awrite(a, t, padded.data()) : -1, path, name);
-}
-
-void write_double_attr(hid_t obj, const char* name, const double* v, hsize_t n,
-                       const std::string& path) {
-  H5Handle s(H5Screate_simple(1, &n, nullptr), H5Sclose);
-  H5Handle a(H5Acreate2(obj, name, H5T_IEEE_F64LE, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  check_write(a.ok() ? H5Awrite(a, H5T_NATIVE_DOUBLE, v) : -1, path, name);
-}
-
-void write_int_attr(hid_t obj, const char* name, int64_t v, const std::string& path) {
-  H5Handle s(H5Screate(H5S_SCALAR), H5Sclose);
-  H5Handle a(H5Acreate2(obj, name, H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  check_write(a.ok() ? H5Awrite(a, H5T_NATIVE_INT64, &v) : -1, path, name);
-}
-
-// Only hard links inside this file: an external link would make the reader
-// open another file the user never named, a soft link another object.
-void require_hard_link(hid_t f, const std::string& link, const std::string& path) {
-  size_t from = 0;
-  while (from <= link.size()) {  // every component: "splits", then "splits/train"
-    const size_t slash = link.find('/', from);
-    const std::string part = link.substr(0, slash);
-    H5L_info_t info;
-    if (H5Lget_info(f, part.c_str(), &info, H5P_DEFAULT) < 0)
-      fail(path, fmt::format("'/{}' cannot be read", part));
-    if (info.type != H5L_TYPE_HARD)
-      fail(path,
-           fmt::format(
-               "'/{}' is {} link: octbench reads only objects stored in the dataset file itself "
-               "(re-create the file with `octbench import` or `octbench simulate`)",
-               part,
-               info.type == H5L_TYPE_EXTERNAL ? "an external"
-               : info.type == H5L_TYPE_SOFT   ? "a soft"
-                                              : "a user-defined"));
-    if (slash == std::string::npos) break;
-    from = slash + 1;
-  }
-}
-
-// The storage of a dataset: in this file (no external raw files, no virtual
-// mapping onto other files), with no filter but the ones the writer uses, and
-// every chunk written (a chunk never written reads as zeros).
-struct Storage {
-  H5D_layout_t layout = H5D_CONTIGUOUS;
-  std::vector<H5Z_filter_t> filters;  // in pipeline (write) order
-  std::vector<hsize_t> chunk;
-};
-
-// A numeric dataset's type in the file: the class octbench reads it as, and a
-// plain size. libhdf5 sizes its conversion buffer from the file's type (the
-// h5 fuzzer found 4.3 GB allocations under H5Dread from a few-KB file).
-void require_number_type(hid_t ds, H5T_class_t cls, const std::string& name,
-                         const std::string& path) {
-  H5Handle t(H5Dget_type(ds), H5Tclose);
-  const size_t size = t.ok() ? H5Tget_size(t) : 0;
-  const bool ok = t.ok() && H5Tget_class(t) == cls &&
-                  (size == 1 || size == 2 || size == 4 || size == 8) &&
-                  (cls != H5T_FLOAT || size >= 4);
-  if (!ok)
-    fail(path, fmt::format("'/{}' must hold {} numbers of 1 to 8 bytes (the file's type: {} "
-                           "bytes{}): the file is damaged",
-                           name, cls == H5T_FLOAT ? "floating-point" : "integer", size,
-                           t.ok() && H5Tget_class(t) != cls ? ", another kind of value" : ""));
-}
-
-Storage check_storage(hid_t ds, const std::string& name, const std::string& path) {
-  Storage st;
-  H5Handle dcpl(H5Dget_create_plist(ds), H5Pclose);
-  if (!dcpl.ok())
-    fail(path, fmt::format("'/{}': its creation properties cannot be read (corrupted file)", name));
-  const int ext = H5Pget_external_count(dcpl);
-  if (ext != 0)
-    fail(path,
-         fmt::format(
-             "'/{}' keeps its data in {} external file{}: refused, octbench reads only data stored "
-             "in the "
-             "dataset file itself (re-create it with `octbench import` or `octbench simulate`)",
-             name, ext < 0 ? "unknown" : std::to_string(ext), ext == 1 ? "" : "s"));
-  st.layout = H5Pget_layout(dcpl);
-  if (st.layout == H5D_VIRTUAL)
-    fail(path, fmt::format("'/{}' is a virtual dataset (its data maps onto other files): refused, "
-                           "octbench reads only "
-                           "data stored in the dataset file itself",
-                           name));
-  if (st.layout == H5D_COMPACT)  // data inside the object header: libhdf5 1.10.8 overflows its
-                                 // buffer on a damaged one
-    fail(path, fmt::format("'/{}' uses the compact storage layout: refused (octbench writes "
-                           "contiguous and chunked "
-                           "datasets only; re-create the file)",
-                           name));
-  if (st.layout != H5D_CONTIGUOUS && st.layout != H5D_CHUNKED)
-    fail(path, fmt::format("'/{}' has an unknown storage layout", name));
-  const int nf = H5Pget_nfilters(dcpl);
-  if (nf < 0 || nf > 8) fail(path, fmt::format("'/{}': its filter pipeline cannot be read", name));
-  for (int i = 0; i < nf; ++i) {
-    unsigned flags = 0, cd[8];
-    size_t ncd = 8;
-    char fname[64];
-    unsigned config = 0;
-    const H5Z_filter_t id = H5Pget_filter2(dcpl, static_cast<unsigned>(i), &flags, &ncd, cd,
-                                           sizeof fname, fname, &config);
-    if (id != H5Z_FILTER_DEFLATE && id != H5Z_FILTER_SHUFFLE && id != H5Z_FILTER_FLETCHER32)
-      fail(path, fmt::format("'/{}' uses HDF5 filter {} : refused (octbench reads deflate, shuffle "
-                             "and Fletcher-32 only)",
-                             name, static_cast<int>(id)));
-    st.filters.push_back(id);
-  }
-  if (st.layout == H5D_CHUNKED) {
-    H5Handle space(H5Dget_space(ds), H5Sclose);
-    const int rank = H5Sget_simple_extent_ndims(space);
-    st.chunk.resize(static_cast<size_t>(std::max(rank, 0)));
-    if (rank <= 0 || H5Pget_chunk(dcpl, rank, st.chunk.data()) != rank)
-      fail(path, fmt::format("'/{}': its chunk shape cannot be read", name));
-  }
-  H5Handle space(H5Dget_space(ds), H5Sclose);
-  const hssize_t points = H5Sget_simple_extent_npoints(space);
-  if (points < 0) fail(path, fmt::format("'/{}': its shape cannot be read", name));
-  if (points == 0) return st;
-  if (st.layout == H5D_CHUNKED) {
-    // every chunk allocated (H5Dget_space_status cannot tell for compressed data)
-    std::vector<hsize_t> dims(st.chunk.size());
-    H5Sget_simple_extent_dims(space, dims.data(), nullptr);
-    hsize_t expected = 1, stored = 0;
-    for (size_t i = 0; i < dims.size(); ++i) {
-      if (st.chunk[i] == 0) fail(path, fmt::format("'/{}' has a zero chunk dimension", name));
-      expected *= (dims[i] + st.chunk[i] - 1) / st.chunk[i];
-    }
-    if (H5Dget_num_chunks(ds, space, &stored) < 0)
-      fail(path, fmt::format("'/{}': its chunk index cannot be read", name));
-    if (stored != expected)
-      fail(path, fmt::format("'/{}' stores {} of its {} chunks: the unwritten ones would read as "
-                             "zeros (the file is "
-                             "incomplete; re-create it)",
-                             name, stored, expected));
-  } else {
-    H5D_space_status_t status;
-    if (H5Dget_space_status(ds, &status) < 0)
-      fail(path, fmt::format("'/{}': its storage cannot be read", name));
-    if (status != H5D_SPACE_STATUS_ALLOCATED)
-      fail(path, fmt::format("'/{}' was never written: it would read as zeros (the file is "
-                             "incomplete; re-create it)",
-                             name));
-  }
-  return st;
-}
-
-// HDF5's Fletcher-32 (H5_checksum_fletcher32), to check chunks read directly.
-uint32_t fletcher32(const uint8_t* data, size_t n) {
-  size_t len = n / 2;
-  uint32_t sum1 = 0, sum2 = 0;
-  while (len) {
-    size_t t = len > 360 ? 360 : len;
-    len -= t;
-    do {
-      sum1 += static_cast<uint32_t>((static_cast<uint16_t>(data[0]) << 8) |
-                                    static_cast<uint16_t>(data[1]));
-      data += 2;
-      sum2 += sum1;
-    } while (--t);
-    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
-    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
-  }
-  if (n % 2) {
-    sum1 += static_cast<uint32_t>(static_cast<uint16_t>(*data) << 8);
-    sum2 += sum1;
-    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
-    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
-  }
-  sum1 = (sum1 & 0xffff) + (sum1 >> 16);
-  sum2 = (sum2 & 0xffff) + (sum2 >> 16);
-  return (sum2 << 16) | sum1;
-}
-
-// Inflates `in` into exactly `want` bytes; more output than that is refused
-// before it is allocated (a deflate bomb), less is a truncated chunk.
-bool inflate_exact(const std::vector<uint8_t>& in, std::vector<uint8_t>& out, size_t want) {
-  out.assign(want, 0);
-  z_stream z{};
-  if (inflateInit(&z) != Z_OK) return false;
-  z.next_in = const_cast<Bytef*>(in.data());
-  z.avail_in = static_cast<uInt>(in.size());
-  z.next_out = out.data();
-  z.avail_out = static_cast<uInt>(want);
-  int rc = inflate(&z, Z_FINISH);
-  const bool ok = rc == Z_STREAM_END && z.total_out == want;
-  inflateEnd(&z);
-  return ok;
-}
-
-// The file and memory dataspaces of volume `index` in /volumes.
-struct VolumeSlab {
-  H5Handle file, memory;
-  VolumeSlab(hid_t volumes, int64_t index, const std::array<int64_t, 3>& shape)
-      : file(H5Dget_space(volumes), H5Sclose), memory(-1, H5Sclose) {
-    const hsize_t start[4] = {static_cast<hsize_t>(index), 0, 0, 0};
-    const hsize_t count[4] = {1, static_cast<hsize_t>(shape[0]), static_cast<hsize_t>(shape[1]),
-                              static_cast<hsize_t>(shape[2])};
-    H5Sselect_hyperslab(file, H5S_SELECT_SET, start, nullptr, count, nullptr);
-    memory.id = H5Screate_simple(4, count, nullptr);
-  }
-};
-
-}  // namespace
-
-// ---- reader ------------------------------------------------------------------
-
-namespace {
-// (see Dataset::preflight_in_child)
-// libhdf5 parses a file's superblock, object headers and heaps before octbench
-// can check anything, and on malformed files it can crash there (the h5
-// fuzzer found a heap-use-after-free under H5Aexists). So a file is first
-// opened and checked in a forked child: when the child dies of a signal or
-// hangs, the file is refused and this process never hands it to the library.
-// (Crash isolation, not memory safety: damage that does not crash the child
-// is not seen.)
-}  // namespace
-
-namespace {
-// libhdf5 sizes some of its buffers from fields of the file (the h5 fuzzer
-// found a 4.3 GB allocation under H5Dread, made from a file of a few KB). The
-// child may grow its address space by this much; past it an allocation fails
-// there, the child reports an error, and the file is refused. (Not under
-// AddressSanitizer, which reserves terabytes of address space up front; the
-// fuzzers cap allocations themselves.)
-constexpr uint64_t kPreflightGrowthBytes = uint64_t{2} << 30;
-
-#if defined(__SANITIZE_ADDRESS__)
-#define OCTB_ASAN 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define OCTB_ASAN 1
-#endif
-#endif
-
-void limit_address_space_growth(uint64_t bytes) {
-#ifndef OCTB_ASAN
-  std::FILE* f = std::fopen("/proc/self/statm", "r");
-  if (!f) return;
-  unsigned long long pages = 0;
-  const int got = std::fscanf(f, "%llu", &pages);
-  std::fclose(f);
-  if (got != 1) return;
-  const uint64_t now = pages * static_cast<uint64_t>(::sysconf(_SC_PAGESIZE));
-  struct rlimit rl;
-  rl.rlim_cur = rl.rlim_max = now + bytes;
-  ::setrlimit(RLIMIT_AS, &rl);
-#else
-  (void)bytes;
-#endif
-}
-}  // namespace
-
-void Dataset::preflight_in_child(const std::string& path) {
-  std::fflush(nullptr);
-  int msg[2];
-  if (::pipe(msg) != 0) return;  // no pipe to spare: check in this process, as before
-  const pid_t pid = ::fork();
-  if (pid < 0) {  // no process to spare: check in this one, as before
-    ::close(msg[0]);
-    ::close(msg[1]);
-    return;
-  }
-  if (pid == 0) {
-    ::close(msg[0]);
-    in_preflight_child = true;
-    // a crash must end the child by its signal, whatever handlers the process
-    // installed (a fuzzer's or a sanitizer's would turn it into an exit code)
-    for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT, SIGALRM}) ::signal(sig, SIG_DFL);
-    reset_preemption_signals_in_child();  // no watcher thread here: SIGTERM ends the child
-    ::alarm(60);
-    limit_address_space_growth(kPreflightGrowthBytes);
-    // fault injection for the tests: the library crashing on this file
-    const char* f = std::getenv("OCTBENCH_FAULT_INJECT");
-    if (!f) f = std::getenv("OCTB_FAULT_INJECT");  // the older name, still read
-    if (f && std::string(f) == "hdf5-crash") ::raise(SIGSEGV);
-    int rc = 0;
-    try {
-      Dataset::open_impl(path);
-    } catch (const InputError& e) {
-      // the parent refuses the file with this message, without opening it itself
-      const std::string m = e.what();
-      for (size_t off = 0; off < m.size();) {
-        const ssize_t w = ::write(msg[1], m.data() + off, m.size() - off);
-        if (w <= 0) break;
-        off += static_cast<size_t>(w);
-      }
-      rc = 3;
-    } catch (...) {
-      rc = 4;
-    }
-    ::_exit(rc);
-  }
-  ::close(msg[1]);
-  std::string refusal;
-  char buf[4096];
-  for (;;) {
-    const ssize_t r = ::read(msg[0], buf, sizeof buf);
-    if (r > 0) {
-      if (refusal.size() < (1u << 16)) refusal.append(buf, static_cast<size_t>(r));
-    } else if (r == 0 || errno != EINTR) {
-      break;
-    }
-  }
-  ::close(msg[0]);
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  if (WIFEXITED(status) && WEXITSTATUS(status) == 3 && !refusal.empty()) throw InputError(refusal);
-  const bool crashed =
-      WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) != 0 &&
-                              WEXITSTATUS(status) != 3 && WEXITSTATUS(status) != 4);
-  if (crashed && !WIFSIGNALED(status))
-    fail(path, fmt::format("the file crashed the HDF5 library while its structure was checked "
-                           "(exit status {}, in a "
-                           "separate process): it is malformed; refused",
-                           WEXITSTATUS(status)));
-  if (crashed)
-    fail(path, fmt::format(
-                   "the file crashed the HDF5 library while its structure was checked ({}{}): it "
-                   "is malformed; "
-                   "refused (re-create it with `octbench import` or `octbench simulate`)",
-                   WTERMSIG(status) == SIGALRM ? "no answer in 60 s" : strsignal(WTERMSIG(status)),
-                   WTERMSIG(status) == SIGALRM ? "" : ", in a separate process"));
 }
 
 std::shared_ptr<Dataset> Dataset::open(const std::string& path) {
@@ -519,13 +76,13 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
   if (!root.ok()) fail(path, "root group cannot be read (corrupted file)");
 
   // schema
-  if (H5Aexists(root, "schema_version") <= 0)
+  if (H5Aexists(root, schema::kSchemaVersion) <= 0)
     fail(path,
          "attribute 'schema_version' is missing: not an octbench dataset (make one with `octbench "
          "simulate` or `octbench import`)");
   int64_t schema = 0;
   {
-    H5Handle a(H5Aopen(root, "schema_version", H5P_DEFAULT), H5Aclose);
+    H5Handle a(H5Aopen(root, schema::kSchemaVersion, H5P_DEFAULT), H5Aclose);
     if (H5Aread(a, H5T_NATIVE_INT64, &schema) < 0)
       fail(path, "attribute 'schema_version' cannot be read");
   }
@@ -536,15 +93,15 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
                            schema, kDatasetSchemaVersion));
 
   // volumes
-  if (!has_link(f, "volumes")) fail(path, "dataset '/volumes' is missing");
-  d->volumes_ = H5Dopen2(f, "volumes", H5P_DEFAULT);
+  if (!has_link(f, schema::kVolumes)) fail(path, "dataset '/volumes' is missing");
+  d->volumes_ = H5Dopen2(f, schema::kVolumes, H5P_DEFAULT);
   if (d->volumes_ < 0) fail(path, "'/volumes' cannot be opened (corrupted file)");
   {
     H5Handle t(H5Dget_type(d->volumes_), H5Tclose);
     if (H5Tget_class(t) != H5T_INTEGER || H5Tget_size(t) != 1 || H5Tget_sign(t) != H5T_SGN_NONE)
       fail(path, "'/volumes' must be uint8");
   }
-  require_hard_link(f, "volumes", path);
+  require_hard_link(f, schema::kVolumes, path);
   auto vd = dims_of(d->volumes_);
   if (vd.size() != 4)
     fail(path, fmt::format("'/volumes' must have rank 4 [N, Z, Y, X], has rank {}", vd.size()));
@@ -561,7 +118,7 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     fail(path, fmt::format("'/volumes' claims {:.1f} GiB, over the {} GiB limit",
                            bytes * vd[0] / (1 << 30), kMaxDatasetBytes >> 30));
   {
-    const Storage st = check_storage(d->volumes_, "volumes", path);
+    const Storage st = check_storage(d->volumes_, schema::kVolumes, path);
     if (st.layout == H5D_CHUNKED) {
       if (st.chunk.size() != 4 || st.chunk[0] != 1 || st.chunk[1] != vd[1] ||
           st.chunk[2] != vd[2] || st.chunk[3] != vd[3])
@@ -604,13 +161,13 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
                     static_cast<int64_t>(vd[3])};
 
   // poses
-  if (!has_link(f, "poses")) fail(path, "dataset '/poses' is missing");
+  if (!has_link(f, schema::kPoses)) fail(path, "dataset '/poses' is missing");
   {
-    require_hard_link(f, "poses", path);
-    H5Handle p(H5Dopen2(f, "poses", H5P_DEFAULT), H5Dclose);
+    require_hard_link(f, schema::kPoses, path);
+    H5Handle p(H5Dopen2(f, schema::kPoses, H5P_DEFAULT), H5Dclose);
     if (!p.ok()) fail(path, "'/poses' cannot be opened");
-    check_storage(p, "poses", path);
-    require_number_type(p, H5T_FLOAT, "poses", path);
+    check_storage(p, schema::kPoses, path);
+    require_number_type(p, H5T_FLOAT, schema::kPoses, path);
     auto pd = dims_of(p);
     if (pd.size() != 2 || pd[1] != 6)
       fail(path, "'/poses' must be [N, 6] (t_x, t_y, t_z, θ_x, θ_y, θ_z)");
@@ -628,10 +185,10 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
 
   // splits
   std::set<int64_t> seen;
-  for (const char* name : {"train", "val", "test"}) {
-    std::string link = std::string("splits/") + name;
+  for (const char* name : schema::kSplitNames) {
+    std::string link = std::string(schema::kSplits) + "/" + name;
     auto& v = d->splits_[name];
-    if (!has_link(f, "splits") || !has_link(f, link.c_str())) continue;
+    if (!has_link(f, schema::kSplits) || !has_link(f, link.c_str())) continue;
     require_hard_link(f, link, path);
     H5Handle s(H5Dopen2(f, link.c_str(), H5P_DEFAULT), H5Dclose);
     if (!s.ok()) fail(path, fmt::format("'/{}' cannot be opened", link));
@@ -654,15 +211,15 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
 
   // per-volume CRC-32 (schema 2): catches changes Fletcher-32 misses
   {
-    if (!has_link(f, "volume_crc32"))
+    if (!has_link(f, schema::kVolumeCrc))
       fail(path,
            "dataset '/volume_crc32' is missing (schema version 2 keeps a CRC-32 of every volume; "
            "the file is damaged)");
-    require_hard_link(f, "volume_crc32", path);
-    H5Handle c(H5Dopen2(f, "volume_crc32", H5P_DEFAULT), H5Dclose);
+    require_hard_link(f, schema::kVolumeCrc, path);
+    H5Handle c(H5Dopen2(f, schema::kVolumeCrc, H5P_DEFAULT), H5Dclose);
     if (!c.ok()) fail(path, "'/volume_crc32' cannot be opened");
-    check_storage(c, "volume_crc32", path);
-    require_number_type(c, H5T_INTEGER, "volume_crc32", path);
+    check_storage(c, schema::kVolumeCrc, path);
+    require_number_type(c, H5T_INTEGER, schema::kVolumeCrc, path);
     auto cd = dims_of(c);
     if (cd.size() != 1 || static_cast<int64_t>(cd[0]) != d->n_)
       fail(path, fmt::format("'/volume_crc32' must hold one value per volume ({})", d->n_));
@@ -672,8 +229,8 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
   }
 
   // attributes
-  auto sp = read_double_attr(root, "spacing_mm", 3, path);
-  auto fov = read_double_attr(root, "fov_mm", 3, path);
+  auto sp = read_double_attr(root, schema::kSpacing, 3, path);
+  auto fov = read_double_attr(root, schema::kFov, 3, path);
   for (int i = 0; i < 3; ++i) {
     if (!(sp[i] > 0) || !std::isfinite(sp[i]))
       fail(path, "attribute 'spacing_mm' must be positive");
@@ -681,28 +238,28 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     d->meta_.spacing_mm[i] = sp[i];
     d->meta_.fov_mm[i] = fov[i];
   }
-  d->meta_.marker = read_string_attr(root, "marker", path);
+  d->meta_.marker = read_string_attr(root, schema::kMarker, path);
   if (!is_known_marker(d->meta_.marker))
     fail(path, fmt::format("attribute 'marker' is '{}', not a marker octbench knows ({}): write "
                            "one of these (`octbench simulate --marker`, `octbench import` writes "
                            "needle)",
                            d->meta_.marker.substr(0, 64), fmt::join(known_markers(), ", ")));
-  std::string src = read_string_attr(root, "source", path);
+  std::string src = read_string_attr(root, schema::kSource, path);
   d->meta_.source = nlohmann::json::parse(src, nullptr, false);
   if (d->meta_.source.is_discarded()) fail(path, "attribute 'source' is not valid JSON");
-  d->meta_.created = read_string_attr(root, "created", path, false);
-  d->meta_.octbench_version = read_string_attr(root, "octbench_version", path, false);
+  d->meta_.created = read_string_attr(root, schema::kCreated, path, false);
+  d->meta_.octbench_version = read_string_attr(root, schema::kVersion, path, false);
 
   // objects (occlusion)
-  if (has_link(f, "objects")) {
-    require_hard_link(f, "objects", path);
-    H5Handle o(H5Dopen2(f, "objects", H5P_DEFAULT), H5Dclose);
+  if (has_link(f, schema::kObjects)) {
+    require_hard_link(f, schema::kObjects, path);
+    H5Handle o(H5Dopen2(f, schema::kObjects, H5P_DEFAULT), H5Dclose);
     if (!o.ok()) fail(path, "'/objects' cannot be opened");
-    check_storage(o, "objects", path);
+    check_storage(o, schema::kObjects, path);
     auto od = dims_of(o);
     if (od.size() != 2 || static_cast<int64_t>(od[0]) != d->n_ || od[1] > 256)
       fail(path, "'/objects' must be uint8 [N, K]");
-    std::string names = read_string_attr(o, "names", path);
+    std::string names = read_string_attr(o, schema::kNames, path);
     auto j = nlohmann::json::parse(names, nullptr, false);
     if (!j.is_array() || j.size() != od[1])
       fail(path, "'/objects' attribute 'names' must list K names (JSON)");
@@ -717,11 +274,11 @@ std::shared_ptr<Dataset> Dataset::open_impl(const std::string& path) {
     d->objects_ = m;
   }
   // source file names (imported sets)
-  if (has_link(f, "source_files")) {
-    require_hard_link(f, "source_files", path);
-    H5Handle sf(H5Dopen2(f, "source_files", H5P_DEFAULT), H5Dclose);
+  if (has_link(f, schema::kSourceFiles)) {
+    require_hard_link(f, schema::kSourceFiles, path);
+    H5Handle sf(H5Dopen2(f, schema::kSourceFiles, H5P_DEFAULT), H5Dclose);
     if (!sf.ok()) fail(path, "'/source_files' cannot be opened");
-    check_storage(sf, "source_files", path);
+    check_storage(sf, schema::kSourceFiles, path);
     H5Handle t(H5Dget_type(sf), H5Tclose);
     if (H5Tget_class(t) != H5T_STRING || H5Tis_variable_str(t) != 0)
       fail(path, "'/source_files' must hold fixed-length strings");
@@ -844,200 +401,6 @@ torch::Tensor Dataset::volume(int64_t index) const {
                               "re-download it",
                               index, crc_[static_cast<size_t>(index)], c));
   }
-  return out;
-}
-
-// ---- writer ------------------------------------------------------------------
-
-DatasetWriter::DatasetWriter(std::string path, int64_t count, const DatasetMeta& meta)
-    : path_(std::move(path)),
-      n_(count),
-      meta_(meta),
-      written_(static_cast<size_t>(count), false),
-      crc_(static_cast<size_t>(std::max<int64_t>(count, 0)), 0) {
-  if (count <= 0) throw InputError(fmt::format("dataset '{}': count must be positive", path_));
-  if (!is_known_marker(meta.marker))
-    throw InputError(fmt::format("dataset '{}': marker '{}' is not one octbench knows ({})", path_,
-                                 meta.marker, fmt::join(known_markers(), ", ")));
-  for (auto s : meta.shape)
-    if (s <= 0) throw InputError(fmt::format("dataset '{}': volume shape must be positive", path_));
-  H5Lock lock;
-  quiet_hdf5();
-  auto parent = std::filesystem::path(path_).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent);
-  out_ = std::make_unique<AtomicFile>(path_);
-  tmp_ = out_->tmp_path();
-  file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (file_ < 0) throw InputError(fmt::format("dataset '{}': cannot create '{}'", path_, tmp_));
-  hsize_t dims[4] = {static_cast<hsize_t>(count), static_cast<hsize_t>(meta.shape[0]),
-                     static_cast<hsize_t>(meta.shape[1]), static_cast<hsize_t>(meta.shape[2])};
-  hsize_t chunk[4] = {1, dims[1], dims[2], dims[3]};
-  H5Handle space(H5Screate_simple(4, dims, nullptr), H5Sclose);
-  H5Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
-  H5Pset_chunk(dcpl, 4, chunk);
-  H5Pset_fletcher32(dcpl);
-  H5Pset_shuffle(dcpl);
-  H5Pset_deflate(dcpl, 4);
-  volumes_ = H5Dcreate2(file_, "volumes", H5T_STD_U8LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  if (volumes_ < 0) throw InputError(fmt::format("dataset '{}': cannot create '/volumes'", path_));
-  H5Handle root(H5Gopen2(file_, "/", H5P_DEFAULT), H5Gclose);
-  write_int_attr(root, "schema_version", kDatasetSchemaVersion, path_);
-  write_double_attr(root, "spacing_mm", meta.spacing_mm.data(), 3, path_);
-  write_double_attr(root, "fov_mm", meta.fov_mm.data(), 3, path_);
-  write_string_attr(root, "marker", meta.marker, path_);
-  write_string_attr(root, "source", meta.source.dump(), path_);
-  write_string_attr(root, "created", meta.created.empty() ? iso_time_now() : meta.created, path_);
-  write_string_attr(root, "octbench_version", octbench_version(), path_);
-  H5Handle g(H5Gcreate2(file_, "splits", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
-}
-
-bool DatasetWriter::close() {
-  bool ok = true;
-  if (volumes_ >= 0) {
-    ok &= H5Dclose(volumes_) >= 0;
-    volumes_ = -1;
-  }
-  if (file_ >= 0) {
-    ok &= H5Fclose(file_) >= 0;
-    file_ = -1;
-  }
-  return ok;
-}
-
-DatasetWriter::~DatasetWriter() {
-  H5Lock lock;
-  close();
-  out_.reset();  // removes the partial file unless committed
-}
-
-void DatasetWriter::write_volume(int64_t index, const uint8_t* data) {
-  if (index < 0 || index >= n_)
-    throw Error(fmt::format("dataset writer: index {} out of range", index));
-  // A suite's datasets are written before its first cell trains: stop here too,
-  // or a preempted job would go on simulating until the job system kills it.
-  if (preemption_requested())
-    throw Preempted(fmt::format(
-        "stopped by signal {} while writing dataset '{}' ({} of {} volumes written); the partial "
-        "file is removed and --resume writes it again",
-        preemption_signal(), path_, std::count(written_.begin(), written_.end(), true), n_));
-  H5Lock lock;
-  VolumeSlab slab(volumes_, index, meta_.shape);
-  if (H5Dwrite(volumes_, H5T_NATIVE_UINT8, slab.memory, slab.file, H5P_DEFAULT, data) < 0)
-    throw Error(fmt::format("dataset '{}': writing volume {} failed (disk full?)", path_, index));
-  written_[static_cast<size_t>(index)] = true;
-  const uInt raw = static_cast<uInt>(meta_.shape[0] * meta_.shape[1] * meta_.shape[2]);
-  crc_[static_cast<size_t>(index)] = static_cast<uint32_t>(crc32(crc32(0L, Z_NULL, 0), data, raw));
-}
-
-void DatasetWriter::set_poses(const Eigen::MatrixXd& poses) {
-  if (poses.rows() != n_ || poses.cols() != 6) throw Error("dataset writer: poses must be [N, 6]");
-  Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> rows = poses;
-  H5Lock lock;
-  hsize_t dims[2] = {static_cast<hsize_t>(n_), 6};
-  H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
-  H5Handle d(H5Dcreate2(file_, "poses", H5T_IEEE_F64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-             H5Dclose);
-  check_write(
-      d.ok() ? H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data()) : -1,
-      path_, "'/poses'");
-}
-
-void DatasetWriter::set_split(const std::string& name, const std::vector<int64_t>& idx) {
-  H5Lock lock;
-  hsize_t dims[1] = {idx.size()};
-  H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
-  std::string link = "splits/" + name;
-  H5Handle d(
-      H5Dcreate2(file_, link.c_str(), H5T_STD_I64LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-      H5Dclose);
-  if (!d.ok()) check_write(-1, path_, "a split");
-  if (!idx.empty())
-    check_write(H5Dwrite(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, idx.data()), path_,
-                "a split");
-}
-
-void DatasetWriter::set_objects(
-    const Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic>& present) {
-  Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m = present;
-  H5Lock lock;
-  hsize_t dims[2] = {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())};
-  H5Handle s(H5Screate_simple(2, dims, nullptr), H5Sclose);
-  H5Handle d(H5Dcreate2(file_, "objects", H5T_STD_U8LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-             H5Dclose);
-  if (!d.ok()) check_write(-1, path_, "'/objects'");
-  if (m.size())
-    check_write(H5Dwrite(d, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), path_,
-                "'/objects'");
-  write_string_attr(d, "names", nlohmann::json(meta_.object_names).dump(), path_);
-}
-
-void DatasetWriter::set_source_files(const std::vector<std::string>& names) {
-  if (static_cast<int64_t>(names.size()) != n_)
-    throw Error("dataset writer: source files must name every volume");
-  size_t len = 1;
-  for (const auto& n : names) {
-    if (n.empty() || n.size() > kMaxSourceFileName || n.find('\0') != std::string::npos ||
-        !is_valid_utf8(n))
-      throw InputError(
-          fmt::format("dataset '{}': source file name '{}' must be 1 to {} bytes of UTF-8", path_,
-                      n, kMaxSourceFileName));
-    len = std::max(len, n.size());
-  }
-  std::vector<char> buf(len * names.size(), '\0');
-  for (size_t i = 0; i < names.size(); ++i)
-    std::copy(names[i].begin(), names[i].end(), &buf[i * len]);
-  H5Lock lock;
-  H5Handle t(H5Tcopy(H5T_C_S1), H5Tclose);
-  H5Tset_size(t, len);
-  H5Tset_strpad(t, H5T_STR_NULLPAD);
-  H5Tset_cset(t, H5T_CSET_UTF8);
-  hsize_t dims[1] = {names.size()};
-  H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
-  H5Handle d(H5Dcreate2(file_, "source_files", t, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-             H5Dclose);
-  check_write(d.ok() ? H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) : -1, path_,
-              "'/source_files'");
-}
-
-void DatasetWriter::commit() {
-  for (size_t i = 0; i < written_.size(); ++i)
-    if (!written_[i])
-      throw Error(fmt::format("dataset '{}': volume {} was never written", path_, i));
-  H5Lock lock;
-  {
-    hsize_t dims[1] = {static_cast<hsize_t>(n_)};
-    H5Handle s(H5Screate_simple(1, dims, nullptr), H5Sclose);
-    H5Handle d(
-        H5Dcreate2(file_, "volume_crc32", H5T_STD_U32LE, s, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-        H5Dclose);
-    check_write(
-        d.ok() ? H5Dwrite(d, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, crc_.data()) : -1,
-        path_, "'/volume_crc32'");
-  }
-  if (H5Fflush(file_, H5F_SCOPE_GLOBAL) < 0)
-    throw Error(fmt::format("dataset '{}': writing failed (disk full?)", path_));
-  if (!close())
-    throw Error(fmt::format("dataset '{}': writing failed at close (disk full?)", path_));
-  out_->commit();
-  committed_ = true;
-}
-
-std::map<std::string, std::vector<int64_t>> random_split(int64_t n, std::array<double, 3> fr,
-                                                         uint64_t seed) {
-  double sum = fr[0] + fr[1] + fr[2];
-  if (!(std::abs(sum - 1.0) < 1e-6) || fr[0] < 0 || fr[1] < 0 || fr[2] < 0)
-    throw InputError(fmt::format("split fractions {},{},{} must be non-negative and sum to 1",
-                                 fr[0], fr[1], fr[2]));
-  std::vector<int64_t> idx(static_cast<size_t>(n));
-  std::iota(idx.begin(), idx.end(), 0);
-  std::mt19937_64 rng(seed);
-  std::shuffle(idx.begin(), idx.end(), rng);
-  const int64_t ntrain = std::llround(fr[0] * n), nval = std::llround(fr[1] * n);
-  std::map<std::string, std::vector<int64_t>> out;
-  out["train"].assign(idx.begin(), idx.begin() + ntrain);
-  out["val"].assign(idx.begin() + ntrain, idx.begin() + std::min(n, ntrain + nval));
-  out["test"].assign(idx.begin() + std::min(n, ntrain + nval), idx.end());
-  for (auto& kv : out) std::sort(kv.second.begin(), kv.second.end());
   return out;
 }
 

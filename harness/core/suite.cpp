@@ -26,6 +26,7 @@
 #include "octbench/representation.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
+#include "octbench/training_settings.h"
 
 namespace fs = std::filesystem;
 
@@ -118,63 +119,31 @@ void apply_training(Checker& c, const toml::node* n, TrainOptions& o) {
     c.error(n, "'training' must be a table");
     return;
   }
-  c.keys(*t,
-         {"epochs", "lr", "batch", "patience", "max_drops", "variant", "ema", "time_budget_s",
-          "precision", "schedule", "warmup_epochs", "final_lr_factor", "augment_gain",
-          "augment_noise"},
-         "training");
-  if (auto v = (*t)["variant"].value<std::string>()) {
+  std::set<std::string> keys{"variant"};
+  for (const auto& s : training_settings())
+    if (s.settable) keys.insert(s.spec.name);
+  c.keys(*t, keys, "training");
+  if (auto v = (*t)["variant"].value<std::string>()) {  // a preset under the other keys
     try {
       o.variant(*v);
     } catch (const InputError& e) {
       c.error(t->get("variant"), e.what());
     }
   }
-  auto num = [&](const char* k, double lo, double hi, auto set) {
-    const toml::node* x = t->get(k);
-    if (!x) return;
-    std::optional<double> v;
-    if (auto i = x->as_integer())
-      v = static_cast<double>(i->get());
-    else if (auto f = x->as_floating_point())
-      v = f->get();
+  for (const auto& s : training_settings()) {
+    const toml::node* x = s.settable ? t->get(s.spec.name) : nullptr;
+    if (!x) continue;
+    const std::string where = fmt::format("'training.{}'", s.spec.name);
+    const auto v = to_param(*x);
     if (!v) {
-      c.error(x, fmt::format("'training.{}' must be a number", k));
-      return;
+      c.error(x, fmt::format("{} must be a {}", where, to_string(s.spec.type)));
+      continue;
     }
-    if (!(*v >= lo && *v <= hi)) {  // NaN fails both comparisons
-      c.error(x, fmt::format("'training.{}' = {} is out of range [{}, {}]", k, *v, lo, hi));
-      return;
-    }
-    set(*v);
-  };
-  num("epochs", 1, 1e6, [&](double v) { o.max_epochs = static_cast<int64_t>(v); });
-  num("lr", 1e-12, 1e3, [&](double v) { o.lr = v; });
-  num("batch", 1, 4096, [&](double v) { o.batch = static_cast<int64_t>(v); });
-  num("patience", 0, 1e6, [&](double v) { o.patience = static_cast<int64_t>(v); });
-  num("max_drops", 0, 100, [&](double v) { o.max_drops = static_cast<int64_t>(v); });
-  num("time_budget_s", 0, 1e9, [&](double v) { o.time_budget_s = v; });
-  num("warmup_epochs", 0, 1e6, [&](double v) { o.warmup_epochs = v; });
-  num("final_lr_factor", 0, 1, [&](double v) { o.final_lr_factor = v; });
-  num("augment_gain", 0, 0.99, [&](double v) { o.augment_gain = v; });
-  num("augment_noise", 0, 10, [&](double v) { o.augment_noise = v; });
-  // a string that must be one of two
-  auto either = [&](const char* k, const char* a, const char* b, std::string& out) {
-    const toml::node* p = t->get(k);
-    if (!p) return;
-    auto v = p->value<std::string>();
-    if (v && (*v == a || *v == b))
-      out = *v;
+    const std::string problem = check_training_value(s, *v, where);
+    if (!problem.empty())
+      c.error(x, problem);
     else
-      c.error(p, fmt::format("'training.{}' must be \"{}\" or \"{}\"", k, a, b));
-  };
-  either("schedule", "plateau", "cosine", o.schedule);
-  either("precision", "fp32", "bf16", o.precision);
-  if (const toml::node* e = t->get("ema")) {
-    if (auto b = e->as_boolean())
-      o.ema = b->get();
-    else
-      c.error(e, "'training.ema' must be true or false");
+      s.set(o, *v);
   }
 }
 

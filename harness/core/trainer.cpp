@@ -88,35 +88,7 @@ bool cpu_has_bf16_convolutions() {
   return has;
 }
 
-nlohmann::json TrainOptions::to_json() const {
-  nlohmann::json j{{"max_epochs", max_epochs},
-                   {"time_budget_s", time_budget_s},
-                   {"batch", batch},
-                   {"lr", lr},
-                   {"beta1", beta1},
-                   {"beta2", beta2},
-                   {"adam_eps", adam_eps},
-                   {"lr_factor", lr_factor},
-                   {"patience", patience},
-                   {"max_drops", max_drops},
-                   {"ema", ema},
-                   {"ema_decay", ema_decay},
-                   {"seed", seed},
-                   {"device", device}};
-  // "precision" and the schedule join only when not the default, so earlier
-  // runs' config hashes still match
-  if (precision != "fp32") j["precision"] = precision;
-  if (augment_gain > 0 || augment_noise > 0) {
-    j["augment_gain"] = augment_gain;
-    j["augment_noise"] = augment_noise;
-  }
-  if (schedule != "plateau") {
-    j["schedule"] = schedule;
-    j["warmup_epochs"] = warmup_epochs;
-    j["final_lr_factor"] = final_lr_factor;
-  }
-  return j;
-}
+// TrainOptions::to_json: training_settings.cpp, from the settings' declarations.
 
 double TrainOptions::cosine_lr(double epochs) const {
   const double total = static_cast<double>(max_epochs);

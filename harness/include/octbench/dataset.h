@@ -39,6 +39,7 @@ constexpr int64_t kMaxDatasetBytes = int64_t{64} << 30;
 /// "needle" (imported OCT needle volumes). The reader and the writer refuse
 /// any other, naming the file and these.
 const std::vector<std::string>& known_markers();
+bool is_known_marker(const std::string& marker);
 
 struct DatasetMeta {
   std::array<int64_t, 3> shape{0, 0, 0};      // Z, Y, X
