@@ -8,6 +8,8 @@
 #include <nlohmann/json.hpp>
 
 #include "octbench/error.h"
+#include "octbench/method.h"
+#include "octbench/reporter.h"
 #include "octbench/run_results.h"
 #include "octbench/suite.h"
 #include "octbench/suite_run.h"
@@ -105,6 +107,13 @@ TEST_CASE("run_suite opens each dataset once and builds each cell's method once"
   CHECK(fs::exists(d / "one" / "run.json"));
   CHECK(fs::exists(d / "one" / "report.html"));
   CHECK(fs::exists(d / "one" / "plan.json"));
+  // every reporter's table beside run.json, but the one whose output run.json is
+  CHECK(fs::exists(d / "one" / "table.md"));
+  CHECK_FALSE(fs::exists(d / "one" / "table.json"));
+  CHECK_FALSE(octb::reporters().at("json").table_file);
+  // the core names no method: a cell without one gets the method registered as the default
+  CHECK(octb::default_method_name() == "cnn");
+  CHECK(s.cells[0].method == "cnn");
 
   // a second run on the same cell cache: nothing trained, the same numbers
   CountingSink second;

@@ -69,8 +69,8 @@ TEST_CASE("the training settings are declared once: defaults, JSON, suite keys a
   CHECK(octb::check_training_value(*octb::find_training_setting("epochs"), octb::ParamValue(2.5),
                                    "--epochs") == "--epochs = 2.5 must be a whole number");
   CHECK(octb::check_training_value(*octb::find_training_setting("schedule"),
-                                   octb::ParamValue(std::string("step")),
-                                   "--schedule") == "--schedule must be \"plateau\" or \"cosine\"");
+                                   octb::ParamValue(std::string("step")), "--schedule") ==
+        "--schedule must be \"plateau\" or \"cosine\", not \"step\"");
   CHECK(octb::check_training_value(*octb::find_training_setting("ema"),
                                    octb::ParamValue(int64_t{1}),
                                    "'training.ema'") == "'training.ema' must be true or false");
@@ -427,7 +427,7 @@ TEST_CASE("a non-finite loss stops the run with the error recorded", "[training]
   auto data = octb_test::small_dataset("resume", 72, "48,12,12", 2);
   auto d = octb_test::scratch_dir("train-diverges");
   auto r = octbench(std::string("--threads 2 train --dataset ") + data + kSmallNet +
-                    " --epochs 3 --lr 1e30 --out " + d.string());
+                    " --epochs 3 --lr 1000 --out " + d.string());
   CHECK(r.rc == 3);
   CHECK_THAT(r.output, Catch::Contains("non-finite"));
   auto m = metrics_of(d);

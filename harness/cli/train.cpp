@@ -54,7 +54,7 @@ double parse_duration(const std::string& s) {
 OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the test split")
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
-    std::string dataset, out, method = kDefaultMethod, representation, architecture, split;
+    std::string dataset, out, method, representation, architecture, split;
     std::vector<std::string> arch_params, repr_params, params;
     std::string time_budget, variant = "paper", label_max;
     uint64_t seed = 1;
@@ -67,7 +67,8 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_option("--dataset", a->dataset, "dataset .h5")->required();
   sub.add_option("--out", a->out, "run folder (metrics.json, curves, checkpoints, model)")
       ->required();
-  sub.add_option("--method", a->method, "registered method (default cnn)");
+  sub.add_option("--method", a->method,
+                 "registered method (default: the one registered as the default, cnn)");
   sub.add_option("--param,--method-param", a->params,
                  "method parameter k=v, a component's as architecture.link=concat (repeatable; "
                  "`octbench list methods --params`)");
@@ -97,6 +98,38 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
   sub.add_flag("--resume", a->resume, "continue from the checkpoints in --out");
   return [a, &g] {
     install_preemption_handlers();  // SIGTERM / SIGUSR1: checkpoint, exit 75, --resume goes on
+    if (a->method.empty()) a->method = default_method_name();
+    // the training settings first: a bad flag is refused before any file is opened
+    TrainOptions train;
+    train.variant(a->variant);
+    train.seed = a->seed;
+    train.device = g.device;
+    train.time_budget_s = parse_duration(a->time_budget);
+    // the settings' flags given, checked as a suite's [training] is, over the variant
+    for (const auto& st : training_settings()) {
+      if (!st.settable || st.flag.empty()) continue;
+      if (st.spec.type == ParamType::Bool) {
+        if (a->switches[st.spec.name]) st.set(train, ParamValue(true));
+        continue;
+      }
+      const std::string& text = a->settings[st.spec.name];
+      if (text.empty()) continue;
+      ParamValue v(text);
+      if (st.spec.type == ParamType::Int || st.spec.type == ParamType::Real) {
+        char* end = nullptr;
+        const double x = std::strtod(text.c_str(), &end);
+        if (end == text.c_str() || *end != '\0')
+          throw InputError(fmt::format("{} '{}' must be a number", st.flag, text));
+        v = st.spec.type == ParamType::Int && x == std::floor(x) && std::fabs(x) < 9e15
+                ? ParamValue(static_cast<int64_t>(x))
+                : ParamValue(x);
+      }
+      if (const std::string problem = check_training_value(st, v, st.flag); !problem.empty())
+        throw InputError(problem);
+      st.set(train, v);
+    }
+    if (train.schedule == "cosine" && a->settings["epochs"].empty())
+      throw InputError("--schedule cosine decays to the last epoch: give --epochs N");
     const MethodEntry& me = methods().at(a->method);
     // the shorthand flags are --param assignments of the parameters they name
     std::vector<std::string> kv;
@@ -141,35 +174,8 @@ OCTB_CLI_COMMAND(train, "train one method on a dataset and evaluate it on the te
     CellRequest req(a->dataset, a->out);
     req.method = a->method;
     req.method_params = mp;
-    req.train.variant(a->variant);
-    req.train.seed = a->seed;
-    req.train.device = g.device;
-    req.train.time_budget_s = parse_duration(a->time_budget);
-    // the settings' flags given, checked as a suite's [training] is, over the variant
-    for (const auto& st : training_settings()) {
-      if (!st.settable || st.flag.empty()) continue;
-      if (st.spec.type == ParamType::Bool) {
-        if (a->switches[st.spec.name]) st.set(req.train, ParamValue(true));
-        continue;
-      }
-      const std::string& text = a->settings[st.spec.name];
-      if (text.empty()) continue;
-      ParamValue v(text);
-      if (st.spec.type == ParamType::Int || st.spec.type == ParamType::Real) {
-        char* end = nullptr;
-        const double x = std::strtod(text.c_str(), &end);
-        if (end == text.c_str() || *end != '\0')
-          throw InputError(fmt::format("{} '{}' must be a number", st.flag, text));
-        v = st.spec.type == ParamType::Int && x == std::floor(x) && std::fabs(x) < 9e15
-                ? ParamValue(static_cast<int64_t>(x))
-                : ParamValue(x);
-      }
-      if (const std::string problem = check_training_value(st, v, st.flag); !problem.empty())
-        throw InputError(problem);
-      st.set(req.train, v);
-    }
-    if (req.train.schedule == "cosine" && a->settings["epochs"].empty())
-      throw InputError("--schedule cosine decays to the last epoch: give --epochs N");
+    req.train = train;
+
     req.resume = a->resume;
     req.require_test = false;
     if (!a->label_max.empty())

@@ -34,6 +34,14 @@ Registry<MetricEntry>& metrics() {
   return r;
 }
 
+const std::string& default_method_name() {
+  for (const MethodEntry* e : methods().entries())
+    if (e->is_default) return e->name;
+  throw InputError(fmt::format(
+      "no registered method is the default, so a cell or `train` must name one (methods: {})",
+      fmt::join(methods().names(), ", ")));
+}
+
 std::vector<std::pair<std::string, MetricColumn>> table_columns(
     const std::vector<std::string>& names) {
   std::vector<std::pair<std::string, MetricColumn>> out;

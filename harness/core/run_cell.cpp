@@ -199,7 +199,9 @@ CellOutcome run_cell(const CellRequest& r) {
         "test volumes)",
         r.dataset));
   const std::shared_ptr<Method> method =
-      r.built ? r.built : std::shared_ptr<Method>(make_method(r.method, r.method_params));
+      r.built ? r.built
+              : std::shared_ptr<Method>(make_method(
+                    r.method.empty() ? default_method_name() : r.method, r.method_params));
   const auto names = method->network_names();
   FitContext ctx;
   ctx.data = data;

@@ -520,7 +520,7 @@ RunRecord write_run_reports(const std::string& dir, RunRecord run) {
   const std::filesystem::path d(dir);
   write_text_atomic((d / "run.json").string(), to_json(run).dump(2) + "\n");
   for (const auto* e : reporters().entries()) {
-    if (e->name == "json") continue;
+    if (!e->table_file) continue;  // run.json is that reporter's file
     std::ostringstream s;
     e->create()->report(run, s);
     write_text_atomic((d / ("table." + e->extension)).string(), s.str());

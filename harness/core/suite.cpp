@@ -779,7 +779,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
         c.error(&node, "each [[cells]] entry must be a table");
         continue;
       }
-      const std::string method = (*t)["method"].value_or(std::string(kDefaultMethod));
+      const std::string method = (*t)["method"].value_or(default_method_name());
       const MethodEntry* me = methods().find(method);
       if (!me) {
         c.error(t->get("method") ? t->get("method") : &node, methods().unknown_message(method));

@@ -145,9 +145,12 @@ std::string check_training_value(const TrainingSetting& s, const ParamValue& val
       if (str)
         for (const auto& c : p.choices)
           if (*str == c) return "";
+      const std::string given = str ? fmt::format(", not \"{}\"", str->substr(0, 64)) : "";
       if (p.choices.size() == 2)
-        return fmt::format("{} must be \"{}\" or \"{}\"", where, p.choices[0], p.choices[1]);
-      return fmt::format("{} must be one of \"{}\"", where, fmt::join(p.choices, "\", \""));
+        return fmt::format("{} must be \"{}\" or \"{}\"{}", where, p.choices[0], p.choices[1],
+                           given);
+      return fmt::format("{} must be one of \"{}\"{}", where, fmt::join(p.choices, "\", \""),
+                         given);
     }
     case ParamType::Int:
     case ParamType::Real: {

@@ -226,6 +226,16 @@ OCTB_REGISTER_REPORTER(Console, "console", "txt");
 OCTB_REGISTER_REPORTER(Markdown, "markdown", "md");
 OCTB_REGISTER_REPORTER(Csv, "csv", "csv");
 OCTB_REGISTER_REPORTER(Latex, "latex", "tex");
-OCTB_REGISTER_REPORTER(Json, "json", "json");
+// run.json is this reporter's output already: no table.json beside it
+static const bool json_registered = ::octb::reporters().add_static([] {
+  ReporterEntry e;
+  e.name = "json";
+  e.help = Json::help();
+  e.extension = "json";
+  e.table_file = false;
+  e.create = [] { return std::unique_ptr<Reporter>(new Json()); };
+  e.origin = OCTB_BUILTIN_ORIGIN;
+  return e;
+}());
 
 }  // namespace octb

@@ -21,7 +21,6 @@ namespace octb {
 class Dataset;
 
 /// The method of a suite's [[cells]] table that names none, and of `octbench train`.
-inline constexpr const char* kDefaultMethod = "cnn";
 
 /// What fit() gets: the dataset, training settings, a work folder for
 /// checkpoints, whether to resume from them, and a per-epoch callback.
@@ -129,9 +128,16 @@ struct MethodEntry : EntryBase {
   /// false: the result does not depend on the seed or the training settings
   /// (a suite runs one cell per configuration and refuses `training`). [true]
   bool seeded = true;
+  /// The method of a suite cell or `octbench train` that names none (the cnn
+  /// method declares it). [false]
+  bool is_default = false;
 };
 
 Registry<MethodEntry>& methods();
+
+/// The registered method with is_default (the first by name if several);
+/// InputError when none is (a build without the built-in methods): name one.
+const std::string& default_method_name();
 
 /// The columns of a configuration (MethodEntry::columns, or its default).
 std::map<std::string, std::string> method_columns(const MethodEntry& e, const Params& resolved);
@@ -182,10 +188,15 @@ template <class T, class = void>
 struct has_seeded : std::false_type {};
 template <class T>
 struct has_seeded<T, std::void_t<decltype(T::seeded())>> : std::true_type {};
+template <class T, class = void>
+struct has_is_default : std::false_type {};
+template <class T>
+struct has_is_default<T, std::void_t<decltype(T::is_default())>> : std::true_type {};
 }  // namespace detail
 
 /// Entry for a type with static help(), params() and a constructor from
-/// Params, and optionally static check(), columns(), cell_label(), seeded().
+/// Params, and optionally static check(), columns(), cell_label(), seeded(),
+/// is_default().
 template <class T>
 MethodEntry make_method_entry(const char* name, std::string origin) {
   MethodEntry e;
@@ -197,6 +208,7 @@ MethodEntry make_method_entry(const char* name, std::string origin) {
   if constexpr (detail::has_columns<T>::value) e.columns = &T::columns;
   if constexpr (detail::has_cell_label<T>::value) e.cell_label = &T::cell_label;
   if constexpr (detail::has_seeded<T>::value) e.seeded = T::seeded();
+  if constexpr (detail::has_is_default<T>::value) e.is_default = T::is_default();
   e.origin = std::move(origin);
   return e;
 }

@@ -12,7 +12,8 @@
 #define OCTB_PLUGIN_API_VERSION \
   5  // 2: parameter trees, Predictions, reporters take a RunRecord; 3: Reporter::tables;
      // 4: Network::honours_guided_backprop and notes, Method::guided_saliency and
-     // to_torchscript, ArchitectureEntry::from_file; 5: MetricEntry::column
+     // to_torchscript, ArchitectureEntry::from_file; 5: MetricEntry::column,
+     // MethodEntry::is_default, ReporterEntry::table_file
 #define OCTB_PLUGIN_ENTRY_POINT "octbench_plugin_info"
 #define OCTB_PLUGIN_EXPORT __attribute__((visibility("default")))
 

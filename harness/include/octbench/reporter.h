@@ -27,6 +27,9 @@ class Reporter {
 
 struct ReporterEntry : EntryBase {
   std::string extension;  // file extension without dot ("md", "tex", ...)
+  /// Written as RUN/table.EXTENSION beside run.json after every cell; false
+  /// for a reporter whose output run.json already is (json).
+  bool table_file = true;
   std::function<std::unique_ptr<Reporter>()> create;
 };
 

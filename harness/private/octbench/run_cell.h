@@ -22,7 +22,7 @@ struct CellRequest {
   CellRequest(std::string dataset, std::string out_dir)
       : dataset(std::move(dataset)), out_dir(std::move(out_dir)) {}
   std::string dataset, out_dir;
-  std::string method = kDefaultMethod;
+  std::string method;  // "": default_method_name()
   std::map<std::string, ParamValue> method_params;
   TrainOptions train;
   bool resume = false;

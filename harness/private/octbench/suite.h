@@ -24,7 +24,7 @@ struct SuiteDataset {
 struct SuiteCell {
   std::string name;  // unique, stable: dataset-architecture-representation-split-sSEED[-params]
   std::string dataset;
-  std::string method = kDefaultMethod;
+  std::string method;  // load_suite: the cell's, or default_method_name()
   std::map<std::string, ParamValue> method_params;  // as given, with the context's defaults
   TrainOptions train;
   // The configuration without the seed (groups seeds of one cell): dataset,

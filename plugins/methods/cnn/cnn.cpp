@@ -48,6 +48,7 @@ class CnnMethod : public Method {
   static std::string help() {
     return "a CNN: representation -> architecture, one network per label group";
   }
+  static bool is_default() { return true; }  // a suite cell or `train` that names no method
   static std::vector<ParamSpec> params() {
     return {ParamSpec::component("architecture", "architecture", "inception",
                                  "the network: a registered architecture and its parameters"),
