@@ -15,6 +15,7 @@
 #include "octbench/run_progress.h"
 #include "octbench/run_results.h"
 #include "octbench/suite.h"
+#include "octbench/suite_run.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -671,10 +672,22 @@ TEST_CASE("merge combines shards and refuses overlapping ones", "[suites]") {
 TEST_CASE("shards merged equal a single run", "[suites]") {
   auto d = octb_test::scratch_dir("suite-shards");
   auto p = write_suite(d, two_cell_suite("sh", 1, 4, "\"vol\", \"md\""));
-  const std::string run = "--threads 1 run " + p.string() + " --out ";
-  REQUIRE(octbench(run + (d / "all").string()).rc == 0);
-  REQUIRE(octbench(run + (d / "s1").string() + " --shard 1/2").rc == 0);
-  REQUIRE(octbench(run + (d / "s2").string() + " --shard 2/2").rc == 0);
+  // the runs in this process (octbench/suite_run.h); the merge through the command line
+  const octb::Suite suite = octb::load_suite(p.string(), "paper");
+  auto run = [&](const fs::path& out, const std::string& shard) {
+    octb::RunRequest r;
+    r.suite = &suite;
+    r.suite_file = p.string();
+    r.out = out.string();
+    r.shard = shard;
+    r.cache = "off";
+    r.dataset_cache = (d / "datasets").string();
+    octb::RunSink quiet;
+    return octb::run_suite(r, quiet).failed;
+  };
+  REQUIRE(run(d / "all", "") == 0);
+  REQUIRE(run(d / "s1", "1/2") == 0);
+  REQUIRE(run(d / "s2", "2/2") == 0);
   REQUIRE(octbench("merge " + (d / "s1").string() + " " + (d / "s2").string() + " --out " +
                    (d / "m").string())
               .rc == 0);

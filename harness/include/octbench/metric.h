@@ -40,6 +40,21 @@ struct MetricEntry : EntryBase {
 
 Registry<MetricEntry>& metrics();
 
+/// A metric's entry, as the OCTB_REGISTER_METRIC macros and plugins build it.
+inline MetricEntry make_metric_entry(
+    std::string name, std::string help, std::string unit,
+    std::function<MetricValue(const Eigen::MatrixXd&, const Eigen::MatrixXd&)> compute,
+    std::optional<MetricColumn> column, std::string origin) {
+  MetricEntry e;
+  e.name = std::move(name);
+  e.help = std::move(help);
+  e.unit = std::move(unit);
+  e.compute = std::move(compute);
+  e.column = std::move(column);
+  e.origin = std::move(origin);
+  return e;
+}
+
 /// The metric columns of a table: `names` (a suite's `columns`) in that
 /// order, else every registered metric with a default column, by order and
 /// name. A name not registered (a run.json read without its plugin) gets a
@@ -49,26 +64,12 @@ std::vector<std::pair<std::string, MetricColumn>> table_columns(
 
 }  // namespace octb
 
-#define OCTB_REGISTER_METRIC(key, help_text, unit_text, fn)                                  \
-  static const bool OCTB_UNIQUE(octb_metric_registered_) = ::octb::metrics().add_static([] { \
-    ::octb::MetricEntry e;                                                                   \
-    e.name = key;                                                                            \
-    e.help = help_text;                                                                      \
-    e.unit = unit_text;                                                                      \
-    e.compute = fn;                                                                          \
-    e.origin = OCTB_BUILTIN_ORIGIN;                                                          \
-    return e;                                                                                \
-  }())
+#define OCTB_REGISTER_METRIC(key, help_text, unit_text, fn)                        \
+  static const bool OCTB_UNIQUE(octb_metric_registered_) = ::octb::metrics().add_static( \
+      ::octb::make_metric_entry(key, help_text, unit_text, fn, std::nullopt, OCTB_BUILTIN_ORIGIN))
 
-/// The same with a default table column (an octb::MetricColumn).
-#define OCTB_REGISTER_METRIC_COLUMN(key, help_text, unit_text, fn, ...)                      \
-  static const bool OCTB_UNIQUE(octb_metric_registered_) = ::octb::metrics().add_static([] { \
-    ::octb::MetricEntry e;                                                                   \
-    e.name = key;                                                                            \
-    e.help = help_text;                                                                      \
-    e.unit = unit_text;                                                                      \
-    e.compute = fn;                                                                          \
-    e.column = ::octb::MetricColumn __VA_ARGS__;                                             \
-    e.origin = OCTB_BUILTIN_ORIGIN;                                                          \
-    return e;                                                                                \
-  }())
+/// The same with a default table column (an octb::MetricColumn's fields in braces).
+#define OCTB_REGISTER_METRIC_COLUMN(key, help_text, unit_text, fn, ...)                       \
+  static const bool OCTB_UNIQUE(octb_metric_registered_) =                                   \
+      ::octb::metrics().add_static(::octb::make_metric_entry(                                 \
+          key, help_text, unit_text, fn, ::octb::MetricColumn __VA_ARGS__, OCTB_BUILTIN_ORIGIN))

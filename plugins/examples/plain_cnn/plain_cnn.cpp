@@ -63,13 +63,11 @@ octb::MetricValue max_abs_error(const Eigen::MatrixXd& pred, const Eigen::Matrix
 
 void register_plain_cnn(octb::PluginRegistrar& r) {
   r.architecture<PlainCnn>("plain_cnn");
-  octb::MetricEntry m;
-  m.name = "max_ae";
-  m.help = "example plugin: largest absolute error over a sample's axes, mean ± std over samples";
-  m.unit = "label";
-  m.compute = max_abs_error;
-  m.column = octb::MetricColumn{"max AE", 2, 3, true, false, 40};  // after MAE, rMAE and aCC
-  r.add(std::move(m));
+  // label, decimals (position, orientation), ± shown, higher is better, order (after aCC)
+  r.add(octb::make_metric_entry(
+      "max_ae",
+      "example plugin: largest absolute error over a sample's axes, mean ± std over samples",
+      "label", max_abs_error, octb::MetricColumn{"max AE", 2, 3, true, false, 40}, ""));
 }
 
 }  // namespace
