@@ -64,12 +64,12 @@ std::vector<std::pair<std::string, MetricColumn>> table_columns(
 
 }  // namespace octb
 
-#define OCTB_REGISTER_METRIC(key, help_text, unit_text, fn)                        \
+#define OCTB_REGISTER_METRIC(key, help_text, unit_text, fn)                              \
   static const bool OCTB_UNIQUE(octb_metric_registered_) = ::octb::metrics().add_static( \
       ::octb::make_metric_entry(key, help_text, unit_text, fn, std::nullopt, OCTB_BUILTIN_ORIGIN))
 
 /// The same with a default table column (an octb::MetricColumn's fields in braces).
-#define OCTB_REGISTER_METRIC_COLUMN(key, help_text, unit_text, fn, ...)                       \
-  static const bool OCTB_UNIQUE(octb_metric_registered_) =                                   \
-      ::octb::metrics().add_static(::octb::make_metric_entry(                                 \
+#define OCTB_REGISTER_METRIC_COLUMN(key, help_text, unit_text, fn, ...) \
+  static const bool OCTB_UNIQUE(octb_metric_registered_) =              \
+      ::octb::metrics().add_static(::octb::make_metric_entry(           \
           key, help_text, unit_text, fn, ::octb::MetricColumn __VA_ARGS__, OCTB_BUILTIN_ORIGIN))
