@@ -118,13 +118,9 @@ TEST_CASE("a metric registered by a plugin is a column of the tables", "[example
   const std::string so = OCTB_EXAMPLE_PLUGIN_SO;
   REQUIRE(std::filesystem::exists(so));
   auto d = octb_test::scratch_dir("plugin-metric-column");
-  std::ofstream(d / "s.toml") << R"(name = "metric_column"
-metrics = ["mae", "max_ae"]
-[training]
-epochs = 1
-[datasets.b]
-simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 4 }
-[[cells]]
+  std::ofstream(d / "s.toml") << octb_test::tiny_suite_head("metric_column",
+                                                            "metrics = [\"mae\", \"max_ae\"]\n") +
+                                     R"([[cells]]
 dataset = "b"
 architecture = ["plain_cnn", "inception"]
 representation = "md"

@@ -40,12 +40,7 @@ struct CountingSink : octb::RunSink {
 };
 
 // Two simulated marker-B datasets; two cells on the first, one on the second.
-const char* kSuite = R"(name = "inproc"
-[training]
-epochs = 1
-[datasets.b]
-simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 4 }
-[datasets.c]
+const std::string kSuite = octb_test::tiny_suite_head("inproc") + R"([datasets.c]
 simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 5 }
 [[cells]]
 dataset = "b"
@@ -179,12 +174,7 @@ TEST_CASE("run_suite: a failing cell is recorded and the others go on, a bad sel
           "[suites]") {
   const auto d = octb_test::scratch_dir("suite-run-inproc-fail");
   const fs::path file = d / "s.toml";
-  std::ofstream(file) << R"(name = "t"
-[training]
-epochs = 1
-[datasets.b]
-simulate = { marker = "B", count = 30, split = [20, 5, 5], size = 32, seed = 4 }
-[[cells]]
+  std::ofstream(file) << octb_test::tiny_suite_head("t") + R"([[cells]]
 dataset = "b"
 representation = "md"
 architecture_params = { width = 0.25 }

@@ -49,6 +49,16 @@ inline std::filesystem::path scratch_dir(const std::string& name) {
   return d;
 }
 
+/// The head of a small suite: `name`, any top-level keys in `top` (whole
+/// lines), one training epoch, and dataset "b" of 30 simulated marker-B
+/// volumes (split 20/5/5, 32^3, simulator seed `seed`); callers add cells.
+inline std::string tiny_suite_head(const std::string& name, const std::string& top = "",
+                                   int seed = 4) {
+  return "name = \"" + name + "\"\n" + top + "[training]\nepochs = 1\n[datasets.b]\n" +
+         "simulate = { marker = \"B\", count = 30, split = [20, 5, 5], size = 32, seed = " +
+         std::to_string(seed) + " }\n";
+}
+
 /// A small simulated marker-B dataset (32^3 stored), made once and reused by
 /// every test process that asks for the same name.
 inline std::string small_dataset(const std::string& name, int count, const std::string& split,

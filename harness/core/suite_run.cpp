@@ -389,25 +389,23 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
 
   // every cell's folder read as it is now (done, failed, missing; with
   // gather_finished only those that ended), in the suite's order
-  auto gather_all = [&](RunMode mode, RunRecord& into) {
+  // a cell's record read from its folder (false: not ended yet, with gather_finished)
+  auto gather_one = [&](Runner& gatherer, const SuiteCell& c, CellResult& rec) {
+    rec = new_cell(c);
+    try {
+      return gatherer.gather(c, join_inside(out / "cells", c.name, "cell name"), rec);
+    } catch (const std::exception& e) {
+      rec.status = "failed";
+      rec.error = e.what();
+      return true;
+    }
+  };
+  auto gathering_request = [&](RunMode mode) {
     RunRequest g = r;
     g.mode = mode;
-    Runner gatherer(g, into, sink);
-    int failed = 0;
-    for (const auto& c : cells) {
-      const fs::path dir = join_inside(out / "cells", c.name, "cell name");
-      CellResult rec = new_cell(c);
-      try {
-        if (!gatherer.gather(c, dir, rec)) continue;
-      } catch (const std::exception& e) {
-        rec.status = "failed";
-        rec.error = e.what();
-      }
-      if (!rec.ok()) ++failed;
-      into.cells.push_back(rec);
-    }
-    return failed;
+    return g;
   };
+  const RunRequest finished_request = gathering_request(RunMode::gather_finished);
 
   if (r.jobs > 1 && !gathering(r.mode)) {
     runner.make_datasets(cells);
@@ -418,26 +416,36 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
     for (const auto& c : cells) j.cells.push_back(c.name);
     j.command = r.cell_command;
     // each cell as it ends: its record to the sink, and (run) the reports of
-    // the cells ended so far, gathered here (their files read once: findings.h)
+    // the cells ended so far. Each cell's folder is read once here, when it
+    // ends (or, resumed, before the first starts); predictions.csv once per
+    // process (findings.h).
+    RunRecord partial = new_record(r);
+    partial.provenance = o.run.provenance;
+    Runner gatherer(finished_request, partial, sink);
+    std::map<std::string, CellResult> ended;
+    if (r.resume)
+      for (const auto& c : cells)
+        if (cell_state(out.string(), c.name).status == CellStatus::done) {
+          CellResult rec;
+          if (gather_one(gatherer, c, rec)) ended[c.name] = rec;
+        }
     const auto outcome = run_cell_jobs(j, [&](const std::string& name) {
-      const auto t0 = std::chrono::steady_clock::now();
-      RunRecord partial = new_record(r);
-      partial.provenance = o.run.provenance;
-      (void)gather_all(RunMode::gather_finished, partial);
-      for (size_t i = 0; i < cells.size(); ++i)
-        if (cells[i].name == name)
-          for (const auto& rec : partial.cells)
-            if (rec.name == name)
-              sink.cell_finished({cells[i], i, cells.size()}, CellEnd::gathered, rec, partial);
+      size_t i = 0;
+      while (i < cells.size() && cells[i].name != name) ++i;
+      if (i == cells.size()) return;
+      CellResult rec;
+      if (!gather_one(gatherer, cells[i], rec)) return;
+      ended[name] = rec;
+      partial.cells.clear();  // in the suite's order, as a gather of the whole run has them
+      for (const auto& c : cells)
+        if (auto e = ended.find(c.name); e != ended.end()) partial.cells.push_back(e->second);
+      sink.cell_finished({cells[i], i, cells.size()}, CellEnd::gathered, rec, partial);
       if (r.mode != RunMode::run) return;
       try {
-        (void)write_run_reports(out.string(), partial);
-        ++o.report_writes;
+        (void)reports(partial);
       } catch (const std::exception& e) {
         fmt::print("note: the reports after cell {} were not written: {}\n", name, e.what());
       }
-      o.report_seconds +=
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     });
     o.failed = outcome.failed;
     o.trained = outcome.done;
@@ -447,7 +455,15 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
       return o;
     }
     // the whole run gathered, as the merge job of a SLURM array does
-    o.failed = gather_all(RunMode::gather, o.run);
+    const RunRequest whole_request = gathering_request(RunMode::gather);
+    Runner whole(whole_request, o.run, sink);
+    o.failed = 0;
+    for (const auto& c : cells) {
+      CellResult rec;
+      (void)gather_one(whole, c, rec);
+      if (!rec.ok()) ++o.failed;
+      o.run.cells.push_back(rec);
+    }
     o.run = reports(o.run);
     sink.run_finished(o.run);
     return o;
