@@ -30,6 +30,7 @@ set(OCTB_OTHER_TEST_SOURCES
   test_nightly.cpp
   test_sequential.cpp
   test_suite_run.cpp
+  test_uncertainty.cpp
 )
 
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.

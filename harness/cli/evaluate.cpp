@@ -1,6 +1,7 @@
 // `octbench evaluate --model RUN [--model RUN2 ...] --dataset FILE`: trained
-// models on a dataset split; several models are evaluated as one ensemble
-// (their predicted poses averaged volume by volume).
+// models on a dataset split; several models are evaluated as one deep
+// ensemble (their predicted poses averaged volume by volume, the spread
+// across them the ensemble's predicted variance: combine_ensemble).
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -97,23 +98,32 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
     }
     std::set<int64_t> failed;
     nlohmann::json configs = nlohmann::json::array();
-    // every model's poses on one inference path, averaged
-    auto predict_all = [&](const std::string& path) {
-      set_inference_path(path);
-      Eigen::MatrixXd poses;
-      failed.clear();
+    // every model's poses on one inference path, as one deep ensemble (poses
+    // averaged; the variance of the mixture: combine_ensemble)
+    Eigen::MatrixXd variances;
+    std::string uncertainty;
+    auto predict_on = [&](const std::vector<int64_t>& volumes) {
+      std::vector<Predictions> members;
       configs = nlohmann::json::array();
       for (size_t i = 0; i < methods.size(); ++i) {
-        Predictions pred = methods[i]->predict(*data, idx);
-        if (pred.poses.rows() != static_cast<Eigen::Index>(idx.size()) || pred.poses.cols() != 6)
+        members.push_back(methods[i]->predict(*data, volumes));
+        const auto& pred = members.back().poses;
+        if (pred.rows() != static_cast<Eigen::Index>(volumes.size()) || pred.cols() != 6)
           throw InputError(fmt::format("'{}' returned {} x {} poses for {} volumes", a->models[i],
-                                       pred.poses.rows(), pred.poses.cols(), idx.size()));
-        poses = i == 0 ? pred.poses : Eigen::MatrixXd(poses + pred.poses);
-        for (const auto& f : pred.failures) failed.insert(f.index);
+                                       pred.rows(), pred.cols(), volumes.size()));
         configs.push_back(methods[i]->config());
       }
+      return combine_ensemble(members);
+    };
+    auto predict_all = [&](const std::string& path) {
+      set_inference_path(path);
+      Predictions p = predict_on(idx);
+      failed.clear();
+      for (const auto& f : p.failures) failed.insert(f.index);
+      variances = p.variances;
+      uncertainty = p.uncertainty;
       set_inference_path("eager");
-      return Eigen::MatrixXd(poses / static_cast<double>(methods.size()));
+      return p.poses;
     };
     nlohmann::json path_difference;
     Eigen::MatrixXd poses;
@@ -142,6 +152,17 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
     const Eigen::MatrixXd truth = select_rows(data->poses(), idx);
     auto m = evaluate_poses(poses, truth, label_max);
     if (!failed.empty()) m["failures"] = failed.size();
+    if (variances.size()) {
+      // σ scaling fitted on the validation split (when evaluating another split)
+      std::optional<UncertainSet> cal;
+      if (a->split != "val" && !data->split("val").empty()) {
+        const Predictions vp = predict_on(data->split("val"));
+        cal = UncertainSet{vp.poses, vp.variances, select_rows(data->poses(), data->split("val"))};
+      }
+      // figures only: nothing is written beyond what --out and --predictions name
+      m["uncertainty"] = uncertainty_figures({poses, variances, truth}, cal, label_max, uncertainty,
+                                             /*plot_dir=*/"");
+    }
     nlohmann::json out{{"schema_version", 2},
                        {"kind", "octbench.metrics"},
                        {"status", "ok"},
@@ -175,7 +196,8 @@ OCTB_CLI_COMMAND(evaluate, "re-evaluate trained models (one, or an ensemble) on 
     }
     fmt::print("  label maxima ({}) {:.4g}\n", label_max_from, fmt::join(label_max, ", "));
     if (!a->predictions.empty()) {
-      out["per_volume"] = write_predictions_csv(a->predictions, idx, poses, truth, failed);
+      out["per_volume"] =
+          write_predictions_csv(a->predictions, idx, poses, truth, failed, variances);
       print_per_volume(out["per_volume"]);
     }
     if (!a->out.empty()) write_text_atomic(a->out, out.dump(2) + "\n");

@@ -11,6 +11,7 @@ target_sources(octbench_core PRIVATE
   dataset_preflight.cpp
   dataset_writer.cpp
   evaluation.cpp
+  uncertainty.cpp
   file_source.cpp
   findings.cpp
   frozen_network.cpp

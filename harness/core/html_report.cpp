@@ -158,14 +158,29 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
     } else {
       h += "<p class=\"failed\">failed: " + html_escape(c.error.empty() ? "?" : c.error) + "</p>\n";
     }
-    const fs::path svg = c.dir(run_dir) / "curves.svg";
-    std::error_code ec;
-    if (fs::exists(svg, ec)) {
+    const auto embed = [&](const char* file) {
+      const fs::path svg = c.dir(run_dir) / file;
+      std::error_code ec;
+      if (!fs::exists(svg, ec)) return false;
       std::string s = read_text(svg.string());
       const auto start = s.find("<svg");
-      if (start != std::string::npos) h += s.substr(start) + "\n";
-    } else {
+      if (start == std::string::npos) return false;
+      h += s.substr(start) + "\n";
+      return true;
+    };
+    if (!embed("curves.svg"))
       h += "<p class=\"note\">no training curves (not a trained network, or not started)</p>\n";
+    if (c.ok() && c.metrics && c.metrics->uncertainty) {
+      const auto& u = *c.metrics->uncertainty;
+      h += fmt::format("<p>uncertainty ({}): NLL {:.3f}, UCE ×100 {:.4f}", html_escape(u.kind),
+                       u.nll, 100 * u.uce);
+      if (u.sigma_scale && u.nll_scaled && u.uce_scaled)
+        h += fmt::format("; σ-scaled (S = {:.3f}): NLL {:.3f}, UCE ×100 {:.4f}", *u.sigma_scale,
+                         *u.nll_scaled, 100 * *u.uce_scaled);
+      h += "</p>\n";
+      // the calibration diagram and the rejection curve (run_cell.h, uncertainty_figures)
+      embed("calibration.svg");
+      embed("rejection.svg");
     }
     h += "</div>\n";
   }

@@ -173,6 +173,14 @@ const MetricValue* MetricGroup::find(const std::string& metric) const {
   return it == values.end() ? nullptr : &it->second;
 }
 
+std::optional<double> UncertaintyFigures::figure(const std::string& name) const {
+  if (name == "nll") return nll;
+  if (name == "uce") return uce;
+  if (name == "nll_scaled") return nll_scaled;
+  if (name == "uce_scaled") return uce_scaled;
+  return std::nullopt;
+}
+
 const MetricValue* CellMetrics::find(const std::string& group, const std::string& metric) const {
   auto it = groups.find(group);
   return it == groups.end() ? nullptr : it->second.find(metric);
@@ -237,6 +245,17 @@ nlohmann::json to_json(const CellMetrics& m) {
   if (m.nmse) j["nmse"] = *m.nmse;
   if (!m.label_max.empty()) j["label_max"] = m.label_max;
   if (m.failures) j["failures"] = *m.failures;
+  if (m.uncertainty) {
+    nlohmann::json u =
+        m.uncertainty->detail.is_object() ? m.uncertainty->detail : nlohmann::json::object();
+    u["kind"] = m.uncertainty->kind;
+    u["nll"] = m.uncertainty->nll;
+    u["uce"] = m.uncertainty->uce;
+    if (m.uncertainty->sigma_scale) u["sigma_scale"] = *m.uncertainty->sigma_scale;
+    if (m.uncertainty->nll_scaled) u["nll_scaled"] = *m.uncertainty->nll_scaled;
+    if (m.uncertainty->uce_scaled) u["uce_scaled"] = *m.uncertainty->uce_scaled;
+    j["uncertainty"] = u;
+  }
   merge_extra(j, m.extra);
   return j;
 }
@@ -268,6 +287,7 @@ nlohmann::json to_json(const GroupResult& g) {
   for (const auto& [part, ms] : g.groups)
     for (const auto& [m, s] : ms) j[part][m] = to_json(s);
   if (g.nmse) j["nmse"] = to_json(*g.nmse);
+  for (const auto& [k, st] : g.uncertainty) j["uncertainty"][k] = to_json(st);
   if (g.volume_failures) j["volume_failures"] = *g.volume_failures;
   return j;
 }
@@ -381,6 +401,18 @@ CellMetrics cell_metrics_from_json(const nlohmann::json& j, const std::string& w
   if (r.has("nmse")) m.nmse = r.num("nmse");
   m.label_max = r.numbers("label_max");
   if (r.has("failures")) m.failures = r.integer("failures");
+  if (r.has("uncertainty")) {
+    Reader u(r.object("uncertainty"), r.at("uncertainty"));
+    UncertaintyFigures f;
+    f.detail = r.object("uncertainty");
+    f.kind = u.str("kind");
+    f.nll = u.num("nll");
+    f.uce = u.num("uce");
+    if (u.has("sigma_scale")) f.sigma_scale = u.num("sigma_scale");
+    if (u.has("nll_scaled")) f.nll_scaled = u.num("nll_scaled");
+    if (u.has("uce_scaled")) f.uce_scaled = u.num("uce_scaled");
+    m.uncertainty = std::move(f);
+  }
   m.extra = r.rest();
   return m;
 }
@@ -427,6 +459,9 @@ GroupResult group_from_json(const nlohmann::json& j, const std::string& where) {
       g.groups[part][m] = statistic(s, r.at(part) + "." + m);
   }
   if (r.has("nmse")) g.nmse = statistic(r.object("nmse"), r.at("nmse"));
+  if (r.has("uncertainty"))
+    for (const auto& [k, st] : r.object("uncertainty").items())
+      g.uncertainty[k] = statistic(st, r.at("uncertainty") + "." + k);
   if (r.has("volume_failures")) g.volume_failures = r.num("volume_failures");
   return g;
 }
@@ -583,7 +618,8 @@ void check_declarations(const RunRecord& run, const std::string& root) {
     for (const char* k : {"label", "source", "dataset", "representation", "split"})
       if (r.contains(k) && !r[k].is_string())
         throw InputError(fmt::format("{}.{} must be a string", p, k));
-    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg"})
+    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg", "nll", "uce",
+                          "nll_scaled", "uce_scaled"})
       if (r.contains(k) && !r[k].is_number())
         throw InputError(fmt::format("{}.{} must be a number", p, k));
   }

@@ -22,6 +22,7 @@
 #include "octbench/provenance.h"
 #include "octbench/quantile.h"
 #include "octbench/stable_hash.h"
+#include "octbench/uncertainty.h"
 
 namespace fs = std::filesystem;
 
@@ -52,8 +53,13 @@ void write_curves(const std::string& dir, const std::vector<EpochRecord>& curve,
     series.push_back(p.first);
     series.push_back(p.second);
   }
+  // a Gaussian head trains on its NLL, which can be negative: then a linear axis
+  bool positive = true;
+  for (const auto& r : curve) positive = positive && r.train_loss > 0 && r.val_loss > 0;
   write_svg_plot((fs::path(dir) / "curves.svg").string(),
-                 "training curves (MSE on targets scaled to [0, 1])", "epoch", "MSE", series, true);
+                 positive ? "training curves (MSE on targets scaled to [0, 1])"
+                          : "training curves (train: Gaussian NLL; val: MSE of the means)",
+                 "epoch", positive ? "MSE" : "loss", series, positive);
 }
 
 }  // namespace
@@ -78,6 +84,52 @@ void print_metrics(const nlohmann::json& m) {
     }
   }
   fmt::print("  normalised MSE {:.5g}\n", m.at("nmse").get<double>());
+  if (m.contains("uncertainty")) {
+    const auto& u = m.at("uncertainty");
+    std::string line = fmt::format("  uncertainty ({})  NLL {:.4f}  UCE {:.3g} (×100: {:.4f})",
+                                   u.value("kind", "?"), u.at("nll").get<double>(),
+                                   u.at("uce").get<double>(), 100 * u.at("uce").get<double>());
+    if (u.contains("sigma_scale"))
+      line += fmt::format(
+          "; σ-scaled (S {:.3f}, fitted on {} validation volumes)  NLL {:.4f}  UCE "
+          "{:.3g} (×100: {:.4f})",
+          u.at("sigma_scale").get<double>(), u.value("calibration_volumes", 0),
+          u.at("nll_scaled").get<double>(), u.at("uce_scaled").get<double>(),
+          100 * u.at("uce_scaled").get<double>());
+    fmt::print("{}\n", line);
+  }
+}
+
+nlohmann::json uncertainty_figures(const UncertainSet& test, const std::optional<UncertainSet>& val,
+                                   const Eigen::VectorXd& label_max, const std::string& kind,
+                                   const std::string& plot_dir) {
+  nlohmann::json u = evaluate_uncertainty(test, val, label_max, kind);
+  if (plot_dir.empty()) return u;
+  // the calibration diagram: mean error against mean σ per bin, and the diagonal
+  std::vector<Series> cal;
+  double top = 0;
+  for (const char* which : {"calibration", "calibration_scaled"}) {
+    if (!u.contains(which)) continue;
+    Series s;
+    s.label = std::string(which) == "calibration" ? "uncalibrated" : "σ-scaled";
+    s.x = u[which]["mean_sigma"].get<std::vector<double>>();
+    s.y = u[which]["mean_error"].get<std::vector<double>>();
+    for (double v : s.x) top = std::max(top, v);
+    for (double v : s.y) top = std::max(top, v);
+    cal.push_back(std::move(s));
+  }
+  cal.push_back({"ideal (error = σ)", {0, top}, {0, top}});
+  write_svg_plot((fs::path(plot_dir) / "calibration.svg").string(),
+                 "calibration: RMSE of the normalised pose against predicted σ (15 bins)",
+                 "predicted σ (bin mean)", "RMSE (bin mean)", cal, false);
+  Series by{"rejected by predicted σ", u["rejection"]["fraction"].get<std::vector<double>>(),
+            u["rejection"]["nmse"].get<std::vector<double>>()};
+  Series random{"rejected at random (expected)", by.x,
+                u["rejection"]["nmse_random"].get<std::vector<double>>()};
+  write_svg_plot((fs::path(plot_dir) / "rejection.svg").string(),
+                 "rejection: nMSE of the volumes kept", "fraction of test volumes rejected",
+                 "nMSE of the kept", {by, random}, false);
+  return u;
 }
 
 namespace {
@@ -95,12 +147,16 @@ std::string csv_field(const std::string& s) {
 
 nlohmann::json write_predictions_csv(const std::string& path, const std::vector<int64_t>& idx,
                                      const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
-                                     const std::set<int64_t>& failed) {
+                                     const std::set<int64_t>& failed,
+                                     const Eigen::MatrixXd& variances) {
+  const bool sd = variances.rows() == pred.rows() && variances.cols() == 6 && pred.rows() > 0;
   std::string csv =
       "index,t_x_mm,t_y_mm,t_z_mm,theta_x_deg,theta_y_deg,theta_z_deg,pred_t_x_mm,pred_t_y_mm,pred_"
       "t_z_mm,"
       "pred_theta_x_deg,pred_theta_y_deg,pred_theta_z_deg,position_error_um,largest_angle_error_"
-      "deg,failed\n";
+      "deg,failed";
+  csv +=
+      sd ? ",sd_t_x_mm,sd_t_y_mm,sd_t_z_mm,sd_theta_x_deg,sd_theta_y_deg,sd_theta_z_deg\n" : "\n";
   std::vector<double> pos, ang;
   for (Eigen::Index i = 0; i < pred.rows(); ++i) {
     pos.push_back((pred.row(i).head<3>() - truth.row(i).head<3>()).norm() * 1000);
@@ -108,8 +164,11 @@ nlohmann::json write_predictions_csv(const std::string& path, const std::vector<
     csv += fmt::format("{}", idx[static_cast<size_t>(i)]);
     for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", truth(i, k));
     for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6f}", pred(i, k));
-    csv += fmt::format(",{:.3f},{:.5f},{}\n", pos.back(), ang.back(),
+    csv += fmt::format(",{:.3f},{:.5f},{}", pos.back(), ang.back(),
                        failed.count(idx[static_cast<size_t>(i)]) ? 1 : 0);
+    if (sd)
+      for (int k = 0; k < 6; ++k) csv += fmt::format(",{:.6g}", std::sqrt(variances(i, k)));
+    csv += "\n";
   }
   write_text_atomic(path, csv);
   return {{"volumes", pos.size()},
@@ -288,8 +347,19 @@ CellOutcome run_cell(const CellRequest& r) {
         "    fault injection: OCTBENCH_FAULT_ERROR_SCALE={}: every prediction error times {}\n", f,
         k);
   }
-  out["metrics"] = evaluate_poses(
-      pred, truth, r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses()));
+  const Eigen::VectorXd label_max =
+      r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses());
+  out["metrics"] = evaluate_poses(pred, truth, label_max);
+  if (predictions.variances.size()) {
+    // σ scaling is fitted on the validation split's predictions (never the test split's)
+    std::optional<UncertainSet> cal;
+    if (const auto& val = data->split("val"); !val.empty()) {
+      const Predictions vp = method->predict(*data, val);
+      cal = UncertainSet{vp.poses, vp.variances, select_rows(data->poses(), val)};
+    }
+    out["metrics"]["uncertainty"] = uncertainty_figures(
+        {pred, predictions.variances, truth}, cal, label_max, predictions.uncertainty, r.out_dir);
+  }
   // volumes the method could not predict (predicted as its fallback, counted in every metric)
   std::set<int64_t> failed;
   nlohmann::json failed_json = nlohmann::json::array();
@@ -298,7 +368,7 @@ CellOutcome run_cell(const CellRequest& r) {
     failed_json.push_back({{"index", f.index}, {"reason", f.reason}});
   }
   out["per_volume"] = write_predictions_csv((fs::path(r.out_dir) / "predictions.csv").string(),
-                                            test, pred, truth, failed);
+                                            test, pred, truth, failed, predictions.variances);
   // a method that can fail says so even with 0 failures (its details are set)
   if (!predictions.failures.empty() || !predictions.details.empty()) {
     nlohmann::json report = predictions.details;

@@ -65,6 +65,13 @@ void aggregate_run(RunRecord& run) {
     for (const CellResult* c : ok)
       if (c->metrics->nmse) nm.push_back(*c->metrics->nmse);
     if (!nm.empty()) g.nmse = Statistic::of(nm);
+    for (const char* k : {"nll", "uce", "nll_scaled", "uce_scaled"}) {
+      std::vector<double> v;
+      for (const CellResult* c : ok)
+        if (c->metrics->uncertainty)
+          if (auto x = c->metrics->uncertainty->figure(k)) v.push_back(*x);
+      if (v.size() == ok.size()) g.uncertainty[k] = Statistic::of(v);
+    }
     // methods that register volume by volume report their failures (0 included)
     double vf = 0;
     bool reports = false;
@@ -295,6 +302,14 @@ ResultTable result_table(const RunRecord& run) {
     }
   }
   t.header.push_back("nMSE");
+  // NLL and UCE (Laves et al.'s, octbench/uncertainty.h) when a configuration predicts variances
+  bool unc_col = false, scaled_col = false;
+  for (const auto& g : run.groups) {
+    unc_col = unc_col || g.uncertainty.count("nll");
+    scaled_col = scaled_col || g.uncertainty.count("nll_scaled");
+  }
+  if (unc_col) t.header.insert(t.header.end(), {"NLL", "UCE ×100"});
+  if (scaled_col) t.header.insert(t.header.end(), {"NLL σ-scaled", "UCE ×100 σ-scaled"});
   for (size_t gi = 0; gi < run.groups.size(); ++gi) {
     const auto& g = run.groups[gi];
     const auto& k = g.key;
@@ -315,6 +330,15 @@ ResultTable result_table(const RunRecord& run) {
         r.push_back(metric_cell(stat_of(g, part, name.c_str()), col, pos));
     }
     r.push_back(g.nmse ? fmt::format("{:.5f}", g.nmse->mean) : "");
+    auto unc = [&](const char* k, double times) {
+      auto it = g.uncertainty.find(k);
+      if (it == g.uncertainty.end()) return std::string();
+      const Statistic& st = it->second;
+      return st.n > 1 ? fmt::format("{:.3f} ± {:.3f}", times * st.mean, times * st.std)
+                      : fmt::format("{:.3f}", times * st.mean);
+    };
+    if (unc_col) r.insert(r.end(), {unc("nll", 1), unc("uce", 100)});
+    if (scaled_col) r.insert(r.end(), {unc("nll_scaled", 1), unc("uce_scaled", 100)});
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
     b[pos_mae] = g.best;
@@ -327,6 +351,11 @@ ResultTable result_table(const RunRecord& run) {
     t.notes.push_back(
         "vol. failed: test volumes a method could not register (mean over seeds), predicted as the "
         "training mean and counted in every metric");
+  if (unc_col)
+    t.notes.push_back(
+        "NLL, UCE: Laves et al.'s Gaussian NLL and uncertainty calibration error (× 100, as their "
+        "logs print it) on labels / label_max; σ-scaled: one factor fitted on the validation "
+        "split (docs/metrics.md, \"Uncertainty\")");
   return t;
 }
 
@@ -342,6 +371,13 @@ std::optional<ResultTable> references_table(const RunRecord& run) {
                         run.suite.empty() ? "run" : run.suite);
   t.header = {"reference",       "dataset", "representation", "split", "pos. MAE (µm)",
               "orient. MAE (°)", "nMSE"};
+  // the published NLL and UCE, where a reference gives them
+  static const char* kUnc[] = {"nll", "uce", "nll_scaled", "uce_scaled"};
+  bool unc = false;
+  for (const auto& ref : refs)
+    for (const char* k : kUnc) unc = unc || ref.contains(k);
+  if (unc)
+    t.header.insert(t.header.end(), {"NLL", "UCE ×100", "NLL σ-scaled", "UCE ×100 σ-scaled"});
   for (const auto& ref : refs) {
     std::vector<std::string> r{ref.value("label", std::string("reference")),
                                ref.value("dataset", std::string()),
@@ -355,6 +391,11 @@ std::optional<ResultTable> references_table(const RunRecord& run) {
     if (ref.contains("orientation_mae_deg"))
       r[5] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
     if (ref.contains("nmse")) r[6] = fmt::format("{:.6f}", ref["nmse"].get<double>());
+    if (unc)
+      for (const char* k : kUnc) {
+        const double times = k[0] == 'u' ? 100 : 1;
+        r.push_back(ref.contains(k) ? fmt::format("{:.3f}", times * ref[k].get<double>()) : "");
+      }
     t.rows.push_back(r);
     t.bold.emplace_back(r.size(), false);
     t.notes.push_back(fmt::format("{}: {}", ref.value("label", std::string("reference")),

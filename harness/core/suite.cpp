@@ -504,12 +504,13 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
   for (const auto& [t, e] : *references) {
     c.keys(*t,
            {"label", "source", "dataset", "representation", "split", "nmse", "position_mae_um",
-            "orientation_mae_deg"},
+            "orientation_mae_deg", "nll", "uce", "nll_scaled", "uce_scaled"},
            "[[references]]");
     nlohmann::json j;
     for (const char* k : {"label", "source", "dataset", "representation", "split"})
       if (auto v = (*t)[k].value<std::string>()) j[k] = *v;
-    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg"})
+    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg", "nll", "uce",
+                          "nll_scaled", "uce_scaled"})
       if (const toml::node* x = t->get(k)) {
         if (auto v = x->value<double>())
           j[k] = *v;

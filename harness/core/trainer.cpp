@@ -181,7 +181,7 @@ double mse_loss(Network& net, const torch::Tensor& x, const torch::Tensor& y, in
                 const std::string& dev) {
   if (x.size(0) == 0) return NAN;
   auto pred = predict_batches(net, x, batch, dev);
-  return torch::mse_loss(pred, y).item<double>();
+  return torch::mse_loss(pred.slice(1, 0, y.size(1)), y).item<double>();  // the means
 }
 
 }  // namespace
@@ -244,7 +244,7 @@ torch::Tensor predict_batches(Network& net, const torch::Tensor& x, int64_t batc
 
 double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Tensor& x,
                      const torch::Tensor& y, bool bf16, const std::function<void(double)>& check,
-                     const std::function<void(const char*)>& on_phase) {
+                     const std::function<void(const char*)>& on_phase, const LossFn& loss_fn) {
   auto phase = [&](const char* p) {
     if (on_phase) on_phase(p);
   };
@@ -257,7 +257,8 @@ double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Te
     out = net.forward(x);
   }
   phase("loss");
-  auto loss = torch::mse_loss(out.to(torch::kFloat32), y);
+  auto loss =
+      loss_fn ? loss_fn(out.to(torch::kFloat32), y) : torch::mse_loss(out.to(torch::kFloat32), y);
   const double l = loss.item<double>();
   if (check) check(l);
   phase("backward");
@@ -415,12 +416,15 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
         xb = augment_intensity(xb, o.augment_gain, noise_sd, batch_seed);
       }
       xb = xb.to(dev);
-      const double l = training_step(net, opt, xb, yb, bf16, [&](double loss) {
-        if (!std::isfinite(loss))
-          throw TrainingDiverged(
-              fmt::format("non-finite training loss ({}) in epoch {} of network {}", loss,
-                          sch.epoch + 1, network_index));
-      });
+      const double l = training_step(
+          net, opt, xb, yb, bf16,
+          [&](double loss) {
+            if (!std::isfinite(loss))
+              throw TrainingDiverged(
+                  fmt::format("non-finite training loss ({}) in epoch {} of network {}", loss,
+                              sch.epoch + 1, network_index));
+          },
+          {}, data.loss);
       if (o.ema) ema_update(ema, net, o.ema_decay);
       loss_sum += l * static_cast<double>(m);
       seen += m;

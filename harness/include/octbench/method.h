@@ -47,6 +47,12 @@ struct PredictionFailure {
 /// metric, never dropped.
 struct Predictions {
   Eigen::MatrixXd poses;  // [N, 6], the order of the indices given
+  /// A method with predictive uncertainty (cnn's `uncertainty`): the
+  /// predicted variance of every pose component, [N, 6] in mm² and deg²,
+  /// and how it was found ("gaussian", "mc_dropout", "gaussian+mc_dropout",
+  /// "ensemble"). Empty otherwise.
+  Eigen::MatrixXd variances;
+  std::string uncertainty;
   std::vector<PredictionFailure> failures;
   /// Method-specific facts about this call (counts by reason, timing, the
   /// fallback), written to metrics.json's "prediction"; may stay empty.

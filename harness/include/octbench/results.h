@@ -28,6 +28,20 @@ struct MetricGroup {
   const MetricValue* find(const std::string& metric) const;
 };
 
+/// A cell's predictive-uncertainty figures (octbench/uncertainty.h), when its
+/// method predicts variances: Laves et al.'s NLL and UCE on the normalised
+/// labels, uncalibrated and after σ scaling fitted on the validation split.
+struct UncertaintyFigures {
+  std::string kind;  // "gaussian", "mc_dropout", "ensemble", ...
+  double nll = 0, uce = 0;
+  std::optional<double> sigma_scale, nll_scaled, uce_scaled;
+  /// the whole block as metrics.json has it (per component, the calibration
+  /// bins, the rejection curve)
+  nlohmann::json detail = nlohmann::json::object();
+  /// "nll", "uce", "nll_scaled", "uce_scaled": the figure, or nullopt
+  std::optional<double> figure(const std::string& name) const;
+};
+
 /// The test figures of one cell (evaluate_poses, plus the failures of a
 /// method that registers volume by volume).
 struct CellMetrics {
@@ -35,7 +49,8 @@ struct CellMetrics {
   std::map<std::string, MetricGroup> groups;  // "position", "orientation"
   std::optional<double> nmse;                 // normalised MSE with label_max
   std::vector<double> label_max;
-  std::optional<int64_t> failures;                  // volumes the method could not register
+  std::optional<int64_t> failures;  // volumes the method could not register
+  std::optional<UncertaintyFigures> uncertainty;
   nlohmann::json extra = nlohmann::json::object();  // fields this version does not model
   const MetricValue* find(const std::string& group, const std::string& metric) const;
 };
@@ -79,6 +94,9 @@ struct GroupResult {
   /// only when every ok cell has it
   std::map<std::string, std::map<std::string, Statistic>> groups;
   std::optional<Statistic> nmse;
+  /// "nll", "uce", "nll_scaled", "uce_scaled" over the seeds, each only when
+  /// every ok cell has it (a method with predictive uncertainty)
+  std::map<std::string, Statistic> uncertainty;
   std::optional<double> volume_failures;  // mean over seeds, for methods that report them
   bool best = false;                      // lowest position MAE of its dataset
   const Statistic* find(const std::string& group, const std::string& metric) const;

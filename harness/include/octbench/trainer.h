@@ -71,10 +71,19 @@ struct TrainOptions {
   double cosine_lr(double epochs) const;
 };
 
+/// A training loss: a batch's network outputs [M, K'] against its targets
+/// [M, K] (K' >= K), a scalar to minimise.
+using LossFn = std::function<torch::Tensor(const torch::Tensor& out, const torch::Tensor& y)>;
+
 /// The data of one network's training: inputs [N, C, ...] (already mean-subtracted)
 /// and scaled targets [N, K] in [0, 1].
 struct TrainData {
   torch::Tensor x_train, y_train, x_val, y_val;
+  /// The training loss; empty: the MSE. The validation loss (model selection,
+  /// the plateau schedule, the curves) is always the MSE of the network's
+  /// first K outputs, its means, so a network with more outputs (a Gaussian
+  /// head: means, then log-variances) is selected by its pose error.
+  LossFn loss;
 };
 
 struct EpochRecord {
@@ -116,15 +125,17 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
 
 /// One optimisation step on a batch, the one the trainer, `octbench bench` and
 /// the benchmarks take: zero the gradients, forward (under LowPrecisionScope
-/// when `bf16`), MSE loss in fp32, `check(loss)` (it may throw, before any
-/// weight changes), backward, optimiser step. Returns the loss.
+/// when `bf16`), the loss in fp32 (`loss`, or the MSE when empty),
+/// `check(loss)` (it may throw, before any weight changes), backward,
+/// optimiser step. Returns the loss.
 /// `on_phase`, when given, is called with "zero_grad", "forward", "loss",
 /// "backward" and "optimizer" as each part begins (for `octbench peak
 /// --profile-steps`).
 double training_step(Network& net, torch::optim::Optimizer& opt, const torch::Tensor& x,
                      const torch::Tensor& y, bool bf16,
                      const std::function<void(double)>& check = {},
-                     const std::function<void(const char*)>& on_phase = {});
+                     const std::function<void(const char*)>& on_phase = {},
+                     const LossFn& loss = {});
 
 /// How time_training_steps times: `warmup` untimed steps, then `ready()`,
 /// then a wait until `go()` returns true (polled every 5 ms; a barrier, so

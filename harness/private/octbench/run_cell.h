@@ -6,6 +6,7 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <string>
 
@@ -13,6 +14,7 @@
 #include "octbench/param.h"
 #include "octbench/results.h"
 #include "octbench/trainer.h"
+#include "octbench/uncertainty.h"
 
 namespace octb {
 
@@ -70,9 +72,20 @@ void print_metrics(const nlohmann::json& metrics);
 /// largest angle error in degrees, failed) for the volumes `idx`, atomically,
 /// and returns the summary metrics.json keeps as "per_volume" (median and 90th
 /// percentile of both errors, the file's name).
+/// With `variances` ([N, 6], a method with predictive uncertainty) the
+/// predicted standard deviations follow as sd_t_x_mm ... sd_theta_z_deg.
 nlohmann::json write_predictions_csv(const std::string& path, const std::vector<int64_t>& idx,
                                      const Eigen::MatrixXd& pred, const Eigen::MatrixXd& truth,
-                                     const std::set<int64_t>& failed);
+                                     const std::set<int64_t>& failed,
+                                     const Eigen::MatrixXd& variances = {});
+
+/// The uncertainty figures of test predictions with variances
+/// (evaluate_uncertainty; σ scaling fitted on `val` when given), and, when
+/// `plot_dir` is not empty, its calibration.svg (the calibration diagram) and
+/// rejection.svg (the rejection curve).
+nlohmann::json uncertainty_figures(const UncertainSet& test, const std::optional<UncertainSet>& val,
+                                   const Eigen::VectorXd& label_max, const std::string& kind,
+                                   const std::string& plot_dir);
 
 /// metrics.json's "dataset" record: the path, marker, volume count, content
 /// hash (the cell cache's), the file's source (simulator parameters, or the

@@ -32,6 +32,67 @@ std::vector<std::vector<int64_t>> label_groups(const std::string& split) {
   return {{0}, {1}, {2}, {3}, {4}, {5}};
 }
 
+// Predictive uncertainty (docs/methods.md, "Uncertainty"): what the `uncertainty`
+// parameter asks of each network.
+struct UncertaintyMode {
+  bool gaussian = false;  // a Gaussian head: K means, then K log-variances, trained on the NLL
+  bool mc = false;        // MC dropout: a dropout head, T stochastic passes at prediction
+  explicit UncertaintyMode(const std::string& u)
+      : gaussian(u == "gaussian" || u == "gaussian_mc_dropout"),
+        mc(u == "mc_dropout" || u == "gaussian_mc_dropout") {}
+  bool any() const { return gaussian || mc; }
+};
+
+// The features the architecture's network gives the dropout head of MC dropout.
+constexpr int64_t kHeadFeatures = 64;
+
+// An architecture's network with the dropout head of MC dropout: its outputs
+// (kHeadFeatures of them) -> ReLU -> dropout -> a linear layer to the means (and
+// log-variances). The dropout is active in training and, while `stochastic`, in
+// evaluation too (the T passes of MC dropout); BatchNorm stays in eval mode.
+class DropoutHeadNetwork : public Network {
+ public:
+  DropoutHeadNetwork(std::shared_ptr<Network> body, int64_t outputs, double p)
+      : body_(register_module("body", std::move(body))),
+        fc_(register_module("head", torch::nn::Linear(kHeadFeatures, outputs))),
+        p_(p) {}
+  torch::Tensor forward(torch::Tensor x) override {
+    auto f = torch::relu(body_->forward(x));
+    return fc_->forward(torch::dropout(f, p_, is_training() || stochastic_));
+  }
+  bool honours_guided_backprop() const override { return body_->honours_guided_backprop(); }
+  std::string notes() const override {
+    const std::string n = body_->notes();
+    return fmt::format("dropout head ({} features, p {}){}", kHeadFeatures, p_,
+                       n.empty() ? "" : "; " + n);
+  }
+  void set_stochastic(bool on) { stochastic_ = on; }
+
+ private:
+  std::shared_ptr<Network> body_;
+  torch::nn::Linear fc_;
+  double p_;
+  bool stochastic_ = false;
+};
+
+// The Gaussian NLL of Laves et al.'s nll_criterion_gaussian per output: the mean
+// over volumes and outputs of exp(-s) (y - mu)^2 + s, s the predicted log-variance.
+torch::Tensor gaussian_nll_loss(const torch::Tensor& out, const torch::Tensor& y) {
+  const int64_t k = y.size(1);
+  auto mu = out.slice(1, 0, k), s = out.slice(1, k, 2 * k);
+  return (torch::exp(-s) * (y - mu).pow(2) + s).mean();
+}
+
+// Outputs [N, K'] of `net` on x in batches of 32, eager, in eval mode, without gradients.
+torch::Tensor forward_batches(Network& net, const torch::Tensor& x) {
+  torch::NoGradGuard ng;
+  net.eval();
+  std::vector<torch::Tensor> out;
+  for (int64_t i = 0; i < x.size(0); i += 32)
+    out.push_back(net.forward(x.slice(0, i, std::min(x.size(0), i + 32))));
+  return out.empty() ? torch::empty({0, 0}) : torch::cat(out, 0);
+}
+
 class CnnMethod : public Method {
  public:
   explicit CnnMethod(const Params& p)
@@ -40,7 +101,10 @@ class CnnMethod : public Method {
         repr_(p.get_component("representation").name),
         split_(p.get_string("split")),
         arch_params_(p.get_component("architecture").params),
-        repr_params_(p.get_component("representation").params) {
+        repr_params_(p.get_component("representation").params),
+        mode_(p.get_string("uncertainty")),
+        mc_samples_(p.get_int("mc_samples")),
+        dropout_(p.get_real("dropout")) {
     for (const auto& i : check(p)) throw InputError(i.message);
     representation_ = representations().at(repr_).create(repr_params_);
   }
@@ -55,7 +119,14 @@ class CnnMethod : public Method {
             ParamSpec::component("representation", "representation", "vol",
                                  "its input: a registered representation and its parameters"),
             ParamSpec::choice("split", "3d", {"6d", "3d", "1d"},
-                              "label split: one, two or six networks")};
+                              "label split: one, two or six networks"),
+            ParamSpec::choice(
+                "uncertainty", "none", {"none", "gaussian", "mc_dropout", "gaussian_mc_dropout"},
+                "predictive uncertainty: a Gaussian head trained on the NLL (aleatoric), MC "
+                "dropout (epistemic), or both (their sum)"),
+            ParamSpec::integer("mc_samples", 20, 2, 1000,
+                               "MC dropout: stochastic passes per volume at prediction"),
+            ParamSpec::real("dropout", 0.2, 0.01, 0.9, "MC dropout: the head's dropout rate")};
   }
   // The architecture must accept the representation's layout.
   static std::vector<ParamIssue> check(const Params& p) {
@@ -69,9 +140,11 @@ class CnnMethod : public Method {
                          to_string(re.layout))}};
   }
   static std::map<std::string, std::string> columns(const Params& p) {
-    return {{"architecture", p.get_component("architecture").name},
-            {"representation", p.get_component("representation").name},
-            {"split", p.get_string("split")}};
+    std::map<std::string, std::string> c{{"architecture", p.get_component("architecture").name},
+                                         {"representation", p.get_component("representation").name},
+                                         {"split", p.get_string("split")}};
+    if (p.get_string("uncertainty") != "none") c["uncertainty"] = p.get_string("uncertainty");
+    return c;
   }
   // dataset-ARCH[params given, but the width a scale sets]-REPR-SPLIT
   static std::string cell_label(const Params& p, const std::map<std::string, ParamValue>& given) {
@@ -86,12 +159,25 @@ class CnnMethod : public Method {
               text = std::filesystem::path(text).stem().string();
           extra += (extra.empty() ? "" : ",") + k + "=" + text;
         }
-    return fmt::format("{}{}-{}-{}", p.get_component("architecture").name,
+    const std::string& u = p.get_string("uncertainty");
+    return fmt::format("{}{}-{}-{}{}", p.get_component("architecture").name,
                        extra.empty() ? "" : "[" + extra + "]",
-                       p.get_component("representation").name, p.get_string("split"));
+                       p.get_component("representation").name, p.get_string("split"),
+                       u == "none" ? "" : "-" + u);
   }
 
-  nlohmann::json config() const override { return method_config("cnn", params_); }
+  // Without uncertainty the configuration is what it was before the
+  // uncertainty parameters existed, so that cell keys and cached cells stay.
+  nlohmann::json config() const override {
+    if (!mode_.any()) {
+      std::map<std::string, ParamValue> v = params_.values();
+      for (const char* k : {"uncertainty", "mc_samples", "dropout"}) v.erase(k);
+      return method_config("cnn", Params(v));
+    }
+    nlohmann::json c = method_config("cnn", params_);
+    if (!mode_.mc) c["params"].erase("dropout"), c["params"].erase("mc_samples");
+    return c;
+  }
   nlohmann::json training_summary() const override { return summary_; }
   std::vector<std::string> network_names() const override {
     if (split_ == "6d") return {"pose"};
@@ -138,7 +224,8 @@ class CnnMethod : public Method {
             (net->notes().empty() ? "" : "; " + net->notes()));
       }
       auto cols = torch::tensor(groups[k]);
-      TrainData td{x_train, y_train.index_select(1, cols), x_val, y_val.index_select(1, cols)};
+      TrainData td{x_train, y_train.index_select(1, cols), x_val, y_val.index_select(1, cols),
+                   mode_.gaussian ? LossFn(gaussian_nll_loss) : LossFn()};
       auto r = train_network(
           *net, td, ctx.train, static_cast<int64_t>(k),
           (std::filesystem::path(ctx.work_dir) / fmt::format("checkpoint-{}.pt", k)).string(), hash,
@@ -172,18 +259,55 @@ class CnnMethod : public Method {
     auto x = inputs(d, idx);
     if (x.size(0)) x -= mean_;
     Eigen::MatrixXd out(static_cast<Eigen::Index>(idx.size()), 6);
+    Eigen::MatrixXd var = Eigen::MatrixXd::Zero(out.rows(), mode_.any() ? 6 : 0);
     const auto groups = label_groups(split_);
     for (size_t k = 0; k < groups.size(); ++k) {
-      auto p = predict_batches(*nets_[k], x, 32, "cpu").to(torch::kFloat64).contiguous();
+      const auto kk = static_cast<int64_t>(groups[k].size());
+      torch::Tensor mean, variance;  // [N, K] in the scaled units
+      if (!mode_.any()) {
+        mean = predict_batches(*nets_[k], x, 32, "cpu");
+      } else if (!mode_.mc) {
+        auto o = forward_batches(*nets_[k], x);
+        mean = o.slice(1, 0, kk);
+        variance = torch::exp(o.slice(1, kk, 2 * kk));
+      } else {
+        // T passes with the head's dropout on, from a fixed seed: the same
+        // model gives the same predictions (docs/methods.md, "Uncertainty")
+        auto& head = dynamic_cast<DropoutHeadNetwork&>(*nets_[k]);
+        torch::manual_seed(static_cast<uint64_t>(mc_samples_) * 1000003 + k);
+        head.set_stochastic(true);
+        std::vector<torch::Tensor> passes;
+        for (int64_t t = 0; t < mc_samples_; ++t) passes.push_back(forward_batches(head, x));
+        head.set_stochastic(false);
+        auto all = torch::stack(passes, 0).to(torch::kFloat64);  // [T, N, K']
+        mean = all.slice(2, 0, kk).mean(0);
+        variance = all.slice(2, 0, kk).var(0, /*unbiased=*/false);  // epistemic: over the T passes
+        if (mode_.gaussian) variance = variance + torch::exp(all.slice(2, kk, 2 * kk)).mean(0);
+      }
+      auto p = mean.to(torch::kFloat64).contiguous();
       auto a = p.accessor<double, 2>();
       for (Eigen::Index i = 0; i < out.rows(); ++i)
-        for (size_t c = 0; c < groups[k].size(); ++c) {
-          const auto col = groups[k][c];
-          out(i, col) = lo_(col) + a[i][static_cast<int64_t>(c)] * (hi_(col) - lo_(col));
+        for (int64_t c = 0; c < kk; ++c) {
+          const auto col = groups[k][static_cast<size_t>(c)];
+          out(i, col) = lo_(col) + a[i][c] * (hi_(col) - lo_(col));
         }
+      if (variance.defined()) {
+        auto v = variance.to(torch::kFloat64).contiguous();
+        auto b = v.accessor<double, 2>();
+        for (Eigen::Index i = 0; i < out.rows(); ++i)
+          for (int64_t c = 0; c < kk; ++c) {
+            const auto col = groups[k][static_cast<size_t>(c)];
+            var(i, col) = b[i][c] * (hi_(col) - lo_(col)) * (hi_(col) - lo_(col));
+          }
+      }
     }
     Predictions result;
     result.poses = std::move(out);
+    if (mode_.any()) {
+      result.variances = std::move(var);
+      result.uncertainty = params_.get_string("uncertainty");
+      if (mode_.mc) result.details["mc_samples"] = mc_samples_;
+    }
     return result;  // a network handles every volume
   }
 
@@ -211,7 +335,7 @@ class CnnMethod : public Method {
     for (size_t k = 0; k < nets_.size(); ++k) {
       if (network >= 0 && static_cast<int64_t>(k) != network) continue;
       nets_[k]->eval();
-      nets_[k]->forward(x).sum().backward();
+      nets_[k]->forward(x).slice(1, 0, outputs_of(k)).sum().backward();  // the means
     }
     return {x.detach()[0], x.grad()[0].clone()};
   }
@@ -242,7 +366,9 @@ class CnnMethod : public Method {
       auto g = trace_network(*nets_[k], sizes);
       m.register_module(fmt::format("network_{}", k),
                         module_from_graph(g, fmt::format("octbench.Network{}", k), cu));
-      outputs += fmt::format("{}self.network_{}.forward(x)", k ? ", " : "", k);
+      // the means (a Gaussian head's log-variances follow them)
+      outputs +=
+          fmt::format("{}self.network_{}.forward(x)[:, :{}]", k ? ", " : "", k, outputs_of(k));
     }
     m.register_buffer("mean", mean_.clone());
     m.register_buffer(
@@ -380,11 +506,19 @@ def forward(self, volumes: Tensor) -> Tensor:
   }
 
  private:
+  // the network of a label group of `outputs` components: the architecture's,
+  // with twice the outputs for a Gaussian head, and the dropout head for MC dropout
   std::shared_ptr<Network> make_net(int64_t outputs) {
     const auto& e = architectures().at(arch_);
-    ArchitectureConfig c(shape_, outputs);
+    const int64_t head = mode_.gaussian ? 2 * outputs : outputs;
+    ArchitectureConfig c(shape_, mode_.mc ? kHeadFeatures : head);
     c.params = arch_params_;
-    return e.create(c);
+    auto body = e.create(c);
+    if (!mode_.mc) return body;
+    return std::make_shared<DropoutHeadNetwork>(std::move(body), head, dropout_);
+  }
+  int64_t outputs_of(size_t network) const {
+    return static_cast<int64_t>(label_groups(split_)[network].size());
   }
 
   torch::Tensor inputs(const Dataset& d, const std::vector<int64_t>& idx) const {
@@ -427,6 +561,9 @@ def forward(self, volumes: Tensor) -> Tensor:
   Params params_;
   std::string arch_, repr_, split_;
   Params arch_params_, repr_params_;
+  UncertaintyMode mode_;
+  int64_t mc_samples_;
+  double dropout_;
   std::unique_ptr<Representation> representation_;
   InputShape shape_;
   torch::Tensor mean_;
