@@ -3,7 +3,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build demo test bench fuzz sanitize format-check tidy clean
+.PHONY: all deps configure build demo test bench fuzz sanitize format-check tidy clean example-plugins
 FUZZ_SECONDS ?= 60
 
 all: build
@@ -26,6 +26,11 @@ demo: configure
 
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+
+# The example plugins (plain CNN, DenseNet3D) built against this build, as the tests build them:
+# suites/real/needle.toml loads $(BUILD)/densenet3d-plugin/octbench_densenet3d.so
+example-plugins: build
+	cmake --build $(BUILD) --target example-plugins
 
 bench: build
 	$(BUILD)/bench/octbench_bench

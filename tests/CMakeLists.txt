@@ -102,6 +102,18 @@ add_test(NAME densenet3d_plugin_build
           -DBIN=${CMAKE_BINARY_DIR}/densenet3d-plugin -Doctbench_DIR=${CMAKE_BINARY_DIR}
           -DTorch_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_example_plugin.cmake)
 set_tests_properties(densenet3d_plugin_build PROPERTIES FIXTURES_SETUP example_plugin TIMEOUT 900)
+# `make example-plugins` (cmake --build BUILD --target example-plugins): both
+# example plugins where the tests build them, e.g. the DenseNet3D plugin that
+# suites/real/needle.toml loads from build/densenet3d-plugin
+add_custom_target(example-plugins
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR}/plugins/examples/plain_cnn
+          -DBIN=${CMAKE_BINARY_DIR}/example-plugin -Doctbench_DIR=${CMAKE_BINARY_DIR}
+          -DTorch_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_example_plugin.cmake
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR}/plugins/examples/densenet3d
+          -DBIN=${CMAKE_BINARY_DIR}/densenet3d-plugin -Doctbench_DIR=${CMAKE_BINARY_DIR}
+          -DTorch_DIR=${Torch_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_example_plugin.cmake
+  DEPENDS octbench
+  USES_TERMINAL)
 add_test(NAME example_plugin_loads COMMAND octbench_tests "[example]")
 set_tests_properties(example_plugin_loads PROPERTIES FIXTURES_REQUIRED example_plugin TIMEOUT 900)
 

@@ -76,6 +76,10 @@ TEST_CASE("the UCE of a planted Gaussian case matches its closed form", "[uncert
   CHECK(share == Approx(1.0 - 1.0 / 200000));  // the smallest σ lies in no bin, as theirs
   // errors equal to σ: UCE 0
   CHECK(octb::calibration_error(p.sigma, p.sigma).uce == Approx(0).margin(1e-15));
+  // one σ for every volume: one bin of all, not an empty UCE of 0
+  Eigen::VectorXd same = Eigen::VectorXd::Constant(4, 0.5), e4(4);
+  e4 << 0.1, 0.2, 0.3, 0.4;
+  CHECK(octb::calibration_error(e4, same).uce == Approx(0.25));
   // by hand: σ 1, 2, 3, 4, 5 in 2 bins (1, 3] and (3, 5]; the volume of σ 1 is in none;
   // errors 9, 2, 2, 6, 6: bin 1 holds σ 2, 3 (mean 2.5, error 2): 0.4 × 0.5; bin 2 σ 4, 5
   // (mean 4.5, error 6): 0.4 × 1.5

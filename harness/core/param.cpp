@@ -282,6 +282,14 @@ nlohmann::json Params::to_json() const {
 }
 std::string Params::canonical() const { return canonical_text(values_); }
 
+nlohmann::json configuration_json(const std::vector<ParamSpec>& specs, const Params& resolved) {
+  nlohmann::json j = resolved.to_json();
+  for (const auto& s : specs)
+    if (!s.keyed_at_default && j.contains(s.name) && j[s.name] == to_json(s.default_value))
+      j.erase(s.name);
+  return j;
+}
+
 static std::string join(const std::vector<std::string>& v, const char* sep = ", ") {
   std::string s;
   for (const auto& x : v) {

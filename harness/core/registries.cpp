@@ -178,7 +178,10 @@ std::string method_cell_label(const MethodEntry& e, const Params& resolved,
 }
 
 nlohmann::json method_config(const std::string& name, const Params& resolved) {
-  return {{"schema_version", 2}, {"method", name}, {"params", resolved.to_json()}};
+  const MethodEntry* e = methods().find(name);
+  return {{"schema_version", 2},
+          {"method", name},
+          {"params", e ? configuration_json(e->params, resolved) : resolved.to_json()}};
 }
 
 std::map<std::string, ParamValue> with_context_defaults(const std::vector<ParamSpec>& specs,

@@ -169,7 +169,7 @@ nlohmann::json upgrade_cell_key(const nlohmann::json& key) {
     if (!issues.empty()) return key;
     nlohmann::json out{{"dataset", key.value("dataset", std::string())}, {"method", method}};
     for (const auto& [k, v] : method_columns(*e, resolved)) out[k] = v;
-    out["params"] = resolved.to_json();
+    out["params"] = configuration_json(e->params, resolved);
     if (key.contains("training")) out["training"] = key["training"];
     return out;
   } catch (const InputError&) {
@@ -249,6 +249,9 @@ std::map<std::string, std::string> component_params(const nlohmann::json& key) {
     if (v.is_object() && v.contains("params") && v["params"].is_object())
       for (const auto& [name, value] : v["params"].items())
         out[component + "." + name] = key_display(key, component + "_params." + name);
+    else if (!v.is_object() && component != "split")  // a method's own (cnn's uncertainty)
+      out["#" + key.value("method", std::string()) + "." + component] =
+          v.is_string() ? v.get<std::string>() : v.dump();
   return out;
 }
 
@@ -262,6 +265,13 @@ std::vector<std::string> differing_params(const std::vector<GroupResult>& groups
     each.push_back(component_params(g.key));
     for (const auto& [k, v] : each.back()) values[k].insert(v);
   }
+  // a parameter some groups leave out (at its default: ParamSpec::keyed_at_default) differs,
+  // among the groups of its method (an architecture's parameters differ with the architecture)
+  for (auto& [k, set] : values)
+    for (size_t i = 0; i < each.size(); ++i)
+      if (k[0] == '#' && !each[i].count(k) &&
+          k.substr(1, k.find('.') - 1) == groups[i].key.value("method", std::string()))
+        set.insert("\x01absent");
   std::vector<std::string> out;
   for (const auto& m : each) {
     std::string cell;

@@ -23,6 +23,7 @@
 #include "octbench/error.h"
 #include "octbench/method.h"
 #include "octbench/metric.h"
+#include "octbench/plugin_loader.h"
 #include "octbench/representation.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
@@ -542,6 +543,43 @@ std::optional<std::vector<int64_t>> seeds_from_environment() {
   return out;
 }
 
+namespace {
+
+// plugins = ["FILE.so", ...]: plugin files (relative to the suite's folder)
+// loaded before the cells name what they register. A plugin of the same file
+// name already loaded (--plugin, OCTBENCH_PLUGIN_PATH) is not loaded again.
+void load_suite_plugins(Checker& c, const toml::table& root, const std::string& path) {
+  const toml::node* pn = root.get("plugins");
+  if (!pn) return;
+  const auto* a = pn->as_array();
+  if (!a) {
+    c.error(pn, "'plugins' must be a list of plugin files (.so), relative to the suite's folder");
+    return;
+  }
+  for (const auto& e : *a) {
+    const auto v = e.value<std::string>();
+    if (!v || v->empty()) {
+      c.error(&e, "'plugins' entries must be plugin file names (.so)");
+      continue;
+    }
+    const fs::path file =
+        fs::path(*v).is_absolute() ? fs::path(*v) : fs::path(path).parent_path() / *v;
+    bool loaded = false;
+    for (const auto& l : loaded_plugins())
+      loaded = loaded || fs::path(l.path).filename() == file.filename();
+    if (loaded) continue;
+    try {
+      load_plugin(file.string());
+    } catch (const InputError& ex) {
+      c.error(&e, fmt::format("plugin '{}': {} (the example plugins are built by `make "
+                              "example-plugins`; or give the file with --plugin)",
+                              *v, ex.what()));
+    }
+  }
+}
+
+}  // namespace
+
 Suite load_suite(const std::string& path, const std::string& scale_name,
                  const std::map<std::string, std::string>& dataset_dirs) {
   toml::table root;
@@ -556,8 +594,9 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
   s.path = path;
   c.keys(root,
          {"name", "description", "seeds", "training", "datasets", "cells", "scales", "tables",
-          "references", "claims", "metrics"},
+          "references", "claims", "metrics", "plugins"},
          "the suite");
+  load_suite_plugins(c, root, path);
   if (const toml::node* n = root.get("name")) {
     if (auto v = n->value<std::string>()) {
       s.name = *v;
@@ -896,7 +935,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
           if (!issues.empty()) continue;
           nlohmann::json key{{"dataset", dn}, {"method", method}};
           for (const auto& [k, v] : method_columns(*me, resolved)) key[k] = v;
-          key["params"] = resolved.to_json();
+          key["params"] = configuration_json(me->params, resolved);
           if (me->seeded) {
             nlohmann::json tj = train.to_json();
             tj.erase("seed");

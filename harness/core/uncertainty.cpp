@@ -27,6 +27,15 @@ Calibration calibration_error(const Eigen::VectorXd& error, const Eigen::VectorX
   Calibration c;
   const double lo = sigma.minCoeff(), hi = sigma.maxCoeff();
   const auto n = static_cast<double>(sigma.size());
+  if (!(hi > lo)) {  // one σ for every volume: one bin of all (theirs would hold none, UCE 0)
+    c.uce = std::abs(sigma.mean() - error.mean());
+    c.lower = {lo};
+    c.upper = {hi};
+    c.share = {1.0};
+    c.mean_sigma = {sigma.mean()};
+    c.mean_error = {error.mean()};
+    return c;
+  }
   for (int b = 0; b < bins; ++b) {
     // the bounds as torch.linspace(lo, hi, bins + 1) gives them
     const double lower = lo + (hi - lo) * b / bins;

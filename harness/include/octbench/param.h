@@ -66,6 +66,14 @@ struct ParamSpec {
   /// file's folder (the working folder on the command line), and the file's
   /// content hash is part of the cell key (absolute_file_params, file_param_hashes).
   bool is_file = false;
+  /// false: a parameter added after configurations were recorded (cell keys,
+  /// cached cells, nightly histories); while it has its default it is left
+  /// out of them (configuration_json), so that they stay valid.
+  bool keyed_at_default = true;
+  ParamSpec& unkeyed_at_default() {
+    keyed_at_default = false;
+    return *this;
+  }
 
   static ParamSpec boolean(std::string name, bool def, std::string help);
   static ParamSpec integer(std::string name, int64_t def, int64_t min, int64_t max,
@@ -103,6 +111,10 @@ class Params {
  private:
   std::map<std::string, ParamValue> values_;
 };
+
+/// A configuration's parameters as JSON (method.json, cell keys): `resolved`
+/// without the parameters of `specs` that are !keyed_at_default and have their default.
+nlohmann::json configuration_json(const std::vector<ParamSpec>& specs, const Params& resolved);
 
 /// One validation problem, for the caller to prefix with a location. `key`
 /// is the parameter's path ("split", "architecture", "architecture.link").

@@ -10,10 +10,11 @@
 #include <cstdint>
 
 #define OCTB_PLUGIN_API_VERSION \
-  5  // 2: parameter trees, Predictions, reporters take a RunRecord; 3: Reporter::tables;
+  6  // 2: parameter trees, Predictions, reporters take a RunRecord; 3: Reporter::tables;
      // 4: Network::honours_guided_backprop and notes, Method::guided_saliency and
      // to_torchscript, ArchitectureEntry::from_file; 5: MetricEntry::column,
-     // MethodEntry::is_default, ReporterEntry::table_file
+     // MethodEntry::is_default, ReporterEntry::table_file; 6: Predictions::variances and
+     // uncertainty, TrainData::loss
 #define OCTB_PLUGIN_ENTRY_POINT "octbench_plugin_info"
 #define OCTB_PLUGIN_EXPORT __attribute__((visibility("default")))
 

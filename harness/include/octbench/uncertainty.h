@@ -24,7 +24,8 @@ double gaussian_nll(const Eigen::VectorXd& mean_sq_error, const Eigen::VectorXd&
 /// of the predicted σ from its minimum to its maximum, a volume in bin b when
 /// lower_b < σ <= upper_b (so the volume of the smallest σ is in none, as
 /// theirs), UCE = Σ_b |B_b|/N · |mean σ in B_b − mean error in B_b| over the
-/// bins that hold a volume. error, sigma: [N], the error an RMSE over the
+/// bins that hold a volume. When every volume has the same σ, one bin holds
+/// them all (theirs would hold none and give 0). error, sigma: [N], the error an RMSE over the
 /// outputs (theirs) or one output's absolute error.
 struct Calibration {
   double uce = 0;

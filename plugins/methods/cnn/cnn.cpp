@@ -32,7 +32,7 @@ std::vector<std::vector<int64_t>> label_groups(const std::string& split) {
   return {{0}, {1}, {2}, {3}, {4}, {5}};
 }
 
-// Predictive uncertainty (docs/methods.md, "Uncertainty"): what the `uncertainty`
+// Predictive uncertainty (docs/metrics.md, "Uncertainty"): what the `uncertainty`
 // parameter asks of each network.
 struct UncertaintyMode {
   bool gaussian = false;  // a Gaussian head: K means, then K log-variances, trained on the NLL
@@ -123,10 +123,13 @@ class CnnMethod : public Method {
             ParamSpec::choice(
                 "uncertainty", "none", {"none", "gaussian", "mc_dropout", "gaussian_mc_dropout"},
                 "predictive uncertainty: a Gaussian head trained on the NLL (aleatoric), MC "
-                "dropout (epistemic), or both (their sum)"),
+                "dropout (epistemic), or both (their sum)")
+                .unkeyed_at_default(),
             ParamSpec::integer("mc_samples", 20, 2, 1000,
-                               "MC dropout: stochastic passes per volume at prediction"),
-            ParamSpec::real("dropout", 0.2, 0.01, 0.9, "MC dropout: the head's dropout rate")};
+                               "MC dropout: stochastic passes per volume at prediction")
+                .unkeyed_at_default(),
+            ParamSpec::real("dropout", 0.2, 0.01, 0.9, "MC dropout: the head's dropout rate")
+                .unkeyed_at_default()};
   }
   // The architecture must accept the representation's layout.
   static std::vector<ParamIssue> check(const Params& p) {
@@ -166,18 +169,7 @@ class CnnMethod : public Method {
                        u == "none" ? "" : "-" + u);
   }
 
-  // Without uncertainty the configuration is what it was before the
-  // uncertainty parameters existed, so that cell keys and cached cells stay.
-  nlohmann::json config() const override {
-    if (!mode_.any()) {
-      std::map<std::string, ParamValue> v = params_.values();
-      for (const char* k : {"uncertainty", "mc_samples", "dropout"}) v.erase(k);
-      return method_config("cnn", Params(v));
-    }
-    nlohmann::json c = method_config("cnn", params_);
-    if (!mode_.mc) c["params"].erase("dropout"), c["params"].erase("mc_samples");
-    return c;
-  }
+  nlohmann::json config() const override { return method_config("cnn", params_); }
   nlohmann::json training_summary() const override { return summary_; }
   std::vector<std::string> network_names() const override {
     if (split_ == "6d") return {"pose"};
@@ -272,7 +264,7 @@ class CnnMethod : public Method {
         variance = torch::exp(o.slice(1, kk, 2 * kk));
       } else {
         // T passes with the head's dropout on, from a fixed seed: the same
-        // model gives the same predictions (docs/methods.md, "Uncertainty")
+        // model gives the same predictions (docs/metrics.md, "Uncertainty")
         auto& head = dynamic_cast<DropoutHeadNetwork&>(*nets_[k]);
         torch::manual_seed(static_cast<uint64_t>(mc_samples_) * 1000003 + k);
         head.set_stochastic(true);
@@ -306,7 +298,6 @@ class CnnMethod : public Method {
     if (mode_.any()) {
       result.variances = std::move(var);
       result.uncertainty = params_.get_string("uncertainty");
-      if (mode_.mc) result.details["mc_samples"] = mc_samples_;
     }
     return result;  // a network handles every volume
   }
