@@ -700,8 +700,9 @@ TEST_CASE("shards merged equal a single run", "[suites]") {
   CHECK(a == m);
 }
 
+// [example]: it loads the DenseNet3D plugin that the example_plugin fixture builds
 TEST_CASE("the real needle suite runs at smoke scale with its published results table",
-          "[suites][real]") {
+          "[suites][real][example]") {
   const std::string src = octb_test::shared_dir() + "/data/oct-needle-laves2020/volumes";
   if (!fs::is_directory(src)) {
     WARN("the needle data is not at " + src);
@@ -709,17 +710,29 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
   }
   auto d = octb_test::scratch_dir("suite-needle");
   const std::string suite = std::string(OCTB_TEST_SOURCE_DIR) + "/suites/real/needle.toml";
+  // the suite names the plugin under build/; this build's is given (of the same file name)
+  const std::string plugin = std::string(" --plugin ") + OCTB_DENSENET3D_SO;
   auto r = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY +
-                          " --threads 2 run " + suite +
-                          " --scale smoke --dataset-dir needle=" + src + " --out run");
+                          " --threads 2" + plugin + " run " + suite +
+                          " --scale smoke --jobs 1 --dataset-dir needle=" + src + " --out run");
   INFO(r.output);
   REQUIRE(r.rc == 0);
   auto run = nlohmann::json::parse(octb_test::read_file(d / "run" / "run.json"));
-  REQUIRE(run["cells"].size() == 6);
+  // DenseNet3D plain and Gaussian over 3 seeds, MC dropout on 1, and 6 cells of one seed
+  REQUIRE(run["cells"].size() == 13);
+  int uncertain = 0;
   for (const auto& c : run["cells"]) {
     REQUIRE(c["status"] == "ok");
     REQUIRE(c["metrics"]["label_max"] == nlohmann::json({1, 1, 0.6, 6, 6, 8}));
+    if (c["metrics"].contains("uncertainty")) {
+      ++uncertain;
+      CHECK(c["metrics"]["uncertainty"]["calibration_volumes"] == 12);
+      CHECK_THAT(c["name"].get<std::string>(),
+                 Catch::Contains("-gaussian-s") || Catch::Contains("-mc_dropout-s1"));
+    }
   }
+  CHECK(uncertain == 4);
+  CHECK_THAT(octb_test::read_file(d / "run" / "report.html"), Catch::Contains("calibration:"));
   // run.json records the dataset's split and points at the file list of a cell
   const auto& rec = run.at("datasets").at("needle");
   CHECK(rec.at("volumes") == 60);
@@ -735,11 +748,14 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
   CHECK_THAT(table, Catch::Contains("0.002120") && Catch::Contains("0.001341"));  // six rows
   CHECK_THAT(table,
              Catch::Contains("Laves et al., 2D DenseNet-201 (pretrained), results_levi/oct"));
+  CHECK_THAT(table, Catch::Contains("UCE ×100 σ-scaled") && Catch::Contains("-5.046") &&
+                        Catch::Contains("uncertainty=gaussian"));
   CHECK_THAT(table, Catch::Contains("Needle tip, 6D pose: 3D CNNs vs feature registration"));
   // the import was cached under the working directory and is reused
-  auto again = octb_test::run(
-      "cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " + OCTB_BINARY + " --threads 2 run " +
-      suite + " --scale smoke --dataset-dir needle=" + src + " --out run2 --cells 'needle-zhang*'");
+  auto again = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " +
+                              OCTB_BINARY + " --threads 2" + plugin + " run " + suite +
+                              " --scale smoke --dataset-dir needle=" + src +
+                              " --out run2 --cells 'needle-zhang*'");
   REQUIRE(again.rc == 0);
   CHECK_THAT(again.output, !Catch::Contains("importing dataset"));
 }
