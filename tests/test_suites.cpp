@@ -718,8 +718,9 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
   INFO(r.output);
   REQUIRE(r.rc == 0);
   auto run = nlohmann::json::parse(octb_test::read_file(d / "run" / "run.json"));
-  // DenseNet3D plain and Gaussian over 3 seeds, MC dropout on 1, and 6 cells of one seed
-  REQUIRE(run["cells"].size() == 13);
+  // DenseNet3D plain and Gaussian over 3 seeds and as two ensembles, MC dropout on 1, and 6
+  // cells of one seed
+  REQUIRE(run["cells"].size() == 15);
   int uncertain = 0;
   for (const auto& c : run["cells"]) {
     REQUIRE(c["status"] == "ok");
@@ -727,11 +728,12 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
     if (c["metrics"].contains("uncertainty")) {
       ++uncertain;
       CHECK(c["metrics"]["uncertainty"]["calibration_volumes"] == 12);
-      CHECK_THAT(c["name"].get<std::string>(),
-                 Catch::Contains("-gaussian-s") || Catch::Contains("-mc_dropout-s1"));
+      CHECK_THAT(c["name"].get<std::string>(), Catch::Contains("-gaussian-") ||
+                                                   Catch::Contains("-mc_dropout-s1") ||
+                                                   Catch::Contains("-ensemble"));
     }
   }
-  CHECK(uncertain == 4);
+  CHECK(uncertain == 6);
   CHECK_THAT(octb_test::read_file(d / "run" / "report.html"), Catch::Contains("calibration:"));
   // run.json records the dataset's split and points at the file list of a cell
   const auto& rec = run.at("datasets").at("needle");

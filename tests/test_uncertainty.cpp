@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -222,4 +223,57 @@ TEST_CASE("cnn's uncertainty heads train, predict variances and report NLL and U
   INFO(e.output);
   REQUIRE(e.rc == 0);
   CHECK_THAT(e.output, Catch::Contains("uncertainty (ensemble)"));
+}
+
+TEST_CASE("an ensemble cell combines the seeds of its configuration, in one process or with jobs",
+          "[uncertainty][suites]") {
+  auto d = octb_test::scratch_dir("uncertainty-ensemble-cell");
+  std::ofstream(d / "e.toml") << octb_test::tiny_suite_head("ens", "seeds = [1, 2]\n")
+                              << "[[cells]]\ndataset = \"b\"\narchitecture = \"inception\"\n"
+                                 "architecture_params = { width = 0.25 }\nrepresentation = "
+                                 "\"vol\"\nsplit = \"6d\"\nensemble = true\n";
+  std::string first;
+  for (const char* jobs : {"1", "2"}) {
+    DYNAMIC_SECTION("--jobs " << jobs) {
+      const fs::path out = d / (std::string("run-j") + jobs);
+      auto r = octbench("--threads 2 run " + (d / "e.toml").string() + " --jobs " + jobs +
+                        " --no-cache --out " + out.string());
+      INFO(r.output);
+      REQUIRE(r.rc == 0);
+      const auto run = nlohmann::json::parse(octb_test::read_file(out / "run.json"));
+      REQUIRE(run["cells"].size() == 3);
+      const auto& e = run["cells"][2];
+      CHECK(e["name"] == "b-inception-vol-6d-ensemble");
+      REQUIRE(e["status"] == "ok");
+      CHECK(e["key"]["ensemble"] == nlohmann::json({1, 2}));
+      CHECK(e["metrics"]["uncertainty"]["kind"] == "ensemble");
+      CHECK(run["groups"].size() == 2);  // the ensemble is a configuration of its own
+      // its nMSE is that of the two models' averaged poses: evaluate's ensemble
+      auto ev = octbench("evaluate --model " + (out / "cells" / "b-inception-vol-6d-s1").string() +
+                         " --model " + (out / "cells" / "b-inception-vol-6d-s2").string() +
+                         " --dataset " + run["datasets"]["b"]["path"].get<std::string>() +
+                         " --out " + (out / "ev.json").string());
+      INFO(ev.output);
+      REQUIRE(ev.rc == 0);
+      const auto evj = nlohmann::json::parse(octb_test::read_file(out / "ev.json"));
+      CHECK(e["metrics"]["nmse"].get<double>() ==
+            Approx(evj["metrics"]["nmse"].get<double>()).epsilon(1e-9));
+      CHECK(e["metrics"]["uncertainty"]["nll"].get<double>() ==
+            Approx(evj["metrics"]["uncertainty"]["nll"].get<double>()).epsilon(1e-9));
+      CHECK(fs::exists(out / "cells" / "b-inception-vol-6d-ensemble" / "calibration.svg"));
+      CHECK_THAT(octb_test::read_file(out / "table.txt"), Catch::Contains("ensemble of 2"));
+      // resumed: kept, not combined again
+      auto again = octbench("--threads 2 run " + (d / "e.toml").string() + " --jobs " + jobs +
+                            " --no-cache --resume --out " + out.string());
+      INFO(again.output);
+      REQUIRE(again.rc == 0);
+    }
+  }
+  // one seed cannot be an ensemble: refused at its line
+  std::ofstream(d / "bad.toml") << octb_test::tiny_suite_head("bad")
+                                << "[[cells]]\ndataset = \"b\"\nensemble = true\n";
+  auto bad = octbench("run " + (d / "bad.toml").string() + " --out " + (d / "bad").string());
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.output, Catch::Contains("bad.toml:8:12: 'ensemble = true' needs at least two "
+                                         "seeds"));
 }

@@ -21,6 +21,7 @@
 #include "octbench/progress.h"
 #include "octbench/provenance.h"
 #include "octbench/quantile.h"
+#include "octbench/read_file.h"
 #include "octbench/stable_hash.h"
 #include "octbench/uncertainty.h"
 
@@ -377,6 +378,67 @@ CellOutcome run_cell(const CellRequest& r) {
     out["metrics"]["failures"] = predictions.failures.size();
     out["prediction"] = report;
   }
+  write_text_atomic(metrics_path, out.dump(2) + "\n");
+  return CellOutcome::from_json(out, metrics_path);
+}
+
+CellOutcome run_ensemble_cell(const EnsembleRequest& r) {
+  fs::create_directories(r.out_dir);
+  const std::shared_ptr<const Dataset> data = r.data ? r.data : Dataset::open(r.dataset);
+  const auto& test = data->split("test");
+  if (test.empty())
+    throw InputError(fmt::format(
+        "dataset '{}' has an empty test split: nothing to evaluate an ensemble on", r.dataset));
+  std::vector<std::unique_ptr<Method>> members;
+  nlohmann::json names = nlohmann::json::array(), configs = nlohmann::json::array();
+  double seconds = 0;
+  for (const auto& m : r.members) {
+    const fs::path model = fs::path(m) / "model";
+    if (!fs::exists(model / "method.json"))
+      throw InputError(fmt::format("ensemble member '{}' has no trained model ({} is missing)", m,
+                                   (model / "method.json").string()));
+    members.push_back(load_trained_method(m));
+    names.push_back(fs::path(m).filename().string());
+    configs.push_back(members.back()->config());
+    // the members' training time, which the ensemble's result rests on
+    const auto mj = read_json_or_null((fs::path(m) / "metrics.json").string());
+    if (mj.is_object() && mj.contains("summary") && mj["summary"].is_object())
+      seconds += mj["summary"].value("seconds", 0.0);
+  }
+  auto predict = [&](const std::vector<int64_t>& idx) {
+    std::vector<Predictions> p;
+    for (auto& m : members) p.push_back(m->predict(*data, idx));
+    return combine_ensemble(p);
+  };
+  const Predictions pred = predict(test);
+  const Eigen::MatrixXd truth = select_rows(data->poses(), test);
+  const Eigen::VectorXd label_max =
+      r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses());
+  nlohmann::json out{
+      {"schema_version", 2},
+      {"kind", "octbench.metrics"},
+      {"provenance", provenance(at::get_num_threads(), 0, "cpu")},
+      {"dataset", dataset_record(*data, r.dataset)},
+      {"method", configs.front()},
+      {"ensemble", {{"members", names}, {"methods", configs}}},
+      {"status", "ok"},
+      {"split", "test"},
+      {"summary", {{"ensemble_members", members.size()}, {"members_seconds", seconds}}}};
+  out["dataset"]["files"] = write_files_csv(*data, r.out_dir);
+  out["metrics"] = evaluate_poses(pred.poses, truth, label_max);
+  std::optional<UncertainSet> cal;
+  if (const auto& val = data->split("val"); !val.empty()) {
+    const Predictions vp = predict(val);
+    cal = UncertainSet{vp.poses, vp.variances, select_rows(data->poses(), val)};
+  }
+  out["metrics"]["uncertainty"] = uncertainty_figures({pred.poses, pred.variances, truth}, cal,
+                                                      label_max, pred.uncertainty, r.out_dir);
+  std::set<int64_t> failed;
+  for (const auto& f : pred.failures) failed.insert(f.index);
+  if (!pred.failures.empty()) out["metrics"]["failures"] = pred.failures.size();
+  out["per_volume"] = write_predictions_csv((fs::path(r.out_dir) / "predictions.csv").string(),
+                                            test, pred.poses, truth, failed, pred.variances);
+  const std::string metrics_path = (fs::path(r.out_dir) / "metrics.json").string();
   write_text_atomic(metrics_path, out.dump(2) + "\n");
   return CellOutcome::from_json(out, metrics_path);
 }

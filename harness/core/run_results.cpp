@@ -328,7 +328,11 @@ ResultTable result_table(const RunRecord& run) {
     if (params_col) r.push_back(params[gi]);
     const Statistic* mae = g.find("position", "mae");
     const int64_t n = mae ? mae->n : 0;
-    r.push_back(g.failed ? fmt::format("{} ({} failed)", n, g.failed) : std::to_string(n));
+    // an ensemble cell (a suite's `ensemble = true`): one row, its members' seeds
+    const std::string seeds = k.contains("ensemble") && k["ensemble"].is_array()
+                                  ? fmt::format("ensemble of {}", k["ensemble"].size())
+                                  : std::to_string(n);
+    r.push_back(g.failed ? fmt::format("{} ({} failed)", seeds, g.failed) : seeds);
     if (vol_col) r.push_back(g.volume_failures ? fmt::format("{:g}", *g.volume_failures) : "");
     for (const char* part : {"position", "orientation"}) {
       if (!g.groups.count(part)) {

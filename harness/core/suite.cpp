@@ -828,6 +828,7 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
       // keys: the cell's own, the method's parameters (and P_params for a component P)
       std::set<std::string> allowed{"dataset", "method", "method_params", "seeds"};
       if (me->seeded) allowed.insert("training");
+      if (me->seeded) allowed.insert("ensemble");
       std::vector<std::string> own;
       for (const auto& p : me->params) {
         allowed.insert(p.name);
@@ -869,6 +870,17 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
       }
       if (env_seeds) cell_seeds = *env_seeds;
       if (!me->seeded) cell_seeds = {cell_seeds.empty() ? 1 : cell_seeds.front()};
+      // ensemble = true: one more cell per configuration, its seeds as one deep ensemble
+      bool ensemble = false;
+      if (const toml::node* en = t->get("ensemble")) {
+        if (auto b = en->value<bool>())
+          ensemble = *b;
+        else
+          c.error(en, "'ensemble' must be true or false");
+        if (ensemble && cell_seeds.size() < 2)
+          c.error(en, fmt::format("'ensemble = true' needs at least two seeds (the cells have {})",
+                                  cell_seeds.size()));
+      }
       // method_params = { ... }: parameters as one table (any method)
       std::map<std::string, const toml::node*> mwhere;
       std::map<std::string, ParamValue> mparams;
@@ -951,6 +963,23 @@ Suite load_suite(const std::string& path, const std::string& scale_name,
             cell.train.seed = static_cast<uint64_t>(seed);
             cell.name = sanitize(fmt::format("{}-{}-s{}", dn, label, seed));
             cell.key = key;
+            if (!names.insert(cell.name).second)
+              c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
+            else
+              s.cells.push_back(cell);
+          }
+          if (ensemble && cell_seeds.size() >= 2) {
+            SuiteCell cell;
+            cell.dataset = dn;
+            cell.method = method;
+            cell.method_params = full;
+            cell.train = train;
+            cell.train.seed = static_cast<uint64_t>(cell_seeds.front());
+            cell.name = sanitize(fmt::format("{}-{}-ensemble", dn, label));
+            cell.key = key;
+            cell.key["ensemble"] = cell_seeds;
+            for (size_t k = s.cells.size() - cell_seeds.size(); k < s.cells.size(); ++k)
+              cell.ensemble_of.push_back(s.cells[k].name);
             if (!names.insert(cell.name).second)
               c.error(&node, fmt::format("cell '{}' is defined twice", cell.name));
             else

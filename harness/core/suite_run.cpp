@@ -217,6 +217,32 @@ class Runner {
     return CellEnd::trained;
   }
 
+  /// An ensemble cell (SuiteCell::ensemble_of): its members' models combined,
+  /// once every member has ended ok, in this run or an earlier one.
+  CellEnd ensemble(const SuiteCell& c, const fs::path& dir, CellResult& rec) {
+    std::error_code ec;
+    fs::remove(dir / "failed.json", ec);
+    EnsembleRequest q;
+    for (const auto& m : c.ensemble_of) {
+      const CellState st = cell_state(out_.string(), m);
+      if (st.status != CellStatus::done)
+        throw InputError(fmt::format(
+            "ensemble member '{}' has not ended ok ({}{}): the ensemble combines the trained "
+            "models of its members, so run them first",
+            m, to_string(st.status), st.reason.empty() ? "" : ": " + st.reason));
+      q.members.push_back(join_inside(out_ / "cells", m, "cell name").string());
+    }
+    OpenDataset& d = dataset(c.dataset);
+    q.dataset = d.path;
+    q.data = d.data;
+    q.out_dir = dir.string();
+    const auto& lm = s_.datasets.at(c.dataset).label_max;
+    if (lm.size() == 6) q.label_max = Eigen::Map<const Eigen::VectorXd>(lm.data(), 6);
+    take(c, run_ensemble_cell(q), rec);
+    ++ensembled;
+    return CellEnd::trained;
+  }
+
   /// A cell that threw: failed, with its error in CELL_DIR/failed.json.
   static void record_failure(const fs::path& dir, const std::exception& e, CellResult& rec) {
     rec.status = "failed";
@@ -241,6 +267,7 @@ class Runner {
   }
 
   int trained = 0, reused = 0, kept = 0;  // cells trained, restored, kept from before
+  int ensembled = 0;                      // ensemble cells combined
 
  private:
   struct OpenDataset {
@@ -413,7 +440,8 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
     j.out = out.string();
     j.jobs = r.jobs;
     j.resume = r.resume;
-    for (const auto& c : cells) j.cells.push_back(c.name);
+    for (const auto& c : cells)
+      if (c.ensemble_of.empty()) j.cells.push_back(c.name);  // ensembles: after the jobs, here
     j.command = r.cell_command;
     // each cell as it ends: its record to the sink, and (run) the reports of
     // the cells ended so far. Each cell's folder is read once here, when it
@@ -454,6 +482,24 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
       sink.run_finished(o.run);
       return o;
     }
+    // the ensemble cells, in this process, once the cells they combine have ended
+    for (size_t i = 0; i < cells.size(); ++i) {
+      const auto& c = cells[i];
+      if (c.ensemble_of.empty()) continue;
+      const fs::path dir = join_inside(out / "cells", c.name, "cell name");
+      CellResult rec = new_cell(c);
+      std::optional<double> seconds;
+      CellLock lock(dir.string());
+      try {
+        if (!lock.try_lock()) continue;
+        if (!runner.keep_earlier(c, dir, rec, seconds)) {
+          sink.cell_started({c, i, cells.size()});
+          (void)runner.ensemble(c, dir, rec);
+        }
+      } catch (const std::exception& e) {
+        Runner::record_failure(dir, e, rec);
+      }
+    }
     // the whole run gathered, as the merge job of a SLURM array does
     const RunRequest whole_request = gathering_request(RunMode::gather);
     Runner whole(whole_request, o.run, sink);
@@ -483,7 +529,13 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
     CellEnd how = CellEnd::trained;
     CellLock lock(dir.string());
     try {
-      if (gathering(r.mode)) {
+      if (!c.ensemble_of.empty() && r.mode == RunMode::cells_only) {
+        continue;  // an array task: the merge job (gather) combines the ensemble
+      } else if (!c.ensemble_of.empty() && r.mode == RunMode::gather &&
+                 cell_state(out.string(), c.name).status != CellStatus::done && lock.try_lock()) {
+        sink.cell_started(ev);
+        how = runner.ensemble(c, dir, rec);  // the merge job of a SLURM array
+      } else if (gathering(r.mode)) {
         if (!runner.gather(c, dir, rec)) continue;  // not ended yet (gather_finished)
         how = CellEnd::gathered;
       } else if (!lock.try_lock()) {
@@ -491,6 +543,9 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
         continue;
       } else if (runner.keep_earlier(c, dir, rec, seconds)) {
         how = CellEnd::kept;
+      } else if (!c.ensemble_of.empty()) {
+        sink.cell_started(ev);
+        how = runner.ensemble(c, dir, rec);
       } else {
         how = runner.restore_or_train(ev, dir, rec);
       }

@@ -65,6 +65,20 @@ struct CellOutcome {
 /// Bad input throws InputError; an existing run without `resume` is refused.
 CellOutcome run_cell(const CellRequest& r);
 
+/// An ensemble cell (a suite's `ensemble = true`): the trained models of
+/// `members` (cell folders, each with its model/) on the dataset's test split
+/// as one deep ensemble (combine_ensemble; σ scaling fitted on the validation
+/// split), written to out_dir as a cell is: metrics.json (with "ensemble":
+/// the members), predictions.csv, calibration.svg and rejection.svg. Trains
+/// nothing. A member without a model: InputError naming it.
+struct EnsembleRequest {
+  std::string dataset, out_dir;
+  std::shared_ptr<const Dataset> data;  // open, else `dataset` is opened
+  std::vector<std::string> members;     // the members' cell folders
+  Eigen::VectorXd label_max;            // empty: max |label| of the dataset
+};
+CellOutcome run_ensemble_cell(const EnsembleRequest& r);
+
 /// Prints a metrics block (position / orientation / nmse) to stdout.
 void print_metrics(const nlohmann::json& metrics);
 

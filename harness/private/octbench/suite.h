@@ -31,6 +31,11 @@ struct SuiteCell {
   // method, its columns (architecture, representation, split), "params" (the
   // resolved tree) and "training" (seeded methods).
   nlohmann::json key;
+  /// An ensemble cell ([[cells]] with `ensemble = true`): the cells of one
+  /// configuration over its seeds, whose trained models it combines as one
+  /// deep ensemble (combine_ensemble) once they have ended; it trains
+  /// nothing. Empty for a cell that trains.
+  std::vector<std::string> ensemble_of;
 };
 
 struct Suite {
