@@ -328,6 +328,7 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
       }
       for (const auto& c : suite.cells) {
         if (!cells_match(a->cells, c.name)) continue;
+        if (!c.ensemble_of.empty()) continue;  // an ensemble cell: the merge job combines it
         todo.push_back(c.name);
       }
       if (todo.empty())

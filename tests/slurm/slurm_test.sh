@@ -123,6 +123,23 @@ assert a == b
 EOF
     echo "requeue: requeued mid-cell, resumed to the same numbers ($((SECONDS - t0)) s)" ;;
 
+  ensemble)
+    # the array runs the two seeds; the merge job combines them into the ensemble cell
+    "$OCTB" submit "$SRC/tests/slurm/ensemble.toml" --slurm --scale smoke --out en --cpus-per-task 1 --no-cache ||
+      fail "submit"
+    [ "$(wc -l < en/slurm/tasks-0.txt)" = 2 ] || fail "the ensemble cell should not be an array task"
+    wait_jobs en
+    "$OCTB" status en || fail "status of a finished ensemble run is not 0"
+    grep -q "3 cells, 0 failed" en/slurm/logs/merge-*.out || fail "merge log"
+    python3 - <<'PY' || fail "the ensemble cell's record"
+import json
+run = json.load(open("en/run.json"))
+e = [c for c in run["cells"] if c["name"].endswith("-ensemble")]
+assert len(e) == 1 and e[0]["status"] == "ok", e
+assert e[0]["metrics"]["uncertainty"]["kind"] == "ensemble"
+PY
+    echo "ensemble: 2 array tasks, the ensemble combined by the merge job ($((SECONDS - t0)) s)" ;;
+
   retry)
     bad=markerB-inception-md-3d-s2
     OCTBENCH_INJECT_FAILURE=$bad "$OCTB" submit "$SUITE" --slurm --scale smoke --out rt --no-cache || fail "submit"
