@@ -20,6 +20,7 @@
 #include "octbench/cli.h"
 #include "octbench/crash_report.h"
 #include "octbench/dataset.h"
+#include "octbench/decide.h"
 #include "octbench/error.h"
 #include "octbench/findings.h"
 #include "octbench/method.h"
@@ -49,6 +50,9 @@ struct RunArgs {
   std::vector<std::string> dataset_dirs;
   bool resume = false, cells_only = false, gather = false, no_cache = false;
   bool gather_finished = false;
+  bool decide = false;  // --decide: seeds added to undecided claims (decide.h)
+  int max_seeds = 10;
+  double budget_hours = 0;
   /// --jobs: a count, or "auto" (chosen by measurement; calibrate.h); the
   /// default is $OCTBENCH_JOBS, else auto
   std::string jobs_text = default_jobs();
@@ -125,6 +129,15 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
   sub.add_option("--seeds", a->seeds,
                  "these seeds in place of the suite's, e.g. 4,5,6 (same as $OCTBENCH_SEEDS)");
   sub.add_option("--shard", a->shard, "I/N: run the I-th of N deterministic shares of the cells");
+  sub.add_flag("--decide", a->decide,
+               "add seeds, round by round, only to the cells of claims still undecided, each "
+               "judged by a sequential design (alpha spending; docs/findings.md); resumable");
+  sub.add_option("--max-seeds", a->max_seeds, "--decide: the most seeds a claim gets (default 10)")
+      ->check(CLI::Range(3, 1000));
+  sub.add_option("--budget-hours", a->budget_hours,
+                 "--decide: CPU hours the added seeds may take at the cells' measured training "
+                 "time (default: no limit)")
+      ->check(CLI::Range(0.0, 1e6));
   sub.add_option("--reporter", a->reporter,
                  "table printed at the end (console, markdown, csv, latex, json)");
   sub.add_option("--dataset-dir", a->dataset_dirs,
@@ -168,15 +181,25 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       throw InputError(
           "--cells-only and --gather exclude each other (a task runs cells; the "
           "merge job gathers them)");
+    if (a->decide &&
+        (a->cells_only || a->gather || !a->cells.empty() || !a->shard.empty() || !a->seeds.empty()))
+      throw InputError(
+          "--decide runs every cell of the suite and chooses the seeds itself: it does not go "
+          "with --cells, --shard, --seeds, --cells-only or --gather");
+    if (a->decide) a->resume = true;  // a --decide run goes on from where it stopped
     if (!a->gather) install_preemption_handlers();
     const auto& rep = reporters().at(a->reporter);
     const auto dirs = parse_dataset_dirs(a->dataset_dirs);
     // --seeds: through the environment, so that the cells' processes see it too
     if (!a->seeds.empty()) ::setenv("OCTBENCH_SEEDS", a->seeds.c_str(), 1);
-    const Suite s = load_suite(a->suite, a->scale, dirs);
-    const std::vector<SuiteCell> cells = select_cells(s, a->suite, a->scale, a->cells, a->shard);
+    Suite s = load_suite(a->suite, a->scale, dirs);
     const fs::path out =
         a->out.empty() ? fs::path(default_run_folder(s, a->resume || a->gather)) : fs::path(a->out);
+    // the folder's identity is the suite's as written; the seeds an earlier --decide added to
+    // it (its decide.json) are run by every process that works in it
+    const nlohmann::json identity = run_identity(s, a->scale);
+    add_decided_cells(s, out.string());
+    const std::vector<SuiteCell> cells = select_cells(s, a->suite, a->scale, a->cells, a->shard);
     // --jobs auto: the split of the threads chosen by measurement (cells not done yet)
     std::vector<const SuiteCell*> to_run;
     for (const auto& c : cells)
@@ -194,7 +217,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       choice.why = to_run.empty() || a->gather ? "no cell to run" : "one thread";
     } else {
       // a folder another run holds (or one of another suite) is refused now, not after timing
-      { const RunFolder probe(out.string(), run_identity(s, a->scale), true); }
+      { const RunFolder probe(out.string(), identity, true); }
       CalibrationRequest r;
       r.suite = &s;
       r.suite_file = a->suite;
@@ -222,6 +245,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                : a->cells_only    ? RunMode::cells_only
                                   : RunMode::run;
     req.resume = a->resume;
+    req.identity = identity;
     req.cache = a->no_cache ? "off" : a->cache;
     req.device = g.device;
     req.dataset_dirs = dirs;
@@ -251,7 +275,14 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                  (out / "logs" / "CELL.log").string());
     std::fflush(stdout);
     ConsoleSink sink(a->cells_only);
-    const RunOutcome o = run_suite(req, sink);
+    std::optional<DecideOutcome> decided;
+    if (a->decide) {
+      DecideOptions d;
+      d.design.max_seeds = a->max_seeds;
+      d.budget_hours = a->budget_hours;
+      decided = decide_suite(s, req, d, sink);
+    }
+    const RunOutcome o = decided ? decided->last : run_suite(req, sink);
     if (a->cells_only) {
       if (a->jobs > 1)
         fmt::print(
@@ -270,6 +301,22 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     std::cout << "\n" << table.str();
     if (o.run.findings && !o.run.findings->findings.empty())
       fmt::print("\nfindings: {}\n", o.run.findings->summary_line());
+    if (decided) {
+      fmt::print(
+          "\n--decide: {} round{} of added seeds, {:.2f} CPU hours of training in them; "
+          "{}\n",
+          decided->rounds, decided->rounds == 1 ? "" : "s", decided->cpu_hours,
+          (out / "decide.json").string());
+      for (const auto& c : decided->claims) {
+        const auto& v = c.verdict;
+        const std::string now = v.verdict == "continue" ? "undecided" : v.verdict;
+        fmt::print(
+            "  {:<13} -> {:<12} {} seed{}, mean difference {:.4g}, p {:.3g} at level {:.3g}"
+            "{}: {}\n",
+            c.before, now, c.seeds.size(), c.seeds.size() == 1 ? "" : "s", v.mean, v.p, v.level,
+            c.why.empty() ? "" : " (" + c.why + ")", c.text);
+      }
+    }
     fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
                o.failed,
                o.reused ? fmt::format(", {} from the cell cache", o.reused) : std::string());

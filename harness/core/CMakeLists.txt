@@ -8,6 +8,7 @@ target_sources(octbench_core PRIVATE
   conformance.cpp
   crash_report.cpp
   dataset.cpp
+  decide.cpp
   dataset_preflight.cpp
   dataset_writer.cpp
   evaluation.cpp

@@ -383,7 +383,7 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
   const Suite& s = *r.suite;
   const fs::path out = r.out;
   const std::vector<SuiteCell> cells = select_cells(s, r.suite_file, r.scale, r.cells, r.shard);
-  const RunFolder folder(out.string(), run_identity(s, r.scale),
+  const RunFolder folder(out.string(), r.identity.is_null() ? run_identity(s, r.scale) : r.identity,
                          r.mode != RunMode::run || r.jobs > 1);
   fs::create_directories(out / "cells");
   write_run_plan(out.string(), make_run_plan(s, r.suite_file, r.scale, r.dataset_dirs));

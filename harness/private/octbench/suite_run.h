@@ -56,6 +56,9 @@ struct RunRequest {
   nlohmann::json parallelism;
   /// The command that goes on with this run, for messages ("octbench run ... --resume")
   std::string resume_command;
+  /// The run folder's identity (run_plan.h run_identity); null: the suite's.
+  /// `--decide` gives the suite's as loaded, before the seeds it added.
+  nlohmann::json identity;
 };
 
 /// How a cell's record came about.

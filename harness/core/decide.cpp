@@ -1,0 +1,242 @@
+#include "octbench/decide.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <map>
+#include <set>
+
+#include "octbench/atomic_file.h"
+#include "octbench/error.h"
+#include "octbench/method.h"
+#include "octbench/read_file.h"
+#include "octbench/results.h"
+
+namespace fs = std::filesystem;
+
+namespace octb {
+namespace {
+
+const SuiteCell* find_cell(const Suite& s, const std::string& name) {
+  for (const auto& c : s.cells)
+    if (c.name == name) return &c;
+  return nullptr;
+}
+
+// NAME-sK -> NAME-sSEED (load_suite names every seeded cell ...-s<seed>)
+std::string with_seed(const std::string& name, uint64_t from, int64_t seed) {
+  const std::string tail = fmt::format("-s{}", from);
+  if (name.size() < tail.size() || name.compare(name.size() - tail.size(), tail.size(), tail))
+    throw Error(fmt::format("--decide: cell '{}' does not end in its seed '{}'", name, tail));
+  return name.substr(0, name.size() - tail.size()) + fmt::format("-s{}", seed);
+}
+
+SuiteCell seeded_copy(const SuiteCell& c, int64_t seed) {
+  SuiteCell n = c;
+  n.name = with_seed(c.name, c.train.seed, seed);
+  n.train.seed = static_cast<uint64_t>(seed);
+  return n;
+}
+
+bool is_seeded(const SuiteCell& c) {
+  const MethodEntry* e = methods().find(c.method);
+  return c.ensemble_of.empty() && (!e || e->seeded);
+}
+
+nlohmann::json to_json(const SequentialDesign& d) {
+  return {
+      {"max_seeds", d.max_seeds}, {"first_look", d.first_look}, {"alpha", d.alpha}, {"rho", d.rho}};
+}
+
+}  // namespace
+
+void add_decided_cells(Suite& s, const std::string& out) {
+  const fs::path file = fs::path(out) / "decide.json";
+  if (!fs::exists(file)) return;
+  const nlohmann::json j = read_json_or_null(file.string());
+  if (!j.is_object() || !j.contains("rounds") || !j["rounds"].is_array())
+    throw InputError(
+        fmt::format("'{}' is not a decide.json written by `octbench run --decide` "
+                    "(damaged?): remove it to run the suite's own seeds",
+                    file.string()));
+  for (const auto& round : j["rounds"])
+    for (const auto& c : round.value("cells", nlohmann::json::array())) {
+      const std::string name = c.value("name", ""), from = c.value("from", "");
+      const int64_t seed = c.value("seed", int64_t{0});
+      if (find_cell(s, name)) continue;
+      const SuiteCell* t = find_cell(s, from);
+      if (!t)
+        throw InputError(fmt::format(
+            "'{}' adds cell '{}' as a copy of '{}', which the suite does not have (the suite "
+            "changed since --decide ran): run it into another --out",
+            file.string(), name, from));
+      SuiteCell n = seeded_copy(*t, seed);
+      if (n.name != name)
+        throw InputError(fmt::format("'{}': cell '{}' is not '{}' with seed {}", file.string(),
+                                     name, from, seed));
+      s.cells.push_back(std::move(n));
+    }
+}
+
+DecideOutcome decide_suite(Suite& suite, const RunRequest& base, const DecideOptions& o,
+                           RunSink& sink) {
+  if (o.design.max_seeds < o.design.first_look || o.design.first_look < 2)
+    throw InputError(fmt::format("--max-seeds {} must be at least the first look ({} seeds)",
+                                 o.design.max_seeds, o.design.first_look));
+  const fs::path file = fs::path(base.out) / "decide.json";
+  nlohmann::json record = read_json_or_null(file.string());
+  if (!record.is_object())
+    record = {{"schema_version", 1},
+              {"kind", "octbench.decide"},
+              {"suite", suite.name},
+              {"scale", base.scale},
+              {"rounds", nlohmann::json::array()}};
+  record["design"] = to_json(o.design);
+  record["budget_hours"] = o.budget_hours;
+  DecideOutcome out;
+  out.rounds = static_cast<int>(record["rounds"].size());
+  // the cells --decide added, with the claims each was added for
+  auto added_for = [&]() {
+    std::map<std::string, std::set<std::string>> m;
+    for (const auto& round : record["rounds"])
+      for (const auto& c : round["cells"])
+        for (const auto& t : c.value("claims", nlohmann::json::array()))
+          m[c.value("name", "")].insert(t.get<std::string>());
+    return m;
+  };
+  RunRequest r = base;
+  r.suite = &suite;
+  for (;;) {
+    out.last = run_suite(r, sink);
+    r.resume = true;  // the next rounds keep what is done
+    const RunRecord& run = out.last.run;
+    std::map<std::string, const CellResult*> cells;
+    for (const auto& c : run.cells) cells[c.name] = &c;
+    const auto added = added_for();
+    out.claims.clear();
+    out.cpu_hours = 0;
+    for (const auto& [name, claims] : added)
+      if (auto it = cells.find(name); it != cells.end())
+        out.cpu_hours += it->second->seconds / 3600;
+    if (!record.contains("before") && run.findings) {
+      record["before"] = nlohmann::json::object();
+      for (const auto& f : run.findings->findings) record["before"][f.text] = f.verdict;
+    }
+    // each claim's sequential verdict, and what one more seed of it would cost
+    struct Candidate {
+      size_t claim;
+      double cost_s, priority;
+      std::vector<std::string> cells;  // the configurations' latest cells (seeded ones)
+      int64_t seed;                    // the seed to add
+    };
+    std::vector<Candidate> next;
+    if (run.findings)
+      for (const auto& f : run.findings->findings) {
+        ClaimCourse cc;
+        cc.text = f.text;
+        cc.before = record["before"].value(f.text, f.verdict);
+        std::vector<SeedDifference> sd = f.seeds;
+        std::sort(sd.begin(), sd.end(),
+                  [](const auto& a, const auto& b) { return a.seed < b.seed; });
+        std::vector<double> d;
+        for (const auto& x : sd) {
+          d.push_back(x.difference);
+          cc.seeds.push_back(x.seed);
+        }
+        for (const auto& [name, claims] : added)
+          if (claims.count(f.text))
+            if (auto it = cells.find(name); it != cells.end())
+              cc.cpu_hours += it->second->seconds / 3600;
+        if (d.empty()) {
+          cc.verdict.verdict = f.verdict;  // not run
+          cc.why = "no paired seeds";
+          out.claims.push_back(cc);
+          continue;
+        }
+        cc.verdict = sequential_verdict(d, o.design);
+        if (cc.verdict.verdict == "continue") {
+          Candidate k{out.claims.size(), 0, 0, {}, 0};
+          const auto& last = sd.back();
+          int64_t top = 0;
+          for (const std::string& name : {last.better_cell, last.worse_cell}) {
+            const SuiteCell* c = find_cell(suite, name);
+            if (!c || !is_seeded(*c)) continue;  // a method without randomness pairs every seed
+            k.cells.push_back(name);
+            for (const auto& other : suite.cells)
+              if (other.key == c->key)
+                top = std::max<int64_t>(top, static_cast<int64_t>(other.train.seed));
+          }
+          k.seed = top + 1;
+          k.cost_s = last.better_seconds + last.worse_seconds;
+          const int64_t still =
+              f.power && f.power->seeds > 0
+                  ? std::max<int64_t>(1, f.power->seeds - static_cast<int64_t>(d.size()))
+                  : o.design.max_seeds;
+          k.priority = std::max(k.cost_s, 1.0) * static_cast<double>(still);
+          if (k.cells.empty())
+            cc.why = "no seeded cell to add";
+          else
+            next.push_back(k);
+        }
+        out.claims.push_back(cc);
+      }
+    record["claims"] = nlohmann::json::array();
+    for (const auto& c : out.claims)
+      record["claims"].push_back({{"text", c.text},
+                                  {"before", c.before},
+                                  {"verdict", c.verdict.verdict},
+                                  {"seeds", c.seeds},
+                                  {"mean", c.verdict.mean},
+                                  {"p", c.verdict.p},
+                                  {"level", c.verdict.level},
+                                  {"cpu_hours", c.cpu_hours},
+                                  {"why", c.why}});
+    record["cpu_hours"] = out.cpu_hours;
+    // the next round: the cheapest expected decisions first, within the budget
+    std::sort(next.begin(), next.end(),
+              [](const Candidate& a, const Candidate& b) { return a.priority < b.priority; });
+    nlohmann::json round_cells = nlohmann::json::array();
+    std::map<std::string, size_t> planned;  // new cell -> its entry in round_cells
+    double spend = out.cpu_hours;
+    for (const auto& k : next) {
+      double cost = 0;
+      for (const auto& name : k.cells)
+        if (!planned.count(with_seed(name, find_cell(suite, name)->train.seed, k.seed)))
+          cost += k.cost_s / static_cast<double>(k.cells.size()) / 3600;
+      if (o.budget_hours > 0 && spend + cost > o.budget_hours) {
+        out.claims[k.claim].why = "budget";
+        record["claims"][k.claim]["why"] = "budget";
+        continue;
+      }
+      spend += cost;
+      for (const auto& name : k.cells) {
+        const SuiteCell& from = *find_cell(suite, name);
+        const std::string nn = with_seed(name, from.train.seed, k.seed);
+        if (find_cell(suite, nn)) continue;  // there already (a suite seed not yet paired)
+        if (auto p = planned.find(nn); p != planned.end()) {
+          round_cells[p->second]["claims"].push_back(out.claims[k.claim].text);
+          continue;
+        }
+        planned[nn] = round_cells.size();
+        round_cells.push_back({{"name", nn},
+                               {"from", name},
+                               {"seed", k.seed},
+                               {"claims", {out.claims[k.claim].text}}});
+      }
+    }
+    if (round_cells.empty()) {
+      write_text_atomic(file.string(), record.dump(2) + "\n");
+      return out;
+    }
+    // recorded before it runs: a resumed --decide (and each --jobs child) adds the same cells
+    record["rounds"].push_back({{"round", record["rounds"].size() + 1}, {"cells", round_cells}});
+    write_text_atomic(file.string(), record.dump(2) + "\n");
+    for (const auto& c : round_cells)
+      suite.cells.push_back(
+          seeded_copy(*find_cell(suite, c["from"].get<std::string>()), c["seed"].get<int64_t>()));
+    ++out.rounds;
+  }
+}
+
+}  // namespace octb

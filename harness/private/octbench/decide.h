@@ -1,0 +1,58 @@
+// `octbench run SUITE --decide`: seeds added, round by round, only to the
+// cells of the claims still undecided, each claim judged after every round by
+// the sequential design of octbench/sequential.h (docs/findings.md, "Deciding
+// with more seeds").
+#pragma once
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "octbench/sequential.h"
+#include "octbench/suite.h"
+#include "octbench/suite_run.h"
+
+namespace octb {
+
+struct DecideOptions {
+  /// the design: max_seeds is the last look (--max-seeds), first_look the first
+  SequentialDesign design;
+  /// CPU hours the added seeds may take at the cells' measured training time
+  /// (0: no limit; --budget-hours)
+  double budget_hours = 0;
+};
+
+/// One claim's course under --decide.
+struct ClaimCourse {
+  std::string text;
+  std::string before;  // the fixed-seed verdict of the first round (findings.h)
+  SequentialVerdict verdict;
+  std::vector<int64_t> seeds;  // the seeds its paired differences came from
+  double cpu_hours = 0;        // the training time of the cells --decide added for it
+  std::string why;             // why it stopped without a decision ("", "budget", "no seeds")
+};
+
+struct DecideOutcome {
+  std::vector<ClaimCourse> claims;
+  int rounds = 0;        // rounds of added seeds
+  double cpu_hours = 0;  // the training time of every added cell
+  RunOutcome last;       // the last round's run
+};
+
+/// The cells an earlier --decide added to the run folder `out` (its
+/// decide.json), added to `s`: each a copy of a suite cell with another
+/// seed. No decide.json: nothing. A decide.json that names a cell `s` does
+/// not have: InputError naming it.
+void add_decided_cells(Suite& s, const std::string& out);
+
+/// Runs `base` (its suite as loaded; `base.identity` set from it), then, while
+/// a claim is undecided (its sequential verdict "continue") and the budget
+/// allows, adds the next seed to the configurations the undecided claims
+/// compare (cheapest expected decision first: fewest seeds still needed for
+/// 80 % power, times their CPU hours), records the round in OUT/decide.json
+/// and runs again with resume (cells done are kept; the cell cache restores
+/// any it holds). Resumable: run again with the same folder and it goes on
+/// from decide.json. Writes OUT/decide.json with every claim's course.
+DecideOutcome decide_suite(Suite& suite, const RunRequest& base, const DecideOptions& o,
+                           RunSink& sink);
+
+}  // namespace octb
