@@ -228,10 +228,14 @@ TEST_CASE("cnn's uncertainty heads train, predict variances and report NLL and U
 TEST_CASE("an ensemble cell combines the seeds of its configuration, in one process or with jobs",
           "[uncertainty][suites]") {
   auto d = octb_test::scratch_dir("uncertainty-ensemble-cell");
+  // with a claim between the configuration and M1: the ensemble cell is no seed of its side
   std::ofstream(d / "e.toml") << octb_test::tiny_suite_head("ens", "seeds = [1, 2]\n")
                               << "[[cells]]\ndataset = \"b\"\narchitecture = \"inception\"\n"
                                  "architecture_params = { width = 0.25 }\nrepresentation = "
-                                 "\"vol\"\nsplit = \"6d\"\nensemble = true\n";
+                                 "[\"vol\", \"m1\"]\nsplit = \"6d\"\nensemble = true\n"
+                                 "[[claims]]\ntext = \"vol beats m1\"\nbetter = { "
+                                 "representation = \"vol\" }\nworse = { representation = "
+                                 "\"m1\" }\nmetric = \"position.mae\"\n";
   std::string first;
   for (const char* jobs : {"1", "2"}) {
     DYNAMIC_SECTION("--jobs " << jobs) {
@@ -241,13 +245,17 @@ TEST_CASE("an ensemble cell combines the seeds of its configuration, in one proc
       INFO(r.output);
       REQUIRE(r.rc == 0);
       const auto run = nlohmann::json::parse(octb_test::read_file(out / "run.json"));
-      REQUIRE(run["cells"].size() == 3);
+      REQUIRE(run["cells"].size() == 6);
       const auto& e = run["cells"][2];
       CHECK(e["name"] == "b-inception-vol-6d-ensemble");
       REQUIRE(e["status"] == "ok");
       CHECK(e["key"]["ensemble"] == nlohmann::json({1, 2}));
       CHECK(e["metrics"]["uncertainty"]["kind"] == "ensemble");
-      CHECK(run["groups"].size() == 2);  // the ensemble is a configuration of its own
+      CHECK(run["groups"].size() == 4);  // an ensemble is a configuration of its own
+      // the claim pairs the two seeds, not the ensemble cell
+      const auto& finding = run["findings"]["findings"][0];
+      CHECK(finding["seeds"].size() == 2);
+      for (const auto& sd : finding["seeds"]) CHECK_THAT(sd.dump(), !Catch::Contains("ensemble"));
       // its nMSE is that of the two models' averaged poses: evaluate's ensemble
       auto ev = octbench("evaluate --model " + (out / "cells" / "b-inception-vol-6d-s1").string() +
                          " --model " + (out / "cells" / "b-inception-vol-6d-s2").string() +

@@ -301,6 +301,7 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
     std::map<int64_t, std::vector<const CellResult*>> b, w;
     for (const auto& c : run.cells) {
       if (!c.ok()) continue;
+      if (c.key.contains("ensemble")) continue;  // an ensemble cell is not a seed of its own
       if (matches(c.key, better)) b[c.seed].push_back(&c);
       if (matches(c.key, worse)) w[c.seed].push_back(&c);
     }
