@@ -155,7 +155,7 @@ void write_svg_plot(const std::string& path, const std::string& title, const std
   if (whole) step = std::max(1.0, std::round(step));
   for (double xv = std::ceil(x0 / step - 1e-9) * step; xv <= x1 + step * 1e-9; xv += step)
     svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{:g}</text>\n", px(xv),
-                       H - B + 18, xv);
+                       H - B + 18, xv + 0.0);  // + 0.0: -0 is written as 0
   svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", (L + W - R) / 2,
                      H - 12, esc(x_label));
   svg += fmt::format(

@@ -119,17 +119,16 @@ nlohmann::json uncertainty_figures(const UncertainSet& test, const std::optional
     for (double v : s.y) top = std::max(top, v);
     cal.push_back(std::move(s));
   }
-  cal.push_back({"ideal (error = σ)", {0, top}, {0, top}});
+  cal.push_back({"error = σ", {0, top}, {0, top}});
   write_svg_plot((fs::path(plot_dir) / "calibration.svg").string(),
                  "calibration: RMSE of the normalised pose against predicted σ (15 bins)",
                  "predicted σ (bin mean)", "RMSE (bin mean)", cal, false);
-  Series by{"rejected by predicted σ", u["rejection"]["fraction"].get<std::vector<double>>(),
+  Series by{"by predicted σ", u["rejection"]["fraction"].get<std::vector<double>>(),
             u["rejection"]["nmse"].get<std::vector<double>>()};
-  Series random{"rejected at random (expected)", by.x,
-                u["rejection"]["nmse_random"].get<std::vector<double>>()};
+  Series random{"at random (mean)", by.x, u["rejection"]["nmse_random"].get<std::vector<double>>()};
   write_svg_plot((fs::path(plot_dir) / "rejection.svg").string(),
-                 "rejection: nMSE of the volumes kept", "fraction of test volumes rejected",
-                 "nMSE of the kept", {by, random}, false);
+                 "rejection: nMSE of the test volumes kept, the largest σ rejected first",
+                 "fraction of test volumes rejected", "nMSE of the kept", {by, random}, false);
   return u;
 }
 

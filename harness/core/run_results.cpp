@@ -271,7 +271,7 @@ std::vector<std::string> differing_params(const std::vector<GroupResult>& groups
     for (size_t i = 0; i < each.size(); ++i)
       if (k[0] == '#' && !each[i].count(k) &&
           k.substr(1, k.find('.') - 1) == groups[i].key.value("method", std::string()))
-        set.insert("\x01absent");
+        set.insert(std::string(1, '\0') + "absent");  // no value a key has
   std::vector<std::string> out;
   for (const auto& m : each) {
     std::string cell;
