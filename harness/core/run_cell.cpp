@@ -227,6 +227,23 @@ void print_per_volume(const nlohmann::json& v) {
       v["p90_largest_angle_error_deg"].get<double>(), v.value("file", std::string()));
 }
 
+namespace {
+// The uncertainty figures of a cell's test predictions (`pred`: the poses
+// scored, `p` their variances and kind), σ scaling fitted on the validation
+// split's predictions from `predict` (never the test split's).
+nlohmann::json test_uncertainty(
+    const Dataset& d, const Eigen::MatrixXd& pred, const Predictions& p,
+    const Eigen::MatrixXd& truth, const Eigen::VectorXd& label_max, const std::string& dir,
+    const std::function<Predictions(const std::vector<int64_t>&)>& predict) {
+  std::optional<UncertainSet> cal;
+  if (const auto& val = d.split("val"); !val.empty()) {
+    const Predictions vp = predict(val);
+    cal = UncertainSet{vp.poses, vp.variances, select_rows(d.poses(), val)};
+  }
+  return uncertainty_figures({pred, p.variances, truth}, cal, label_max, p.uncertainty, dir);
+}
+}  // namespace
+
 CellOutcome CellOutcome::from_json(const nlohmann::json& m, const std::string& where) {
   CellOutcome o;
   o.file = m;
@@ -350,16 +367,10 @@ CellOutcome run_cell(const CellRequest& r) {
   const Eigen::VectorXd label_max =
       r.label_max.size() == 6 ? r.label_max : label_maxima(data->poses());
   out["metrics"] = evaluate_poses(pred, truth, label_max);
-  if (predictions.variances.size()) {
-    // σ scaling is fitted on the validation split's predictions (never the test split's)
-    std::optional<UncertainSet> cal;
-    if (const auto& val = data->split("val"); !val.empty()) {
-      const Predictions vp = method->predict(*data, val);
-      cal = UncertainSet{vp.poses, vp.variances, select_rows(data->poses(), val)};
-    }
-    out["metrics"]["uncertainty"] = uncertainty_figures(
-        {pred, predictions.variances, truth}, cal, label_max, predictions.uncertainty, r.out_dir);
-  }
+  if (predictions.variances.size())
+    out["metrics"]["uncertainty"] = test_uncertainty(
+        *data, pred, predictions, truth, label_max, r.out_dir,
+        [&](const std::vector<int64_t>& val) { return method->predict(*data, val); });
   // volumes the method could not predict (predicted as its fallback, counted in every metric)
   std::set<int64_t> failed;
   nlohmann::json failed_json = nlohmann::json::array();
@@ -425,13 +436,8 @@ CellOutcome run_ensemble_cell(const EnsembleRequest& r) {
       {"summary", {{"ensemble_members", members.size()}, {"members_seconds", seconds}}}};
   out["dataset"]["files"] = write_files_csv(*data, r.out_dir);
   out["metrics"] = evaluate_poses(pred.poses, truth, label_max);
-  std::optional<UncertainSet> cal;
-  if (const auto& val = data->split("val"); !val.empty()) {
-    const Predictions vp = predict(val);
-    cal = UncertainSet{vp.poses, vp.variances, select_rows(data->poses(), val)};
-  }
-  out["metrics"]["uncertainty"] = uncertainty_figures({pred.poses, pred.variances, truth}, cal,
-                                                      label_max, pred.uncertainty, r.out_dir);
+  out["metrics"]["uncertainty"] =
+      test_uncertainty(*data, pred.poses, pred, truth, label_max, r.out_dir, predict);
   std::set<int64_t> failed;
   for (const auto& f : pred.failures) failed.insert(f.index);
   if (!pred.failures.empty()) out["metrics"]["failures"] = pred.failures.size();
