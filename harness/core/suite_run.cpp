@@ -490,15 +490,19 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
       CellResult rec = new_cell(c);
       std::optional<double> seconds;
       CellLock lock(dir.string());
+      const CellEvent ev{c, i, cells.size()};
+      CellEnd how = CellEnd::kept;
       try {
         if (!lock.try_lock()) continue;
         if (!runner.keep_earlier(c, dir, rec, seconds)) {
-          sink.cell_started({c, i, cells.size()});
-          (void)runner.ensemble(c, dir, rec);
+          sink.cell_started(ev);
+          how = runner.ensemble(c, dir, rec);
         }
       } catch (const std::exception& e) {
         Runner::record_failure(dir, e, rec);
+        how = CellEnd::trained;
       }
+      sink.cell_finished(ev, how, rec, o.run);  // its line, as the cells of the jobs had theirs
     }
     // the whole run gathered, as the merge job of a SLURM array does
     const RunRequest whole_request = gathering_request(RunMode::gather);
