@@ -126,7 +126,7 @@ add_test(NAME slurm_up COMMAND bash ${OCTB_SLURM_TEST} up)
 add_test(NAME slurm_down COMMAND bash ${OCTB_SLURM_TEST} down)
 set_tests_properties(slurm_up PROPERTIES FIXTURES_SETUP slurm LABELS slurm TIMEOUT 600)
 set_tests_properties(slurm_down PROPERTIES FIXTURES_CLEANUP slurm LABELS slurm)
-foreach(scenario array requeue retry cache ensemble)
+foreach(scenario array requeue retry cache ensemble decide)
   add_test(NAME slurm_${scenario}
     COMMAND bash ${OCTB_SLURM_TEST} $<TARGET_FILE:octbench> ${scenario} ${CMAKE_BINARY_DIR}/slurm-tests/${scenario})
   set_tests_properties(slurm_${scenario} PROPERTIES FIXTURES_REQUIRED slurm LABELS slurm

@@ -161,8 +161,9 @@ OCTB_CLI_COMMAND(
     if (jobs.is_object() && jobs.contains("submissions")) {
       std::string ids;
       for (const auto& s : jobs["submissions"]) {
-        fmt::print("slurm: {}: array job {} ({} tasks), merge job {}\n", s.value("what", "?"),
-                   s.value("array_job", "?"), s.value("tasks", 0), s.value("merge_job", "?"));
+        fmt::print("slurm: {}: array job {} ({} tasks), {} job {}\n", s.value("what", "?"),
+                   s.value("array_job", "?"), s.value("tasks", 0), s.value("then", "merge"),
+                   s.value("merge_job", "?"));
         ids += (ids.empty() ? "" : ",") + s.value("array_job", "") + "," + s.value("merge_job", "");
       }
       // what the scheduler says of them now (squeue knows only jobs not yet ended)

@@ -1,11 +1,15 @@
 // `octbench submit SUITE --slurm` and `octbench submit --retry-failed DIR`:
 // a suite as a SLURM job array (one task per cell or per group of cells) and a
-// merge job that gathers it (docs/cluster.md).
+// merge job that gathers it (docs/cluster.md). With --decide, the job after
+// each array is a decide job (`submit --decide-round DIR`): it gathers the
+// round, judges every claim (decide.h) and submits the next round's array and
+// decide job, until no claim is undecided.
 #include <fmt/format.h>
 #include <fnmatch.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -13,6 +17,7 @@
 #include "octbench/atomic_file.h"
 #include "octbench/cell_cache.h"
 #include "octbench/cli.h"
+#include "octbench/decide.h"
 #include "octbench/error.h"
 #include "octbench/preemption.h"
 #include "octbench/provenance.h"
@@ -35,6 +40,10 @@ struct SlurmOptions {
   int cpus_per_task = 1, array_parallelism = 0, cells_per_task = 1;
   std::vector<std::string> sbatch_args;
   bool no_cache = false;
+  // --decide: the job after each array is a decide job (decide.h)
+  bool decide = false;
+  int max_seeds = 10;
+  double budget_hours = 0;
   nlohmann::json to_json() const {
     return {{"partition", partition},
             {"gres", gres},
@@ -46,7 +55,10 @@ struct SlurmOptions {
             {"array_parallelism", array_parallelism},
             {"cells_per_task", cells_per_task},
             {"sbatch_args", sbatch_args},
-            {"no_cache", no_cache}};
+            {"no_cache", no_cache},
+            {"decide", decide},
+            {"max_seeds", max_seeds},
+            {"budget_hours", budget_hours}};
   }
   void from_json(const nlohmann::json& j) {
     partition = j.value("partition", partition);
@@ -60,6 +72,9 @@ struct SlurmOptions {
     cells_per_task = j.value("cells_per_task", cells_per_task);
     sbatch_args = j.value("sbatch_args", sbatch_args);
     no_cache = j.value("no_cache", no_cache);
+    decide = j.value("decide", decide);
+    max_seeds = j.value("max_seeds", max_seeds);
+    budget_hours = j.value("budget_hours", budget_hours);
   }
 };
 
@@ -67,8 +82,10 @@ std::string sbatch_header(const SlurmOptions& o, const fs::path& logs, const std
                           bool array) {
   std::string h = "#!/bin/bash\n";
   h += fmt::format("#SBATCH --job-name={}\n", name);
-  h += fmt::format("#SBATCH --output={}\n",
-                   (logs / (array ? "array-%A_%a.out" : "merge-%j.out")).string());
+  h += fmt::format("#SBATCH --output={}\n", (logs / (array      ? "array-%A_%a.out"
+                                                     : o.decide ? "decide-%j.out"
+                                                                : "merge-%j.out"))
+                                                .string());
   h += "#SBATCH --open-mode=append\n";
   if (!o.partition.empty()) h += fmt::format("#SBATCH --partition={}\n", o.partition);
   if (!o.time.empty()) h += fmt::format("#SBATCH --time={}\n", o.time);
@@ -146,9 +163,26 @@ exit $rc
       label, kRequeueExitCode, shell_quote(fs::current_path().string()), common, run_args,
       cache_args, kRequeueExitCode);
 
-  std::string merge = sbatch_header(s.opt, logs, name + "-merge", false);
-  merge += fmt::format(
-      R"(# Written by `octbench submit` ({}). Runs after every array task has ended
+  std::string merge =
+      sbatch_header(s.opt, logs, name + (s.opt.decide ? "-decide" : "-merge"), false);
+  if (s.opt.decide)
+    merge += fmt::format(
+        R"(# Written by `octbench submit --decide` ({}). Runs after every array task
+# has ended (afterany): gathers the cells into run.json, the tables and
+# report.html, judges every claim (decide.json) and, while one is undecided,
+# submits the next round's array and another decide job.
+set -u
+cd {}
+{} --threads 1 submit --decide-round {}
+rc=$?
+{} --threads 1 status {} || true
+exit $rc
+)",
+        label, shell_quote(fs::current_path().string()), common, shell_quote(s.dir.string()),
+        common, shell_quote(s.dir.string()));
+  else
+    merge += fmt::format(
+        R"(# Written by `octbench submit` ({}). Runs after every array task has ended
 # (afterany): gathers the cells into run.json, the tables and report.html, and
 # names every cell that is missing or failed.
 set -u
@@ -158,10 +192,11 @@ rc=$?
 {} --threads 1 status {} || true
 exit $rc
 )",
-      label, shell_quote(fs::current_path().string()), common, run_args, common,
-      shell_quote(s.dir.string()));
+        label, shell_quote(fs::current_path().string()), common, run_args, common,
+        shell_quote(s.dir.string()));
 
-  const fs::path array_path = slurm / "array.sbatch", merge_path = slurm / "merge.sbatch";
+  const fs::path array_path = slurm / "array.sbatch",
+                 merge_path = slurm / (s.opt.decide ? "decide.sbatch" : "merge.sbatch");
   std::string array_cmd = fmt::format(
       "sbatch --parsable --array=0-{}{} {} {}", s.tasks.size() - 1,
       s.opt.array_parallelism > 0 ? fmt::format("%{}", s.opt.array_parallelism) : std::string(),
@@ -208,15 +243,100 @@ exit $rc
                                  {"what", label},
                                  {"array_job", array_id},
                                  {"merge_job", merge_id},
+                                 {"then", s.opt.decide ? "decide" : "merge"},
                                  {"tasks_file", tasks_file.string()},
                                  {"tasks", s.tasks.size()},
                                  {"cells", cells}});
   write_text_atomic((slurm / "jobs.json").string(), jobs.dump(2) + "\n");
-  fmt::print("submitted array job {} ({} tasks, {} cells) and merge job {} (after it)\n", array_id,
-             s.tasks.size(), cells.size(), merge_id);
+  fmt::print("submitted array job {} ({} tasks, {} cells) and {} job {} (after it)\n", array_id,
+             s.tasks.size(), cells.size(), s.opt.decide ? "decide" : "merge", merge_id);
   fmt::print("  scripts: {}, {}\n  watch:   octbench status {}\n", array_path.string(),
              merge_path.string(), s.dir.string());
   return 0;
+}
+
+// What the decide job runs (`submit --decide-round DIR`): the round that ended
+// gathered and judged; the next round submitted while a claim is undecided.
+int decide_round(const fs::path& dir, const std::vector<std::string>& global_args) {
+  Submission s;
+  s.dir = fs::absolute(dir);
+  s.global_args = global_args;
+  s.plan = read_run_plan(s.dir.string());
+  const fs::path opts = s.dir / "slurm" / "submit.json";
+  if (std::ifstream f(opts); f) {
+    auto j = nlohmann::json::parse(f, nullptr, false);
+    if (j.is_object()) s.opt.from_json(j);
+  }
+  if (!s.opt.decide)
+    throw InputError(fmt::format(
+        "{}: not a `submit --slurm --decide` run folder ({} does not say decide): gather it "
+        "with `octbench run {} --gather --out {}`",
+        s.dir.string(), opts.string(), s.plan.suite_file, s.dir.string()));
+  Suite suite = load_suite(s.plan.suite_file, s.plan.scale, s.plan.dataset_dirs);
+  const nlohmann::json identity = run_identity(suite, s.plan.scale);
+  add_decided_cells(suite, s.dir.string());
+  RunRequest req;
+  req.suite = &suite;
+  req.suite_file = s.plan.suite_file;
+  req.scale = s.plan.scale;
+  req.out = s.dir.string();
+  req.mode = RunMode::gather;
+  req.identity = identity;
+  req.dataset_dirs = s.plan.dataset_dirs;
+  req.threads = 1;
+  DecideOptions d;
+  d.design.max_seeds = s.opt.max_seeds;
+  d.budget_hours = s.opt.budget_hours;
+  RunSink quiet;
+  const int looked_after = decide_rounds_recorded(s.dir.string());
+  const DecideStep step = decide_step(suite, req, d, quiet);
+  const DecideOutcome& o = step.outcome;
+  fmt::print("{}: {} gathered, {} cells; {}\n", s.dir.string(),
+             looked_after == 0 ? std::string("the suite's seeds")
+                               : fmt::format("round {} of added seeds", looked_after),
+             o.last.run.cells.size(), (s.dir / "decide.json").string());
+  if (!step.not_done.empty()) {
+    std::string names;
+    for (const auto& n : step.not_done) names += (names.empty() ? "" : ", ") + n;
+    fmt::print(
+        "--decide waits: {} cells are not done ({}); `octbench submit --retry-failed {}` runs "
+        "them and then this look again\n",
+        step.not_done.size(), names, s.dir.string());
+    return 1;
+  }
+  for (const auto& c : o.claims) {
+    const auto& v = c.verdict;
+    if (v.verdict == "continue" && v.level == 0) {  // not looked at yet
+      fmt::print("  {:<13} -> {:<12} {} seed{}, no look yet (the first is at {} seeds): {}\n",
+                 c.before, "undecided", c.seeds.size(), c.seeds.size() == 1 ? "" : "s",
+                 d.design.first_look, c.text);
+      continue;
+    }
+    fmt::print(
+        "  {:<13} -> {:<12} {} seed{}, mean difference {:.4g}, p {:.3g} at level {:.3g}{}: {}\n",
+        c.before, v.verdict == "continue" ? "undecided" : v.verdict, c.seeds.size(),
+        c.seeds.size() == 1 ? "" : "s", v.mean, v.p, v.level,
+        c.why.empty() ? "" : " (" + c.why + ")", c.text);
+  }
+  if (step.added.empty()) {
+    fmt::print(
+        "--decide: done after {} round{} of added seeds, {:.2f} CPU hours of training in them\n",
+        o.rounds, o.rounds == 1 ? "" : "s", o.cpu_hours);
+    return 0;
+  }
+  // the next round: its cells in plan.json (status, --retry-failed), one array task each
+  for (const auto& n : step.added)
+    if (std::find(s.plan.cells.begin(), s.plan.cells.end(), n) == s.plan.cells.end())
+      s.plan.cells.push_back(n);
+  write_run_plan(s.dir.string(), s.plan);
+  if (s.opt.cache == "off") s.opt.no_cache = true;
+  const size_t k = static_cast<size_t>(s.opt.cells_per_task);
+  for (size_t i = 0; i < step.added.size(); i += k)
+    s.tasks.emplace_back(
+        step.added.begin() + static_cast<std::ptrdiff_t>(i),
+        step.added.begin() + static_cast<std::ptrdiff_t>(std::min(step.added.size(), i + k)));
+  return submit(
+      s, fmt::format("{} at scale {}, --decide round {}", s.plan.suite, s.plan.scale, o.rounds));
 }
 
 }  // namespace
@@ -224,7 +344,7 @@ exit $rc
 OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job (docs/cluster.md)")
 (CLI::App& sub, const GlobalOptions& g) {
   struct Args {
-    std::string suite, scale = "paper", out, cells, retry;
+    std::string suite, scale = "paper", out, cells, retry, decide_round;
     std::vector<std::string> dataset_dirs;
     SlurmOptions o;
     bool slurm = false, dry_run = false;
@@ -236,6 +356,18 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
   sub.add_option("--retry-failed", a->retry,
                  "RUN_DIR: resubmit only its failed or missing cells (same options as before "
                  "unless given again)");
+  sub.add_flag("--decide", a->o.decide,
+               "one array per round of seeds: after each, a decide job judges every claim "
+               "(run --decide's sequential design; docs/findings.md) and submits the next round");
+  sub.add_option("--max-seeds", a->o.max_seeds,
+                 "--decide: the most seeds a claim gets (default 10)")
+      ->check(CLI::Range(3, 1000));
+  sub.add_option("--budget-hours", a->o.budget_hours,
+                 "--decide: CPU hours the added seeds may take (default: no limit)")
+      ->check(CLI::Range(0.0, 1e6));
+  sub.add_option("--decide-round", a->decide_round,
+                 "DIR: what the decide job runs: gather DIR, judge its claims, submit the next "
+                 "round while one is undecided");
   sub.add_option("--scale", a->scale, "paper | lite | smoke, or a scale the suite defines");
   sub.add_option("--out", a->out,
                  "run folder shared by the tasks (default results/<suite>/<time>-<sha>)");
@@ -262,6 +394,18 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
   sub.add_flag("--dry-run", a->dry_run,
                "print the scripts and the sbatch commands; submit nothing");
   return [a, &g, cpt, par, part, gres, tim, cpus, mem, extra, cache, nocache] {
+    if (!a->decide_round.empty()) {
+      if (!a->suite.empty() || !a->retry.empty())
+        throw InputError(
+            "--decide-round DIR takes the suite from DIR/plan.json: give no suite and no "
+            "--retry-failed");
+      return decide_round(a->decide_round, child_global_args(g));
+    }
+    if (a->o.decide && (!a->cells.empty() || !a->retry.empty()))
+      throw InputError(
+          "--decide runs every cell of the suite and chooses the seeds itself: it does not go "
+          "with --cells or --retry-failed (a retry of a --decide run submits its decide job "
+          "again by itself)");
     if (!a->slurm && a->retry.empty())  // a retry goes where the first submission went
       throw InputError(
           "submit needs --slurm (the scheduler it submits to); `octbench run` runs "

@@ -51,6 +51,13 @@ nlohmann::json to_json(const SequentialDesign& d) {
 
 }  // namespace
 
+int decide_rounds_recorded(const std::string& out) {
+  const nlohmann::json j = read_json_or_null((fs::path(out) / "decide.json").string());
+  return j.is_object() && j.contains("rounds") && j["rounds"].is_array()
+             ? static_cast<int>(j["rounds"].size())
+             : 0;
+}
+
 void add_decided_cells(Suite& s, const std::string& out) {
   const fs::path file = fs::path(out) / "decide.json";
   if (!fs::exists(file)) return;
@@ -79,164 +86,225 @@ void add_decided_cells(Suite& s, const std::string& out) {
     }
 }
 
-DecideOutcome decide_suite(Suite& suite, const RunRequest& base, const DecideOptions& o,
-                           RunSink& sink) {
-  if (o.design.max_seeds < o.design.first_look || o.design.first_look < 2)
-    throw InputError(fmt::format("--max-seeds {} must be at least the first look ({} seeds)",
-                                 o.design.max_seeds, o.design.first_look));
-  const fs::path file = fs::path(base.out) / "decide.json";
-  nlohmann::json record = read_json_or_null(file.string());
-  if (!record.is_object())
-    record = {{"schema_version", 1},
-              {"kind", "octbench.decide"},
-              {"suite", suite.name},
-              {"scale", base.scale},
-              {"rounds", nlohmann::json::array()}};
-  record["design"] = to_json(o.design);
-  record["budget_hours"] = o.budget_hours;
-  DecideOutcome out;
-  out.rounds = static_cast<int>(record["rounds"].size());
+namespace {
+
+// A --decide run's state: its decide.json, and the look that judges every
+// claim and records the next round.
+class Decider {
+ public:
+  Decider(const Suite& suite, const RunRequest& base, const DecideOptions& o)
+      : o_(o), file_(fs::path(base.out) / "decide.json") {
+    if (o.design.max_seeds < o.design.first_look || o.design.first_look < 2)
+      throw InputError(fmt::format("--max-seeds {} must be at least the first look ({} seeds)",
+                                   o.design.max_seeds, o.design.first_look));
+    record_ = read_json_or_null(file_.string());
+    if (!record_.is_object())
+      record_ = {{"schema_version", 1},
+                 {"kind", "octbench.decide"},
+                 {"suite", suite.name},
+                 {"scale", base.scale},
+                 {"rounds", nlohmann::json::array()}};
+    record_["design"] = to_json(o.design);
+    record_["budget_hours"] = o.budget_hours;
+  }
+  int rounds() const { return static_cast<int>(record_["rounds"].size()); }
+
+  /// Judges every claim of `last`, fills `out` (claims, CPU hours), and
+  /// records the next round in decide.json, its cells added to `suite`.
+  /// Returns the added cells' names; none: every claim is decided or out of
+  /// seeds or budget (decide.json then has its final courses).
+  std::vector<std::string> look(Suite& suite, const RunOutcome& last, DecideOutcome& out);
+
+  /// Records in decide.json why the run stopped without another look.
+  void stop(const std::string& why) {
+    record_["stopped"] = why;
+    write_text_atomic(file_.string(), record_.dump(2) + "\n");
+  }
+
+ private:
   // the cells --decide added, with the claims each was added for
-  auto added_for = [&]() {
+  std::map<std::string, std::set<std::string>> added_for() const {
     std::map<std::string, std::set<std::string>> m;
-    for (const auto& round : record["rounds"])
+    for (const auto& round : record_["rounds"])
       for (const auto& c : round["cells"])
         for (const auto& t : c.value("claims", nlohmann::json::array()))
           m[c.value("name", "")].insert(t.get<std::string>());
     return m;
+  }
+  DecideOptions o_;
+  fs::path file_;
+  nlohmann::json record_;
+};
+
+std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, DecideOutcome& out) {
+  out.rounds = rounds();
+  out.last = last;
+  const RunRecord& run = last.run;
+  std::map<std::string, const CellResult*> cells;
+  for (const auto& c : run.cells) cells[c.name] = &c;
+  const auto added = added_for();
+  out.claims.clear();
+  out.cpu_hours = 0;
+  for (const auto& [name, claims] : added)
+    if (auto it = cells.find(name); it != cells.end()) out.cpu_hours += it->second->seconds / 3600;
+  record_.erase("stopped");
+  if (!record_.contains("before") && run.findings) {
+    record_["before"] = nlohmann::json::object();
+    for (const auto& f : run.findings->findings) record_["before"][f.text] = f.verdict;
+  }
+  // each claim's sequential verdict, and what one more seed of it would cost
+  struct Candidate {
+    size_t claim;
+    double cost_s, priority;
+    std::vector<std::string> cells;  // the configurations' latest cells (seeded ones)
+    int64_t seed;                    // the seed to add
   };
+  std::vector<Candidate> next;
+  if (run.findings)
+    for (const auto& f : run.findings->findings) {
+      ClaimCourse cc;
+      cc.text = f.text;
+      cc.before = record_["before"].value(f.text, f.verdict);
+      std::vector<SeedDifference> sd = f.seeds;
+      std::sort(sd.begin(), sd.end(), [](const auto& a, const auto& b) { return a.seed < b.seed; });
+      std::vector<double> d;
+      for (const auto& x : sd) {
+        d.push_back(x.difference);
+        cc.seeds.push_back(x.seed);
+      }
+      for (const auto& [name, claims] : added)
+        if (claims.count(f.text))
+          if (auto it = cells.find(name); it != cells.end())
+            cc.cpu_hours += it->second->seconds / 3600;
+      if (d.empty()) {
+        cc.verdict.verdict = f.verdict;  // not run
+        cc.why = "no paired seeds";
+        out.claims.push_back(cc);
+        continue;
+      }
+      cc.verdict = sequential_verdict(d, o_.design);
+      if (cc.verdict.verdict == "continue") {
+        Candidate k{out.claims.size(), 0, 0, {}, 0};
+        const auto& latest = sd.back();
+        int64_t top = 0;
+        for (const std::string& name : {latest.better_cell, latest.worse_cell}) {
+          const SuiteCell* c = find_cell(suite, name);
+          if (!c || !is_seeded(*c)) continue;  // a method without randomness pairs every seed
+          k.cells.push_back(name);
+          for (const auto& other : suite.cells)
+            if (other.key == c->key)
+              top = std::max<int64_t>(top, static_cast<int64_t>(other.train.seed));
+        }
+        k.seed = top + 1;
+        k.cost_s = latest.better_seconds + latest.worse_seconds;
+        const int64_t still =
+            f.power && f.power->seeds > 0
+                ? std::max<int64_t>(1, f.power->seeds - static_cast<int64_t>(d.size()))
+                : o_.design.max_seeds;
+        k.priority = std::max(k.cost_s, 1.0) * static_cast<double>(still);
+        if (k.cells.empty())
+          cc.why = "no seeded cell to add";
+        else
+          next.push_back(k);
+      }
+      out.claims.push_back(cc);
+    }
+  record_["claims"] = nlohmann::json::array();
+  for (const auto& c : out.claims)
+    record_["claims"].push_back({{"text", c.text},
+                                 {"before", c.before},
+                                 {"verdict", c.verdict.verdict},
+                                 {"seeds", c.seeds},
+                                 {"mean", c.verdict.mean},
+                                 {"p", c.verdict.p},
+                                 {"level", c.verdict.level},
+                                 {"cpu_hours", c.cpu_hours},
+                                 {"why", c.why}});
+  record_["cpu_hours"] = out.cpu_hours;
+  // the next round: the cheapest expected decisions first, within the budget
+  std::sort(next.begin(), next.end(),
+            [](const Candidate& a, const Candidate& b) { return a.priority < b.priority; });
+  nlohmann::json round_cells = nlohmann::json::array();
+  std::map<std::string, size_t> planned;  // new cell -> its entry in round_cells
+  double spend = out.cpu_hours;
+  for (const auto& k : next) {
+    double cost = 0;
+    for (const auto& name : k.cells)
+      if (!planned.count(with_seed(name, find_cell(suite, name)->train.seed, k.seed)))
+        cost += k.cost_s / static_cast<double>(k.cells.size()) / 3600;
+    if (o_.budget_hours > 0 && spend + cost > o_.budget_hours) {
+      out.claims[k.claim].why = "budget";
+      record_["claims"][k.claim]["why"] = "budget";
+      continue;
+    }
+    spend += cost;
+    for (const auto& name : k.cells) {
+      const SuiteCell& from = *find_cell(suite, name);
+      const std::string nn = with_seed(name, from.train.seed, k.seed);
+      if (find_cell(suite, nn)) continue;  // there already (a suite seed not yet paired)
+      if (auto p = planned.find(nn); p != planned.end()) {
+        round_cells[p->second]["claims"].push_back(out.claims[k.claim].text);
+        continue;
+      }
+      planned[nn] = round_cells.size();
+      round_cells.push_back(
+          {{"name", nn}, {"from", name}, {"seed", k.seed}, {"claims", {out.claims[k.claim].text}}});
+    }
+  }
+  std::vector<std::string> names;
+  if (round_cells.empty()) {
+    write_text_atomic(file_.string(), record_.dump(2) + "\n");
+    return names;
+  }
+  // recorded before it runs: a resumed --decide (each --jobs child, each SLURM
+  // array task) adds the same cells
+  record_["rounds"].push_back({{"round", record_["rounds"].size() + 1}, {"cells", round_cells}});
+  write_text_atomic(file_.string(), record_.dump(2) + "\n");
+  for (const auto& c : round_cells) {
+    suite.cells.push_back(
+        seeded_copy(*find_cell(suite, c["from"].get<std::string>()), c["seed"].get<int64_t>()));
+    names.push_back(suite.cells.back().name);
+  }
+  out.rounds = rounds();
+  return names;
+}
+
+}  // namespace
+
+DecideOutcome decide_suite(Suite& suite, const RunRequest& base, const DecideOptions& o,
+                           RunSink& sink) {
+  Decider decider(suite, base, o);
+  DecideOutcome out;
   RunRequest r = base;
   r.suite = &suite;
   for (;;) {
-    out.last = run_suite(r, sink);
+    const RunOutcome last = run_suite(r, sink);
     r.resume = true;  // the next rounds keep what is done
-    const RunRecord& run = out.last.run;
-    std::map<std::string, const CellResult*> cells;
-    for (const auto& c : run.cells) cells[c.name] = &c;
-    const auto added = added_for();
-    out.claims.clear();
-    out.cpu_hours = 0;
-    for (const auto& [name, claims] : added)
-      if (auto it = cells.find(name); it != cells.end())
-        out.cpu_hours += it->second->seconds / 3600;
-    if (!record.contains("before") && run.findings) {
-      record["before"] = nlohmann::json::object();
-      for (const auto& f : run.findings->findings) record["before"][f.text] = f.verdict;
-    }
-    // each claim's sequential verdict, and what one more seed of it would cost
-    struct Candidate {
-      size_t claim;
-      double cost_s, priority;
-      std::vector<std::string> cells;  // the configurations' latest cells (seeded ones)
-      int64_t seed;                    // the seed to add
-    };
-    std::vector<Candidate> next;
-    if (run.findings)
-      for (const auto& f : run.findings->findings) {
-        ClaimCourse cc;
-        cc.text = f.text;
-        cc.before = record["before"].value(f.text, f.verdict);
-        std::vector<SeedDifference> sd = f.seeds;
-        std::sort(sd.begin(), sd.end(),
-                  [](const auto& a, const auto& b) { return a.seed < b.seed; });
-        std::vector<double> d;
-        for (const auto& x : sd) {
-          d.push_back(x.difference);
-          cc.seeds.push_back(x.seed);
-        }
-        for (const auto& [name, claims] : added)
-          if (claims.count(f.text))
-            if (auto it = cells.find(name); it != cells.end())
-              cc.cpu_hours += it->second->seconds / 3600;
-        if (d.empty()) {
-          cc.verdict.verdict = f.verdict;  // not run
-          cc.why = "no paired seeds";
-          out.claims.push_back(cc);
-          continue;
-        }
-        cc.verdict = sequential_verdict(d, o.design);
-        if (cc.verdict.verdict == "continue") {
-          Candidate k{out.claims.size(), 0, 0, {}, 0};
-          const auto& last = sd.back();
-          int64_t top = 0;
-          for (const std::string& name : {last.better_cell, last.worse_cell}) {
-            const SuiteCell* c = find_cell(suite, name);
-            if (!c || !is_seeded(*c)) continue;  // a method without randomness pairs every seed
-            k.cells.push_back(name);
-            for (const auto& other : suite.cells)
-              if (other.key == c->key)
-                top = std::max<int64_t>(top, static_cast<int64_t>(other.train.seed));
-          }
-          k.seed = top + 1;
-          k.cost_s = last.better_seconds + last.worse_seconds;
-          const int64_t still =
-              f.power && f.power->seeds > 0
-                  ? std::max<int64_t>(1, f.power->seeds - static_cast<int64_t>(d.size()))
-                  : o.design.max_seeds;
-          k.priority = std::max(k.cost_s, 1.0) * static_cast<double>(still);
-          if (k.cells.empty())
-            cc.why = "no seeded cell to add";
-          else
-            next.push_back(k);
-        }
-        out.claims.push_back(cc);
-      }
-    record["claims"] = nlohmann::json::array();
-    for (const auto& c : out.claims)
-      record["claims"].push_back({{"text", c.text},
-                                  {"before", c.before},
-                                  {"verdict", c.verdict.verdict},
-                                  {"seeds", c.seeds},
-                                  {"mean", c.verdict.mean},
-                                  {"p", c.verdict.p},
-                                  {"level", c.verdict.level},
-                                  {"cpu_hours", c.cpu_hours},
-                                  {"why", c.why}});
-    record["cpu_hours"] = out.cpu_hours;
-    // the next round: the cheapest expected decisions first, within the budget
-    std::sort(next.begin(), next.end(),
-              [](const Candidate& a, const Candidate& b) { return a.priority < b.priority; });
-    nlohmann::json round_cells = nlohmann::json::array();
-    std::map<std::string, size_t> planned;  // new cell -> its entry in round_cells
-    double spend = out.cpu_hours;
-    for (const auto& k : next) {
-      double cost = 0;
-      for (const auto& name : k.cells)
-        if (!planned.count(with_seed(name, find_cell(suite, name)->train.seed, k.seed)))
-          cost += k.cost_s / static_cast<double>(k.cells.size()) / 3600;
-      if (o.budget_hours > 0 && spend + cost > o.budget_hours) {
-        out.claims[k.claim].why = "budget";
-        record["claims"][k.claim]["why"] = "budget";
-        continue;
-      }
-      spend += cost;
-      for (const auto& name : k.cells) {
-        const SuiteCell& from = *find_cell(suite, name);
-        const std::string nn = with_seed(name, from.train.seed, k.seed);
-        if (find_cell(suite, nn)) continue;  // there already (a suite seed not yet paired)
-        if (auto p = planned.find(nn); p != planned.end()) {
-          round_cells[p->second]["claims"].push_back(out.claims[k.claim].text);
-          continue;
-        }
-        planned[nn] = round_cells.size();
-        round_cells.push_back({{"name", nn},
-                               {"from", name},
-                               {"seed", k.seed},
-                               {"claims", {out.claims[k.claim].text}}});
-      }
-    }
-    if (round_cells.empty()) {
-      write_text_atomic(file.string(), record.dump(2) + "\n");
-      return out;
-    }
-    // recorded before it runs: a resumed --decide (and each --jobs child) adds the same cells
-    record["rounds"].push_back({{"round", record["rounds"].size() + 1}, {"cells", round_cells}});
-    write_text_atomic(file.string(), record.dump(2) + "\n");
-    for (const auto& c : round_cells)
-      suite.cells.push_back(
-          seeded_copy(*find_cell(suite, c["from"].get<std::string>()), c["seed"].get<int64_t>()));
-    ++out.rounds;
+    if (decider.look(suite, last, out).empty()) return out;
   }
+}
+
+DecideStep decide_step(Suite& suite, const RunRequest& gather, const DecideOptions& o,
+                       RunSink& sink) {
+  if (gather.mode != RunMode::gather)
+    throw Error("decide_step: the request must gather (RunMode::gather)");
+  Decider decider(suite, gather, o);
+  DecideStep step;
+  RunRequest r = gather;
+  r.suite = &suite;
+  const RunOutcome last = run_suite(r, sink);
+  for (const auto& c : last.run.cells)
+    if (!c.ok()) step.not_done.push_back(c.name);
+  if (!step.not_done.empty()) {
+    // a claim judged without a cell that failed or never ran would take the
+    // wrong seeds: no look until they are done (submit --retry-failed)
+    step.outcome.rounds = decider.rounds();
+    step.outcome.last = last;
+    decider.stop(fmt::format("{} cells not done", step.not_done.size()));
+    return step;
+  }
+  step.added = decider.look(suite, last, step.outcome);
+  return step;
 }
 
 }  // namespace octb

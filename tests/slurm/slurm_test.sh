@@ -3,7 +3,7 @@
 # each scenario as its own test (label `slurm`).
 #
 #   slurm_test.sh up|down                 the fixture: start / stop the local cluster
-#   slurm_test.sh OCTBENCH SCENARIO WORK  array | requeue | retry | cache
+#   slurm_test.sh OCTBENCH SCENARIO WORK  array | requeue | retry | cache | ensemble | decide
 #
 # A scenario exits 77 (skipped) when no cluster can be reached (`up` could not
 # start one: not root, or no slurm packages).
@@ -51,6 +51,21 @@ wait_jobs() {
     sleep 1
   done
   squeue; fail "jobs $ids did not end in 600 s"
+}
+
+# Waits until no job of the run folder is known to squeue and no decide job
+# has submitted another round meanwhile (jobs.json unchanged), or 900 s.
+wait_rounds() {
+  local dir=$1 ids before
+  for _ in $(seq 900); do
+    before=$(md5sum < "$dir/slurm/jobs.json")
+    ids=$(python3 -c 'import json,sys; j=json.load(open(sys.argv[1])); print(",".join(s["array_job"]+","+s["merge_job"] for s in j["submissions"]))' "$dir/slurm/jobs.json")
+    if [ -z "$(squeue -h -j "$ids" 2>/dev/null)" ] && [ "$before" = "$(md5sum < "$dir/slurm/jobs.json")" ]; then
+      return 0
+    fi
+    sleep 1
+  done
+  squeue; fail "the rounds of $dir did not end in 900 s"
 }
 
 # The tables of two run folders, with timings and paths masked.
@@ -169,6 +184,49 @@ PY
     same_tables c1 c2
     "$OCTB" cache gc --cache cache --max-size 1K --dry-run | grep -q "would remove" || fail "cache gc --dry-run"
     echo "cache: the second submit trained nothing ($((SECONDS - t0)) s)" ;;
+
+  decide)
+    # one array and one decide job per round; the same rounds, seeds and verdict as `run --decide`
+    DSUITE=$SRC/tests/slurm/decide.toml
+    "$OCTB" --threads 1 run "$DSUITE" --decide --max-seeds 4 --jobs 1 --no-cache --out single >single.log 2>&1 ||
+      { tail -20 single.log >&2; fail "run --decide failed"; }
+    "$OCTB" submit "$DSUITE" --slurm --decide --max-seeds 4 --out sd --cpus-per-task 1 --no-cache || fail "submit"
+    wait_rounds sd
+    "$OCTB" status sd || fail "status of a decided run is not 0"
+    python3 - <<'PY' || fail "decide.json of the SLURM rounds differs from run --decide's"
+import json
+a, b = (json.load(open(d + "/decide.json")) for d in ("single", "sd"))
+assert a["rounds"] == b["rounds"], (a["rounds"], b["rounds"])
+assert [(c["text"], c["verdict"], c["seeds"]) for c in a["claims"]] == \
+       [(c["text"], c["verdict"], c["seeds"]) for c in b["claims"]], (a["claims"], b["claims"])
+assert abs(a["claims"][0]["mean"] - b["claims"][0]["mean"]) < 1e-12
+jobs = json.load(open("sd/slurm/jobs.json"))["submissions"]
+assert len(jobs) == len(b["rounds"]) + 1, (len(jobs), len(b["rounds"]))
+assert all(s["then"] == "decide" for s in jobs)
+seeds = len(b["claims"][0]["seeds"])
+assert len(json.load(open("sd/run.json"))["cells"]) == 2 * seeds
+PY
+    n=$(ls sd/slurm/logs/decide-*.out | wc -l)
+    grep -q -- "--decide: done after" sd/slurm/logs/decide-*.out || fail "no decide job said it was done"
+    same_tables single sd
+    # a cell of round 1 fails: the decide job takes no look and names it; a retry goes on
+    bad=b-inception-m1-6d-s2
+    OCTBENCH_INJECT_FAILURE=$bad "$OCTB" submit "$DSUITE" --slurm --decide --max-seeds 4 --out rf --cpus-per-task 1 --no-cache ||
+      fail "submit with a failing cell"
+    wait_rounds rf
+    "$OCTB" status rf >/dev/null && fail "status is 0 with a failed cell of a round"
+    grep -q "cells are not done ($bad)" rf/slurm/logs/decide-*.out || fail "the decide job does not name the failed cell"
+    grep -q '"stopped": "1 cells not done"' rf/decide.json || fail "decide.json does not say why it stopped"
+    "$OCTB" submit --retry-failed rf || fail "retry"
+    wait_rounds rf
+    "$OCTB" status rf >/dev/null || fail "status after the retry"
+    python3 - <<'PY' || fail "decide.json after the retry differs from run --decide's"
+import json
+a, b = (json.load(open(d + "/decide.json")) for d in ("single", "rf"))
+assert a["rounds"] == b["rounds"] and "stopped" not in b, b
+assert [(c["verdict"], c["seeds"]) for c in a["claims"]] == [(c["verdict"], c["seeds"]) for c in b["claims"]]
+PY
+    echo "decide: $n decide jobs, the same rounds and verdict as run --decide; a failed cell held the rounds until retried ($((SECONDS - t0)) s)" ;;
 
   *) fail "unknown scenario '$SCENARIO'" ;;
 esac

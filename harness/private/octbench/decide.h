@@ -55,4 +55,23 @@ void add_decided_cells(Suite& s, const std::string& out);
 DecideOutcome decide_suite(Suite& suite, const RunRequest& base, const DecideOptions& o,
                            RunSink& sink);
 
+/// The rounds of added seeds OUT/decide.json records (0: none, or no file).
+int decide_rounds_recorded(const std::string& out);
+
+/// One look of a --decide run whose rounds run elsewhere (the SLURM decide job
+/// of `submit --slurm --decide`, which runs after each round's array).
+struct DecideStep {
+  DecideOutcome outcome;
+  std::vector<std::string> added;     // the next round's cells; none: the run is decided
+  std::vector<std::string> not_done;  // cells failed or missing: no look was taken
+};
+
+/// Gathers the run folder (`gather`: a RunRequest in RunMode::gather, its
+/// suite with add_decided_cells applied), and when every cell is done judges
+/// each claim as decide_suite() does after a round and records the next round
+/// in decide.json, its cells added to `suite`. A cell failed or missing: no
+/// look, decide.json says so (`stopped`), and `not_done` names them.
+DecideStep decide_step(Suite& suite, const RunRequest& gather, const DecideOptions& o,
+                       RunSink& sink);
+
 }  // namespace octb
