@@ -32,6 +32,7 @@ set(OCTB_OTHER_TEST_SOURCES
   test_suite_run.cpp
   test_uncertainty.cpp
   test_decide.cpp
+  test_parity.cpp
 )
 
 # A Catch2 test executable: the core, the built-ins and the built-ins' own headers.

@@ -15,6 +15,7 @@ add_library(octb_cli OBJECT
   import.cpp
   label_max.cpp
   merge.cpp
+  parity.cpp
   nightly.cpp
   peak.cpp
   process.cpp

@@ -27,6 +27,7 @@ target_sources(octbench_core PRIVATE
   npz.cpp
   op_profile.cpp
   paired_stats.cpp
+  parity.cpp
   parallelism.cpp
   param.cpp
   plot.cpp
