@@ -276,9 +276,11 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     std::fflush(stdout);
     ConsoleSink sink(a->cells_only);
     std::optional<DecideOutcome> decided;
+    SequentialDesign design;
+    design.max_seeds = a->max_seeds;
     if (a->decide) {
       DecideOptions d;
-      d.design.max_seeds = a->max_seeds;
+      d.design = design;
       d.budget_hours = a->budget_hours;
       decided = decide_suite(s, req, d, sink);
     }
@@ -307,15 +309,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           "{}\n",
           decided->rounds, decided->rounds == 1 ? "" : "s", decided->cpu_hours,
           (out / "decide.json").string());
-      for (const auto& c : decided->claims) {
-        const auto& v = c.verdict;
-        const std::string now = v.verdict == "continue" ? "undecided" : v.verdict;
-        fmt::print(
-            "  {:<13} -> {:<12} {} seed{}, mean difference {:.4g}, p {:.3g} at level {:.3g}"
-            "{}: {}\n",
-            c.before, now, c.seeds.size(), c.seeds.size() == 1 ? "" : "s", v.mean, v.p, v.level,
-            c.why.empty() ? "" : " (" + c.why + ")", c.text);
-      }
+      for (const auto& c : decided->claims) fmt::print("{}\n", describe_course(c, design));
     }
     fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
                o.failed,

@@ -304,20 +304,7 @@ int decide_round(const fs::path& dir, const std::vector<std::string>& global_arg
         step.not_done.size(), names, s.dir.string());
     return 1;
   }
-  for (const auto& c : o.claims) {
-    const auto& v = c.verdict;
-    if (v.verdict == "continue" && v.level == 0) {  // not looked at yet
-      fmt::print("  {:<13} -> {:<12} {} seed{}, no look yet (the first is at {} seeds): {}\n",
-                 c.before, "undecided", c.seeds.size(), c.seeds.size() == 1 ? "" : "s",
-                 d.design.first_look, c.text);
-      continue;
-    }
-    fmt::print(
-        "  {:<13} -> {:<12} {} seed{}, mean difference {:.4g}, p {:.3g} at level {:.3g}{}: {}\n",
-        c.before, v.verdict == "continue" ? "undecided" : v.verdict, c.seeds.size(),
-        c.seeds.size() == 1 ? "" : "s", v.mean, v.p, v.level,
-        c.why.empty() ? "" : " (" + c.why + ")", c.text);
-  }
+  for (const auto& c : o.claims) fmt::print("{}\n", describe_course(c, d.design));
   if (step.added.empty()) {
     fmt::print(
         "--decide: done after {} round{} of added seeds, {:.2f} CPU hours of training in them\n",

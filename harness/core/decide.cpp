@@ -51,6 +51,20 @@ nlohmann::json to_json(const SequentialDesign& d) {
 
 }  // namespace
 
+std::string describe_course(const ClaimCourse& c, const SequentialDesign& d) {
+  const auto& v = c.verdict;
+  const std::string seeds =
+      fmt::format("{} seed{}", c.seeds.size(), c.seeds.size() == 1 ? "" : "s");
+  if (v.verdict == "continue" && v.level == 0)  // not looked at yet
+    return fmt::format("  {:<13} -> {:<12} {}, no look yet (the first is at {} seeds){}: {}",
+                       c.before, "undecided", seeds, d.first_look,
+                       c.why.empty() ? "" : " (" + c.why + ")", c.text);
+  return fmt::format(
+      "  {:<13} -> {:<12} {}, mean difference {:.4g}, p {:.3g} at level {:.3g}{}: {}", c.before,
+      v.verdict == "continue" ? "undecided" : v.verdict, seeds, v.mean, v.p, v.level,
+      c.why.empty() ? "" : " (" + c.why + ")", c.text);
+}
+
 int decide_rounds_recorded(const std::string& out) {
   const nlohmann::json j = read_json_or_null((fs::path(out) / "decide.json").string());
   return j.is_object() && j.contains("rounds") && j["rounds"].is_array()

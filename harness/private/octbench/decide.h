@@ -31,6 +31,11 @@ struct ClaimCourse {
   std::string why;             // why it stopped without a decision ("", "budget", "no seeds")
 };
 
+/// The line `run --decide` and the decide job print for a claim's course:
+/// "  BEFORE -> NOW  N seeds, mean difference M, p P at level L (why): TEXT",
+/// or "no look yet (the first is at K seeds)" before the first look.
+std::string describe_course(const ClaimCourse& c, const SequentialDesign& d);
+
 struct DecideOutcome {
   std::vector<ClaimCourse> claims;
   int rounds = 0;        // rounds of added seeds
