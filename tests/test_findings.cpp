@@ -288,6 +288,44 @@ TEST_CASE("findings: unequal training budgets are noted, in network-epochs", "[f
   for (const auto& n : findings_table(k).notes) CHECK_THAT(n, !Catch::Contains("unequal training"));
 }
 
+TEST_CASE("findings: each side's training precision is kept, and named when not fp32",
+          "[findings]") {
+  const fs::path d = octb_test::scratch_dir("findings-precision");
+  // "bad" trained in `bad_precision` ("": its key leaves precision out, i.e. fp32)
+  auto planted = [](nlohmann::json run, const std::string& bad_precision) {
+    for (auto& c : run["cells"]) {
+      const bool bad = c["key"]["architecture"] == "bad";
+      c["key"]["training"] = {{"lr", 1e-3}};
+      if (bad && !bad_precision.empty()) c["key"]["training"]["precision"] = bad_precision;
+      c["summary"] = {{"networks", {{{"epochs", 18}, {"seconds", 100.0}}}}};
+    }
+    return run;
+  };
+  auto f =
+      compute_findings(run_from_json(planted(planted_run(d, 3.0, 1.0, 3), "bf16"), ""), d.string());
+  REQUIRE(f.findings.at(0).seeds.size() == 3);
+  CHECK(f.findings[0].seeds[0].better_precision == "fp32");
+  CHECK(f.findings[0].seeds[0].worse_precision == "bf16");
+  const auto notes = findings_table(f).notes;
+  CHECK(std::count(notes.begin(), notes.end(),
+                   "good beats bad: training precision: the better side fp32, the worse bf16 (the "
+                   "sides differ in precision as well)") == 1);
+  // in run.json, and read back
+  const auto j = to_json(f);
+  CHECK(j["findings"][0]["seeds"][0]["training"]["worse"]["precision"] == "bf16");
+  CHECK(to_json(findings_from_json(j, "")) == j);
+  // both fp32 (left out of the keys): kept, and no note
+  const fs::path e = d / "fp32";
+  auto g =
+      compute_findings(run_from_json(planted(planted_run(e, 3.0, 1.0, 3), ""), ""), e.string());
+  CHECK(g.findings[0].seeds[0].worse_precision == "fp32");
+  for (const auto& n : findings_table(g).notes) CHECK_THAT(n, !Catch::Contains("precision"));
+  // no training settings in the keys (a method without training): nothing said
+  const fs::path u = d / "none";
+  auto k = compute_findings(run_from_json(planted_run(u, 3.0, 1.0, 3), ""), u.string());
+  CHECK(k.findings[0].seeds[0].better_precision.empty());
+}
+
 TEST_CASE("bootstrap interval of a mean: its p and its interval agree, also on heavy tails",
           "[findings]") {
   // a shift of 3 with noise 5, and 8 volumes of ±5,000 (a method that fails badly on a few)

@@ -11,6 +11,7 @@
 #include <iterator>
 #include <map>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <tuple>
 
@@ -239,6 +240,38 @@ std::pair<int64_t, double> training_budget(const CellResult& c) {
   return {epochs, seconds};
 }
 
+// A cell's training precision: its key's, fp32 when the key leaves it out (its
+// default); "" for a method without training settings.
+std::string training_precision(const CellResult& c) {
+  if (!c.key.contains("training") || !c.key["training"].is_object()) return "";
+  const auto& t = c.key["training"];
+  return t.contains("precision") && t["precision"].is_string() ? t["precision"].get<std::string>()
+                                                               : "fp32";
+}
+
+// Each side's training precision, when a side trained in other than fp32:
+// bf16 changes the numbers, and whether it changes a verdict is measured
+// (`octbench parity`; docs/findings.md), so the finding says which it used.
+std::string precision_note(const Finding& f) {
+  std::set<std::string> better, worse;
+  for (const auto& s : f.seeds) {
+    if (!s.better_precision.empty()) better.insert(s.better_precision);
+    if (!s.worse_precision.empty()) worse.insert(s.worse_precision);
+  }
+  const auto all_fp32 = [](const std::set<std::string>& x) {
+    return x.empty() || (x.size() == 1 && *x.begin() == "fp32");
+  };
+  if (all_fp32(better) && all_fp32(worse)) return "";
+  const auto join = [](const std::set<std::string>& x) {
+    std::string out;
+    for (const auto& p : x) out += (out.empty() ? "" : " and ") + p;
+    return out.empty() ? std::string("no training") : out;
+  };
+  return fmt::format("{}: training precision: the better side {}, the worse {}{}", f.text,
+                     join(better), join(worse),
+                     better == worse ? "" : " (the sides differ in precision as well)");
+}
+
 // When the two sides of a finding trained for budgets 1.5x apart or more
 // (network-epochs, mean over the paired seeds), a note says so: where the
 // networks are still learning, the budget can decide the verdict.
@@ -388,6 +421,8 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
         }
         std::tie(sd.better_epochs, sd.better_seconds) = training_budget(*bc[0]);
         std::tie(sd.worse_epochs, sd.worse_seconds) = training_budget(*wc[0]);
+        sd.better_precision = training_precision(*bc[0]);
+        sd.worse_precision = training_precision(*wc[0]);
         f.seeds.push_back(sd);
         for (const CellResult* c : {bc[0], wc[0]})
           for (auto& u : unlearnt_axes(*c, part)) {
@@ -518,6 +553,7 @@ ResultTable findings_table(const Findings& fs) {
             f.text, s.seed, num(s.median), unit, s.better_wins, s.volumes, num(s.difference),
             unit));
     if (const auto note = budget_note(f); !note.empty()) t.notes.push_back(note);
+    if (const auto note = precision_note(f); !note.empty()) t.notes.push_back(note);
     if (f.power && f.verdict == "inconclusive") {
       const auto& w = *f.power;
       const char* unit = pos ? "µm" : "°";

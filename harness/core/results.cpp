@@ -312,10 +312,13 @@ nlohmann::json to_json(const Finding& f) {
       e["median_difference"] = s.median;
       e["better_wins"] = s.better_wins;
     }
-    if (s.better_epochs > 0 && s.worse_epochs > 0)
+    if (s.better_epochs > 0 && s.worse_epochs > 0) {
       e["training"] = {
           {"better", {{"network_epochs", s.better_epochs}, {"seconds", s.better_seconds}}},
           {"worse", {{"network_epochs", s.worse_epochs}, {"seconds", s.worse_seconds}}}};
+      if (!s.better_precision.empty()) e["training"]["better"]["precision"] = s.better_precision;
+      if (!s.worse_precision.empty()) e["training"]["worse"]["precision"] = s.worse_precision;
+    }
     j["seeds"].push_back(std::move(e));
   }
   if (!f.why.empty()) j["why"] = f.why;
@@ -496,6 +499,8 @@ Finding finding_from_json(const nlohmann::json& j, const std::string& where) {
       d.better_seconds = b.num("seconds");
       d.worse_epochs = w.integer("network_epochs");
       d.worse_seconds = w.num("seconds");
+      d.better_precision = b.str("precision");
+      d.worse_precision = w.str("precision");
     }
     f.seeds.push_back(d);
   });

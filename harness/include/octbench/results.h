@@ -119,6 +119,9 @@ struct SeedDifference {
   // method that trains no network, or a run.json written before these existed).
   int64_t better_epochs = 0, worse_epochs = 0;
   double better_seconds = 0, worse_seconds = 0;
+  // Each side's training precision from its cell key ("fp32", "bf16"; "": a
+  // method without training settings, or a run.json written before this).
+  std::string better_precision, worse_precision;
 };
 
 /// An axis of the claim's label group that a paired cell has not learnt: its
