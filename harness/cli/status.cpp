@@ -5,10 +5,12 @@
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 
 #include "octbench/cli.h"
 #include "octbench/error.h"
+#include "octbench/read_file.h"
 #include "octbench/run_plan.h"
 #include "octbench/run_progress.h"
 #include "octbench/subprocess.h"
@@ -105,6 +107,11 @@ OCTB_CLI_COMMAND(
                          {"counts", counts},
                          {"cells", cells}};
       if (jobs.is_object()) out["slurm"] = jobs;
+      if (const auto dj = read_json_or_null((fs::path(a->dir) / "decide.json").string());
+          dj.is_object())
+        out["decide"] = {{"rounds", dj.value("rounds", nlohmann::json::array()).size()},
+                         {"claims", dj.value("claims", nlohmann::json::array())},
+                         {"stopped", dj.value("stopped", "")}};
       if (left)
         out["time_left"] = {{"seconds", left->measured ? nlohmann::json(left->seconds) : nullptr},
                             {"epochs", left->epochs},
@@ -157,6 +164,23 @@ OCTB_CLI_COMMAND(
           "training left: none for the running octbench; {} pending cell{} that it did not "
           "select (--cells, --shard) will not train until a run takes {}\n",
           unselected, unselected == 1 ? "" : "s", unselected == 1 ? "it" : "them");
+    }
+    // a --decide run (run --decide, submit --slurm --decide): its rounds and where each claim
+    // stands
+    if (const auto dj = read_json_or_null((fs::path(a->dir) / "decide.json").string());
+        dj.is_object() && dj.contains("rounds") && dj["rounds"].is_array()) {
+      std::map<std::string, int> verdicts;
+      for (const auto& c : dj.value("claims", nlohmann::json::array()))
+        if (c.is_object())
+          ++verdicts[c.value("verdict", "?") == "continue" ? "undecided" : c.value("verdict", "?")];
+      std::string by;
+      for (const auto& [v, n] : verdicts)
+        by += fmt::format("{}{} {}", by.empty() ? "" : ", ", n, v);
+      fmt::print("--decide: {} round{} of added seeds; claims: {}{}\n", dj["rounds"].size(),
+                 dj["rounds"].size() == 1 ? "" : "s", by.empty() ? "none judged yet" : by,
+                 dj.contains("stopped") && dj["stopped"].is_string()
+                     ? fmt::format(" (stopped: {})", dj["stopped"].get<std::string>())
+                     : std::string());
     }
     if (jobs.is_object() && jobs.contains("submissions")) {
       std::string ids;

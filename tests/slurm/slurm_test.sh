@@ -193,6 +193,7 @@ PY
     "$OCTB" submit "$DSUITE" --slurm --decide --max-seeds 4 --out sd --cpus-per-task 1 --no-cache || fail "submit"
     wait_rounds sd
     "$OCTB" status sd || fail "status of a decided run is not 0"
+    "$OCTB" status sd | grep -q -- "--decide: [0-9] rounds\? of added seeds; claims: 1 " || fail "status does not say where --decide stands"
     python3 - <<'PY' || fail "decide.json of the SLURM rounds differs from run --decide's"
 import json
 a, b = (json.load(open(d + "/decide.json")) for d in ("single", "sd"))
@@ -217,6 +218,8 @@ PY
     "$OCTB" status rf >/dev/null && fail "status is 0 with a failed cell of a round"
     grep -q "cells are not done ($bad)" rf/slurm/logs/decide-*.out || fail "the decide job does not name the failed cell"
     grep -q '"stopped": "1 cells not done"' rf/decide.json || fail "decide.json does not say why it stopped"
+    st=$("$OCTB" status rf)  # exit 1: a cell failed
+    echo "$st" | grep -q "(stopped: 1 cells not done)" || fail "status does not say why --decide stopped"
     "$OCTB" submit --retry-failed rf || fail "retry"
     wait_rounds rf
     "$OCTB" status rf >/dev/null || fail "status after the retry"
