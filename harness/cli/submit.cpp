@@ -103,6 +103,17 @@ std::string sbatch_header(const SlurmOptions& o, const fs::path& logs, const std
   return h;
 }
 
+// The cells as array tasks of `per_task` cells each (the last may have fewer).
+std::vector<std::vector<std::string>> array_tasks(const std::vector<std::string>& cells,
+                                                  int per_task) {
+  std::vector<std::vector<std::string>> tasks;
+  const size_t k = static_cast<size_t>(std::max(1, per_task));
+  for (size_t i = 0; i < cells.size(); i += k)
+    tasks.emplace_back(cells.begin() + static_cast<std::ptrdiff_t>(i),
+                       cells.begin() + static_cast<std::ptrdiff_t>(std::min(cells.size(), i + k)));
+  return tasks;
+}
+
 struct Submission {
   fs::path dir;
   RunPlan plan;
@@ -317,11 +328,7 @@ int decide_round(const fs::path& dir, const std::vector<std::string>& global_arg
       s.plan.cells.push_back(n);
   write_run_plan(s.dir.string(), s.plan);
   if (s.opt.cache == "off") s.opt.no_cache = true;
-  const size_t k = static_cast<size_t>(s.opt.cells_per_task);
-  for (size_t i = 0; i < step.added.size(); i += k)
-    s.tasks.emplace_back(
-        step.added.begin() + static_cast<std::ptrdiff_t>(i),
-        step.added.begin() + static_cast<std::ptrdiff_t>(std::min(step.added.size(), i + k)));
+  s.tasks = array_tasks(step.added, s.opt.cells_per_task);
   return submit(
       s, fmt::format("{} at scale {}, --decide round {}", s.plan.suite, s.plan.scale, o.rounds));
 }
@@ -468,11 +475,7 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
     }
     if (s.opt.cache == "off") s.opt.no_cache = true;
     if (!s.opt.no_cache) s.opt.cache = fs::absolute(s.opt.cache).string();
-    const size_t k = static_cast<size_t>(s.opt.cells_per_task);
-    for (size_t i = 0; i < todo.size(); i += k)
-      s.tasks.emplace_back(
-          todo.begin() + static_cast<std::ptrdiff_t>(i),
-          todo.begin() + static_cast<std::ptrdiff_t>(std::min(todo.size(), i + k)));
+    s.tasks = array_tasks(todo, s.opt.cells_per_task);
     return submit(s, label);
   };
 }
