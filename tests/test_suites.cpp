@@ -728,6 +728,7 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
     if (c["metrics"].contains("uncertainty")) {
       ++uncertain;
       CHECK(c["metrics"]["uncertainty"]["calibration_volumes"] == 12);
+      CHECK(std::isfinite(c["metrics"]["uncertainty"]["nll_aux"].get<double>()));
       CHECK_THAT(c["name"].get<std::string>(), Catch::Contains("-gaussian-") ||
                                                    Catch::Contains("-mc_dropout-s1") ||
                                                    Catch::Contains("-ensemble"));
@@ -752,6 +753,8 @@ TEST_CASE("the real needle suite runs at smoke scale with its published results 
              Catch::Contains("Laves et al., 2D DenseNet-201 (pretrained), results_levi/oct"));
   CHECK_THAT(table, Catch::Contains("UCE ×100 σ-scaled") && Catch::Contains("-5.046") &&
                         Catch::Contains("uncertainty=gaussian"));
+  // the auxiliary recalibration: each uncertain cell's figures, and the published ones
+  CHECK_THAT(table, Catch::Contains("NLL aux") && Catch::Contains("-5.613"));
   CHECK_THAT(table, Catch::Contains("Needle tip, 6D pose: 3D CNNs vs feature registration"));
   // the import was cached under the working directory and is reused
   auto again = octb_test::run("cd " + d.string() + " && env -u OCTBENCH_PLUGIN_PATH " +

@@ -110,6 +110,70 @@ TEST_CASE("σ scaling recovers a planted scale and lowers the NLL and UCE", "[un
         octb::calibration_error(p.rmse, p.sigma).uce / 5);
 }
 
+namespace {
+// Volumes whose errors follow σ_true = 0.02 (σ / 0.02)^power, σ log-uniform in [lo, hi]:
+// power 1 is calibrated, power 2 is miscalibrated in a way no one factor mends
+// (the log σ² of the truth has slope 2 in the predicted log σ²).
+struct Skewed {
+  Eigen::VectorXd sigma, mse, rmse, sigma_true;
+};
+Skewed skewed(int n, double lo, double hi, double power, uint32_t seed) {
+  std::mt19937_64 g(seed);
+  std::uniform_real_distribution<double> u(std::log(lo), std::log(hi));
+  std::normal_distribution<double> z(0, 1);
+  Skewed p{Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n), Eigen::VectorXd(n)};
+  for (int i = 0; i < n; ++i) {
+    p.sigma(i) = std::exp(u(g));
+    p.sigma_true(i) = 0.02 * std::pow(p.sigma(i) / 0.02, power);
+    double s = 0;
+    for (int k = 0; k < 6; ++k) {
+      const double e = p.sigma_true(i) * z(g);
+      s += e * e;
+    }
+    p.mse(i) = s / 6;
+    p.rmse(i) = std::sqrt(p.mse(i));
+  }
+  return p;
+}
+double nll_of(const Skewed& p, const Eigen::VectorXd& sigma) {
+  return octb::gaussian_nll(p.mse, sigma.array().square().matrix());
+}
+}  // namespace
+
+TEST_CASE("the auxiliary recalibration mends a miscalibration that σ scaling cannot",
+          "[uncertainty]") {
+  // fitted on one set (the validation split's role), judged on another
+  const auto cal = skewed(2000, 0.01, 0.05, 2.0, 11), test = skewed(20000, 0.01, 0.05, 2.0, 12);
+  const auto aux = octb::fit_aux_recalibration(cal.mse, cal.sigma);
+  REQUIRE(aux.w1.size() == 16);
+  CHECK(aux.steps == 3000);
+  const double s = octb::fit_sigma_scale(cal.mse, cal.sigma);
+  const double oracle = nll_of(test, test.sigma_true), scaled = nll_of(test, s * test.sigma),
+               recal = nll_of(test, aux.apply(test.sigma));
+  INFO("oracle " << oracle << ", σ-scaled " << scaled << ", aux " << recal);
+  // the truth's NLL is the floor; one factor stays far above it, the network comes near
+  CHECK(recal < scaled - 0.1);
+  CHECK(recal == Approx(oracle).margin(0.03));
+  CHECK(octb::calibration_error(test.rmse, aux.apply(test.sigma)).uce <
+        octb::calibration_error(test.rmse, s * test.sigma).uce / 2);
+  // deterministic: the same inputs give the same weights; another seed, other weights
+  const auto again = octb::fit_aux_recalibration(cal.mse, cal.sigma);
+  CHECK(again.w1 == aux.w1);
+  CHECK(again.b2 == aux.b2);
+  octb::AuxOptions seed1;
+  seed1.seed = 1;
+  CHECK(octb::fit_aux_recalibration(cal.mse, cal.sigma, seed1).w1 != aux.w1);
+}
+
+TEST_CASE("the auxiliary recalibration leaves a calibrated σ about as it was", "[uncertainty]") {
+  const auto cal = skewed(2000, 0.01, 0.05, 1.0, 21), test = skewed(20000, 0.01, 0.05, 1.0, 22);
+  const auto aux = octb::fit_aux_recalibration(cal.mse, cal.sigma);
+  const double before = nll_of(test, test.sigma), after = nll_of(test, aux.apply(test.sigma));
+  INFO("uncalibrated " << before << ", aux " << after);
+  CHECK(after == Approx(before).margin(0.02));
+  CHECK_THROWS(octb::fit_aux_recalibration(cal.mse, Eigen::VectorXd::Zero(cal.mse.size())));
+}
+
 TEST_CASE("the rejection curve falls when σ ranks the errors", "[uncertainty]") {
   Eigen::VectorXd err(4), s(4);
   err << 1, 2, 3, 10;
@@ -157,6 +221,11 @@ TEST_CASE("evaluate_uncertainty normalises by label_max and fits S on the calibr
   CHECK(j["per_component"]["nll"][0].get<double>() == Approx(0.01 / 0.0025 + std::log(0.0025)));
   CHECK(j["sigma_scale"].get<double>() == Approx(std::sqrt(mse / var)));
   CHECK(j["nll_scaled"].get<double>() == Approx(1 + std::log(mse)));
+  // the auxiliary recalibration, fitted on the same set, and its figures
+  CHECK(std::isfinite(j["nll_aux"].get<double>()));
+  CHECK(j["uce_aux"].get<double>() >= 0);
+  CHECK(j["aux"]["steps"] == 3000);
+  CHECK(j["calibration_aux"]["uce"] == j["uce_aux"]);
   CHECK(j["kind"] == "gaussian");
   CHECK(j["rejection"]["fraction"].size() == j["rejection"]["nmse"].size());
 }
@@ -184,6 +253,8 @@ TEST_CASE("cnn's uncertainty heads train, predict variances and report NLL and U
       CHECK(u["uce"].get<double>() >= 0);
       CHECK(u["sigma_scale"].get<double>() > 0);  // fitted on the 10 validation volumes
       CHECK(u["calibration_volumes"] == 10);
+      CHECK(std::isfinite(u["nll_aux"].get<double>()));
+      CHECK(u["uce_aux"].get<double>() >= 0);
       CHECK(u["per_component"]["uce"].size() == 6);
       CHECK(m["method"]["params"]["uncertainty"] == mode);
       CHECK(fs::exists(out / "calibration.svg"));

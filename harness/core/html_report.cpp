@@ -177,6 +177,9 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
       if (u.sigma_scale && u.nll_scaled && u.uce_scaled)
         h += fmt::format("; σ-scaled (S = {:.3f}): NLL {:.3f}, UCE ×100 {:.4f}", *u.sigma_scale,
                          *u.nll_scaled, 100 * *u.uce_scaled);
+      if (u.nll_aux && u.uce_aux)
+        h += fmt::format("; aux (their auxiliary recalibration): NLL {:.3f}, UCE ×100 {:.4f}",
+                         *u.nll_aux, 100 * *u.uce_aux);
       h += "</p>\n";
       // the calibration diagram and the rejection curve (run_cell.h, uncertainty_figures)
       embed("calibration.svg");

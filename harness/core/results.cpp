@@ -178,6 +178,8 @@ std::optional<double> UncertaintyFigures::figure(const std::string& name) const 
   if (name == "uce") return uce;
   if (name == "nll_scaled") return nll_scaled;
   if (name == "uce_scaled") return uce_scaled;
+  if (name == "nll_aux") return nll_aux;
+  if (name == "uce_aux") return uce_aux;
   return std::nullopt;
 }
 
@@ -254,6 +256,8 @@ nlohmann::json to_json(const CellMetrics& m) {
     if (m.uncertainty->sigma_scale) u["sigma_scale"] = *m.uncertainty->sigma_scale;
     if (m.uncertainty->nll_scaled) u["nll_scaled"] = *m.uncertainty->nll_scaled;
     if (m.uncertainty->uce_scaled) u["uce_scaled"] = *m.uncertainty->uce_scaled;
+    if (m.uncertainty->nll_aux) u["nll_aux"] = *m.uncertainty->nll_aux;
+    if (m.uncertainty->uce_aux) u["uce_aux"] = *m.uncertainty->uce_aux;
     j["uncertainty"] = u;
   }
   merge_extra(j, m.extra);
@@ -414,6 +418,8 @@ CellMetrics cell_metrics_from_json(const nlohmann::json& j, const std::string& w
     if (u.has("sigma_scale")) f.sigma_scale = u.num("sigma_scale");
     if (u.has("nll_scaled")) f.nll_scaled = u.num("nll_scaled");
     if (u.has("uce_scaled")) f.uce_scaled = u.num("uce_scaled");
+    if (u.has("nll_aux")) f.nll_aux = u.num("nll_aux");
+    if (u.has("uce_aux")) f.uce_aux = u.num("uce_aux");
     m.uncertainty = std::move(f);
   }
   m.extra = r.rest();
@@ -624,7 +630,7 @@ void check_declarations(const RunRecord& run, const std::string& root) {
       if (r.contains(k) && !r[k].is_string())
         throw InputError(fmt::format("{}.{} must be a string", p, k));
     for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg", "nll", "uce",
-                          "nll_scaled", "uce_scaled"})
+                          "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"})
       if (r.contains(k) && !r[k].is_number())
         throw InputError(fmt::format("{}.{} must be a number", p, k));
   }

@@ -97,6 +97,10 @@ void print_metrics(const nlohmann::json& m) {
           u.at("sigma_scale").get<double>(), u.value("calibration_volumes", 0),
           u.at("nll_scaled").get<double>(), u.at("uce_scaled").get<double>(),
           100 * u.at("uce_scaled").get<double>());
+    if (u.contains("nll_aux"))
+      line +=
+          fmt::format("; aux  NLL {:.4f}  UCE {:.3g} (×100: {:.4f})", u.at("nll_aux").get<double>(),
+                      u.at("uce_aux").get<double>(), 100 * u.at("uce_aux").get<double>());
     fmt::print("{}\n", line);
   }
 }
@@ -109,10 +113,11 @@ nlohmann::json uncertainty_figures(const UncertainSet& test, const std::optional
   // the calibration diagram: mean error against mean σ per bin, and the diagonal
   std::vector<Series> cal;
   double top = 0;
-  for (const char* which : {"calibration", "calibration_scaled"}) {
+  for (const char* which : {"calibration", "calibration_scaled", "calibration_aux"}) {
     if (!u.contains(which)) continue;
     Series s;
-    s.label = std::string(which) == "calibration" ? "uncalibrated" : "σ-scaled";
+    const std::string w = which;
+    s.label = w == "calibration" ? "uncalibrated" : w == "calibration_scaled" ? "σ-scaled" : "aux";
     s.x = u[which]["mean_sigma"].get<std::vector<double>>();
     s.y = u[which]["mean_error"].get<std::vector<double>>();
     for (double v : s.x) top = std::max(top, v);

@@ -65,7 +65,7 @@ void aggregate_run(RunRecord& run) {
     for (const CellResult* c : ok)
       if (c->metrics->nmse) nm.push_back(*c->metrics->nmse);
     if (!nm.empty()) g.nmse = Statistic::of(nm);
-    for (const char* k : {"nll", "uce", "nll_scaled", "uce_scaled"}) {
+    for (const char* k : {"nll", "uce", "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"}) {
       std::vector<double> v;
       for (const CellResult* c : ok)
         if (c->metrics->uncertainty)
@@ -313,13 +313,15 @@ ResultTable result_table(const RunRecord& run) {
   }
   t.header.push_back("nMSE");
   // NLL and UCE (Laves et al.'s, octbench/uncertainty.h) when a configuration predicts variances
-  bool unc_col = false, scaled_col = false;
+  bool unc_col = false, scaled_col = false, aux_col = false;
   for (const auto& g : run.groups) {
     unc_col = unc_col || g.uncertainty.count("nll");
     scaled_col = scaled_col || g.uncertainty.count("nll_scaled");
+    aux_col = aux_col || g.uncertainty.count("nll_aux");
   }
   if (unc_col) t.header.insert(t.header.end(), {"NLL", "UCE ×100"});
   if (scaled_col) t.header.insert(t.header.end(), {"NLL σ-scaled", "UCE ×100 σ-scaled"});
+  if (aux_col) t.header.insert(t.header.end(), {"NLL aux", "UCE ×100 aux"});
   for (size_t gi = 0; gi < run.groups.size(); ++gi) {
     const auto& g = run.groups[gi];
     const auto& k = g.key;
@@ -353,6 +355,7 @@ ResultTable result_table(const RunRecord& run) {
     };
     if (unc_col) r.insert(r.end(), {unc("nll", 1), unc("uce", 100)});
     if (scaled_col) r.insert(r.end(), {unc("nll_scaled", 1), unc("uce_scaled", 100)});
+    if (aux_col) r.insert(r.end(), {unc("nll_aux", 1), unc("uce_aux", 100)});
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
     b[pos_mae] = g.best;
@@ -369,7 +372,8 @@ ResultTable result_table(const RunRecord& run) {
     t.notes.push_back(
         "NLL, UCE: Laves et al.'s Gaussian NLL and uncertainty calibration error (× 100, as their "
         "logs print it) on labels / label_max; σ-scaled: one factor fitted on the validation "
-        "split (docs/metrics.md, \"Uncertainty\")");
+        "split; aux: their auxiliary recalibration (a 1-16-1 network on log σ²) fitted on the "
+        "validation split (docs/metrics.md, \"Uncertainty\")");
   return t;
 }
 
@@ -387,11 +391,15 @@ std::optional<ResultTable> references_table(const RunRecord& run) {
               "orient. MAE (°)", "nMSE"};
   // the published NLL and UCE, where a reference gives them
   static const char* kUnc[] = {"nll", "uce", "nll_scaled", "uce_scaled"};
-  bool unc = false;
-  for (const auto& ref : refs)
+  static const char* kAux[] = {"nll_aux", "uce_aux"};
+  bool unc = false, aux = false;
+  for (const auto& ref : refs) {
     for (const char* k : kUnc) unc = unc || ref.contains(k);
+    for (const char* k : kAux) aux = aux || ref.contains(k);
+  }
   if (unc)
     t.header.insert(t.header.end(), {"NLL", "UCE ×100", "NLL σ-scaled", "UCE ×100 σ-scaled"});
+  if (aux) t.header.insert(t.header.end(), {"NLL aux", "UCE ×100 aux"});
   for (const auto& ref : refs) {
     std::vector<std::string> r{ref.value("label", std::string("reference")),
                                ref.value("dataset", std::string()),
@@ -405,11 +413,14 @@ std::optional<ResultTable> references_table(const RunRecord& run) {
     if (ref.contains("orientation_mae_deg"))
       r[5] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
     if (ref.contains("nmse")) r[6] = fmt::format("{:.6f}", ref["nmse"].get<double>());
+    auto figure = [&](const char* k) {
+      const double times = k[0] == 'u' ? 100 : 1;
+      r.push_back(ref.contains(k) ? fmt::format("{:.3f}", times * ref[k].get<double>()) : "");
+    };
     if (unc)
-      for (const char* k : kUnc) {
-        const double times = k[0] == 'u' ? 100 : 1;
-        r.push_back(ref.contains(k) ? fmt::format("{:.3f}", times * ref[k].get<double>()) : "");
-      }
+      for (const char* k : kUnc) figure(k);
+    if (aux)
+      for (const char* k : kAux) figure(k);
     t.rows.push_back(r);
     t.bold.emplace_back(r.size(), false);
     t.notes.push_back(fmt::format("{}: {}", ref.value("label", std::string("reference")),

@@ -505,13 +505,13 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
   for (const auto& [t, e] : *references) {
     c.keys(*t,
            {"label", "source", "dataset", "representation", "split", "nmse", "position_mae_um",
-            "orientation_mae_deg", "nll", "uce", "nll_scaled", "uce_scaled"},
+            "orientation_mae_deg", "nll", "uce", "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"},
            "[[references]]");
     nlohmann::json j;
     for (const char* k : {"label", "source", "dataset", "representation", "split"})
       if (auto v = (*t)[k].value<std::string>()) j[k] = *v;
     for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg", "nll", "uce",
-                          "nll_scaled", "uce_scaled"})
+                          "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"})
       if (const toml::node* x = t->get(k)) {
         if (auto v = x->value<double>())
           j[k] = *v;

@@ -1,9 +1,11 @@
 #include "octbench/uncertainty.h"
 
 #include <fmt/format.h>
+#include <torch/torch.h>
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <set>
 
@@ -66,6 +68,94 @@ double fit_sigma_scale(const Eigen::VectorXd& mean_sq_error, const Eigen::Vector
     throw Error("fit_sigma_scale: errors and σ must have the same, non-zero length");
   // d/dS of mean(e / (S σ)² + log (S σ)²) = 0  <=>  S² = mean(e / σ²)
   return std::sqrt((mean_sq_error.array() / sigma.array().square()).mean());
+}
+
+Eigen::VectorXd AuxRecalibration::apply(const Eigen::VectorXd& sigma) const {
+  Eigen::VectorXd out(sigma.size());
+  for (Eigen::Index i = 0; i < sigma.size(); ++i) {
+    const double x = std::log(sigma(i) * sigma(i));
+    double y = b2;
+    for (size_t k = 0; k < w1.size(); ++k) y += w2[k] * std::max(0.0, w1[k] * x + b1[k]);
+    out(i) = std::exp(0.5 * y);
+  }
+  return out;
+}
+
+nlohmann::json AuxRecalibration::to_json() const {
+  return {{"hidden", w1.size()},
+          {"steps", steps},
+          {"final_lr", final_lr},
+          {"calibration_nll", loss},
+          {"w1", w1},
+          {"b1", b1},
+          {"w2", w2},
+          {"b2", b2}};
+}
+
+AuxRecalibration fit_aux_recalibration(const Eigen::VectorXd& mean_sq_error,
+                                       const Eigen::VectorXd& sigma, const AuxOptions& o) {
+  if (mean_sq_error.size() != sigma.size() || sigma.size() == 0)
+    throw Error("fit_aux_recalibration: errors and σ must have the same, non-zero length");
+  if ((sigma.array() <= 0).any()) throw Error("fit_aux_recalibration: every σ must be > 0");
+  if (o.hidden < 1 || o.steps < 1 || !(o.lr > 0))
+    throw Error("fit_aux_recalibration: hidden, steps and lr must be positive");
+  const int64_t n = sigma.size(), h = o.hidden;
+  const auto f64 = torch::TensorOptions().dtype(torch::kFloat64);
+  std::vector<double> xs(static_cast<size_t>(n)), es(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) {
+    xs[static_cast<size_t>(i)] = std::log(sigma(i) * sigma(i));
+    es[static_cast<size_t>(i)] = mean_sq_error(i);
+  }
+  const torch::Tensor x = torch::from_blob(xs.data(), {n, 1}, f64).clone();
+  const torch::Tensor e = torch::from_blob(es.data(), {n, 1}, f64).clone();
+  // nn.Linear's initialisation: U(−1/√fan_in, 1/√fan_in) for weights and biases
+  auto gen = at::detail::createCPUGenerator(o.seed);
+  auto uniform = [&](std::vector<int64_t> shape, double bound) {
+    return ((torch::rand(shape, gen, f64) * 2 - 1) * bound).requires_grad_();
+  };
+  torch::Tensor w1 = uniform({h, 1}, 1.0), b1 = uniform({h}, 1.0);
+  const double b = 1.0 / std::sqrt(static_cast<double>(h));
+  torch::Tensor w2 = uniform({1, h}, b), b2 = uniform({1}, b);
+  torch::optim::Adam opt({w1, b1, w2, b2}, torch::optim::AdamOptions(o.lr).weight_decay(0));
+  auto nll = [&] {
+    const torch::Tensor y = torch::relu(x.mm(w1.t()) + b1).mm(w2.t()) + b2;  // log σ'²
+    return (e * torch::exp(-y) + y).mean();
+  };
+  // torch.optim.lr_scheduler.ReduceLROnPlateau(patience=100, factor=0.1) with its
+  // defaults: mode min, threshold 1e-4 relative, no cooldown, eps 1e-8
+  double lr = o.lr, best = std::numeric_limits<double>::infinity(), last = 0;
+  int bad = 0;
+  for (int step = 0; step < o.steps; ++step) {
+    opt.zero_grad();
+    torch::Tensor loss = nll();
+    loss.backward();
+    opt.step();
+    last = loss.item<double>();
+    if (last < best * (1 - 1e-4)) {
+      best = last;
+      bad = 0;
+    } else if (++bad > 100) {
+      const double next = lr * 0.1;
+      if (lr - next > 1e-8) {
+        lr = next;
+        for (auto& g : opt.param_groups())
+          static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
+      }
+      bad = 0;
+    }
+  }
+  AuxRecalibration a;
+  a.steps = o.steps;
+  a.final_lr = lr;
+  torch::NoGradGuard no_grad;
+  a.loss = nll().item<double>();
+  for (int64_t k = 0; k < h; ++k) {
+    a.w1.push_back(w1[k][0].item<double>());
+    a.b1.push_back(b1[k].item<double>());
+    a.w2.push_back(w2[0][k].item<double>());
+  }
+  a.b2 = b2[0].item<double>();
+  return a;
 }
 
 std::vector<double> rejection_curve(const Eigen::VectorXd& error, const Eigen::VectorXd& sigma,
@@ -154,6 +244,14 @@ nlohmann::json evaluate_uncertainty(const UncertainSet& test,
     const Calibration scaled = calibration_error(t.rmse, t.sigma * s);
     j["uce_scaled"] = scaled.uce;
     j["calibration_scaled"] = to_json(scaled);
+    // their auxiliary recalibration, fitted on the same calibration set
+    const AuxRecalibration aux = fit_aux_recalibration(c.mse, c.sigma);
+    const Eigen::VectorXd sigma_aux = aux.apply(t.sigma);
+    j["nll_aux"] = gaussian_nll(t.mse, sigma_aux.array().square().matrix());
+    const Calibration recal = calibration_error(t.rmse, sigma_aux);
+    j["uce_aux"] = recal.uce;
+    j["calibration_aux"] = to_json(recal);
+    j["aux"] = aux.to_json();
   }
   const std::vector<double> fractions{0,   0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45,
                                       0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9};

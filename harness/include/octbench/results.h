@@ -30,15 +30,16 @@ struct MetricGroup {
 
 /// A cell's predictive-uncertainty figures (octbench/uncertainty.h), when its
 /// method predicts variances: Laves et al.'s NLL and UCE on the normalised
-/// labels, uncalibrated and after σ scaling fitted on the validation split.
+/// labels, uncalibrated, after σ scaling and after their auxiliary
+/// recalibration, both fitted on the validation split.
 struct UncertaintyFigures {
   std::string kind;  // "gaussian", "mc_dropout", "ensemble", ...
   double nll = 0, uce = 0;
-  std::optional<double> sigma_scale, nll_scaled, uce_scaled;
+  std::optional<double> sigma_scale, nll_scaled, uce_scaled, nll_aux, uce_aux;
   /// the whole block as metrics.json has it (per component, the calibration
   /// bins, the rejection curve)
   nlohmann::json detail = nlohmann::json::object();
-  /// "nll", "uce", "nll_scaled", "uce_scaled": the figure, or nullopt
+  /// "nll", "uce", "nll_scaled", "uce_scaled", "nll_aux", "uce_aux": the figure, or nullopt
   std::optional<double> figure(const std::string& name) const;
 };
 
