@@ -6,8 +6,9 @@
 # Stages, for every cell with metrics.json: every file but checkpoints, locks
 # and task.json, and its model/ only where each file is under 2 MiB (an
 # ensemble cell needs its members' models; a DenseNet3D model is about
-# 1.4 MB, its checkpoint 7 MB). Also the run's plan.json, run.json, owner.json,
-# reports and logs. A cell still training is left out: its checkpoint does
+# 1.4 MB, its checkpoint 7 MB). Also the run's own files outside cells/
+# (plan.json, run.json, decide.json, reports, figures, logs) by the same rule,
+# but not selections/ (the cells each live process has taken: per process). A cell still training is left out: its checkpoint does
 # not travel, so it starts again from epoch 0 elsewhere. Prints what it
 # stages and the total size. Writes nothing but git's index.
 set -euo pipefail
@@ -25,10 +26,22 @@ case "$run" in
 esac
 limit=$((2 * 1024 * 1024))
 files=()
-for f in plan.json run.json owner.json parallelism.json report.html table.md table.txt table.csv \
-         table.tex README.md; do
-  [ -f "$run/$f" ] && files+=("$run/$f")
-done
+# one file, unless it is a checkpoint, a lock, a task's own record or 2 MiB or more
+take() {
+  local f=$1 name size
+  name=$(basename "$f")
+  case "$name" in checkpoint-*|.lock|task.json|*.partial-*) return ;; esac
+  size=$(stat -c %s "$f")
+  if [ "$size" -ge "$limit" ]; then
+    echo "keep-run: left out $f ($size bytes, over 2 MiB)" >&2
+    return
+  fi
+  files+=("$f")
+}
+# the run's own files (plan, run.json, decide.json, reports, figures, logs ...)
+while IFS= read -r -d '' f; do take "$f"; done \
+  < <(find "$run" \( -path "$run/cells" -o -path "$run/selections" \) -prune -o -type f -print0 |
+      sort -z)
 kept=0 left=0
 for cell in "$run"/cells/*/; do
   cell=${cell%/}
@@ -37,16 +50,7 @@ for cell in "$run"/cells/*/; do
     continue
   fi
   kept=$((kept + 1))
-  while IFS= read -r -d '' f; do
-    name=$(basename "$f")
-    case "$name" in checkpoint-*|.lock|task.json|*.partial-*) continue ;; esac
-    size=$(stat -c %s "$f")
-    if [ "$size" -ge "$limit" ]; then
-      echo "keep-run: left out $f ($size bytes, over 2 MiB)" >&2
-      continue
-    fi
-    files+=("$f")
-  done < <(find "$cell" -type f -print0 | sort -z)
+  while IFS= read -r -d '' f; do take "$f"; done < <(find "$cell" -type f -print0 | sort -z)
 done
 bytes=0
 for f in "${files[@]}"; do bytes=$((bytes + $(stat -c %s "$f"))); done
