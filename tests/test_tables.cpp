@@ -191,6 +191,23 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
   for (size_t at = fig.find("<rect x="); at != std::string::npos; at = fig.find("<rect x=", at + 1))
     ++bars;
   REQUIRE(bars == 4);  // two methods × two parts
+  // a run none of whose cells has ended: the table says so, and no figure of empty axes
+  {
+    auto none = run;
+    for (auto& c : none.cells) {
+      c.status = "missing";
+      c.error = "not run";
+      c.metrics.reset();
+    }
+    const auto p = d / "none";
+    fs::create_directories(p);
+    std::ofstream(p / "run.json") << octb::to_json(none).dump();
+    auto rn = octb_test::octbench("report " + p.string());
+    INFO(rn.output);
+    REQUIRE(fs::exists(p / "report.html"));
+    CHECK(octb_test::read_file(p / "report.html").find("class=\"bars\"") == std::string::npos);
+    CHECK_FALSE(fs::exists(p / "figure-1.svg"));
+  }
 }
 
 TEST_CASE("the run record's JSON mapping round-trips and keeps fields it does not model",

@@ -557,6 +557,11 @@ std::vector<ResultTable> layout_tables(const RunRecord& run) {
         t.bold.push_back(b);
       }
     }
+    // no figure of empty axes while none of the table's cells has ended (a run still going)
+    const bool any = std::any_of(t.figure.begin(), t.figure.end(), [](const BarPanel& p) {
+      return std::any_of(p.value.begin(), p.value.end(), [](double v) { return !std::isnan(v); });
+    });
+    if (!any) t.figure.clear();
     t.notes.push_back(spec.value("caption", std::string()));
     if (t.notes.back().empty()) t.notes.pop_back();
     t.notes.push_back(
