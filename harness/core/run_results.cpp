@@ -345,7 +345,7 @@ ResultTable result_table(const RunRecord& run) {
       for (const auto& [name, col] : columns)
         r.push_back(metric_cell(stat_of(g, part, name.c_str()), col, pos));
     }
-    r.push_back(g.nmse ? fmt::format("{:.5f}", g.nmse->mean) : "");
+    r.push_back(g.nmse ? fmt::format("{:.6f}", g.nmse->mean) : "");
     auto unc = [&](const char* k, double times) {
       auto it = g.uncertainty.find(k);
       if (it == g.uncertainty.end()) return std::string();
