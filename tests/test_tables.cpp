@@ -9,7 +9,9 @@
 #include <regex>
 #include <sstream>
 
+#include "octbench/param.h"
 #include "octbench/reporter.h"
+#include "octbench/representation.h"
 #include "octbench/run_results.h"
 #include "octbench/suite.h"
 #include "test_util.h"
@@ -258,4 +260,39 @@ TEST_CASE("the per-configuration table names the parameters that tell its rows a
   run.groups = {group("residual"), group("residual")};
   t = octb::result_table(run);
   CHECK(std::find(t.header.begin(), t.header.end(), "params") == t.header.end());
+}
+
+TEST_CASE("the params column shows a 0 that stands for a derived value by its meaning",
+          "[tables]") {
+  // vol's depth 0 is size/4 (ParamSpec::zero_means): "depth=0" would read as no depth at all
+  const auto group = [](int64_t depth) {
+    octb::GroupResult g;
+    g.key = {{"dataset", "needle"},
+             {"method", "cnn"},
+             {"architecture", "inception"},
+             {"representation", "vol"},
+             {"split", "6d"},
+             {"params",
+              {{"architecture", {{"name", "inception"}, {"params", {{"width", 0.25}}}}},
+               {"representation", {{"name", "vol"}, {"params", {{"size", 64}, {"depth", depth}}}}},
+               {"split", "6d"}}}};
+    return g;
+  };
+  octb::RunRecord run;
+  run.groups = {group(0), group(32)};
+  const auto t = octb::result_table(run);
+  REQUIRE(t.header.size() > 4);
+  CHECK(t.header[4] == "params");
+  CHECK(t.rows[0][4] == "depth=size/4");
+  CHECK(t.rows[1][4] == "depth=32");
+  // the registry says so too (`octbench list --json`)
+  const auto* vol = octb::representations().find("vol");
+  REQUIRE(vol);
+  bool found = false;
+  for (const auto& p : vol->params)
+    if (p.name == "depth") {
+      found = true;
+      CHECK(octb::to_json(p).at("zero_means") == "size/4");
+    }
+  CHECK(found);
 }

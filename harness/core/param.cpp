@@ -240,6 +240,7 @@ nlohmann::json to_json(const ParamSpec& p) {
   if (!p.choices.empty()) j["choices"] = p.choices;
   if (!p.registry.empty()) j["registry"] = p.registry;
   if (p.is_file) j["file"] = true;
+  if (!p.zero_means.empty()) j["zero_means"] = p.zero_means;
   return j;
 }
 

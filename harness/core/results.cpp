@@ -174,12 +174,11 @@ const MetricValue* MetricGroup::find(const std::string& metric) const {
 }
 
 std::optional<double> UncertaintyFigures::figure(const std::string& name) const {
-  if (name == "nll") return nll;
-  if (name == "uce") return uce;
-  if (name == "nll_scaled") return nll_scaled;
-  if (name == "uce_scaled") return uce_scaled;
-  if (name == "nll_aux") return nll_aux;
-  if (name == "uce_aux") return uce_aux;
+  // the members in the order of kUncertaintyFigures
+  const std::array<std::optional<double>, kUncertaintyFigures.size()> each{
+      nll, uce, nll_scaled, uce_scaled, nll_aux, uce_aux};
+  for (size_t i = 0; i < each.size(); ++i)
+    if (name == kUncertaintyFigures[i].key) return each[i];
   return std::nullopt;
 }
 
@@ -251,13 +250,9 @@ nlohmann::json to_json(const CellMetrics& m) {
     nlohmann::json u =
         m.uncertainty->detail.is_object() ? m.uncertainty->detail : nlohmann::json::object();
     u["kind"] = m.uncertainty->kind;
-    u["nll"] = m.uncertainty->nll;
-    u["uce"] = m.uncertainty->uce;
+    for (const auto& f : kUncertaintyFigures)
+      if (auto x = m.uncertainty->figure(f.key)) u[f.key] = *x;
     if (m.uncertainty->sigma_scale) u["sigma_scale"] = *m.uncertainty->sigma_scale;
-    if (m.uncertainty->nll_scaled) u["nll_scaled"] = *m.uncertainty->nll_scaled;
-    if (m.uncertainty->uce_scaled) u["uce_scaled"] = *m.uncertainty->uce_scaled;
-    if (m.uncertainty->nll_aux) u["nll_aux"] = *m.uncertainty->nll_aux;
-    if (m.uncertainty->uce_aux) u["uce_aux"] = *m.uncertainty->uce_aux;
     j["uncertainty"] = u;
   }
   merge_extra(j, m.extra);
@@ -413,13 +408,14 @@ CellMetrics cell_metrics_from_json(const nlohmann::json& j, const std::string& w
     UncertaintyFigures f;
     f.detail = r.object("uncertainty");
     f.kind = u.str("kind");
-    f.nll = u.num("nll");
-    f.uce = u.num("uce");
+    // the members in the order of kUncertaintyFigures: the first two required
+    f.nll = u.num(kUncertaintyFigures[0].key);
+    f.uce = u.num(kUncertaintyFigures[1].key);
+    const std::array<std::optional<double>*, kUncertaintyFigures.size() - 2> rest{
+        &f.nll_scaled, &f.uce_scaled, &f.nll_aux, &f.uce_aux};
+    for (size_t i = 0; i < rest.size(); ++i)
+      if (u.has(kUncertaintyFigures[i + 2].key)) *rest[i] = u.num(kUncertaintyFigures[i + 2].key);
     if (u.has("sigma_scale")) f.sigma_scale = u.num("sigma_scale");
-    if (u.has("nll_scaled")) f.nll_scaled = u.num("nll_scaled");
-    if (u.has("uce_scaled")) f.uce_scaled = u.num("uce_scaled");
-    if (u.has("nll_aux")) f.nll_aux = u.num("nll_aux");
-    if (u.has("uce_aux")) f.uce_aux = u.num("uce_aux");
     m.uncertainty = std::move(f);
   }
   m.extra = r.rest();
@@ -629,8 +625,9 @@ void check_declarations(const RunRecord& run, const std::string& root) {
     for (const char* k : {"label", "source", "dataset", "representation", "split"})
       if (r.contains(k) && !r[k].is_string())
         throw InputError(fmt::format("{}.{} must be a string", p, k));
-    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg", "nll", "uce",
-                          "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"})
+    std::vector<std::string> numbers{"nmse", "position_mae_um", "orientation_mae_deg"};
+    for (const auto& f : kUncertaintyFigures) numbers.push_back(f.key);
+    for (const auto& k : numbers)
       if (r.contains(k) && !r[k].is_number())
         throw InputError(fmt::format("{}.{} must be a number", p, k));
   }

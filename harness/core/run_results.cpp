@@ -65,12 +65,12 @@ void aggregate_run(RunRecord& run) {
     for (const CellResult* c : ok)
       if (c->metrics->nmse) nm.push_back(*c->metrics->nmse);
     if (!nm.empty()) g.nmse = Statistic::of(nm);
-    for (const char* k : {"nll", "uce", "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"}) {
+    for (const auto& f : kUncertaintyFigures) {
       std::vector<double> v;
       for (const CellResult* c : ok)
         if (c->metrics->uncertainty)
-          if (auto x = c->metrics->uncertainty->figure(k)) v.push_back(*x);
-      if (v.size() == ok.size()) g.uncertainty[k] = Statistic::of(v);
+          if (auto x = c->metrics->uncertainty->figure(f.key)) v.push_back(*x);
+      if (v.size() == ok.size()) g.uncertainty[f.key] = Statistic::of(v);
     }
     // methods that register volume by volume report their failures (0 included)
     double vf = 0;
@@ -135,7 +135,8 @@ std::string key_value(const nlohmann::json& key, const std::string& name) {
 
 std::string key_display(const nlohmann::json& key, const std::string& name) {
   std::string v = key_value(key, name);
-  // COMPONENT.PARAM (or COMPONENT_params.PARAM) naming a file parameter: the file's name
+  // COMPONENT.PARAM (or COMPONENT_params.PARAM) naming a file parameter: the file's name;
+  // an Int whose 0 stands for a derived value (ParamSpec::zero_means): that value
   const auto dot = name.find('.');
   if (v.empty() || dot == std::string::npos || !key.contains("method") ||
       !key["method"].is_string() || !key.contains("params") || !key["params"].is_object())
@@ -152,8 +153,11 @@ std::string key_display(const nlohmann::json& key, const std::string& name) {
     const auto* declared =
         component_params(spec.registry, key["params"][head].value("name", std::string()), error);
     if (!declared) return v;
-    for (const auto& p : *declared)
-      if (p.name == param && p.is_file) return std::filesystem::path(v).filename().string();
+    for (const auto& p : *declared) {
+      if (p.name != param) continue;
+      if (p.is_file) return std::filesystem::path(v).filename().string();
+      if (p.type == ParamType::Int && v == "0" && !p.zero_means.empty()) return p.zero_means;
+    }
   }
   return v;
 }
@@ -312,16 +316,15 @@ ResultTable result_table(const RunRecord& run) {
     }
   }
   t.header.push_back("nMSE");
-  // NLL and UCE (Laves et al.'s, octbench/uncertainty.h) when a configuration predicts variances
-  bool unc_col = false, scaled_col = false, aux_col = false;
-  for (const auto& g : run.groups) {
-    unc_col = unc_col || g.uncertainty.count("nll");
-    scaled_col = scaled_col || g.uncertainty.count("nll_scaled");
-    aux_col = aux_col || g.uncertainty.count("nll_aux");
-  }
-  if (unc_col) t.header.insert(t.header.end(), {"NLL", "UCE ×100"});
-  if (scaled_col) t.header.insert(t.header.end(), {"NLL σ-scaled", "UCE ×100 σ-scaled"});
-  if (aux_col) t.header.insert(t.header.end(), {"NLL aux", "UCE ×100 aux"});
+  // NLL and UCE (Laves et al.'s, octbench/uncertainty.h): a column for each figure a
+  // configuration has (one that predicts variances)
+  std::vector<const UncertaintyFigureName*> unc_cols;
+  for (const auto& f : kUncertaintyFigures)
+    if (std::any_of(run.groups.begin(), run.groups.end(),
+                    [&](const GroupResult& g) { return g.uncertainty.count(f.key) > 0; })) {
+      unc_cols.push_back(&f);
+      t.header.push_back(f.column);
+    }
   for (size_t gi = 0; gi < run.groups.size(); ++gi) {
     const auto& g = run.groups[gi];
     const auto& k = g.key;
@@ -346,16 +349,17 @@ ResultTable result_table(const RunRecord& run) {
         r.push_back(metric_cell(stat_of(g, part, name.c_str()), col, pos));
     }
     r.push_back(g.nmse ? fmt::format("{:.6f}", g.nmse->mean) : "");
-    auto unc = [&](const char* k, double times) {
-      auto it = g.uncertainty.find(k);
-      if (it == g.uncertainty.end()) return std::string();
+    for (const UncertaintyFigureName* f : unc_cols) {
+      auto it = g.uncertainty.find(f->key);
+      if (it == g.uncertainty.end()) {
+        r.emplace_back();
+        continue;
+      }
       const Statistic& st = it->second;
-      return st.n > 1 ? fmt::format("{:.3f} ± {:.3f}", times * st.mean, times * st.std)
-                      : fmt::format("{:.3f}", times * st.mean);
-    };
-    if (unc_col) r.insert(r.end(), {unc("nll", 1), unc("uce", 100)});
-    if (scaled_col) r.insert(r.end(), {unc("nll_scaled", 1), unc("uce_scaled", 100)});
-    if (aux_col) r.insert(r.end(), {unc("nll_aux", 1), unc("uce_aux", 100)});
+      const double times = f->shown_times;
+      r.push_back(st.n > 1 ? fmt::format("{:.3f} ± {:.3f}", times * st.mean, times * st.std)
+                           : fmt::format("{:.3f}", times * st.mean));
+    }
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
     b[pos_mae] = g.best;
@@ -368,7 +372,7 @@ ResultTable result_table(const RunRecord& run) {
     t.notes.push_back(
         "vol. failed: test volumes a method could not register (mean over seeds), predicted as the "
         "training mean and counted in every metric");
-  if (unc_col)
+  if (!unc_cols.empty())
     t.notes.push_back(
         "NLL, UCE: Laves et al.'s Gaussian NLL and uncertainty calibration error (× 100, as their "
         "logs print it) on labels / label_max; σ-scaled: one factor fitted on the validation "
@@ -389,17 +393,14 @@ std::optional<ResultTable> references_table(const RunRecord& run) {
                         run.suite.empty() ? "run" : run.suite);
   t.header = {"reference",       "dataset", "representation", "split", "pos. MAE (µm)",
               "orient. MAE (°)", "nMSE"};
-  // the published NLL and UCE, where a reference gives them
-  static const char* kUnc[] = {"nll", "uce", "nll_scaled", "uce_scaled"};
-  static const char* kAux[] = {"nll_aux", "uce_aux"};
-  bool unc = false, aux = false;
-  for (const auto& ref : refs) {
-    for (const char* k : kUnc) unc = unc || ref.contains(k);
-    for (const char* k : kAux) aux = aux || ref.contains(k);
-  }
-  if (unc)
-    t.header.insert(t.header.end(), {"NLL", "UCE ×100", "NLL σ-scaled", "UCE ×100 σ-scaled"});
-  if (aux) t.header.insert(t.header.end(), {"NLL aux", "UCE ×100 aux"});
+  // the published NLL and UCE: a column for each figure a reference gives
+  std::vector<const UncertaintyFigureName*> unc_cols;
+  for (const auto& f : kUncertaintyFigures)
+    if (std::any_of(refs.begin(), refs.end(),
+                    [&](const nlohmann::json& ref) { return ref.contains(f.key); })) {
+      unc_cols.push_back(&f);
+      t.header.push_back(f.column);
+    }
   for (const auto& ref : refs) {
     std::vector<std::string> r{ref.value("label", std::string("reference")),
                                ref.value("dataset", std::string()),
@@ -413,14 +414,10 @@ std::optional<ResultTable> references_table(const RunRecord& run) {
     if (ref.contains("orientation_mae_deg"))
       r[5] = fmt::format("{:.3f}", ref["orientation_mae_deg"].get<double>());
     if (ref.contains("nmse")) r[6] = fmt::format("{:.6f}", ref["nmse"].get<double>());
-    auto figure = [&](const char* k) {
-      const double times = k[0] == 'u' ? 100 : 1;
-      r.push_back(ref.contains(k) ? fmt::format("{:.3f}", times * ref[k].get<double>()) : "");
-    };
-    if (unc)
-      for (const char* k : kUnc) figure(k);
-    if (aux)
-      for (const char* k : kAux) figure(k);
+    for (const UncertaintyFigureName* f : unc_cols)
+      r.push_back(ref.contains(f->key)
+                      ? fmt::format("{:.3f}", f->shown_times * ref[f->key].get<double>())
+                      : "");
     t.rows.push_back(r);
     t.bold.emplace_back(r.size(), false);
     t.notes.push_back(fmt::format("{}: {}", ref.value("label", std::string("reference")),

@@ -25,6 +25,7 @@
 #include "octbench/metric.h"
 #include "octbench/plugin_loader.h"
 #include "octbench/representation.h"
+#include "octbench/results.h"
 #include "octbench/safe_path.h"
 #include "octbench/stable_hash.h"
 #include "octbench/training_settings.h"
@@ -503,15 +504,16 @@ void parse_tables(Checker& c, const toml::table& root, Suite& s) {
   const auto references = array_of_tables(c, root, "references");
   if (!references) return;
   for (const auto& [t, e] : *references) {
-    c.keys(*t,
-           {"label", "source", "dataset", "representation", "split", "nmse", "position_mae_um",
-            "orientation_mae_deg", "nll", "uce", "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"},
-           "[[references]]");
+    const std::vector<std::string> texts{"label", "source", "dataset", "representation", "split"};
+    std::vector<std::string> numbers{"nmse", "position_mae_um", "orientation_mae_deg"};
+    for (const auto& f : kUncertaintyFigures) numbers.push_back(f.key);
+    std::set<std::string> known(texts.begin(), texts.end());
+    known.insert(numbers.begin(), numbers.end());
+    c.keys(*t, known, "[[references]]");
     nlohmann::json j;
-    for (const char* k : {"label", "source", "dataset", "representation", "split"})
+    for (const auto& k : texts)
       if (auto v = (*t)[k].value<std::string>()) j[k] = *v;
-    for (const char* k : {"nmse", "position_mae_um", "orientation_mae_deg", "nll", "uce",
-                          "nll_scaled", "uce_scaled", "nll_aux", "uce_aux"})
+    for (const auto& k : numbers)
       if (const toml::node* x = t->get(k)) {
         if (auto v = x->value<double>())
           j[k] = *v;

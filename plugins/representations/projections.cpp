@@ -23,7 +23,8 @@ ParamSpec size_param() {
 
 ParamSpec depth_param() {
   return ParamSpec::integer("depth", 0, 0, 512,
-                            "depth samples of the volume (0: size/4, the paper's 64x64x16)");
+                            "depth samples of the volume (0: size/4, the paper's 64x64x16)")
+      .with_zero_meaning("size/4");
 }
 
 int64_t volume_depth(const Params& p) {

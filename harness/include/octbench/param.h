@@ -74,6 +74,14 @@ struct ParamSpec {
     keyed_at_default = false;
     return *this;
   }
+  /// An Int whose 0 stands for a value derived from other parameters
+  /// ("size/4"): what tables show in place of the 0, so that "depth=0" does
+  /// not read as a depth of zero. "" when 0 means 0.
+  std::string zero_means;
+  ParamSpec& with_zero_meaning(std::string meaning) {
+    zero_means = std::move(meaning);
+    return *this;
+  }
 
   static ParamSpec boolean(std::string name, bool def, std::string help);
   static ParamSpec integer(std::string name, int64_t def, int64_t min, int64_t max,

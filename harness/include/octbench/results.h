@@ -39,9 +39,25 @@ struct UncertaintyFigures {
   /// the whole block as metrics.json has it (per component, the calibration
   /// bins, the rejection curve)
   nlohmann::json detail = nlohmann::json::object();
-  /// "nll", "uce", "nll_scaled", "uce_scaled", "nll_aux", "uce_aux": the figure, or nullopt
+  /// a name of kUncertaintyFigures: the figure, or nullopt
   std::optional<double> figure(const std::string& name) const;
 };
+
+/// One figure of UncertaintyFigures as every file and table names it.
+struct UncertaintyFigureName {
+  const char* key;     // metrics.json, run.json's groups, a suite's [[references]]
+  const char* column;  // the table column
+  double shown_times;  // the tables show the figure times this (UCE × 100, as Laves et al.'s logs)
+};
+/// The figures in table order: uncalibrated, σ-scaled, aux, each NLL then UCE.
+inline constexpr std::array<UncertaintyFigureName, 6> kUncertaintyFigures{{
+    {"nll", "NLL", 1},
+    {"uce", "UCE ×100", 100},
+    {"nll_scaled", "NLL σ-scaled", 1},
+    {"uce_scaled", "UCE ×100 σ-scaled", 100},
+    {"nll_aux", "NLL aux", 1},
+    {"uce_aux", "UCE ×100 aux", 100},
+}};
 
 /// The test figures of one cell (evaluate_poses, plus the failures of a
 /// method that registers volume by volume).
@@ -95,7 +111,7 @@ struct GroupResult {
   /// only when every ok cell has it
   std::map<std::string, std::map<std::string, Statistic>> groups;
   std::optional<Statistic> nmse;
-  /// "nll", "uce", "nll_scaled", "uce_scaled" over the seeds, each only when
+  /// kUncertaintyFigures by key, over the seeds, each only when
   /// every ok cell has it (a method with predictive uncertainty)
   std::map<std::string, Statistic> uncertainty;
   std::optional<double> volume_failures;  // mean over seeds, for methods that report them

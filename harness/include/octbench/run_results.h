@@ -22,7 +22,8 @@ void aggregate_run(RunRecord& run);
 /// "architecture_params.link", as schema 1 did); "" when absent.
 std::string key_value(const nlohmann::json& key, const std::string& name);
 /// key_value for display: a file parameter (ParamSpec::is_file) by its file's
-/// name ("inception3d.pt") instead of its absolute path.
+/// name ("inception3d.pt") instead of its absolute path, and the 0 of an Int
+/// that has a ParamSpec::zero_means by that meaning ("size/4").
 std::string key_display(const nlohmann::json& key, const std::string& name);
 
 /// A schema-1 cell key (parameters as "k=v" text) as schema 2 (the resolved
