@@ -296,3 +296,34 @@ TEST_CASE("the params column shows a 0 that stands for a derived value by its me
     }
   CHECK(found);
 }
+
+TEST_CASE("the per-configuration table gives each configuration's hours of training", "[tables]") {
+  octb::RunRecord run;
+  run.provenance = {{"cpu", "Test CPU"}};
+  const auto cell = [](std::string name, double cell_s, nlohmann::json summary) {
+    octb::CellResult c;
+    c.name = std::move(name);
+    c.status = "ok";
+    c.seconds = cell_s;
+    c.summary = std::move(summary);
+    return c;
+  };
+  // the trainer's clock (3,600 s + 1,800 s) over the cell's wall time of its last resumed part
+  run.cells = {cell("a-s1", 100, {{"seconds", 3600}}), cell("a-s2", 1800, {{"seconds", 1800}}),
+               cell("ens", 36, nlohmann::json::object())};
+  run.cells.push_back(cell("a-s3", 7200, {{"seconds", 7200}}));
+  run.cells.back().status = "failed";  // a failed seed costs nothing in the table
+  octb::GroupResult a, e;
+  a.key = {{"dataset", "d"}, {"architecture", "inception"}};
+  a.cells = {"a-s1", "a-s2", "a-s3"};
+  e.key = {{"dataset", "d"}, {"architecture", "inception"}, {"ensemble", {"a-s1", "a-s2"}}};
+  e.cells = {"ens"};
+  run.groups = {a, e};
+  const auto t = octb::result_table(run);
+  REQUIRE(t.header.back() == "hours");
+  CHECK(t.rows[0].back() == "1.50");
+  CHECK(t.rows[1].back() == "0.01");  // an ensemble: its evaluation
+  CHECK(std::any_of(t.notes.begin(), t.notes.end(), [](const std::string& n) {
+    return n.find("hours:") == 0 && n.find("Test CPU") != std::string::npos;
+  }));
+}

@@ -325,6 +325,25 @@ ResultTable result_table(const RunRecord& run) {
       unc_cols.push_back(&f);
       t.header.push_back(f.column);
     }
+  // what each configuration cost: its ok cells' training time (the trainer's own clock,
+  // resumed parts included; a cell that trains nothing, an ensemble, its evaluation)
+  std::map<std::string, const CellResult*> cell_of;
+  for (const auto& c : run.cells) cell_of[c.name] = &c;
+  const auto hours = [&](const GroupResult& g) -> std::string {
+    double s = 0;
+    bool any = false;
+    for (const auto& name : g.cells) {
+      auto it = cell_of.find(name);
+      if (it == cell_of.end() || !it->second->ok()) continue;
+      const CellResult& c = *it->second;
+      const bool own = c.summary.is_object() && c.summary.contains("seconds") &&
+                       c.summary["seconds"].is_number();
+      s += own ? c.summary["seconds"].get<double>() : c.seconds;
+      any = true;
+    }
+    return any ? fmt::format("{:.2f}", s / 3600) : "";
+  };
+  t.header.push_back("hours");
   for (size_t gi = 0; gi < run.groups.size(); ++gi) {
     const auto& g = run.groups[gi];
     const auto& k = g.key;
@@ -360,6 +379,7 @@ ResultTable result_table(const RunRecord& run) {
       r.push_back(st.n > 1 ? fmt::format("{:.3f} ± {:.3f}", times * st.mean, times * st.std)
                            : fmt::format("{:.3f}", times * st.mean));
     }
+    r.push_back(hours(g));
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
     b[pos_mae] = g.best;
@@ -368,6 +388,13 @@ ResultTable result_table(const RunRecord& run) {
   t.notes.push_back(
       "bold: best position MAE per dataset; ± is the std over test samples (one seed) or across "
       "seeds with [95 % CI]");
+  {
+    const std::string cpu = run.provenance.is_object() ? run.provenance.value("cpu", "") : "";
+    t.notes.push_back(fmt::format(
+        "hours: the configuration's training time summed over its seeds (the trainer's clock, "
+        "resumed parts included; an ensemble cell's: its evaluation){}",
+        cpu.empty() ? "" : fmt::format(", on {} (provenance has the threads)", cpu)));
+  }
   if (vol_col)
     t.notes.push_back(
         "vol. failed: test volumes a method could not register (mean over seeds), predicted as the "
