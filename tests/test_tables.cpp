@@ -154,6 +154,9 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
       (fs::path(OCTB_TEST_SOURCE_DIR) / "suites" / "paper" / "baseline.toml").string(), "smoke");
   auto run = fake_run(s);
   run.provenance = {{"git_sha", "abc123"}};
+  // a cell card gives the training time (the trainer's clock), not the cell's last resumed part
+  run.cells[0].seconds = 12;
+  run.cells[0].summary = {{"seconds", 4321.4}};
   fs::create_directories(d / "cells" / s.cells[0].name);
   std::ofstream(d / "cells" / s.cells[0].name / "curves.svg")
       << "<?xml version=\"1.0\"?>\n<svg id=\"curve-probe\"></svg>\n";
@@ -168,6 +171,7 @@ TEST_CASE("report writes report.html with tables, curves and provenance", "[tabl
   REQUIRE(html.find("<?xml") == std::string::npos);
   REQUIRE(html.find("abc123") != std::string::npos);
   REQUIRE(html.find("3 volumes failed to register") != std::string::npos);
+  CHECK(html.find("4321 s of training") != std::string::npos);
   // the scale as run (smoke here); "paper" would say it is the suite's settings as written
   CHECK(html.find("scale <b>" + run.scale + "</b>") != std::string::npos);
   CHECK(html.find("the suite's settings as written") == std::string::npos);

@@ -145,9 +145,14 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
         const MetricValue* v = c.metrics->find(part, "mae");
         return v ? v->mean : std::nan("");
       };
-      // a cell restored from the cell cache took no time in this run
+      // a cell restored from the cell cache took no time in this run; one that trained gives
+      // its training time by the trainer's clock (a resumed cell's earlier parts included)
+      const bool trained = c.summary.is_object() && c.summary.contains("seconds") &&
+                           c.summary["seconds"].is_number();
       const std::string took =
-          c.cached_from.empty() ? fmt::format("{:.0f} s", c.seconds) : "from the cell cache";
+          !c.cached_from.empty() ? "from the cell cache"
+          : trained ? fmt::format("{:.0f} s of training", c.summary["seconds"].get<double>())
+                    : fmt::format("{:.0f} s", c.seconds);
       h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {}{}</p>\n",
                        mae("position"), mae("orientation"), took,
                        c.metrics->failures
