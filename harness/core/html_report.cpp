@@ -9,6 +9,7 @@
 #include <set>
 #include <sstream>
 
+#include "octbench/cell_seconds.h"
 #include "octbench/plot.h"
 #include "octbench/read_file.h"
 #include "octbench/run_plan.h"
@@ -147,12 +148,11 @@ pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 12px; }
       };
       // a cell restored from the cell cache took no time in this run; one that trained gives
       // its training time by the trainer's clock (a resumed cell's earlier parts included)
-      const bool trained = c.summary.is_object() && c.summary.contains("seconds") &&
-                           c.summary["seconds"].is_number();
-      const std::string took =
-          !c.cached_from.empty() ? "from the cell cache"
-          : trained ? fmt::format("{:.0f} s of training", c.summary["seconds"].get<double>())
-                    : fmt::format("{:.0f} s", c.seconds);
+      const bool trained = c.summary.is_object() && c.summary.contains("seconds");
+      const std::string took = !c.cached_from.empty() ? "from the cell cache"
+                               : trained
+                                   ? fmt::format("{:.0f} s of training", cell_training_seconds(c))
+                                   : fmt::format("{:.0f} s", c.seconds);
       h += fmt::format("<p>position MAE {:.2f} µm, orientation MAE {:.3f}°, {}{}</p>\n",
                        mae("position"), mae("orientation"), took,
                        c.metrics->failures

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "octbench/atomic_file.h"
+#include "octbench/cell_seconds.h"
 #include "octbench/findings.h"
 #include "octbench/html_report.h"
 #include "octbench/method.h"
@@ -131,6 +132,12 @@ std::string key_value(const nlohmann::json& key, const std::string& name) {
     head = rest.substr(0, d);
     rest = d == std::string::npos ? "" : rest.substr(d + 1);
   }
+}
+
+double cell_training_seconds(const CellResult& c) {
+  const bool trained =
+      c.summary.is_object() && c.summary.contains("seconds") && c.summary["seconds"].is_number();
+  return trained ? c.summary["seconds"].get<double>() : c.seconds;
 }
 
 std::string key_display(const nlohmann::json& key, const std::string& name) {
@@ -335,10 +342,7 @@ ResultTable result_table(const RunRecord& run) {
     for (const auto& name : g.cells) {
       auto it = cell_of.find(name);
       if (it == cell_of.end() || !it->second->ok()) continue;
-      const CellResult& c = *it->second;
-      const bool own = c.summary.is_object() && c.summary.contains("seconds") &&
-                       c.summary["seconds"].is_number();
-      s += own ? c.summary["seconds"].get<double>() : c.seconds;
+      s += cell_training_seconds(*it->second);
       any = true;
     }
     return any ? fmt::format("{:.2f}", s / 3600) : "";
