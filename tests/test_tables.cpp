@@ -266,6 +266,68 @@ TEST_CASE("the per-configuration table names the parameters that tell its rows a
   CHECK(std::find(t.header.begin(), t.header.end(), "params") == t.header.end());
 }
 
+TEST_CASE("the NLL and UCE get a table of their own, the lowest of each column bold",
+          "[tables][uncertainty]") {
+  // a plain configuration (no variances), a Gaussian one over 3 seeds and an ensemble
+  const auto group = [](const std::string& unc, double nmse, double nll, double uce) {
+    octb::GroupResult g;
+    g.key = {{"dataset", "needle"},
+             {"method", "cnn"},
+             {"architecture", "densenet3d"},
+             {"representation", "vol"},
+             {"split", "6d"},
+             {"params", {{"split", "6d"}}}};
+    if (!unc.empty()) g.key["params"]["uncertainty"] = g.key["uncertainty"] = unc;  // as run.json
+    octb::Statistic n;
+    n.mean = nmse;
+    n.n = 3;
+    g.nmse = n;
+    if (nll != 0) {
+      octb::Statistic a, b;
+      a.mean = nll, a.std = 0.041, a.n = 3;
+      b.mean = uce, b.n = 1;
+      g.uncertainty["nll"] = a;
+      g.uncertainty["uce"] = b;
+    }
+    return g;
+  };
+  octb::RunRecord run;
+  run.suite = "u";
+  run.groups = {group("", 0.0005, 0, 0), group("gaussian", 0.000548, -5.661, 0.03205),
+                group("ensemble", 0.000439, -5.666, 0.03542)};
+  // the per-configuration table as the reporters show it has no NLL column; the CSV's has
+  const auto plain = octb::result_table(run, false);
+  CHECK(std::find(plain.header.begin(), plain.header.end(), "NLL") == plain.header.end());
+  const auto full = octb::result_table(run);
+  CHECK(std::find(full.header.begin(), full.header.end(), "NLL") != full.header.end());
+  const auto u = octb::uncertainty_table(run);
+  REQUIRE(u);
+  CHECK(u->title == "u: predictive uncertainty per configuration");
+  const auto col = [&](const std::string& name) {
+    return static_cast<size_t>(std::find(u->header.begin(), u->header.end(), name) -
+                               u->header.begin());
+  };
+  REQUIRE(col("UCE ×100") < u->header.size());
+  REQUIRE(col("params") < u->header.size());
+  REQUIRE(u->rows.size() == 2);  // the plain configuration predicts no variances
+  CHECK(u->rows[0][col("params")] == "uncertainty=gaussian");
+  CHECK(u->rows[0][col("NLL")] == "-5.661 ± 0.041");
+  CHECK(u->rows[0][col("UCE ×100")] == "3.205");  // × 100, as Laves et al.'s logs
+  // lower is better in every column: the ensemble's nMSE and NLL, the Gaussian's UCE
+  CHECK(u->bold[1][col("nMSE")]);
+  CHECK_FALSE(u->bold[0][col("nMSE")]);
+  CHECK(u->bold[1][col("NLL")]);
+  CHECK(u->bold[0][col("UCE ×100")]);
+  CHECK_FALSE(u->bold[1][col("UCE ×100")]);
+  // every reporter's tables: the per-configuration one, then this one
+  const auto all = octb::all_tables(run);
+  REQUIRE(all.size() >= 2);
+  CHECK(all[1].title == u->title);
+  // a run without variances has no such table
+  run.groups = {group("", 0.0005, 0, 0)};
+  CHECK_FALSE(octb::uncertainty_table(run));
+}
+
 TEST_CASE("the params column shows a 0 that stands for a derived value by its meaning",
           "[tables]") {
   // vol's depth 0 is size/4 (ParamSpec::zero_means): "depth=0" would read as no depth at all

@@ -92,9 +92,9 @@ std::string html_report(const std::string& run_dir, const RunRecord& run) {
                   R"( - octbench report</title>
 <style>
 body { font-family: system-ui, sans-serif; margin: 2em; color: #222; max-width: 1400px; }
-table { border-collapse: collapse; margin: 0.5em 0 0.3em; font-size: 14px; }
+table { border-collapse: collapse; margin: 0.5em 0 0.3em; font-size: 13px; }
 .table-wrap { max-width: 100%; overflow-x: auto; }
-th, td { border-bottom: 1px solid #ccc; padding: 3px 6px; text-align: left; white-space: nowrap; }
+th, td { border-bottom: 1px solid #ccc; padding: 3px 5px; text-align: left; white-space: nowrap; }
 th { white-space: normal; vertical-align: bottom; }
 td { vertical-align: top; }
 td.text { white-space: normal; min-width: 16em; }

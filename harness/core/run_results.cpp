@@ -296,7 +296,49 @@ std::vector<std::string> differing_params(const std::vector<GroupResult>& groups
 
 }  // namespace
 
-ResultTable result_table(const RunRecord& run) {
+namespace {
+
+// A configuration's seeds column: its seed count, "ensemble of N" for an
+// ensemble cell (a suite's `ensemble = true`), and its failed cells.
+std::string seeds_text(const GroupResult& g) {
+  const auto& k = g.key;
+  const Statistic* mae = g.find("position", "mae");
+  const int64_t n = mae ? mae->n : 0;
+  const std::string seeds = k.contains("ensemble") && k["ensemble"].is_array()
+                                ? fmt::format("ensemble of {}", k["ensemble"].size())
+                                : std::to_string(n);
+  return g.failed ? fmt::format("{} ({} failed)", seeds, g.failed) : seeds;
+}
+
+// NLL and UCE (Laves et al.'s, octbench/uncertainty.h): the figures some
+// configuration of the run has (one that predicts variances).
+std::vector<const UncertaintyFigureName*> uncertainty_columns_of(const RunRecord& run) {
+  std::vector<const UncertaintyFigureName*> cols;
+  for (const auto& f : kUncertaintyFigures)
+    if (std::any_of(run.groups.begin(), run.groups.end(),
+                    [&](const GroupResult& g) { return g.uncertainty.count(f.key) > 0; }))
+      cols.push_back(&f);
+  return cols;
+}
+
+std::string uncertainty_cell(const GroupResult& g, const UncertaintyFigureName& f) {
+  auto it = g.uncertainty.find(f.key);
+  if (it == g.uncertainty.end()) return "";
+  const Statistic& st = it->second;
+  const double times = f.shown_times;
+  return st.n > 1 ? fmt::format("{:.3f} ± {:.3f}", times * st.mean, times * st.std)
+                  : fmt::format("{:.3f}", times * st.mean);
+}
+
+constexpr const char* kUncertaintyNote =
+    "NLL, UCE: Laves et al.'s Gaussian NLL and uncertainty calibration error (× 100, as their "
+    "logs print it) on labels / label_max; σ-scaled: one factor fitted on the validation "
+    "split; aux: their auxiliary recalibration (a 1-16-1 network on log σ²) fitted on the "
+    "validation split (docs/metrics.md, \"Uncertainty\")";
+
+}  // namespace
+
+ResultTable result_table(const RunRecord& run, bool uncertainty_columns) {
   ResultTable t;
   t.title = fmt::format("{}: one row per configuration", run.suite.empty() ? "run" : run.suite);
   // a "vol. failed" column when a method of the run reports per-volume failures
@@ -326,12 +368,8 @@ ResultTable result_table(const RunRecord& run) {
   // NLL and UCE (Laves et al.'s, octbench/uncertainty.h): a column for each figure a
   // configuration has (one that predicts variances)
   std::vector<const UncertaintyFigureName*> unc_cols;
-  for (const auto& f : kUncertaintyFigures)
-    if (std::any_of(run.groups.begin(), run.groups.end(),
-                    [&](const GroupResult& g) { return g.uncertainty.count(f.key) > 0; })) {
-      unc_cols.push_back(&f);
-      t.header.push_back(f.column);
-    }
+  if (uncertainty_columns) unc_cols = uncertainty_columns_of(run);
+  for (const UncertaintyFigureName* f : unc_cols) t.header.push_back(f->column);
   // what each configuration cost: its ok cells' training time (the trainer's own clock,
   // resumed parts included; a cell that trains nothing, an ensemble, its evaluation)
   std::map<std::string, const CellResult*> cell_of;
@@ -354,13 +392,7 @@ ResultTable result_table(const RunRecord& run) {
     std::vector<std::string> r{key_value(k, "dataset"), key_value(k, "architecture"),
                                key_value(k, "representation"), key_value(k, "split")};
     if (params_col) r.push_back(params[gi]);
-    const Statistic* mae = g.find("position", "mae");
-    const int64_t n = mae ? mae->n : 0;
-    // an ensemble cell (a suite's `ensemble = true`): one row, its members' seeds
-    const std::string seeds = k.contains("ensemble") && k["ensemble"].is_array()
-                                  ? fmt::format("ensemble of {}", k["ensemble"].size())
-                                  : std::to_string(n);
-    r.push_back(g.failed ? fmt::format("{} ({} failed)", seeds, g.failed) : seeds);
+    r.push_back(seeds_text(g));
     if (vol_col) r.push_back(g.volume_failures ? fmt::format("{:g}", *g.volume_failures) : "");
     for (const char* part : {"position", "orientation"}) {
       if (!g.groups.count(part)) {
@@ -372,17 +404,7 @@ ResultTable result_table(const RunRecord& run) {
         r.push_back(metric_cell(stat_of(g, part, name.c_str()), col, pos));
     }
     r.push_back(g.nmse ? fmt::format("{:.6f}", g.nmse->mean) : "");
-    for (const UncertaintyFigureName* f : unc_cols) {
-      auto it = g.uncertainty.find(f->key);
-      if (it == g.uncertainty.end()) {
-        r.emplace_back();
-        continue;
-      }
-      const Statistic& st = it->second;
-      const double times = f->shown_times;
-      r.push_back(st.n > 1 ? fmt::format("{:.3f} ± {:.3f}", times * st.mean, times * st.std)
-                           : fmt::format("{:.3f}", times * st.mean));
-    }
+    for (const UncertaintyFigureName* f : unc_cols) r.push_back(uncertainty_cell(g, *f));
     r.push_back(hours(g));
     t.rows.push_back(r);
     std::vector<bool> b(r.size(), false);
@@ -403,12 +425,62 @@ ResultTable result_table(const RunRecord& run) {
     t.notes.push_back(
         "vol. failed: test volumes a method could not register (mean over seeds), predicted as the "
         "training mean and counted in every metric");
-  if (!unc_cols.empty())
-    t.notes.push_back(
-        "NLL, UCE: Laves et al.'s Gaussian NLL and uncertainty calibration error (× 100, as their "
-        "logs print it) on labels / label_max; σ-scaled: one factor fitted on the validation "
-        "split; aux: their auxiliary recalibration (a 1-16-1 network on log σ²) fitted on the "
-        "validation split (docs/metrics.md, \"Uncertainty\")");
+  if (!unc_cols.empty()) t.notes.push_back(kUncertaintyNote);
+  return t;
+}
+
+std::optional<ResultTable> uncertainty_table(const RunRecord& run) {
+  const auto cols = uncertainty_columns_of(run);
+  if (cols.empty()) return std::nullopt;
+  ResultTable t;
+  t.title = fmt::format("{}: predictive uncertainty per configuration",
+                        run.suite.empty() ? "run" : run.suite);
+  t.header = {"dataset", "architecture", "representation", "split", "seeds", "nMSE"};
+  const auto params = differing_params(run.groups);
+  const bool params_col =
+      std::any_of(params.begin(), params.end(), [](const auto& p) { return !p.empty(); });
+  if (params_col) t.header.insert(t.header.begin() + 4, "params");
+  const size_t first_number = t.header.size() - 1;  // nMSE, then the figures
+  for (const UncertaintyFigureName* f : cols) t.header.push_back(f->column);
+  // each row's numbers (nMSE, then the figures in column order), for the bold
+  std::vector<std::vector<std::optional<double>>> numbers;
+  std::vector<std::string> datasets;
+  for (size_t gi = 0; gi < run.groups.size(); ++gi) {
+    const auto& g = run.groups[gi];
+    if (g.uncertainty.empty()) continue;
+    const auto& k = g.key;
+    std::vector<std::string> r{key_value(k, "dataset"), key_value(k, "architecture"),
+                               key_value(k, "representation"), key_value(k, "split")};
+    if (params_col) r.push_back(params[gi]);
+    r.push_back(seeds_text(g));
+    r.push_back(g.nmse ? fmt::format("{:.6f}", g.nmse->mean) : "");
+    std::vector<std::optional<double>> x{g.nmse ? std::optional<double>(g.nmse->mean)
+                                                : std::nullopt};
+    for (const UncertaintyFigureName* f : cols) {
+      r.push_back(uncertainty_cell(g, *f));
+      auto it = g.uncertainty.find(f->key);
+      x.push_back(it == g.uncertainty.end() ? std::nullopt
+                                            : std::optional<double>(it->second.mean));
+    }
+    t.rows.push_back(r);
+    numbers.push_back(x);
+    datasets.push_back(key_value(k, "dataset"));
+  }
+  // the lowest of each column per dataset (lower is better for all of them)
+  t.bold.assign(t.rows.size(), std::vector<bool>(t.header.size(), false));
+  const size_t n_numbers = 1 + cols.size();
+  for (size_t j = 0; j < n_numbers; ++j)
+    for (size_t i = 0; i < t.rows.size(); ++i) {
+      if (!numbers[i][j]) continue;
+      bool lowest = true;
+      for (size_t o = 0; o < t.rows.size() && lowest; ++o)
+        lowest = !(datasets[o] == datasets[i] && numbers[o][j] && *numbers[o][j] < *numbers[i][j]);
+      t.bold[i][first_number + j] = lowest && t.rows.size() > 1;
+    }
+  t.notes.push_back(
+      "bold: the lowest of each column per dataset; ± is the std across seeds; the accuracy "
+      "and the hours of these configurations are in the table one row per configuration");
+  t.notes.push_back(kUncertaintyNote);
   return t;
 }
 
@@ -600,7 +672,8 @@ std::vector<ResultTable> layout_tables(const RunRecord& run) {
 }
 
 std::vector<ResultTable> all_tables(const RunRecord& run) {
-  std::vector<ResultTable> t{result_table(run)};
+  std::vector<ResultTable> t{result_table(run, false)};
+  if (auto u = uncertainty_table(run)) t.push_back(std::move(*u));
   if (auto r = references_table(run)) t.push_back(std::move(*r));
   for (auto& x : layout_tables(run)) t.push_back(std::move(x));
   if (run.findings && !run.findings->findings.empty()) t.push_back(findings_table(*run.findings));

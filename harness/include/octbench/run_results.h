@@ -1,6 +1,7 @@
 // A run's aggregation and tables (the typed record: octbench/results.h).
 #pragma once
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -58,15 +59,23 @@ struct ResultTable {
 };
 
 /// One row per configuration: every group of the run. The best position MAE
-/// per dataset is bold.
-ResultTable result_table(const RunRecord& run);
+/// per dataset is bold. With `uncertainty_columns` it also has a column for
+/// each NLL and UCE figure a configuration has (the CSV reporter's one table);
+/// without, those are left to uncertainty_table().
+ResultTable result_table(const RunRecord& run, bool uncertainty_columns = true);
+
+/// The configurations that predict variances, one row each: nMSE and every
+/// NLL and UCE figure (octbench/uncertainty.h); the lowest of each column per
+/// dataset is bold. None when no configuration has them.
+std::optional<ResultTable> uncertainty_table(const RunRecord& run);
 
 /// The suite's [[tables]] in the paper's layouts (docs/suites.md): metric rows
 /// (MAE, rMAE, aCC) per part, one column per value of a configuration key,
 /// optional row groups; the best entry of each row is bold.
 std::vector<ResultTable> layout_tables(const RunRecord& run);
 
-/// result_table(), the suite's [[references]] (published results) in a table
+/// result_table() without its uncertainty columns, uncertainty_table() (so
+/// that neither is wider than a page), the suite's [[references]] (published results) in a table
 /// of their own, layout_tables(), then the findings table when the run has
 /// claims (octbench/findings.h).
 std::vector<ResultTable> all_tables(const RunRecord& run);
