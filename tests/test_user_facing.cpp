@@ -107,7 +107,8 @@ TEST_CASE("provenance names the kernels' instruction sets: CPU flags and oneDNN'
 }
 
 // The per-configuration table of a 3-seed run (mean ± std [±ci] in seven
-// columns) was wider than a 1,400 px page; the page's check now says so.
+// columns, a params column, the hours) was wider than a 1,400 px page; the
+// page's check now says so.
 TEST_CASE("report.html keeps a 3-seed per-configuration table within a 1400 px page", "[browser]") {
   auto d = octb_test::scratch_dir("user-browser-wide");
   nlohmann::json run{{"schema_version", 2}, {"suite", "wide"}, {"scale", "lite"}};
@@ -121,14 +122,23 @@ TEST_CASE("report.html keeps a 3-seed per-configuration table within a 1400 px p
           for (const char* x : {"mae", "rmae", "acc"})
             m[part][x] = {{"mean", 100.0 + 37.0 * ((k * 7 + seed) % 9)}, {"std", 123.45}};
         m["nmse"] = 0.01 * (1 + k % 5);
+        // a params column: vol's depth differs, and one architecture has MC dropout
+        nlohmann::json key{
+            {"dataset", ds},
+            {"method", "cnn"},
+            {"architecture", arch},
+            {"representation", "vol"},
+            {"split", "3d"},
+            {"params",
+             {{"representation",
+               {{"name", "vol"},
+                {"params", {{"size", 32}, {"depth", std::string(arch) == "inception" ? 16 : 0}}}}},
+              {"split", "3d"}}}};
+        if (std::string(arch) == "resnext")
+          key["params"]["uncertainty"] = key["uncertainty"] = "mc_dropout";
         run["cells"].push_back(
             {{"name", std::string(ds) + "-" + arch + "-vol-3d-s" + std::to_string(seed)},
-             {"key",
-              {{"dataset", ds},
-               {"method", "cnn"},
-               {"architecture", arch},
-               {"representation", "vol"},
-               {"split", "3d"}}},
+             {"key", key},
              {"seed", seed},
              {"status", "ok"},
              {"metrics", m}});
@@ -139,6 +149,9 @@ TEST_CASE("report.html keeps a 3-seed per-configuration table within a 1400 px p
   INFO(r.output);
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.output, Catch::Contains("[±"));  // several seeds: the CI is printed
+  // a params cell may wrap between its parameters and after a name's "="
+  CHECK_THAT(octb_test::read_file(d / "run" / "report.html"),
+             Catch::Contains("uncertainty=<wbr>mc_dropout, depth=<wbr>size/4"));
   r = octb_test::run("bash " + std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/browser-check.sh " +
                      (d / "run").string());
   INFO(r.output);

@@ -70,11 +70,19 @@ std::string table_html(const ResultTable& t) {
   for (size_t i = 0; i < t.rows.size(); ++i) {
     h += "<tr>";
     for (size_t j = 0; j < t.rows[i].size(); ++j) {
-      // a long text (a finding's claim) wraps, so the columns after it stay on the page
+      // a long text (a finding's claim) wraps, so the columns after it stay on the page; so
+      // does a params cell, between its parameters and after a name's "="
+      // ("uncertainty=<wbr>gaussian, depth=<wbr>16")
       std::string cls = t.bold[i][j] ? "best" : "";
-      if (t.rows[i][j].size() > kWrapAbove) cls += cls.empty() ? "text" : " text";
-      h += (cls.empty() ? std::string("<td>") : "<td class=\"" + cls + "\">") +
-           cell_html(t.rows[i][j]) + "</td>";
+      std::string text = cell_html(t.rows[i][j]);
+      if (t.rows[i][j].size() > kWrapAbove) {
+        cls += cls.empty() ? "text" : " text";
+      } else if (j < t.header.size() && t.header[j] == "params") {
+        cls += cls.empty() ? "params" : " params";
+        for (size_t at = text.find('='); at != std::string::npos; at = text.find('=', at + 6))
+          text.insert(at + 1, "<wbr>");
+      }
+      h += (cls.empty() ? std::string("<td>") : "<td class=\"" + cls + "\">") + text + "</td>";
     }
     h += "</tr>\n";
   }
@@ -98,6 +106,7 @@ th, td { border-bottom: 1px solid #ccc; padding: 3px 5px; text-align: left; whit
 th { white-space: normal; vertical-align: bottom; }
 td { vertical-align: top; }
 td.text { white-space: normal; min-width: 16em; }
+td.params { white-space: normal; }
 span.ci { color: #666; font-size: 12px; }
 th.span { text-align: center; border-bottom: 2px solid #888; }
 td.best { font-weight: bold; }
