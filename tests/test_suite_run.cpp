@@ -209,3 +209,74 @@ training = { lr = 1000.0 }
   CHECK(octb::select_cells(s, file.string(), "paper", "", "1/2").size() == 1);
   CHECK(octb::select_cells(s, file.string(), "paper", "", "2/2").front().name == s.cells[1].name);
 }
+
+// A finished cell's folder is kept by --resume (and read by a gather) only
+// when its metrics.json records the suite's configuration of that cell: a
+// folder copied from another cell, or left from before the suite changed, was
+// once taken silently under the suite's key.
+TEST_CASE("resume refuses a cell folder that holds another configuration", "[suites]") {
+  const auto d = octb_test::scratch_dir("suite-run-inproc-stale");
+  const fs::path file = d / "s.toml";
+  std::ofstream(file) << kSuite;
+  const octb::Suite s = octb::load_suite(file.string(), "paper");
+  REQUIRE(s.cells.size() == 3);
+  CountingSink first;
+  const auto one = octb::run_suite(request(s, file, d / "run", d / "cache"), first);
+  REQUIRE(one.trained == 3);
+  const fs::path cells = d / "run" / "cells";
+  const auto metrics_of = [&](size_t i) { return cells / s.cells[i].name / "metrics.json"; };
+  const std::string vol = octb_test::read_file(metrics_of(0)),
+                    md = octb_test::read_file(metrics_of(1));
+  auto resume = request(s, file, d / "run", "off");
+  resume.resume = true;
+  const auto refused = [&](const std::string& what) {
+    CountingSink sink;
+    try {
+      octb::run_suite(resume, sink);
+      FAIL("resumed");
+    } catch (const octb::InputError& e) {
+      const std::string m = e.what();
+      INFO(m);
+      CHECK_THAT(m, Catch::Contains(metrics_of(1).string()) &&
+                        Catch::Contains("another configuration") && Catch::Contains(what) &&
+                        Catch::Contains("Remove the folder"));
+    }
+    CHECK(sink.started == 0);  // refused before anything trains
+  };
+
+  // the vol cell's folder under the md cell's name
+  std::ofstream(metrics_of(1)) << vol;
+  refused("params.representation.name: \"vol\" in the folder, \"md\" in the suite");
+  // a gather marks it failed with the same reason and reads the others
+  {
+    CountingSink sink;
+    auto g = resume;
+    g.mode = octb::RunMode::gather;
+    const auto gathered = octb::run_suite(g, sink);
+    REQUIRE(gathered.run.cells.size() == 3);
+    CHECK(gathered.run.cells[0].ok());
+    CHECK_FALSE(gathered.run.cells[1].ok());
+    CHECK_THAT(gathered.run.cells[1].error, Catch::Contains("another configuration"));
+    CHECK(gathered.run.cells[2].ok());
+  }
+
+  // the suite's training settings changed since the cell ran (here: the folder's)
+  auto j = nlohmann::json::parse(md);
+  j["training"]["max_epochs"] = 7;
+  std::ofstream(metrics_of(1)) << j.dump();
+  refused("training.max_epochs: 7 in the folder");
+  // another seed's folder
+  j = nlohmann::json::parse(md);
+  j["training"]["seed"] = 2;
+  std::ofstream(metrics_of(1)) << j.dump();
+  refused("training.seed: 2 in the folder");
+  // a setting the folder predates (added since, at its default) and where it ran agree
+  j = nlohmann::json::parse(md);
+  j["training"].erase("beta2");
+  j["training"]["device"] = "cuda";
+  std::ofstream(metrics_of(1)) << j.dump();
+  CountingSink sink;
+  const auto kept = octb::run_suite(resume, sink);
+  CHECK(kept.kept == 3);
+  CHECK(sink.started == 0);
+}

@@ -54,6 +54,26 @@ nlohmann::json load_json(const fs::path& p) {
   return j;
 }
 
+// Where a kept cell's recorded configuration (`was`, from its metrics.json)
+// and the suite's (`now`) disagree: "training.max_epochs: 18 in the folder,
+// 30 in the suite", or "" when they agree. A key only the suite has is a
+// setting added since the cell ran, at its default, and agrees; a key only
+// the folder has, or two different values, do not.
+std::string configuration_conflict(const nlohmann::json& was, const nlohmann::json& now,
+                                   const std::string& path) {
+  if (was.is_object() && now.is_object()) {
+    for (const auto& [k, v] : was.items()) {
+      const std::string at = path.empty() ? k : path + "." + k;
+      if (!now.contains(k))
+        return fmt::format("{}: {} in the folder, not set in the suite", at, v.dump());
+      if (auto c = configuration_conflict(v, now[k], at); !c.empty()) return c;
+    }
+    return "";
+  }
+  if (was == now) return "";
+  return fmt::format("{}: {} in the folder, {} in the suite", path, was.dump(), now.dump());
+}
+
 // The training seconds of a cell's networks (its metrics.json summary).
 double training_seconds(const nlohmann::json& summary) {
   double secs = 0;
@@ -93,6 +113,39 @@ class Runner {
     }
   }
 
+  /// A finished cell's folder must hold the suite's cell: its metrics.json
+  /// records the method, its parameters and (a seeded method) the training
+  /// settings and seed it ran with. A folder renamed, copied from another
+  /// configuration or left from before the suite changed is refused (exit 2),
+  /// never taken under the suite's key.
+  void check_same_configuration(const SuiteCell& c, const nlohmann::json& earlier,
+                                const fs::path& metrics) const {
+    std::string conflict;
+    if (earlier.contains("method") && earlier["method"].is_object()) {
+      const auto& m = earlier["method"];
+      if (m.contains("method") && m["method"] != c.method)
+        conflict = fmt::format("method: {} in the folder, \"{}\" in the suite", m["method"].dump(),
+                               c.method);
+      else if (m.contains("params") && c.key.contains("params"))
+        conflict = configuration_conflict(m["params"], c.key["params"], "params");
+    }
+    const auto* me = methods().find(c.method);
+    if (conflict.empty() && me && me->seeded && earlier.contains("training") &&
+        c.ensemble_of.empty()) {
+      nlohmann::json was = earlier["training"], now = c.train.to_json();
+      was.erase("device");  // where it ran, not what it is (provenance records it)
+      now.erase("device");
+      conflict = configuration_conflict(was, now, "training");
+    }
+    if (conflict.empty()) return;
+    throw InputError(fmt::format(
+        "{}: cell '{}' in this folder was run with another configuration than {} gives it "
+        "({}); its results are not this cell's. Remove the folder '{}' to run the cell again, "
+        "or give --out a new folder",
+        metrics.string(), c.name, s_.path.empty() ? "the suite" : s_.path, conflict,
+        metrics.parent_path().string()));
+  }
+
   /// A gather: the record of a cell from its folder (done, failed or missing);
   /// false for a cell not ended yet when only finished cells are gathered.
   bool gather(const SuiteCell& c, const fs::path& dir, CellResult& rec) {
@@ -101,9 +154,9 @@ class Runner {
         (st.status == CellStatus::pending || st.status == CellStatus::running))
       return false;
     if (st.status == CellStatus::done) {
-      take(c,
-           CellOutcome::from_json(load_json(dir / "metrics.json"), (dir / "metrics.json").string()),
-           rec);
+      const nlohmann::json m = load_json(dir / "metrics.json");
+      check_same_configuration(c, m, dir / "metrics.json");
+      take(c, CellOutcome::from_json(m, (dir / "metrics.json").string()), rec);
       // the training time the cell's task spent (the gather itself took none)
       rec.seconds = training_seconds(rec.summary);
     } else if (st.status == CellStatus::failed) {
@@ -128,6 +181,7 @@ class Runner {
     if (!r_.resume || !fs::exists(dir / "metrics.json")) return false;
     const nlohmann::json earlier = load_json(dir / "metrics.json");
     if (!earlier.is_object() || earlier.value("status", "") != "ok") return false;
+    check_same_configuration(c, earlier, dir / "metrics.json");
     take(c, CellOutcome::from_json(earlier, (dir / "metrics.json").string()), rec);
     rec.skipped = true;
     ++kept;
@@ -404,6 +458,15 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
     o.run.provenance["parallelism"] = pj;
   sink.run_started(r, cells.size());
   Runner runner(r, o.run, sink);
+  // --resume: every finished cell's folder holds the suite's cell, checked before
+  // anything trains (a conflict is exit 2, not a failed cell after hours of training)
+  if (r.resume && !gathering(r.mode))
+    for (const auto& c : cells) {
+      const fs::path m = join_inside(out / "cells", c.name, "cell name") / "metrics.json";
+      if (const auto j = read_json_or_null(m.string());
+          j.is_object() && j.value("status", "") == "ok")
+        runner.check_same_configuration(c, j, m);
+    }
   // run.json, tables and report.html of `run`, timed
   auto reports = [&](const RunRecord& run) {
     const auto t0 = std::chrono::steady_clock::now();
