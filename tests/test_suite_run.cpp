@@ -1,12 +1,19 @@
 // The suite runner in-process (octbench/suite_run.h): what a run, a second
 // run on the cell cache, a resume and a gather do, counted through the sink
 // and the runner's counters, without starting octbench.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <catch2/catch.hpp>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <thread>
 
+#include "octbench/active_clock.h"
 #include "octbench/error.h"
 #include "octbench/method.h"
 #include "octbench/reporter.h"
@@ -279,4 +286,32 @@ TEST_CASE("resume refuses a cell folder that holds another configuration", "[sui
   const auto kept = octb::run_suite(resume, sink);
   CHECK(kept.kept == 3);
   CHECK(sink.started == 0);
+}
+
+// The times a run reports leave out the seconds its process was stopped
+// (SIGSTOP ... SIGCONT, as when a background run is paused while something
+// else is timed on its cores).
+TEST_CASE("the clock of epochs and cells leaves out a stop of the process", "[suites]") {
+  const double a0 = octb::active_seconds(), s0 = octb::stopped_seconds();
+  const auto w0 = std::chrono::steady_clock::now();
+  const pid_t parent = getpid();
+  const pid_t child = fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {  // continue the parent 3 s after it stops itself
+    sleep(3);
+    kill(parent, SIGCONT);
+    _exit(0);
+  }
+  raise(SIGSTOP);
+  const double active = octb::active_seconds() - a0;  // before the ticker has seen the gap
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+  int status = 0;
+  waitpid(child, &status, 0);
+  INFO("wall " << wall << " s, active " << active << " s");
+  CHECK(wall >= 2.9);
+  CHECK(active < 0.5);
+  // and once it has
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  CHECK(octb::stopped_seconds() - s0 > 2.4);
+  CHECK(octb::active_seconds() - a0 < 1.2);
 }

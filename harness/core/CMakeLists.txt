@@ -58,6 +58,7 @@ target_sources(octbench_core PRIVATE
   suite_run.cpp
   tracking.cpp
   trainer.cpp
+  active_clock.cpp
   training_settings.cpp
   utf8.cpp
 )

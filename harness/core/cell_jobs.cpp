@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "octbench/active_clock.h"
 #include "octbench/crash_report.h"
 #include "octbench/preemption.h"
 #include "octbench/progress.h"
@@ -30,7 +31,7 @@ using Clock = std::chrono::steady_clock;
 
 struct Running {
   size_t index;
-  Clock::time_point t0;
+  double t0;  // active_seconds(): a stop of this process (and its cells) left out
 };
 
 // A cell name as a --cells pattern that matches only itself.
@@ -90,14 +91,14 @@ JobsOutcome run_cell_jobs(const CellJobs& j,
     argv.push_back("--cells");
     argv.push_back(exact_pattern(j.cells[i]));
     const pid_t pid = spawn_process(argv, log);
-    running[pid] = {i, Clock::now()};
+    running[pid] = {i, active_seconds()};
     fmt::print("[{}/{}] {}: started ({} running)\n", i + 1, n, j.cells[i], running.size());
     std::fflush(stdout);
   };
   auto finish = [&](const Running& r, int status) {
     ++ended;
     const std::string& name = j.cells[r.index];
-    const double s = std::chrono::duration<double>(Clock::now() - r.t0).count();
+    const double s = active_seconds() - r.t0;
     const CellState st = cell_state(j.out, name);
     const std::string head = fmt::format("[{}/{}] {}", r.index + 1, n, name);
     if (WIFEXITED(status) && WEXITSTATUS(status) == kRequeueExitCode) {

@@ -15,6 +15,7 @@
 #include <set>
 
 #include "cell_jobs.h"
+#include "octbench/active_clock.h"
 #include "octbench/atomic_file.h"
 #include "octbench/cell_cache.h"
 #include "octbench/crash_report.h"
@@ -590,8 +591,8 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
           fmt::format("stopped by signal {} before cell '{}'", preemption_signal(), c.name));
     const fs::path dir = join_inside(out / "cells", c.name, "cell name");
     CellResult rec = new_cell(c);
-    const auto t0 = std::chrono::steady_clock::now();
-    std::optional<double> seconds;  // set for a cell that took its time in an earlier run
+    const double t0 = active_seconds();  // pauses of the process left out
+    std::optional<double> seconds;       // set for a cell that took its time in an earlier run
     const CellEvent ev{c, i, cells.size()};
     CellEnd how = CellEnd::trained;
     CellLock lock(dir.string());
@@ -623,10 +624,7 @@ RunOutcome run_suite(const RunRequest& r, RunSink& sink) {
     }
     if (!rec.ok()) ++o.failed;
     const bool gathered = how == CellEnd::gathered;
-    if (!gathered)
-      rec.seconds =
-          seconds ? *seconds
-                  : std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!gathered) rec.seconds = seconds ? *seconds : active_seconds() - t0;
     o.run.cells.push_back(rec);
     sink.cell_finished(ev, how, rec, o.run);
     // after every cell: a crash keeps what is done (a gather writes once, at the end)

@@ -17,6 +17,7 @@
 #include <sstream>
 #include <thread>
 
+#include "octbench/active_clock.h"
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
 #include "octbench/frozen_network.h"
@@ -348,7 +349,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   if (n == 0) throw InputError("training split is empty");
   std::vector<int64_t> order(static_cast<size_t>(n));
   std::iota(order.begin(), order.end(), 0);
-  const auto start = std::chrono::steady_clock::now();
+  const double start = active_seconds();  // pauses of the process left out
   const double seconds_before = sch.seconds;
   const bool have_val = data.x_val.defined() && data.x_val.size(0) > 0;
   if (o.precision != "fp32" && o.precision != "bf16")
@@ -381,6 +382,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   const bool tty = ::isatty(STDOUT_FILENO);
   bool status_shown = false;
   while (!sch.done && sch.epoch < o.max_epochs) {
+    const double t0_active = active_seconds();
     const auto t0 = std::chrono::steady_clock::now();
     auto last_progress = t0;
     net.train();
@@ -434,7 +436,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
         save({{"next", i + m},
               {"loss_sum", loss_sum},
               {"seen", seen},
-              {"seconds", seconds_earlier + std::chrono::duration<double>(now - t0).count()}});
+              {"seconds", seconds_earlier + (active_seconds() - t0_active)}});
         throw Preempted(fmt::format(
             "stopped by signal {} in epoch {} of network {} after batch {}; checkpoint '{}' "
             "resumes here",
@@ -493,18 +495,13 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     }
     if (o.ema) load_state(net, live);
     ++sch.epoch;
-    const double secs =
-        seconds_earlier +
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double secs = seconds_earlier + (active_seconds() - t0_active);
     sch.seconds += secs;
     EpochRecord rec{network_index, sch.epoch, loss_sum / std::max<int64_t>(1, seen),
                     val,           sch.lr,    secs,
                     resident_mib()};
     sch.curve.push_back(rec);
-    if (o.time_budget_s > 0 &&
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() +
-                seconds_before >=
-            o.time_budget_s)
+    if (o.time_budget_s > 0 && active_seconds() - start + seconds_before >= o.time_budget_s)
       sch.done = true;
     save();
     if (on_epoch) on_epoch(rec);
