@@ -271,12 +271,8 @@ TEST_CASE("the NLL and UCE get a table of their own, the lowest of each column b
   // a plain configuration (no variances), a Gaussian one over 3 seeds and an ensemble
   const auto group = [](const std::string& unc, double nmse, double nll, double uce) {
     octb::GroupResult g;
-    g.key = {{"dataset", "needle"},
-             {"method", "cnn"},
-             {"architecture", "densenet3d"},
-             {"representation", "vol"},
-             {"split", "6d"},
-             {"params", {{"split", "6d"}}}};
+    g.key = {{"dataset", "needle"},     {"method", "cnn"}, {"architecture", "densenet3d"},
+             {"representation", "vol"}, {"split", "6d"},   {"params", {{"split", "6d"}}}};
     if (!unc.empty()) g.key["params"]["uncertainty"] = g.key["uncertainty"] = unc;  // as run.json
     octb::Statistic n;
     n.mean = nmse;
