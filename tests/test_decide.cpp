@@ -49,10 +49,13 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
   const auto dj = read_json(d / "a" / "decide.json");
   CHECK(dj["kind"] == "octbench.decide");
   CHECK(dj["design"]["max_seeds"] == 4);
+  CHECK(dj["design"]["futility"] == 0.1);  // no futility look before K here: 4 seeds at least
+  CHECK(dj["design"]["futility_from"] == 4);
   REQUIRE(dj["claims"].size() == 1);
   const auto& claim = dj["claims"][0];
   const std::string verdict = claim["verdict"];
   const auto seeds = claim["seeds"].get<std::vector<int64_t>>();
+  CHECK(claim.contains("conditional_power"));
   // the first look is at 3 seeds: the suite's seed 1 and at least two rounds
   REQUIRE(seeds.size() >= 3);
   CHECK(seeds.size() <= 4);

@@ -52,6 +52,7 @@ struct RunArgs {
   bool gather_finished = false;
   bool decide = false;  // --decide: seeds added to undecided claims (decide.h)
   int max_seeds = 10;
+  double futility = 0.10;
   double budget_hours = 0;
   /// --jobs: a count, or "auto" (chosen by measurement; calibrate.h); the
   /// default is $OCTBENCH_JOBS, else auto
@@ -134,6 +135,11 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                "judged by a sequential design (alpha spending; docs/findings.md); resumable");
   sub.add_option("--max-seeds", a->max_seeds, "--decide: the most seeds a claim gets (default 10)")
       ->check(CLI::Range(3, 1000));
+  sub.add_option("--futility", a->futility,
+                 "--decide: stop a claim as inconclusive once its conditional power (the chance "
+                 "the last look decides, on the current trend) is below this (default 0.1; 0: "
+                 "never)")
+      ->check(CLI::Range(0.0, 0.5));
   sub.add_option("--budget-hours", a->budget_hours,
                  "--decide: CPU hours the added seeds may take at the cells' measured training "
                  "time (default: no limit)")
@@ -278,6 +284,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     std::optional<DecideOutcome> decided;
     SequentialDesign design;
     design.max_seeds = a->max_seeds;
+    design.futility = a->futility;
     if (a->decide) {
       DecideOptions d;
       d.design = design;

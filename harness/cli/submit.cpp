@@ -43,6 +43,7 @@ struct SlurmOptions {
   // --decide: the job after each array is a decide job (decide.h)
   bool decide = false;
   int max_seeds = 10;
+  double futility = 0.10;
   double budget_hours = 0;
   nlohmann::json to_json() const {
     return {{"partition", partition},
@@ -58,6 +59,7 @@ struct SlurmOptions {
             {"no_cache", no_cache},
             {"decide", decide},
             {"max_seeds", max_seeds},
+            {"futility", futility},
             {"budget_hours", budget_hours}};
   }
   void from_json(const nlohmann::json& j) {
@@ -74,6 +76,7 @@ struct SlurmOptions {
     no_cache = j.value("no_cache", no_cache);
     decide = j.value("decide", decide);
     max_seeds = j.value("max_seeds", max_seeds);
+    futility = j.value("futility", futility);
     budget_hours = j.value("budget_hours", budget_hours);
   }
 };
@@ -297,6 +300,7 @@ int decide_round(const fs::path& dir, const std::vector<std::string>& global_arg
   req.threads = 1;
   DecideOptions d;
   d.design.max_seeds = s.opt.max_seeds;
+  d.design.futility = s.opt.futility;
   d.budget_hours = s.opt.budget_hours;
   RunSink quiet;
   const int looked_after = decide_rounds_recorded(s.dir.string());
@@ -356,6 +360,10 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
   sub.add_option("--max-seeds", a->o.max_seeds,
                  "--decide: the most seeds a claim gets (default 10)")
       ->check(CLI::Range(3, 1000));
+  sub.add_option("--futility", a->o.futility,
+                 "--decide: stop a claim as inconclusive once its conditional power is below "
+                 "this (default 0.1; 0: never)")
+      ->check(CLI::Range(0.0, 0.5));
   sub.add_option("--budget-hours", a->o.budget_hours,
                  "--decide: CPU hours the added seeds may take (default: no limit)")
       ->check(CLI::Range(0.0, 1e6));

@@ -45,8 +45,9 @@ bool is_seeded(const SuiteCell& c) {
 }
 
 nlohmann::json to_json(const SequentialDesign& d) {
-  return {
-      {"max_seeds", d.max_seeds}, {"first_look", d.first_look}, {"alpha", d.alpha}, {"rho", d.rho}};
+  return {{"max_seeds", d.max_seeds}, {"first_look", d.first_look},
+          {"alpha", d.alpha},         {"rho", d.rho},
+          {"futility", d.futility},   {"futility_from", d.futility_from}};
 }
 
 }  // namespace
@@ -197,6 +198,10 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
         continue;
       }
       cc.verdict = sequential_verdict(d, o_.design);
+      if (cc.verdict.futile)
+        cc.why = fmt::format("futile: conditional power {:.1f} % at {} seeds, below {:.0f} %",
+                             100 * cc.verdict.conditional_power, cc.verdict.seeds,
+                             100 * o_.design.futility);
       if (cc.verdict.verdict == "continue") {
         Candidate k{out.claims.size(), 0, 0, {}, 0};
         const auto& latest = sd.back();
@@ -232,6 +237,7 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
                                  {"mean", c.verdict.mean},
                                  {"p", c.verdict.p},
                                  {"level", c.verdict.level},
+                                 {"conditional_power", c.verdict.conditional_power},
                                  {"cpu_hours", c.cpu_hours},
                                  {"why", c.why}});
   record_["cpu_hours"] = out.cpu_hours;

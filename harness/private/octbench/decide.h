@@ -28,7 +28,7 @@ struct ClaimCourse {
   SequentialVerdict verdict;
   std::vector<int64_t> seeds;  // the seeds its paired differences came from
   double cpu_hours = 0;        // the training time of the cells --decide added for it
-  std::string why;             // why it stopped without a decision ("", "budget", "no seeds")
+  std::string why;  // why it stopped without a decision ("", "budget", "futile: ...", "no ...")
 };
 
 /// The line `run --decide` and the decide job print for a claim's course:
