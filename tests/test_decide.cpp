@@ -1,5 +1,6 @@
 // `octbench run --decide`: seeds added only where a claim is undecided, the
 // rounds recorded, resumable after kill -9 to the same verdicts (decide.h).
+#include <fmt/format.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -11,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "octbench/decide.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -78,6 +80,15 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
   CHECK(claim["before"].get<std::string>() != "");
   CHECK_THAT(r.output, Catch::Contains("--decide: ") && Catch::Contains("MD beats M1"));
 
+  {  // `octbench findings` adds the before -> after table of the folder's decide.json
+    auto f = octbench("findings " + (d / "a").string() + " --reporter markdown");
+    INFO(f.output);
+    REQUIRE(f.rc == 0);
+    CHECK_THAT(f.output,
+               Catch::Contains("Claims decided with more seeds (run --decide)") &&
+                   Catch::Contains("| MD beats M1 | " + claim["before"].get<std::string>()) &&
+                   Catch::Contains("1 claims: before "));
+  }
   // again: nothing trained, the same course
   auto again = octbench(run + (d / "a").string());
   INFO(again.output);
@@ -161,4 +172,78 @@ TEST_CASE("run --decide stops at its budget and refuses a selection of cells", "
     CHECK(b.rc == 2);
     CHECK_THAT(b.output, Catch::Contains("--decide runs every cell"));
   }
+}
+
+TEST_CASE(
+    "the before -> after table of --decide runs names each claim's course, its cells still "
+    "learning and the power of a claim not decided",
+    "[decide][findings]") {
+  using octb::Finding;
+  auto finding = [](const std::string& text, const std::string& metric, int seeds) {
+    Finding f;
+    f.text = text;
+    f.metric = metric;
+    for (int s = 1; s <= seeds; ++s) {
+      octb::SeedDifference d;
+      d.seed = s;
+      d.better_cell = fmt::format("{}-better-s{}", text, s);
+      d.worse_cell = fmt::format("{}-worse-s{}", text, s);
+      f.seeds.push_back(d);
+    }
+    return f;
+  };
+  octb::DecidedRun r;
+  r.suite = "paper-x";
+  // decided at 5 of 6 seeds; seed 2's better cell and seed 6's worse cell still learn
+  Finding a = finding("A", "position.mae", 6);
+  a.still_learning.push_back({2, "A-better-s2", "position", 18, 18, 0, 0, 0});
+  a.still_learning.push_back({6, "A-worse-s6", "position", 18, 18, 0, 0, 0});
+  // stopped for futility, no effect at this scale
+  Finding b = finding("B", "orientation.mae", 4);
+  b.power = Finding::Power{};
+  b.power->seeds = 0;
+  b.power->effect = 0.012;
+  b.power->sd = 0.2;
+  // out of budget, 9 seeds for power
+  Finding c = finding("C", "position.mae", 4);
+  c.power = Finding::Power{};
+  c.power->seeds = 9;
+  c.power->effect = 5;
+  c.power->sd = 6;
+  c.power->cpu_hours = 1.25;
+  r.findings.findings = {a, b, c};
+  r.decide = nlohmann::json::parse(R"({"cpu_hours": 2.5, "claims": [
+    {"text": "A", "before": "inconclusive", "verdict": "reproduced", "seeds": [1,2,3,4,5,6],
+     "verdict_seeds": 5, "mean": 20.5, "p": 0.001, "level": 0.003, "cpu_hours": 1.5, "why": ""},
+    {"text": "B", "before": "inconclusive", "verdict": "inconclusive", "seeds": [1,2,3,4],
+     "verdict_seeds": 4, "mean": -0.012, "p": 0.9, "level": 0.0019, "cpu_hours": 0.5,
+     "conditional_power": 0.002, "why": "futile: conditional power 0.2 % at 4 seeds, below 10 %"},
+    {"text": "C", "before": "inconclusive", "verdict": "continue", "seeds": [1,2,3,4],
+     "verdict_seeds": 4, "mean": 5, "p": 0.2, "level": 0.0019, "cpu_hours": 0.5,
+     "conditional_power": 0.4, "why": "budget"},
+    {"text": "D", "before": "reproduced", "verdict": "continue", "seeds": [1,2],
+     "mean": 0, "p": 1, "level": 0, "cpu_hours": 0, "why": ""}]})");
+  const auto t = octb::decided_table({r});
+  REQUIRE(t.rows.size() == 4);
+  CHECK(t.rows[0] == std::vector<std::string>{"paper-x", "A", "inconclusive", "reproduced", "5",
+                                              "20.50 µm", "0.001 (0.003)", "1.50", "1 of 10", ""});
+  CHECK(t.rows[1][3] == "inconclusive (futility stop)");
+  CHECK(t.rows[1][5] == "-0.012 °");
+  CHECK(t.rows[1][8] == "0 of 8");
+  CHECK_THAT(t.rows[1][9], Catch::StartsWith("no effect at this scale: 0.012 ° against a seed "
+                                             "spread of 0.200 °") &&
+                               Catch::EndsWith("; conditional power 0.2 %"));
+  CHECK(t.rows[2][3] == "undecided (budget)");
+  CHECK(t.rows[2][9] ==
+        "9 seeds for 80 % power at 5.00 µm (seed spread 6.00 µm), 1.2 CPU h more; conditional "
+        "power 40.0 %");
+  CHECK(t.rows[3][3] == "undecided (run not finished)");
+  CHECK(t.rows[3][4] == "2");  // no verdict_seeds: all its seeds
+  CHECK(t.rows[3][6] == "no look yet");
+  CHECK(t.rows[3][8] == "");  // no finding of that text
+  REQUIRE(t.notes.size() == 2);
+  CHECK_THAT(t.notes[0], Catch::StartsWith("4 claims: before 1 reproduced, 0 reversed, 3 "
+                                           "inconclusive; after 1 reproduced, 0 reversed, 1 "
+                                           "inconclusive, 2 undecided; 2.50 CPU hours"));
+  CHECK_THAT(t.notes[1], Catch::StartsWith("paper-x: A: decided on cells still learning (1 of 10"));
 }

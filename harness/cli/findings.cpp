@@ -10,7 +10,9 @@
 #include <iostream>
 
 #include "octbench/cli.h"
+#include "octbench/decide.h"
 #include "octbench/error.h"
+#include "octbench/read_file.h"
 #include "octbench/reporter.h"
 #include "octbench/run_plan.h"
 #include "octbench/run_results.h"
@@ -35,6 +37,7 @@ OCTB_CLI_COMMAND(findings,
   return [a] {
     const auto& rep = reporters().at(a->reporter);  // an unknown name fails before any reading
     std::vector<RunFindings> runs;
+    std::vector<DecidedRun> decided;
     std::vector<std::string> unfinished;
     for (const auto& dir : a->runs) {
       std::error_code ec;
@@ -57,9 +60,19 @@ OCTB_CLI_COMMAND(findings,
         if (!c.ok()) r.failed_cells.push_back(c.name);
       r.cells = run.cells.size();
       r.planned = planned_cells(dir);
+      if (const fs::path dj = fs::path(dir) / "decide.json"; fs::exists(dj, ec)) {
+        nlohmann::json j = read_json_or_null(dj.string());
+        if (!j.is_object() || !j.contains("claims"))
+          throw InputError(
+              fmt::format("'{}' is not a decide.json written by `octbench run --decide` (damaged?)",
+                          dj.string()));
+        decided.push_back({r.suite, std::move(j), r.findings});
+      }
       runs.push_back(std::move(r));
     }
-    rep.create()->tables({findings_table(runs, unfinished)}, std::cout);
+    std::vector<ResultTable> tables{findings_table(runs, unfinished)};
+    if (!decided.empty()) tables.push_back(decided_table(decided));
+    rep.create()->tables(tables, std::cout);
     return 0;
   };
 }

@@ -12,6 +12,7 @@
 #include "octbench/method.h"
 #include "octbench/read_file.h"
 #include "octbench/results.h"
+#include "octbench/run_results.h"
 
 namespace fs = std::filesystem;
 
@@ -234,6 +235,7 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
                                  {"before", c.before},
                                  {"verdict", c.verdict.verdict},
                                  {"seeds", c.seeds},
+                                 {"verdict_seeds", c.verdict.seeds},
                                  {"mean", c.verdict.mean},
                                  {"p", c.verdict.p},
                                  {"level", c.verdict.level},
@@ -325,6 +327,119 @@ DecideStep decide_step(Suite& suite, const RunRequest& gather, const DecideOptio
   }
   step.added = decider.look(suite, last, step.outcome);
   return step;
+}
+
+namespace {
+
+// "after" in words: the sequential verdict and why it stopped where undecided
+std::string after_words(const nlohmann::json& c) {
+  const std::string v = c.value("verdict", ""), why = c.value("why", "");
+  if (v == "continue")
+    return why.empty() ? "undecided (run not finished)" : "undecided (" + why + ")";
+  if (v == "inconclusive")
+    return why.rfind("futile", 0) == 0 ? "inconclusive (futility stop)"
+                                       : "inconclusive (at the most seeds)";
+  return v;
+}
+
+}  // namespace
+
+ResultTable decided_table(const std::vector<DecidedRun>& runs) {
+  ResultTable t;
+  t.title = "Claims decided with more seeds (run --decide)";
+  t.header = {"suite",
+              "finding",
+              "before",
+              "after",
+              "seeds",
+              "mean difference",
+              "p (level)",
+              "CPU h added",
+              "cells still learning",
+              "power, if undecided"};
+  std::map<std::string, int> before, after;
+  double hours = 0;
+  for (const auto& r : runs) {
+    std::map<std::string, const Finding*> by_text;
+    for (const auto& f : r.findings.findings) by_text[f.text] = &f;
+    hours += r.decide.value("cpu_hours", 0.0);
+    for (const auto& c : r.decide.value("claims", nlohmann::json::array())) {
+      const std::string text = c.value("text", "");
+      const auto it = by_text.find(text);
+      const Finding* f = it == by_text.end() ? nullptr : it->second;
+      const bool pos = !f || f->metric == "position.mae";
+      const auto num = [&](double v) { return fmt::format(pos ? "{:.2f}" : "{:.3f}", v); };
+      const auto seeds = c.value("seeds", std::vector<int64_t>{});
+      const int64_t used = c.value("verdict_seeds", static_cast<int64_t>(seeds.size()));
+      const std::string v = c.value("verdict", "");
+      const bool looked = c.value("level", 0.0) > 0;
+      std::vector<std::string> row{r.suite, text, c.value("before", ""), after_words(c),
+                                   std::to_string(used)};
+      row.push_back(looked ? fmt::format("{} {}", num(c.value("mean", 0.0)), pos ? "µm" : "°")
+                           : "");
+      row.push_back(looked
+                        ? fmt::format("{:.2g} ({:.2g})", c.value("p", 1.0), c.value("level", 0.0))
+                        : "no look yet");
+      row.push_back(fmt::format("{:.2f}", c.value("cpu_hours", 0.0)));
+      // the still-learning cells among the seeds the verdict rests on
+      std::string learning;
+      if (f) {
+        std::set<std::string> cells, learning_cells;
+        std::set<int64_t> counted(seeds.begin(),
+                                  seeds.begin() + std::min<int64_t>(used, seeds.size()));
+        for (const auto& sd : f->seeds)
+          if (counted.count(sd.seed)) {
+            cells.insert(sd.better_cell);
+            cells.insert(sd.worse_cell);
+          }
+        for (const auto& s : f->still_learning)
+          if (cells.count(s.cell)) learning_cells.insert(s.cell);
+        learning = fmt::format("{} of {}", learning_cells.size(), cells.size());
+        if (!learning_cells.empty() && (v == "reproduced" || v == "reversed"))
+          t.notes.push_back(
+              fmt::format("{}: {}: decided on cells still learning ({} of {} "
+                          "cells: best validation epoch in the last 10 % of "
+                          "their epochs, or a validation loss still falling)",
+                          r.suite, text, learning_cells.size(), cells.size()));
+      }
+      row.push_back(learning);
+      std::string power;
+      if (v != "reproduced" && v != "reversed" && f && f->power) {
+        const auto& w = *f->power;
+        power = w.seeds == 0
+                    ? fmt::format(
+                          "no effect at this scale: {} {} against a seed spread of {} {} "
+                          "needs more than {} seeds",
+                          num(w.effect), pos ? "µm" : "°", num(w.sd), pos ? "µm" : "°", w.max_seeds)
+                    : fmt::format(
+                          "{} seeds for 80 % power at {} {} (seed spread {} {}), {:.1f} "
+                          "CPU h more",
+                          w.seeds, num(w.effect), pos ? "µm" : "°", num(w.sd), pos ? "µm" : "°",
+                          w.cpu_hours);
+        if (const double cp = c.value("conditional_power", -1.0); cp >= 0)
+          power += fmt::format("; conditional power {:.1f} %", 100 * cp);
+      }
+      row.push_back(power);
+      ++before[c.value("before", "")];
+      ++after[v == "continue" ? "undecided" : v];
+      t.rows.push_back(std::move(row));
+      t.bold.push_back(std::vector<bool>(t.header.size(), false));
+    }
+  }
+  const auto counts = [](std::map<std::string, int>& m) {
+    return fmt::format("{} reproduced, {} reversed, {} inconclusive{}", m["reproduced"],
+                       m["reversed"], m["inconclusive"],
+                       m["undecided"] ? fmt::format(", {} undecided", m["undecided"]) : "");
+  };
+  t.notes.insert(
+      t.notes.begin(),
+      fmt::format("{} claims: before {}; after {}; {:.2f} CPU hours of added seeds. Before: the "
+                  "fixed-seed verdict of the suite's own seeds; after: the sequential verdict "
+                  "(alpha spending over seeds, with a futility stop; docs/findings.md); seeds: "
+                  "those the verdict rests on; p at the look that decided, or the last, against "
+                  "that look's level",
+                  t.rows.size(), counts(before), counts(after), hours));
+  return t;
 }
 
 }  // namespace octb

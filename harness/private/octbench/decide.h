@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "octbench/run_results.h"
 #include "octbench/sequential.h"
 #include "octbench/suite.h"
 #include "octbench/suite_run.h"
@@ -78,5 +79,22 @@ struct DecideStep {
 /// look, decide.json says so (`stopped`), and `not_done` names them.
 DecideStep decide_step(Suite& suite, const RunRequest& gather, const DecideOptions& o,
                        RunSink& sink);
+
+/// One --decide run folder's share of decided_table().
+struct DecidedRun {
+  std::string suite;
+  nlohmann::json decide;  // its decide.json
+  Findings findings;      // compute_findings() of its run (power, cells still learning)
+};
+
+/// The before -> after table of `octbench findings` over --decide run folders:
+/// a row per claim of each decide.json (suite, finding, the fixed-seed verdict
+/// before, the sequential verdict after and why it stopped, the seeds it rests
+/// on, the mean difference, p against the look's level, the CPU hours of the
+/// seeds added for it, how many of the cells it rests on are still learning,
+/// and for a claim not decided its power statement and conditional power),
+/// a summary note first, and a note under each claim decided on cells still
+/// learning.
+ResultTable decided_table(const std::vector<DecidedRun>& runs);
 
 }  // namespace octb
