@@ -44,7 +44,7 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
   auto d = octb_test::scratch_dir("decide");
   std::ofstream(d / "s.toml") << decide_suite();
   const std::string run = "--threads 1 run " + (d / "s.toml").string() +
-                          " --decide --max-seeds 4 --jobs 1 --no-cache --out ";
+                          " --decide --decide-all --max-seeds 4 --jobs 1 --no-cache --out ";
   auto r = octbench(run + (d / "a").string());
   INFO(r.output);
   REQUIRE(r.rc == 0);
@@ -89,6 +89,25 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
                    Catch::Contains("| MD beats M1 | " + claim["before"].get<std::string>()) &&
                    Catch::Contains("1 claims: before "));
   }
+  {  // without --decide-all only a claim inconclusive at the suite's seeds is targeted
+    auto t = octbench("--threads 1 run " + (d / "s.toml").string() +
+                      " --decide --max-seeds 4 --jobs 1 --no-cache --out " + (d / "t").string());
+    INFO(t.output);
+    REQUIRE(t.rc == 0);
+    const auto tj = read_json(d / "t" / "decide.json");
+    const auto& tc = tj["claims"][0];
+    CHECK(tc["before"] == claim["before"]);
+    if (claim["before"] == "inconclusive") {
+      CHECK(tc["targeted"] == true);
+      CHECK(tj["rounds"] == dj["rounds"]);
+    } else {
+      CHECK(tc["targeted"] == false);
+      CHECK(tc["verdict"] == claim["before"]);
+      CHECK(tj["rounds"].empty());
+      CHECK_THAT(tc["why"].get<std::string>(), Catch::StartsWith("not targeted"));
+      CHECK_THAT(t.output, Catch::Contains("(the suite's seeds; not targeted): MD beats M1"));
+    }
+  }
   // again: nothing trained, the same course
   auto again = octbench(run + (d / "a").string());
   INFO(again.output);
@@ -104,7 +123,8 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
 
   {  // with --jobs 2 (each cell a process that finds the added seeds in decide.json): the same
     auto j = octbench("--threads 2 run " + (d / "s.toml").string() +
-                      " --decide --max-seeds 4 --jobs 2 --no-cache --out " + (d / "j").string());
+                      " --decide --decide-all --max-seeds 4 --jobs 2 --no-cache --out " +
+                      (d / "j").string());
     INFO(j.output);
     REQUIRE(j.rc == 0);
     const auto jj = read_json(d / "j" / "decide.json");
@@ -154,10 +174,10 @@ TEST_CASE("run --decide stops at its budget and refuses a selection of cells", "
   auto d = octb_test::scratch_dir("decide-budget");
   std::ofstream(d / "s.toml") << decide_suite();
   {  // a budget too small for one more seed stops it, and says so
-    auto b =
-        octbench("--threads 1 run " + (d / "s.toml").string() +
-                 " --decide --max-seeds 4 --budget-hours 0.0000001 --jobs 1 --no-cache --out " +
-                 (d / "c").string());
+    auto b = octbench(
+        "--threads 1 run " + (d / "s.toml").string() +
+        " --decide --decide-all --max-seeds 4 --budget-hours 0.0000001 --jobs 1 --no-cache --out " +
+        (d / "c").string());
     INFO(b.output);
     REQUIRE(b.rc == 0);
     const auto cj = read_json(d / "c" / "decide.json");
@@ -222,9 +242,12 @@ TEST_CASE(
      "verdict_seeds": 4, "mean": 5, "p": 0.2, "level": 0.0019, "cpu_hours": 0.5,
      "conditional_power": 0.4, "why": "budget"},
     {"text": "D", "before": "reproduced", "verdict": "continue", "seeds": [1,2],
-     "mean": 0, "p": 1, "level": 0, "cpu_hours": 0, "why": ""}]})");
+     "mean": 0, "p": 1, "level": 0, "cpu_hours": 0, "why": ""},
+    {"text": "E", "before": "reproduced", "targeted": false, "verdict": "reproduced",
+     "seeds": [1,2,3], "verdict_seeds": 3, "mean": 9, "p": 0.01, "level": 0.00135,
+     "cpu_hours": 0, "why": "not targeted: the suite's seeds decided it"}]})");
   const auto t = octb::decided_table({r});
-  REQUIRE(t.rows.size() == 4);
+  REQUIRE(t.rows.size() == 5);
   CHECK(t.rows[0] == std::vector<std::string>{"paper-x", "A", "inconclusive", "reproduced", "5",
                                               "20.50 µm", "0.001 (0.003)", "1.50", "1 of 10", ""});
   CHECK(t.rows[1][3] == "inconclusive (futility stop)");
@@ -241,9 +264,12 @@ TEST_CASE(
   CHECK(t.rows[3][4] == "2");  // no verdict_seeds: all its seeds
   CHECK(t.rows[3][6] == "no look yet");
   CHECK(t.rows[3][8] == "");  // no finding of that text
+  CHECK(t.rows[4][3] == "reproduced (the suite's seeds; not targeted)");
+  CHECK(t.rows[4][5] == "");
+  CHECK(t.rows[4][6] == "");
   REQUIRE(t.notes.size() == 2);
-  CHECK_THAT(t.notes[0], Catch::StartsWith("4 claims: before 1 reproduced, 0 reversed, 3 "
-                                           "inconclusive; after 1 reproduced, 0 reversed, 1 "
+  CHECK_THAT(t.notes[0], Catch::StartsWith("5 claims: before 2 reproduced, 0 reversed, 3 "
+                                           "inconclusive; after 2 reproduced, 0 reversed, 1 "
                                            "inconclusive, 2 undecided; 2.50 CPU hours"));
   CHECK_THAT(t.notes[1], Catch::StartsWith("paper-x: A: decided on cells still learning (1 of 10"));
 }

@@ -75,6 +75,29 @@ TEST_CASE(
     CHECK(static_cast<double>(looks) / claims < static_cast<double>(looks_never) / claims - 2);
   }
   SECTION(
+      "the fixed 3-seed test first, then the design for the claims it left inconclusive (what "
+      "run --decide does without --decide-all): at most 10 % by the union bound") {
+    int verdicts = 0, fixed = 0;
+    for (int c = 0; c < claims; ++c) {
+      const auto d = claim(rng, 0.0, design.max_seeds);
+      const std::vector<double> three(d.begin(), d.begin() + 3);
+      if (octb::t_interval(three).p < 0.05) {
+        ++fixed;
+        ++verdicts;
+        continue;
+      }
+      verdicts += octb::sequential_verdict(d, design).verdict != "inconclusive";
+    }
+    const double rate = static_cast<double>(verdicts) / claims;
+    const double mc = std::sqrt(0.1 * 0.9 / claims);
+    WARN(fmt::format(
+        "null claims, fixed 3-seed test then the design: {} of {} given a verdict ({:.2f} %), "
+        "{} of them by the fixed test",
+        verdicts, claims, 100 * rate, fixed));
+    CHECK(rate <= 0.10 + 3 * mc);
+    CHECK(rate > 0.05);  // the fixed look spends its own 5 %: the two-stage rate is above α
+  }
+  SECTION(
       "a planted difference: the power between the fixed-sample t-test's at the last look's "
       "level and at the whole α, and the verdict's sign right") {
     // the seed-to-seed sd of a difference, measured

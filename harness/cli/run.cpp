@@ -53,6 +53,7 @@ struct RunArgs {
   bool decide = false;  // --decide: seeds added to undecided claims (decide.h)
   int max_seeds = 10;
   double futility = 0.10;
+  bool decide_all = false;
   double budget_hours = 0;
   /// --jobs: a count, or "auto" (chosen by measurement; calibrate.h); the
   /// default is $OCTBENCH_JOBS, else auto
@@ -135,6 +136,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
                "judged by a sequential design (alpha spending; docs/findings.md); resumable");
   sub.add_option("--max-seeds", a->max_seeds, "--decide: the most seeds a claim gets (default 10)")
       ->check(CLI::Range(3, 1000));
+  sub.add_flag("--decide-all", a->decide_all,
+               "--decide: judge and add seeds to every claim, not only those inconclusive at "
+               "the suite's seeds");
   sub.add_option("--futility", a->futility,
                  "--decide: stop a claim as inconclusive once its conditional power (the chance "
                  "the last look decides, on the current trend) is below this (default 0.1; 0: "
@@ -289,6 +293,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
       DecideOptions d;
       d.design = design;
       d.budget_hours = a->budget_hours;
+      d.all_claims = a->decide_all;
       decided = decide_suite(s, req, d, sink);
     }
     const RunOutcome o = decided ? decided->last : run_suite(req, sink);

@@ -44,6 +44,7 @@ struct SlurmOptions {
   bool decide = false;
   int max_seeds = 10;
   double futility = 0.10;
+  bool decide_all = false;
   double budget_hours = 0;
   nlohmann::json to_json() const {
     return {{"partition", partition},
@@ -60,6 +61,7 @@ struct SlurmOptions {
             {"decide", decide},
             {"max_seeds", max_seeds},
             {"futility", futility},
+            {"decide_all", decide_all},
             {"budget_hours", budget_hours}};
   }
   void from_json(const nlohmann::json& j) {
@@ -77,6 +79,7 @@ struct SlurmOptions {
     decide = j.value("decide", decide);
     max_seeds = j.value("max_seeds", max_seeds);
     futility = j.value("futility", futility);
+    decide_all = j.value("decide_all", decide_all);
     budget_hours = j.value("budget_hours", budget_hours);
   }
 };
@@ -301,6 +304,7 @@ int decide_round(const fs::path& dir, const std::vector<std::string>& global_arg
   DecideOptions d;
   d.design.max_seeds = s.opt.max_seeds;
   d.design.futility = s.opt.futility;
+  d.all_claims = s.opt.decide_all;
   d.budget_hours = s.opt.budget_hours;
   RunSink quiet;
   const int looked_after = decide_rounds_recorded(s.dir.string());
@@ -360,6 +364,9 @@ OCTB_CLI_COMMAND(submit, "submit a suite to SLURM as a job array and a merge job
   sub.add_option("--max-seeds", a->o.max_seeds,
                  "--decide: the most seeds a claim gets (default 10)")
       ->check(CLI::Range(3, 1000));
+  sub.add_flag("--decide-all", a->o.decide_all,
+               "--decide: judge and add seeds to every claim, not only those inconclusive at "
+               "the suite's seeds");
   sub.add_option("--futility", a->o.futility,
                  "--decide: stop a claim as inconclusive once its conditional power is below "
                  "this (default 0.1; 0: never)")

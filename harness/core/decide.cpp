@@ -57,6 +57,9 @@ std::string describe_course(const ClaimCourse& c, const SequentialDesign& d) {
   const auto& v = c.verdict;
   const std::string seeds =
       fmt::format("{} seed{}", c.seeds.size(), c.seeds.size() == 1 ? "" : "s");
+  if (!c.targeted)
+    return fmt::format("  {:<13} -> {:<12} {} (the suite's seeds; not targeted): {}", c.before,
+                       c.before, seeds, c.text);
   if (v.verdict == "continue" && v.level == 0)  // not looked at yet
     return fmt::format("  {:<13} -> {:<12} {}, no look yet (the first is at {} seeds){}: {}",
                        c.before, "undecided", seeds, d.first_look,
@@ -199,6 +202,14 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
         continue;
       }
       cc.verdict = sequential_verdict(d, o_.design);
+      if (!o_.all_claims && cc.before != "inconclusive") {
+        // decided by the suite's own seeds (or not run): no seeds added, its verdict stays
+        cc.targeted = false;
+        cc.verdict.verdict = cc.before;
+        cc.why = "not targeted: the suite's seeds decided it";
+        out.claims.push_back(cc);
+        continue;
+      }
       if (cc.verdict.futile)
         cc.why = fmt::format("futile: conditional power {:.1f} % at {} seeds, below {:.0f} %",
                              100 * cc.verdict.conditional_power, cc.verdict.seeds,
@@ -233,6 +244,7 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
   for (const auto& c : out.claims)
     record_["claims"].push_back({{"text", c.text},
                                  {"before", c.before},
+                                 {"targeted", c.targeted},
                                  {"verdict", c.verdict.verdict},
                                  {"seeds", c.seeds},
                                  {"verdict_seeds", c.verdict.seeds},
@@ -334,6 +346,7 @@ namespace {
 // "after" in words: the sequential verdict and why it stopped where undecided
 std::string after_words(const nlohmann::json& c) {
   const std::string v = c.value("verdict", ""), why = c.value("why", "");
+  if (!c.value("targeted", true)) return v + " (the suite's seeds; not targeted)";
   if (v == "continue")
     return why.empty() ? "undecided (run not finished)" : "undecided (" + why + ")";
   if (v == "inconclusive")
@@ -372,14 +385,16 @@ ResultTable decided_table(const std::vector<DecidedRun>& runs) {
       const auto seeds = c.value("seeds", std::vector<int64_t>{});
       const int64_t used = c.value("verdict_seeds", static_cast<int64_t>(seeds.size()));
       const std::string v = c.value("verdict", "");
-      const bool looked = c.value("level", 0.0) > 0;
+      const bool targeted = c.value("targeted", true);
+      const bool looked = c.value("level", 0.0) > 0 && targeted;
       std::vector<std::string> row{r.suite, text, c.value("before", ""), after_words(c),
                                    std::to_string(used)};
       row.push_back(looked ? fmt::format("{} {}", num(c.value("mean", 0.0)), pos ? "µm" : "°")
                            : "");
       row.push_back(looked
                         ? fmt::format("{:.2g} ({:.2g})", c.value("p", 1.0), c.value("level", 0.0))
-                        : "no look yet");
+                    : targeted ? "no look yet"
+                               : "");
       row.push_back(fmt::format("{:.2f}", c.value("cpu_hours", 0.0)));
       // the still-learning cells among the seeds the verdict rests on
       std::string learning;

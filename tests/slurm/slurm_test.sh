@@ -188,9 +188,9 @@ PY
   decide)
     # one array and one decide job per round; the same rounds, seeds and verdict as `run --decide`
     DSUITE=$SRC/tests/slurm/decide.toml
-    "$OCTB" --threads 1 run "$DSUITE" --decide --max-seeds 4 --jobs 1 --no-cache --out single >single.log 2>&1 ||
+    "$OCTB" --threads 1 run "$DSUITE" --decide --decide-all --max-seeds 4 --jobs 1 --no-cache --out single >single.log 2>&1 ||
       { tail -20 single.log >&2; fail "run --decide failed"; }
-    "$OCTB" submit "$DSUITE" --slurm --decide --max-seeds 4 --out sd --cpus-per-task 1 --no-cache || fail "submit"
+    "$OCTB" submit "$DSUITE" --slurm --decide --decide-all --max-seeds 4 --out sd --cpus-per-task 1 --no-cache || fail "submit"
     wait_rounds sd
     "$OCTB" status sd || fail "status of a decided run is not 0"
     "$OCTB" status sd | grep -q -- "--decide: [0-9] rounds\? of added seeds; claims: 1 " || fail "status does not say where --decide stands"
@@ -212,7 +212,7 @@ PY
     same_tables single sd
     # a cell of round 1 fails: the decide job takes no look and names it; a retry goes on
     bad=b-inception-m1-6d-s2
-    OCTBENCH_INJECT_FAILURE=$bad "$OCTB" submit "$DSUITE" --slurm --decide --max-seeds 4 --out rf --cpus-per-task 1 --no-cache ||
+    OCTBENCH_INJECT_FAILURE=$bad "$OCTB" submit "$DSUITE" --slurm --decide --decide-all --max-seeds 4 --out rf --cpus-per-task 1 --no-cache ||
       fail "submit with a failing cell"
     wait_rounds rf
     "$OCTB" status rf >/dev/null && fail "status is 0 with a failed cell of a round"

@@ -20,6 +20,11 @@ struct DecideOptions {
   /// CPU hours the added seeds may take at the cells' measured training time
   /// (0: no limit; --budget-hours)
   double budget_hours = 0;
+  /// false (the default): only the claims inconclusive at the suite's own seeds
+  /// are judged by the design and given seeds; the others keep their fixed-seed
+  /// verdict (docs/findings.md says what that does to the false-verdict rate).
+  /// true (--decide-all): every claim.
+  bool all_claims = false;
 };
 
 /// One claim's course under --decide.
@@ -30,6 +35,7 @@ struct ClaimCourse {
   std::vector<int64_t> seeds;  // the seeds its paired differences came from
   double cpu_hours = 0;        // the training time of the cells --decide added for it
   std::string why;  // why it stopped without a decision ("", "budget", "futile: ...", "no ...")
+  bool targeted = true;  // judged by the design (false: decided by the suite's seeds)
 };
 
 /// The line `run --decide` and the decide job print for a claim's course:
