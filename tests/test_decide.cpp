@@ -87,7 +87,8 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
     CHECK_THAT(f.output,
                Catch::Contains("Claims decided with more seeds (run --decide)") &&
                    Catch::Contains("| MD beats M1 | " + claim["before"].get<std::string>()) &&
-                   Catch::Contains("1 claims: before "));
+                   Catch::Contains("1 claims: before ") && Catch::Contains(": cells ") &&
+                   Catch::Contains(" thread"));  // CPU, threads
   }
   {  // without --decide-all only a claim inconclusive at the suite's seeds is targeted
     auto t = octbench("--threads 1 run " + (d / "s.toml").string() +

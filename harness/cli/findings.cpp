@@ -66,7 +66,20 @@ OCTB_CLI_COMMAND(findings,
           throw InputError(
               fmt::format("'{}' is not a decide.json written by `octbench run --decide` (damaged?)",
                           dj.string()));
-        decided.push_back({r.suite, std::move(j), r.findings});
+        DecidedRun dr{r.suite, std::move(j), r.findings, {}};
+        for (const auto& c : run.cells) {
+          if (!c.ok()) continue;
+          const auto m =
+              read_json_or_null((fs::path(dir) / "cells" / c.name / "metrics.json").string());
+          if (!m.is_object() || !m.contains("provenance") || !m["provenance"].is_object()) continue;
+          const auto& p = m["provenance"];
+          const int64_t threads = p.value("threads", int64_t{0});
+          ++dr.machines[fmt::format(
+              "{}{}, {} thread{}", p.value("cpu", "unknown CPU"),
+              p.contains("onednn_isa") ? " (" + p.value("onednn_isa", "") + ")" : std::string(),
+              threads, threads == 1 ? "" : "s")];
+        }
+        decided.push_back(std::move(dr));
       }
       runs.push_back(std::move(r));
     }

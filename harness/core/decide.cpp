@@ -1,6 +1,7 @@
 #include "octbench/decide.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -441,6 +442,12 @@ ResultTable decided_table(const std::vector<DecidedRun>& runs) {
       t.bold.push_back(std::vector<bool>(t.header.size(), false));
     }
   }
+  for (const auto& r : runs)
+    if (!r.machines.empty()) {
+      std::vector<std::string> parts;
+      for (const auto& [m, n] : r.machines) parts.push_back(fmt::format("{} on {}", n, m));
+      t.notes.push_back(fmt::format("{}: cells {}", r.suite, fmt::join(parts, "; ")));
+    }
   const auto counts = [](std::map<std::string, int>& m) {
     return fmt::format("{} reproduced, {} reversed, {} inconclusive{}", m["reproduced"],
                        m["reversed"], m["inconclusive"],

@@ -3,6 +3,7 @@
 // the sequential design of octbench/sequential.h (docs/findings.md, "Deciding
 // with more seeds").
 #pragma once
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -91,6 +92,9 @@ struct DecidedRun {
   std::string suite;
   nlohmann::json decide;  // its decide.json
   Findings findings;      // compute_findings() of its run (power, cells still learning)
+  /// "CPU (oneDNN ISA), N thread(s)" -> how many of its finished cells ran so
+  /// (from each cell's metrics.json provenance); a note under the table
+  std::map<std::string, int> machines;
 };
 
 /// The before -> after table of `octbench findings` over --decide run folders:
