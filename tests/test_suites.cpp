@@ -493,6 +493,17 @@ TEST_CASE("the cell cache: a second run trains nothing, a changed setting trains
   CHECK(c["cells"][0]["cached_from"] == b["cells"][0]["cached_from"]);
   CHECK_THAT(octb_test::read_file(d / "second" / "report.html"),
              Catch::Contains("°, from the cell cache</p>"));
+  {  // with --jobs each cell's process restores it; the run.json the parent gathers says
+     // so, and a restored cell took no training time in this run
+    auto jobs = octbench(run + " --jobs 2 --out " + (d / "jobs").string());
+    INFO(jobs.output);
+    REQUIRE(jobs.rc == 0);
+    auto j = nlohmann::json::parse(octb_test::read_file(d / "jobs" / "run.json"));
+    for (const auto& cell : j["cells"]) {
+      CHECK(cell.value("cached_from", "") != "");
+      CHECK(cell["seconds"].get<double>() == 0.0);
+    }
+  }
   // without the earlier run.json, the cell's cached.json says it
   fs::remove(d / "second" / "run.json");
   CHECK(octbench(run + " --out " + (d / "second").string() + " --resume").rc == 0);

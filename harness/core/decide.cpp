@@ -59,8 +59,8 @@ std::string describe_course(const ClaimCourse& c, const SequentialDesign& d) {
   const std::string seeds =
       fmt::format("{} seed{}", c.seeds.size(), c.seeds.size() == 1 ? "" : "s");
   if (!c.targeted)
-    return fmt::format("  {:<13} -> {:<12} {} (the suite's seeds; not targeted): {}", c.before,
-                       c.before, seeds, c.text);
+    return fmt::format("  {:<13} -> {:<12} {} seed{} (the suite's seeds; not targeted): {}",
+                       c.before, c.before, v.seeds, v.seeds == 1 ? "" : "s", c.text);
   if (v.verdict == "continue" && v.level == 0)  // not looked at yet
     return fmt::format("  {:<13} -> {:<12} {}, no look yet (the first is at {} seeds){}: {}",
                        c.before, "undecided", seeds, d.first_look,
@@ -165,8 +165,12 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
   const auto added = added_for();
   out.claims.clear();
   out.cpu_hours = 0;
+  // training done for the added seeds: a cell the cell cache restored cost nothing here
+  const auto trained_hours = [](const CellResult& c) {
+    return c.cached_from.empty() ? c.seconds / 3600 : 0.0;
+  };
   for (const auto& [name, claims] : added)
-    if (auto it = cells.find(name); it != cells.end()) out.cpu_hours += it->second->seconds / 3600;
+    if (auto it = cells.find(name); it != cells.end()) out.cpu_hours += trained_hours(*it->second);
   record_.erase("stopped");
   if (!record_.contains("before") && run.findings) {
     record_["before"] = nlohmann::json::object();
@@ -195,7 +199,7 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
       for (const auto& [name, claims] : added)
         if (claims.count(f.text))
           if (auto it = cells.find(name); it != cells.end())
-            cc.cpu_hours += it->second->seconds / 3600;
+            cc.cpu_hours += trained_hours(*it->second);
       if (d.empty()) {
         cc.verdict.verdict = f.verdict;  // not run
         cc.why = "no paired seeds";
@@ -207,6 +211,10 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
         // decided by the suite's own seeds (or not run): no seeds added, its verdict stays
         cc.targeted = false;
         cc.verdict.verdict = cc.before;
+        // the suite's own seeds: pairs of cells --decide did not add
+        cc.verdict.seeds = static_cast<int>(std::count_if(sd.begin(), sd.end(), [&](const auto& x) {
+          return !added.count(x.better_cell) && !added.count(x.worse_cell);
+        }));
         cc.why = "not targeted: the suite's seeds decided it";
         out.claims.push_back(cc);
         continue;

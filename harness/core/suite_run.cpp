@@ -147,6 +147,13 @@ class Runner {
         metrics.parent_path().string()));
   }
 
+  /// The cell cache entry a cell folder was restored from (its cached.json), or "".
+  static std::string cached_entry(const fs::path& dir) {
+    if (!fs::exists(dir / "cached.json")) return "";
+    const auto cached = read_json_or_null((dir / "cached.json").string());
+    return cached.is_object() ? cached.value("entry", "") : "";
+  }
+
   /// A gather: the record of a cell from its folder (done, failed or missing);
   /// false for a cell not ended yet when only finished cells are gathered.
   bool gather(const SuiteCell& c, const fs::path& dir, CellResult& rec) {
@@ -158,8 +165,10 @@ class Runner {
       const nlohmann::json m = load_json(dir / "metrics.json");
       check_same_configuration(c, m, dir / "metrics.json");
       take(c, CellOutcome::from_json(m, (dir / "metrics.json").string()), rec);
-      // the training time the cell's task spent (the gather itself took none)
-      rec.seconds = training_seconds(rec.summary);
+      // the training time the cell's task spent (the gather itself took none); a
+      // cell its task restored from the cell cache took none either
+      rec.cached_from = cached_entry(dir);
+      rec.seconds = rec.cached_from.empty() ? training_seconds(rec.summary) : 0.0;
     } else if (st.status == CellStatus::failed) {
       rec.status = "failed";
       rec.error = st.reason;
@@ -190,12 +199,11 @@ class Runner {
         e != earlier_cells_.end() && e->second.ok() && e->second.summary == rec.summary) {
       seconds = e->second.seconds;
       rec.cached_from = e->second.cached_from;
-    } else {  // no earlier record of it: what its own folder says
-      const auto cached = fs::exists(dir / "cached.json")
-                              ? read_json_or_null((dir / "cached.json").string())
-                              : nlohmann::json();
-      rec.cached_from = cached.is_object() ? cached.value("entry", "") : "";
-      seconds = rec.cached_from.empty() ? training_seconds(rec.summary) : 0.0;
+    }
+    if (rec.cached_from.empty()) {  // what its own folder says (a run.json may predate it)
+      rec.cached_from = cached_entry(dir);
+      if (!rec.cached_from.empty() || !seconds)
+        seconds = rec.cached_from.empty() ? training_seconds(rec.summary) : 0.0;
     }
     return true;
   }

@@ -34,7 +34,7 @@ struct ClaimCourse {
   std::string before;  // the fixed-seed verdict of the first round (findings.h)
   SequentialVerdict verdict;
   std::vector<int64_t> seeds;  // the seeds its paired differences came from
-  double cpu_hours = 0;        // the training time of the cells --decide added for it
+  double cpu_hours = 0;  // training time of the cells --decide added for it (cache restores: 0)
   std::string why;  // why it stopped without a decision ("", "budget", "futile: ...", "no ...")
   bool targeted = true;  // judged by the design (false: decided by the suite's seeds)
 };
@@ -47,7 +47,7 @@ std::string describe_course(const ClaimCourse& c, const SequentialDesign& d);
 struct DecideOutcome {
   std::vector<ClaimCourse> claims;
   int rounds = 0;        // rounds of added seeds
-  double cpu_hours = 0;  // the training time of every added cell
+  double cpu_hours = 0;  // training time of every added cell (cache restores: 0)
   RunOutcome last;       // the last round's run
 };
 
