@@ -80,6 +80,13 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
   CHECK(claim["before"].get<std::string>() != "");
   CHECK_THAT(r.output, Catch::Contains("--decide: ") && Catch::Contains("MD beats M1"));
 
+  // the run's own reports carry the before -> after table of the last look
+  CHECK_THAT(octb_test::read_file(d / "a" / "table.md"),
+             Catch::Contains("Claims decided with more seeds (run --decide)") &&
+                 Catch::Contains("| MD beats M1 | " + claim["before"].get<std::string>()));
+  CHECK_THAT(octb_test::read_file(d / "a" / "report.html"),
+             Catch::Contains("Claims decided with more seeds (run --decide)"));
+  CHECK(runj["decide"]["claims"] == dj["claims"]);
   {  // `octbench findings` adds the before -> after table of the folder's decide.json
     auto f = octbench("findings " + (d / "a").string() + " --reporter markdown");
     INFO(f.output);

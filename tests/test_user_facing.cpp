@@ -75,7 +75,11 @@ TEST_CASE(
                                  "architecture_params = {width = 0.25}\ntraining = {epochs = 3}\n"
                                  "[[cells]]\ndataset = \"b\"\nmethod = "
                                  "\"zhang_woern\"\nmethod_params = {reference = \"scan\"}\n"
-                                 "[[tables]]\ntitle = \"CNN vs baseline\"\ncolumns = \"method\"\n";
+                                 // a title too long for the chart at 14 px (108 characters
+                                 // over two 380 px panels): the chart shrinks its font
+                                 "[[tables]]\ntitle = \"CNN vs baseline on marker B: position "
+                                 "and orientation MAE, rMAE and aCC by method, at a quarter of "
+                                 "the width\"\ncolumns = \"method\"\n";
   auto r = octb_test::octbench("--threads 2 run " + (d / "s.toml").string() + " --out " +
                                (d / "run").string());
   INFO(r.output);

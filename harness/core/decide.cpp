@@ -323,7 +323,11 @@ DecideOutcome decide_suite(Suite& suite, const RunRequest& base, const DecideOpt
   for (;;) {
     const RunOutcome last = run_suite(r, sink);
     r.resume = true;  // the next rounds keep what is done
-    if (decider.look(suite, last, out).empty()) return out;
+    if (decider.look(suite, last, out).empty()) {
+      // the reports again, with the last look's courses (decide.json) in them
+      out.last.run = write_run_reports(base.out, last.run);
+      return out;
+    }
   }
 }
 
@@ -347,6 +351,7 @@ DecideStep decide_step(Suite& suite, const RunRequest& gather, const DecideOptio
     return step;
   }
   step.added = decider.look(suite, last, step.outcome);
+  step.outcome.last.run = write_run_reports(gather.out, last.run);  // with this look's courses
   return step;
 }
 

@@ -27,17 +27,35 @@ static std::string esc(const std::string& s) {
   return o;
 }
 
+namespace {
+// The attributes that fit `text` into `width` px: a smaller font than `size`
+// (0.6 em a character, above sans-serif's average), down to 7 px, then squeezed
+// to the width (textLength). Nothing when it fits at `size`.
+std::string fit_text(const std::string& text, double width, double size) {
+  size_t chars = 0;
+  for (unsigned char ch : text) chars += (ch & 0xC0) != 0x80;  // UTF-8 code points
+  const double need = 0.6 * static_cast<double>(std::max<size_t>(chars, 1));
+  if (need * size <= width) return size == 12 ? "" : fmt::format(" font-size=\"{:g}\"", size);
+  const double fs = std::max(7.0, width / need);
+  std::string a = fmt::format(" font-size=\"{:.1f}\"", fs);
+  if (need * fs > width)
+    a += fmt::format(" textLength=\"{:.1f}\" lengthAdjust=\"spacingAndGlyphs\"", width);
+  return a;
+}
+}  // namespace
+
 std::string svg_bar_chart(const std::string& title, const std::vector<BarPanel>& panels) {
   const double PW = 380, H = 340, L = 64, R = 16, T = 46, B = 86;
   const double W = PW * static_cast<double>(std::max<size_t>(panels.size(), 1));
   static const char* colours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
                                   "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"};
+  const double room = W - 16;
   std::string svg = fmt::format(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"bars\" width=\"{0}\" height=\"{1}\" "
       "viewBox=\"0 0 {0} {1}\" font-family=\"sans-serif\" font-size=\"12\">\n"
       "<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n"
-      "<text x=\"{2}\" y=\"18\" text-anchor=\"middle\" font-size=\"14\">{3}</text>\n",
-      W, H, W / 2, esc(title));
+      "<text x=\"{2}\" y=\"18\" text-anchor=\"middle\"{4}>{3}</text>\n",
+      W, H, W / 2, esc(title), fit_text(title, room, 14));
   for (size_t p = 0; p < panels.size(); ++p) {
     const auto& panel = panels[p];
     const double x0 = PW * static_cast<double>(p) + L, x1 = PW * static_cast<double>(p + 1) - R;
@@ -70,10 +88,14 @@ std::string svg_bar_chart(const std::string& title, const std::vector<BarPanel>&
     const double slot = (x1 - x0) / static_cast<double>(std::max<size_t>(n, 1)), bw = slot * 0.6;
     for (size_t i = 0; i < n; ++i) {
       const double cx = x0 + slot * (static_cast<double>(i) + 0.5);
+      // a label runs down-left from its anchor at 25°: it stays right of x = 0 and
+      // above the chart's bottom edge
+      const double fit =
+          std::min((cx + 4) / std::cos(25 * M_PI / 180) - 2, (B - 20) / std::sin(25 * M_PI / 180));
       svg += fmt::format(
           "<text transform=\"translate({:.1f},{:.1f}) rotate(-25)\" "
-          "text-anchor=\"end\">{}</text>\n",
-          cx + 4, H - B + 16, esc(panel.labels[i]));
+          "text-anchor=\"end\"{}>{}</text>\n",
+          cx + 4, H - B + 16, fit_text(panel.labels[i], fit, 12), esc(panel.labels[i]));
       if (i >= panel.value.size() || !std::isfinite(panel.value[i])) continue;
       const double v = panel.value[i], e = std::isfinite(panel.error[i]) ? panel.error[i] : 0;
       svg += fmt::format(

@@ -13,10 +13,12 @@
 
 #include "octbench/atomic_file.h"
 #include "octbench/cell_seconds.h"
+#include "octbench/decide.h"
 #include "octbench/findings.h"
 #include "octbench/html_report.h"
 #include "octbench/method.h"
 #include "octbench/metric.h"
+#include "octbench/read_file.h"
 #include "octbench/reporter.h"
 
 namespace octb {
@@ -677,6 +679,10 @@ std::vector<ResultTable> all_tables(const RunRecord& run) {
   if (auto r = references_table(run)) t.push_back(std::move(*r));
   for (auto& x : layout_tables(run)) t.push_back(std::move(x));
   if (run.findings && !run.findings->findings.empty()) t.push_back(findings_table(*run.findings));
+  // a --decide run: its claims before -> after (decide.json, as write_run_reports found it)
+  if (run.findings && run.extra.contains("decide") && run.extra["decide"].is_object() &&
+      run.extra["decide"].contains("claims"))
+    t.push_back(decided_table({DecidedRun{run.suite, run.extra["decide"], *run.findings, {}}}));
   return t;
 }
 
@@ -690,6 +696,11 @@ RunRecord write_run_reports(const std::string& dir, RunRecord run) {
   aggregate_run(run);
   run.findings = compute_findings(run, dir);
   const std::filesystem::path d(dir);
+  run.extra.erase("decide");
+  if (std::filesystem::exists(d / "decide.json"))
+    if (auto j = read_json_or_null((d / "decide.json").string());
+        j.is_object() && j.contains("claims"))
+      run.extra["decide"] = std::move(j);
   write_text_atomic((d / "run.json").string(), to_json(run).dump(2) + "\n");
   for (const auto* e : reporters().entries()) {
     if (!e->table_file) continue;  // run.json is that reporter's file
