@@ -662,3 +662,42 @@ TEST_CASE("[[claims]] are validated with file, line and column", "[findings]") {
     n += octb::load_suite(e.path().string(), "smoke").claims.size();
   CHECK(n == 29);
 }
+
+TEST_CASE("scripts/keep-run.sh stages a run's finished cells, with or without their models",
+          "[findings][scripts]") {
+  // a repository of its own: the script stages into that repository's index
+  const fs::path repo = octb_test::scratch_dir("keep-run");
+  fs::create_directories(repo / "scripts");
+  fs::copy_file(std::string(OCTB_TEST_SOURCE_DIR) + "/scripts/keep-run.sh",
+                repo / "scripts" / "keep-run.sh");
+  const fs::path run = repo / "results" / "r";
+  auto write = [](const fs::path& f, const std::string& text) {
+    fs::create_directories(f.parent_path());
+    std::ofstream(f) << text;
+  };
+  write(run / "run.json", "{}");
+  write(run / "cells" / "done" / "metrics.json", "{\n  \"status\": \"ok\"\n}\n");
+  write(run / "cells" / "done" / "predictions.csv", "volume\n");
+  write(run / "cells" / "done" / "model" / "network-0.pt", "weights");
+  write(run / "cells" / "done" / "checkpoint-3.pt", "state");
+  write(run / "cells" / "running" / "task.json", "{}");
+  const std::string git = "git -C " + repo.string();
+  REQUIRE(octb_test::run(git + " init -q").rc == 0);
+  auto staged = [&] { return octb_test::run(git + " diff --cached --name-only").output; };
+  auto r = octb_test::run("bash " + (repo / "scripts" / "keep-run.sh").string() + " " +
+                          run.string() + " --no-models");
+  INFO(r.output);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.output, Catch::Contains("1 finished cells (1 not finished), 3 files"));
+  std::string s = staged();
+  CHECK_THAT(s, Catch::Contains("results/r/cells/done/predictions.csv") &&
+                    Catch::Contains("results/r/run.json") && !Catch::Contains("model/") &&
+                    !Catch::Contains("checkpoint") && !Catch::Contains("running"));
+  r = octb_test::run("bash " + (repo / "scripts" / "keep-run.sh").string() + " " + run.string());
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(staged(), Catch::Contains("results/r/cells/done/model/network-0.pt"));
+  r = octb_test::run("bash " + (repo / "scripts" / "keep-run.sh").string() + " " + run.string() +
+                     " --models");
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.output, Catch::Contains("unknown option '--models'"));
+}
