@@ -530,7 +530,7 @@ TEST_CASE("findings: every finding over several seeds states its power and its c
   for (const auto& note : findings_table(g).notes)
     noted |= note.find(y.power->seeds == 0
                            ? "good beats bad: no effect at this scale: "
-                           : "seeds would decide a difference of this size") != std::string::npos;
+                           : " seeds for 80 % power at ") != std::string::npos;
   CHECK(noted);
   // one seed: no spread to reckon with
   const fs::path o = d / "one";

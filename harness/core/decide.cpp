@@ -10,6 +10,7 @@
 
 #include "octbench/atomic_file.h"
 #include "octbench/error.h"
+#include "octbench/findings.h"
 #include "octbench/method.h"
 #include "octbench/read_file.h"
 #include "octbench/results.h"
@@ -434,17 +435,7 @@ ResultTable decided_table(const std::vector<DecidedRun>& runs) {
       row.push_back(learning);
       std::string power;
       if (v != "reproduced" && v != "reversed" && f && f->power) {
-        const auto& w = *f->power;
-        power = w.seeds == 0
-                    ? fmt::format(
-                          "no effect at this scale: {} {} against a seed spread of {} {} "
-                          "needs more than {} seeds",
-                          num(w.effect), pos ? "µm" : "°", num(w.sd), pos ? "µm" : "°", w.max_seeds)
-                    : fmt::format(
-                          "{} seeds for 80 % power at {} {} (seed spread {} {}), {:.1f} "
-                          "CPU h more",
-                          w.seeds, num(w.effect), pos ? "µm" : "°", num(w.sd), pos ? "µm" : "°",
-                          w.cpu_hours);
+        power = power_statement(*f);
         if (const double cp = c.value("conditional_power", -1.0); cp >= 0)
           power += fmt::format("; conditional power {:.1f} %", 100 * cp);
       }

@@ -502,6 +502,20 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir) {
   return out;
 }
 
+std::string power_statement(const Finding& f) {
+  if (!f.power) return "";
+  const auto& w = *f.power;
+  const bool pos = f.metric == "position.mae";
+  const char* unit = pos ? "µm" : "°";
+  auto num = [&](double v) { return fmt::format(pos ? "{:.2f}" : "{:.3f}", v); };
+  return w.seeds == 0
+             ? fmt::format("no effect at this scale: {} {} against a seed spread of {} {} needs "
+                           "more than {} seeds for 80 % power",
+                           num(w.effect), unit, num(w.sd), unit, w.max_seeds)
+             : fmt::format("{} seeds for 80 % power at {} {} (seed spread {} {}), {:.1f} CPU h more",
+                           w.seeds, num(w.effect), unit, num(w.sd), unit, w.cpu_hours);
+}
+
 ResultTable findings_table(const Findings& fs) {
   ResultTable t;
   t.title = "Findings: the paper's claims checked on this run";
@@ -554,18 +568,8 @@ ResultTable findings_table(const Findings& fs) {
             unit));
     if (const auto note = budget_note(f); !note.empty()) t.notes.push_back(note);
     if (const auto note = precision_note(f); !note.empty()) t.notes.push_back(note);
-    if (f.power && f.verdict == "inconclusive") {
-      const auto& w = *f.power;
-      const char* unit = pos ? "µm" : "°";
-      t.notes.push_back(
-          w.seeds == 0
-              ? fmt::format("{}: no effect at this scale: a difference of {} {} against a "
-                            "seed-to-seed spread of {} {} needs more than {} seeds for 80 % power",
-                            f.text, num(w.effect), unit, num(w.sd), unit, w.max_seeds)
-              : fmt::format("{}: {} seeds would decide a difference of this size ({} {}, "
-                            "seed-to-seed spread {} {}) with 80 % power, {:.1f} CPU hours more",
-                            f.text, w.seeds, num(w.effect), unit, num(w.sd), unit, w.cpu_hours));
-    }
+    if (f.power && f.verdict == "inconclusive")
+      t.notes.push_back(f.text + ": " + power_statement(f));
     if (!f.unlearnt.empty()) {
       // grouped by cell: "CELL: θy 0.20, θz 0.05; CELL2: ..."
       std::string list, cell;

@@ -29,6 +29,13 @@ Findings compute_findings(const RunRecord& run, const std::string& run_dir);
 /// its 95 % interval, p, verdict; the summary line as its note.
 ResultTable findings_table(const Findings& findings);
 
+/// What deciding a finding would take, in one wording for the findings
+/// table's note and the before -> after table of `--decide`: "N seeds for
+/// 80 % power at D (seed spread S), H CPU h more", or, past the power's
+/// max_seeds, "no effect at this scale: D against a seed spread of S needs
+/// more than K seeds for 80 % power". Empty without a power (one seed).
+std::string power_statement(const Finding& finding);
+
 /// One run's share of a findings table over several runs.
 struct RunFindings {
   std::string suite;                      // the run's suite name, the table's first column
