@@ -77,6 +77,18 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
   }
   const auto runj = read_json(d / "a" / "run.json");
   CHECK(runj["cells"].size() == 2 * seeds.size());
+  {  // the added cells' hours are their training's process CPU time (cell_seconds.h)
+    double cpu = 0;
+    for (const auto& c : runj["cells"]) {
+      REQUIRE(c["summary"]["cpu_seconds"].is_number());
+      CHECK(c["summary"]["cpu_seconds"].get<double>() > 0);
+      for (const auto& n : c["summary"]["networks"]) CHECK(n["cpu_seconds"].get<double>() > 0);
+      if (c["seed"].get<int64_t>() != 1) cpu += c["summary"]["cpu_seconds"].get<double>();
+    }
+    CHECK(dj["hours_measured"]["cpu_time_cells"] == 2 * (seeds.size() - 1));
+    CHECK(dj["hours_measured"]["active_time_cells"] == 0);
+    CHECK(dj["cpu_hours"].get<double>() == Approx(cpu / 3600).epsilon(1e-9));
+  }
   CHECK(claim["before"].get<std::string>() != "");
   CHECK_THAT(r.output, Catch::Contains("--decide: ") && Catch::Contains("MD beats M1"));
 
@@ -275,9 +287,21 @@ TEST_CASE(
   CHECK(t.rows[4][3] == "reproduced (the suite's seeds; not targeted)");
   CHECK(t.rows[4][5] == "");
   CHECK(t.rows[4][6] == "");
-  REQUIRE(t.notes.size() == 2);
+  REQUIRE(t.notes.size() == 3);
   CHECK_THAT(t.notes[0], Catch::StartsWith("5 claims: before 2 reproduced, 0 reversed, 3 "
                                            "inconclusive; after 2 reproduced, 0 reversed, 1 "
                                            "inconclusive, 2 undecided; 2.50 CPU hours"));
   CHECK_THAT(t.notes[1], Catch::StartsWith("paper-x: A: decided on cells still learning (1 of 10"));
+  // a decide.json from before CPU time was kept: its hours are active seconds, and say so
+  CHECK_THAT(t.notes[2], Catch::StartsWith("paper-x: CPU h: active seconds of the added cells"));
+  // some cells with CPU time, some without: the note counts them
+  r.decide["hours_measured"] = {{"cpu_time_cells", 3}, {"active_time_cells", 2}};
+  const auto mixed = octb::decided_table({r});
+  REQUIRE(mixed.notes.size() == 3);
+  CHECK_THAT(mixed.notes[2], Catch::StartsWith("paper-x: CPU h: the training's process CPU time "
+                                               "for 3 of the 5 added cells trained; for the "
+                                               "other 2 "));
+  // every cell with CPU time: nothing to say
+  r.decide["hours_measured"] = {{"cpu_time_cells", 5}, {"active_time_cells", 0}};
+  CHECK(octb::decided_table({r}).notes.size() == 2);
 }

@@ -292,7 +292,8 @@ TEST_CASE("resume refuses a cell folder that holds another configuration", "[sui
 // (SIGSTOP ... SIGCONT, as when a background run is paused while something
 // else is timed on its cores).
 TEST_CASE("the clock of epochs and cells leaves out a stop of the process", "[suites]") {
-  const double a0 = octb::active_seconds(), s0 = octb::stopped_seconds();
+  const double a0 = octb::active_seconds(), s0 = octb::stopped_seconds(),
+               c0 = octb::process_cpu_seconds();
   const auto w0 = std::chrono::steady_clock::now();
   const pid_t parent = getpid();
   const pid_t child = fork();
@@ -303,15 +304,28 @@ TEST_CASE("the clock of epochs and cells leaves out a stop of the process", "[su
     _exit(0);
   }
   raise(SIGSTOP);
-  const double active = octb::active_seconds() - a0;  // before the ticker has seen the gap
+  const double active = octb::active_seconds() - a0;    // before the ticker has seen the gap
+  const double cpu = octb::process_cpu_seconds() - c0;  // a stopped process spends none
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   int status = 0;
   waitpid(child, &status, 0);
   INFO("wall " << wall << " s, active " << active << " s");
   CHECK(wall >= 2.9);
   CHECK(active < 0.5);
+  CHECK(cpu < 0.5);
   // and once it has
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   CHECK(octb::stopped_seconds() - s0 > 2.4);
   CHECK(octb::active_seconds() - a0 < 1.2);
+  // CPU time grows with work done, not with time waited
+  const double c1 = octb::process_cpu_seconds();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double waited = octb::process_cpu_seconds() - c1;
+  volatile double x = 0;
+  const auto b0 = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - b0 < std::chrono::milliseconds(300)) x = x + 1;
+  const double worked = octb::process_cpu_seconds() - c1 - waited;
+  INFO("waited " << waited << " s, worked " << worked << " s of CPU");
+  CHECK(waited < 0.1);
+  CHECK(worked > 0.01);  // at least a little of 300 ms busy, however starved
 }

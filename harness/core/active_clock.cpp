@@ -1,5 +1,7 @@
 #include "octbench/active_clock.h"
 
+#include <time.h>
+
 #include <chrono>
 #include <mutex>
 #include <thread>
@@ -52,6 +54,12 @@ double active_seconds() {
   std::lock_guard<std::mutex> lock(s.m);
   const auto now = Clock::now();
   return since(s.origin, now) - stopped_now(s, now);
+}
+
+double process_cpu_seconds() {
+  timespec t{};
+  if (::clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t) != 0) return 0;
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
 
 double stopped_seconds() {

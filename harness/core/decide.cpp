@@ -9,6 +9,7 @@
 #include <set>
 
 #include "octbench/atomic_file.h"
+#include "octbench/cell_seconds.h"
 #include "octbench/error.h"
 #include "octbench/findings.h"
 #include "octbench/method.h"
@@ -166,12 +167,20 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
   const auto added = added_for();
   out.claims.clear();
   out.cpu_hours = 0;
-  // training done for the added seeds: a cell the cell cache restored cost nothing here
+  // training done for the added seeds: its process CPU time where the cell kept it, else its
+  // active seconds; a cell the cell cache restored cost nothing here
   const auto trained_hours = [](const CellResult& c) {
-    return c.cached_from.empty() ? c.seconds / 3600 : 0.0;
+    if (!c.cached_from.empty()) return 0.0;
+    const auto cpu = cell_cpu_seconds(c);
+    return (cpu ? *cpu : c.seconds) / 3600;
   };
+  int64_t cpu_cells = 0, active_cells = 0;
   for (const auto& [name, claims] : added)
-    if (auto it = cells.find(name); it != cells.end()) out.cpu_hours += trained_hours(*it->second);
+    if (auto it = cells.find(name); it != cells.end()) {
+      out.cpu_hours += trained_hours(*it->second);
+      if (it->second->cached_from.empty())
+        ++(cell_cpu_seconds(*it->second) ? cpu_cells : active_cells);
+    }
   record_.erase("stopped");
   if (!record_.contains("before") && run.findings) {
     record_["before"] = nlohmann::json::object();
@@ -265,6 +274,9 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
                                  {"cpu_hours", c.cpu_hours},
                                  {"why", c.why}});
   record_["cpu_hours"] = out.cpu_hours;
+  // how the hours were measured: cells with their training's CPU time, and cells from an
+  // older octbench with active seconds only (which count a starved process as running)
+  record_["hours_measured"] = {{"cpu_time_cells", cpu_cells}, {"active_time_cells", active_cells}};
   // the next round: the cheapest expected decisions first, within the budget
   std::sort(next.begin(), next.end(),
             [](const Candidate& a, const Candidate& b) { return a.priority < b.priority; });
@@ -452,6 +464,23 @@ ResultTable decided_table(const std::vector<DecidedRun>& runs) {
       for (const auto& [m, n] : r.machines) parts.push_back(fmt::format("{} on {}", n, m));
       t.notes.push_back(fmt::format("{}: cells {}", r.suite, fmt::join(parts, "; ")));
     }
+  for (const auto& r : runs) {
+    const auto m = r.decide.value("hours_measured", nlohmann::json::object());
+    const int64_t cpu = m.value("cpu_time_cells", int64_t{0}),
+                  active = m.value("active_time_cells", int64_t{0});
+    if (active > 0)
+      t.notes.push_back(fmt::format(
+          "{}: CPU h: the training's process CPU time for {} of the {} added cells trained; "
+          "for the other {} (trained before octbench kept CPU time) their active seconds, "
+          "which also count the time a process starved by other work waited, so those hours "
+          "can exceed the CPU time",
+          r.suite, cpu, cpu + active, active));
+    else if (!r.decide.contains("hours_measured") && r.decide.value("cpu_hours", 0.0) > 0)
+      t.notes.push_back(fmt::format(
+          "{}: CPU h: active seconds of the added cells (a decide.json from before octbench "
+          "kept CPU time; a process starved by other work counts as running)",
+          r.suite));
+  }
   const auto counts = [](std::map<std::string, int>& m) {
     return fmt::format("{} reproduced, {} reversed, {} inconclusive{}", m["reproduced"],
                        m["reversed"], m["inconclusive"],

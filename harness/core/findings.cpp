@@ -15,6 +15,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "octbench/cell_seconds.h"
 #include "octbench/paired_stats.h"
 #include "octbench/pose.h"
 #include "octbench/quantile.h"
@@ -226,7 +227,9 @@ std::string axis_symbol(const std::string& axis) {
 }
 
 // A cell's training budget from its summary: the networks' epochs added up,
-// and their training seconds (0, 0 for a method that trains no network).
+// and their training seconds: the process CPU time where the cell kept it
+// (cell_cpu_seconds), else the trainer's active seconds (0, 0 for a method
+// that trains no network).
 std::pair<int64_t, double> training_budget(const CellResult& c) {
   int64_t epochs = 0;
   double seconds = 0;
@@ -237,6 +240,7 @@ std::pair<int64_t, double> training_budget(const CellResult& c) {
           epochs += std::max<int64_t>(0, e->get<int64_t>());
         if (auto x = n.find("seconds"); x != n.end() && x->is_number()) seconds += x->get<double>();
       }
+  if (const auto cpu = cell_cpu_seconds(c)) seconds = *cpu;
   return {epochs, seconds};
 }
 
@@ -509,11 +513,13 @@ std::string power_statement(const Finding& f) {
   const char* unit = pos ? "µm" : "°";
   auto num = [&](double v) { return fmt::format(pos ? "{:.2f}" : "{:.3f}", v); };
   return w.seeds == 0
-             ? fmt::format("no effect at this scale: {} {} against a seed spread of {} {} needs "
-                           "more than {} seeds for 80 % power",
-                           num(w.effect), unit, num(w.sd), unit, w.max_seeds)
-             : fmt::format("{} seeds for 80 % power at {} {} (seed spread {} {}), {:.1f} CPU h more",
-                           w.seeds, num(w.effect), unit, num(w.sd), unit, w.cpu_hours);
+             ? fmt::format(
+                   "no effect at this scale: {} {} against a seed spread of {} {} needs "
+                   "more than {} seeds for 80 % power",
+                   num(w.effect), unit, num(w.sd), unit, w.max_seeds)
+             : fmt::format(
+                   "{} seeds for 80 % power at {} {} (seed spread {} {}), {:.1f} CPU h more",
+                   w.seeds, num(w.effect), unit, num(w.sd), unit, w.cpu_hours);
 }
 
 ResultTable findings_table(const Findings& fs) {

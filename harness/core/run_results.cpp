@@ -142,6 +142,13 @@ double cell_training_seconds(const CellResult& c) {
   return trained ? c.summary["seconds"].get<double>() : c.seconds;
 }
 
+std::optional<double> cell_cpu_seconds(const CellResult& c) {
+  if (!c.summary.is_object()) return std::nullopt;
+  const auto it = c.summary.find("cpu_seconds");
+  if (it == c.summary.end() || !it->is_number()) return std::nullopt;
+  return it->get<double>();
+}
+
 std::string key_display(const nlohmann::json& key, const std::string& name) {
   std::string v = key_value(key, name);
   // COMPONENT.PARAM (or COMPONENT_params.PARAM) naming a file parameter: the file's name;

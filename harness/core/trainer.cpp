@@ -149,16 +149,25 @@ struct Schedule {
   int64_t best_epoch = 0, stale = 0, drops = 0;
   bool done = false;
   double seconds = 0;
+  double cpu_seconds = 0;  // process CPU time of the epochs
+  bool cpu_known = true;   // false: resumed from a checkpoint written before CPU time was kept
   int64_t samples = 0;
   std::vector<EpochRecord> curve;
   nlohmann::json to_json() const {
     nlohmann::json c = nlohmann::json::array();
     for (const auto& r : curve)
       c.push_back({r.network, r.epoch, r.train_loss, r.val_loss, r.lr, r.seconds, r.rss_mib});
-    return {
-        {"epoch", epoch},     {"lr", lr},       {"best_val", best_val}, {"best_epoch", best_epoch},
-        {"stale", stale},     {"drops", drops}, {"done", done},         {"seconds", seconds},
-        {"samples", samples}, {"curve", c}};
+    return {{"epoch", epoch},
+            {"lr", lr},
+            {"best_val", best_val},
+            {"best_epoch", best_epoch},
+            {"stale", stale},
+            {"drops", drops},
+            {"done", done},
+            {"seconds", seconds},
+            {"samples", samples},
+            {"curve", c},
+            {"cpu_seconds", cpu_known ? nlohmann::json(cpu_seconds) : nlohmann::json()}};
   }
   void from_json(const nlohmann::json& j) {
     epoch = j.at("epoch");
@@ -169,6 +178,8 @@ struct Schedule {
     drops = j.at("drops");
     done = j.at("done");
     seconds = j.at("seconds");
+    cpu_known = j.contains("cpu_seconds") && j["cpu_seconds"].is_number();
+    cpu_seconds = cpu_known ? j["cpu_seconds"].get<double>() : 0.0;
     samples = j.at("samples");
     curve.clear();
     for (const auto& r : j.at("curve"))
@@ -382,7 +393,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   const bool tty = ::isatty(STDOUT_FILENO);
   bool status_shown = false;
   while (!sch.done && sch.epoch < o.max_epochs) {
-    const double t0_active = active_seconds();
+    const double t0_active = active_seconds(), t0_cpu = process_cpu_seconds();
     const auto t0 = std::chrono::steady_clock::now();
     auto last_progress = t0;
     net.train();
@@ -394,14 +405,16 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
       rng_at_epoch_start = rs.str();
     }
     std::shuffle(order.begin(), order.end(), rng);
-    double loss_sum = 0,
-           seconds_earlier = 0;  // seconds_earlier: of this epoch, before a preemption
+    double loss_sum = 0, seconds_earlier = 0,
+           cpu_earlier = 0;  // seconds_earlier, cpu_earlier: of this epoch, before a preemption
     int64_t seen = 0, first = 0;
     if (!in_epoch.is_null()) {  // resuming inside this epoch
       first = in_epoch.at("next").get<int64_t>();
       loss_sum = in_epoch.at("loss_sum").get<double>();
       seen = in_epoch.at("seen").get<int64_t>();
       seconds_earlier = in_epoch.value("seconds", 0.0);
+      if (!in_epoch.contains("cpu_seconds")) sch.cpu_known = false;
+      cpu_earlier = in_epoch.value("cpu_seconds", 0.0);
       in_epoch = nullptr;
     }
     for (int64_t i = first; i < n; i += o.batch) {
@@ -436,7 +449,8 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
         save({{"next", i + m},
               {"loss_sum", loss_sum},
               {"seen", seen},
-              {"seconds", seconds_earlier + (active_seconds() - t0_active)}});
+              {"seconds", seconds_earlier + (active_seconds() - t0_active)},
+              {"cpu_seconds", cpu_earlier + (process_cpu_seconds() - t0_cpu)}});
         throw Preempted(fmt::format(
             "stopped by signal {} in epoch {} of network {} after batch {}; checkpoint '{}' "
             "resumes here",
@@ -497,6 +511,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
     ++sch.epoch;
     const double secs = seconds_earlier + (active_seconds() - t0_active);
     sch.seconds += secs;
+    sch.cpu_seconds += cpu_earlier + (process_cpu_seconds() - t0_cpu);
     EpochRecord rec{network_index, sch.epoch, loss_sum / std::max<int64_t>(1, seen),
                     val,           sch.lr,    secs,
                     resident_mib()};
@@ -511,6 +526,7 @@ TrainResult train_network(Network& net, const TrainData& data, const TrainOption
   result.best_epoch = sch.best_epoch;
   result.best_val = sch.best_val;
   result.seconds = sch.seconds;
+  result.cpu_seconds = sch.cpu_known ? sch.cpu_seconds : -1;
   result.samples_per_s = sch.seconds > 0 ? static_cast<double>(sch.samples) / sch.seconds : 0;
   result.peak_rss_mib = peak_resident_mib();
   return result;

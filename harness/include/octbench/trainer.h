@@ -115,6 +115,10 @@ struct TrainResult {
   std::vector<EpochRecord> curve;
   int64_t best_epoch = 0;
   double best_val = 0, seconds = 0, samples_per_s = 0;
+  // process CPU time of the training, all threads (CLOCK_PROCESS_CPUTIME_ID): what a cell
+  // costs whatever shared the cores; -1 when not measured (resumed from a checkpoint
+  // written before it was kept)
+  double cpu_seconds = 0;
   double peak_rss_mib = 0;  // the process's peak resident memory when training ended
   bool resumed = false;
 };

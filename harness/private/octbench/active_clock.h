@@ -17,4 +17,11 @@ double active_seconds();
 /// The seconds of stops active_seconds() has left out since the first call.
 double stopped_seconds();
 
+/// The CPU seconds of the whole process (every thread) since it started
+/// (CLOCK_PROCESS_CPUTIME_ID). A stopped or starved process adds nothing, so
+/// the difference of two calls is the CPU time spent in between, whatever else
+/// shared the cores; with LibTorch at N threads it can run up to N times the
+/// active seconds. Only differences of two calls mean anything.
+double process_cpu_seconds();
+
 }  // namespace octb

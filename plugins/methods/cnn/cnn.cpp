@@ -199,7 +199,8 @@ class CnnMethod : public Method {
     summary_ = {{"networks", nlohmann::json::array()}};
     const auto groups = label_groups(split_);
     const std::string hash = config_hash(ctx);
-    double seconds = 0, peak_rss = 0;
+    double seconds = 0, peak_rss = 0, cpu_seconds = 0;
+    bool cpu_known = true;  // every network's CPU time measured
     int64_t samples = 0;
     for (size_t k = 0; k < groups.size(); ++k) {
       torch::manual_seed(ctx.train.seed * 7919 + k);
@@ -225,6 +226,8 @@ class CnnMethod : public Method {
       net->to(torch::kCPU);
       nets_.push_back(net);
       seconds += r.seconds;
+      cpu_known = cpu_known && r.cpu_seconds >= 0;
+      cpu_seconds += std::max(0.0, r.cpu_seconds);
       samples += static_cast<int64_t>(r.samples_per_s * r.seconds + 0.5);
       peak_rss = std::max(peak_rss, r.peak_rss_mib);
       summary_["networks"].push_back(
@@ -233,6 +236,7 @@ class CnnMethod : public Method {
            {"best_epoch", r.best_epoch},
            {"best_val_mse", r.best_val},
            {"seconds", r.seconds},
+           {"cpu_seconds", r.cpu_seconds >= 0 ? nlohmann::json(r.cpu_seconds) : nlohmann::json()},
            {"samples_per_s", r.samples_per_s},
            {"resumed", r.resumed},
            {"peak_rss_mib", r.peak_rss_mib},
@@ -240,6 +244,7 @@ class CnnMethod : public Method {
            {"rss_last_epoch_mib", r.curve.empty() ? 0.0 : r.curve.back().rss_mib}});
     }
     summary_["seconds"] = seconds;
+    summary_["cpu_seconds"] = cpu_known ? nlohmann::json(cpu_seconds) : nlohmann::json();
     summary_["samples_per_s"] = seconds > 0 ? samples / seconds : 0;
     summary_["peak_rss_mib"] = peak_rss;
     summary_["parameters"] = count_parameters(*nets_.front());
