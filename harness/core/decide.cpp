@@ -492,7 +492,8 @@ ResultTable decided_table(const std::vector<DecidedRun>& runs) {
                   "fixed-seed verdict of the suite's own seeds; after: the sequential verdict "
                   "(alpha spending over seeds, with a futility stop; docs/findings.md); seeds: "
                   "those the verdict rests on; p at the look that decided, or the last, against "
-                  "that look's level",
+                  "that look's level; power: the seeds the fixed-seed t-test at α 0.05 would "
+                  "need (the sequential design, testing each look at a lower level, needs more)",
                   t.rows.size(), counts(before), counts(after), hours));
   return t;
 }
