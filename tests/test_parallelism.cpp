@@ -6,6 +6,8 @@
 #include <nlohmann/json.hpp>
 #include <ostream>
 
+#include "octbench/blas_threads.h"
+#include "octbench/cell_cache.h"
 #include "octbench/parallelism.h"
 #include "test_util.h"
 
@@ -37,6 +39,34 @@ std::string read(const fs::path& p) {
 }
 
 }  // namespace
+
+// OpenBLAS keeps a thread pool LibTorch's set_num_threads does not reach
+// (blas_threads.h): octbench sets it, and the cell cache names it when it is
+// not OpenBLAS's default.
+TEST_CASE("OpenBLAS's threads follow the thread count, and the cell cache keys on them",
+          "[parallelism]") {
+  const int initial = octb::blas_threads();
+  if (initial == 0) {
+    WARN("no OpenBLAS in this process (another BLAS build of LibTorch): nothing to set");
+    CHECK(octb::set_blas_threads(1) == 0);
+    return;
+  }
+  CHECK(octb::blas_default_threads() >= 1);
+  const auto key = [] {
+    return octb::cell_cache_key({{"method", "m"}}, "d", {1.0}, {{"seed", 1}}, 1, {});
+  };
+  CHECK(octb::set_blas_threads(octb::blas_default_threads()) == octb::blas_default_threads());
+  const auto at_default = key();
+  CHECK_FALSE(at_default.inputs.contains("blas_threads"));  // as every entry from before
+  const int other = octb::blas_default_threads() == 1 ? 2 : 1;
+  CHECK(octb::set_blas_threads(other) == other);
+  CHECK(octb::blas_threads() == other);
+  const auto at_other = key();
+  CHECK(at_other.inputs["blas_threads"] == other);
+  CHECK(at_other.hex != at_default.hex);
+  CHECK(octb::set_blas_threads(0) == 1);  // at least one
+  octb::set_blas_threads(initial);
+}
 
 TEST_CASE("the candidate plans split the thread budget into processes", "[parallelism]") {
   using V = std::vector<Plan>;

@@ -100,6 +100,9 @@ TEST_CASE("the default thread count (--threads 0) is every core the machine repo
     REQUIRE(r.rc == 0);
     const int want = *t ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     REQUIRE(metrics_of(d)["provenance"]["threads"].get<int>() == want);
+    // OpenBLAS's own pool follows (0: a LibTorch without OpenBLAS)
+    const int blas = metrics_of(d)["provenance"]["blas_threads"].get<int>();
+    if (blas != 0) CHECK(blas == want);
   }
 }
 

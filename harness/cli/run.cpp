@@ -16,6 +16,7 @@
 
 #include "calibrate.h"
 #include "octbench/atomic_file.h"
+#include "octbench/blas_threads.h"
 #include "octbench/cell_cache.h"
 #include "octbench/cli.h"
 #include "octbench/crash_report.h"
@@ -241,7 +242,10 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     a->jobs = choice.plan.jobs;
     a->threads_per_job = std::max(1, choice.plan.threads);
     // fewer threads than the budget (one cell on one thread): this process trains with them
-    if (a->jobs == 1 && choice.plan.threads != budget) torch::set_num_threads(choice.plan.threads);
+    if (a->jobs == 1 && choice.plan.threads != budget) {
+      torch::set_num_threads(choice.plan.threads);
+      set_blas_threads(choice.plan.threads);
+    }
 
     RunRequest req;
     req.suite = &s;

@@ -2,6 +2,7 @@
 # header: scripts/check-layering.sh fails the build if it does.
 target_sources(octbench_core PRIVATE
   atomic_file.cpp
+  blas_threads.cpp
   cell_cache.cpp
   cell_jobs.cpp
   cli.cpp

@@ -10,6 +10,7 @@
 #include <fstream>
 
 #include "octbench/atomic_file.h"
+#include "octbench/blas_threads.h"
 #include "octbench/dataset.h"
 #include "octbench/error.h"
 #include "octbench/provenance.h"
@@ -111,6 +112,10 @@ CellKey cell_cache_key(const nlohmann::json& method_config, const std::string& d
               {"octbench_version", octbench_version()},
               {"libtorch_version", TORCH_VERSION}};
   if (!files.empty()) k.inputs["files"] = files;
+  // OpenBLAS's threads change the numbers of a product it splits. Named only when they
+  // differ from OpenBLAS's own default, which every entry from before they were set had,
+  // so those entries still match where they are the same configuration.
+  if (blas_threads() != blas_default_threads()) k.inputs["blas_threads"] = blas_threads();
   k.hex = fmt::format("{:016x}", stable_hash(k.inputs.dump()));
   return k;
 }

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <thread>
 
+#include "octbench/blas_threads.h"
 #include "octbench/error.h"
 
 namespace octb {
@@ -41,6 +42,7 @@ void apply_threads(int threads) {
   if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   torch::set_num_threads(threads);
   torch::set_num_interop_threads(1);
+  set_blas_threads(threads);  // OpenBLAS keeps a pool of its own (blas_threads.h)
 }
 
 std::array<int64_t, 3> parse_size(const std::string& s, const char* flag) {

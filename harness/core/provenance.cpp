@@ -16,6 +16,7 @@
 #include <sstream>
 #include <thread>
 
+#include "octbench/blas_threads.h"
 #include "octbench/git_sha.h"
 #include "octbench/version.h"
 
@@ -124,6 +125,7 @@ nlohmann::json provenance(int threads, uint64_t seed, const std::string& device)
           {"onednn_isa", onednn_isa()},
           {"cpu_count", std::thread::hardware_concurrency()},
           {"threads", threads},
+          {"blas_threads", blas_threads()},  // 0: no OpenBLAS (blas_threads.h)
           {"seed", seed},
           {"device", device},
           {"date", iso_time_now()},

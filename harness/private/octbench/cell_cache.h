@@ -4,8 +4,10 @@
 //
 // Key: the stable hash of {the method's resolved configuration, the dataset's
 // content hash, the label maxima, the training settings with the seed and the
-// device, the thread count, the octbench version, the LibTorch version, and
-// the content hash of every file a parameter names (a TorchScript architecture)}.
+// device, the thread count, the octbench version, the LibTorch version, the
+// content hash of every file a parameter names (a TorchScript architecture),
+// and OpenBLAS's thread count when it is not OpenBLAS's own default
+// (blas_threads.h: entries from before octbench set it had the default)}.
 // Entry: DIR/<key>/ holds a copy of the cell folder (metrics.json,
 // predictions.csv, curves, model/) without checkpoints, and entry.json (the
 // key's inputs, the suite and cell it came from, when it was stored).
