@@ -108,6 +108,11 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
                    Catch::Contains("| MD beats M1 | " + claim["before"].get<std::string>()) &&
                    Catch::Contains("1 claims: before ") && Catch::Contains(": cells ") &&
                    Catch::Contains(" thread"));  // CPU, threads
+    // and OpenBLAS's own threads, which --threads sets (0 recorded: no OpenBLAS)
+    const auto first =
+        read_json(d / "a" / "cells" / runj["cells"][0]["name"].get<std::string>() / "metrics.json");
+    const int blas = first["provenance"].value("blas_threads", 0);
+    if (blas > 0) CHECK_THAT(f.output, Catch::Contains("1 thread (OpenBLAS 1)"));
   }
   {  // without --decide-all only a claim inconclusive at the suite's seeds is targeted
     auto t = octbench("--threads 1 run " + (d / "s.toml").string() +

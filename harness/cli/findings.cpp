@@ -74,10 +74,16 @@ OCTB_CLI_COMMAND(findings,
           if (!m.is_object() || !m.contains("provenance") || !m["provenance"].is_object()) continue;
           const auto& p = m["provenance"];
           const int64_t threads = p.value("threads", int64_t{0});
+          // OpenBLAS's own pool (blas_threads.h): recorded since 2026-12-24; before, its default
+          const int64_t blas = p.value("blas_threads", int64_t{-1});
           ++dr.machines[fmt::format(
-              "{}{}, {} thread{}", p.value("cpu", "unknown CPU"),
+              "{}{}, {} thread{}{}", p.value("cpu", "unknown CPU"),
               p.contains("onednn_isa") ? " (" + p.value("onednn_isa", "") + ")" : std::string(),
-              threads, threads == 1 ? "" : "s")];
+              threads, threads == 1 ? "" : "s",
+              blas > 0 ? fmt::format(" (OpenBLAS {})", blas)
+              : blas < 0
+                  ? std::string(" (OpenBLAS threads not recorded: its default, one per core)")
+                  : std::string())];
         }
         decided.push_back(std::move(dr));
       }
