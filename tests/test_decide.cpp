@@ -91,6 +91,8 @@ TEST_CASE("run --decide adds seeds to undecided claims, records its rounds and r
   }
   CHECK(claim["before"].get<std::string>() != "");
   CHECK_THAT(r.output, Catch::Contains("--decide: ") && Catch::Contains("MD beats M1"));
+  // the closing line counts every cell of the run, the added seeds' too
+  CHECK_THAT(r.output, Catch::Contains("run.json (" + std::to_string(2 * seeds.size()) + " cells"));
 
   // the run's own reports carry the before -> after table of the last look
   CHECK_THAT(octb_test::read_file(d / "a" / "table.md"),

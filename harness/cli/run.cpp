@@ -327,8 +327,9 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
           (out / "decide.json").string());
       for (const auto& c : decided->claims) fmt::print("{}\n", describe_course(c, design));
     }
-    fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(), cells.size(),
-               o.failed,
+    // the run's cells: with --decide, the suite's and every seed it added
+    fmt::print("\nwrote {} ({} cells, {} failed{})\n", (out / "run.json").string(),
+               o.run.cells.size(), o.failed,
                o.reused ? fmt::format(", {} from the cell cache", o.reused) : std::string());
     if (o.report_writes > 1)
       fmt::print("reports written {} times (after each cell), {:.2f} s in all\n", o.report_writes,
