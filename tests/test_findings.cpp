@@ -528,9 +528,8 @@ TEST_CASE("findings: every finding over several seeds states its power and its c
   CHECK(y.verdict == "inconclusive");
   bool noted = false;
   for (const auto& note : findings_table(g).notes)
-    noted |= note.find(y.power->seeds == 0
-                           ? "good beats bad: no effect at this scale: "
-                           : " seeds for 80 % power at ") != std::string::npos;
+    noted |= note.find(y.power->seeds == 0 ? "good beats bad: no effect at this scale: "
+                                           : " seeds for 80 % power at ") != std::string::npos;
   CHECK(noted);
   // one seed: no spread to reckon with
   const fs::path o = d / "one";
