@@ -242,10 +242,7 @@ OCTB_CLI_COMMAND(run, "run a suite: train and evaluate every cell, write run.jso
     a->jobs = choice.plan.jobs;
     a->threads_per_job = std::max(1, choice.plan.threads);
     // fewer threads than the budget (one cell on one thread): this process trains with them
-    if (a->jobs == 1 && choice.plan.threads != budget) {
-      torch::set_num_threads(choice.plan.threads);
-      set_blas_threads(choice.plan.threads);
-    }
+    if (a->jobs == 1 && choice.plan.threads != budget) set_compute_threads(choice.plan.threads);
 
     RunRequest req;
     req.suite = &s;

@@ -1,5 +1,6 @@
 #include "octbench/blas_threads.h"
 
+#include <ATen/Parallel.h>
 #include <dlfcn.h>
 
 #include <algorithm>
@@ -35,6 +36,11 @@ int set_blas_threads(int threads) {
   if (!b.set) return 0;
   b.set(std::max(1, threads));
   return b.get();
+}
+
+void set_compute_threads(int threads) {
+  at::set_num_threads(threads);
+  set_blas_threads(threads);  // OpenBLAS keeps a pool of its own
 }
 
 int blas_threads() {

@@ -40,9 +40,8 @@ void apply_threads(int threads) {
   // 0: every core the machine reports. LibTorch's own default can be lower (it
   // counts physical cores through cpuinfo, and gave 1 on a 2-core VM).
   if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  torch::set_num_threads(threads);
+  set_compute_threads(threads);
   torch::set_num_interop_threads(1);
-  set_blas_threads(threads);  // OpenBLAS keeps a pool of its own (blas_threads.h)
 }
 
 std::array<int64_t, 3> parse_size(const std::string& s, const char* flag) {

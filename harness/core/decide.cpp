@@ -177,9 +177,9 @@ std::vector<std::string> Decider::look(Suite& suite, const RunOutcome& last, Dec
   int64_t cpu_cells = 0, active_cells = 0;
   for (const auto& [name, claims] : added)
     if (auto it = cells.find(name); it != cells.end()) {
-      out.cpu_hours += trained_hours(*it->second);
-      if (it->second->cached_from.empty())
-        ++(cell_cpu_seconds(*it->second) ? cpu_cells : active_cells);
+      const CellResult& c = *it->second;
+      out.cpu_hours += trained_hours(c);
+      if (c.cached_from.empty()) ++(cell_cpu_seconds(c) ? cpu_cells : active_cells);
     }
   record_.erase("stopped");
   if (!record_.contains("before") && run.findings) {

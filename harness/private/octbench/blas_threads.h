@@ -13,6 +13,11 @@ namespace octb {
 /// loaded (an MKL or Accelerate build of LibTorch: its own setting applies).
 int set_blas_threads(int threads);
 
+/// The threads a process computes with: LibTorch's intra-op threads and
+/// OpenBLAS's (set_blas_threads), both `threads`. Every place that sets the
+/// thread count calls this, so the two never part.
+void set_compute_threads(int threads);
+
 /// The BLAS library's thread count now (openblas_get_num_threads), or 0
 /// without OpenBLAS.
 int blas_threads();
